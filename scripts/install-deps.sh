@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Installs every Debian package densesfm needs. Idempotent: when all packages are
+# present it only runs dpkg queries and exits within a second.
+#   scripts/install-deps.sh            core build + test dependencies
+#   scripts/install-deps.sh --torch    also LibTorch (optional learned plug-ins)
+#   scripts/install-deps.sh --extra    also clang/libFuzzer, chromium, node (reliability, report tests)
+set -euo pipefail
+
+packages=(
+  build-essential cmake ninja-build pkg-config git ca-certificates
+  libeigen3-dev libceres-dev libopencv-dev libopencv-contrib-dev
+  libsqlite3-dev sqlite3 libcli11-dev libspdlog-dev libfmt-dev nlohmann-json3-dev
+  libgtest-dev libgmock-dev libbenchmark-dev libtbb-dev libnanoflann-dev colmap
+)
+for arg in "$@"; do
+  case "$arg" in
+    --torch) packages+=(libtorch-dev) ;;
+    --extra) packages+=(clang libclang-rt-14-dev chromium) ;;
+    *) echo "install-deps.sh: unknown option '$arg'" >&2; exit 2 ;;
+  esac
+done
+
+missing=()
+for p in "${packages[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  exit 0
+fi
+
+echo "install-deps.sh: installing ${#missing[@]} package(s): ${missing[*]}"
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"

@@ -1,0 +1,27 @@
+configure_file(${CMAKE_CURRENT_SOURCE_DIR}/version.h.in
+  ${CMAKE_CURRENT_BINARY_DIR}/include/densesfm/version.h @ONLY)
+
+add_executable(densesfm
+  main.cc
+  import_gt_command.cc
+  evaluate_command.cc
+  synth_command.cc
+  model_convert_command.cc)
+target_include_directories(densesfm PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/include)
+target_compile_options(densesfm PRIVATE ${DENSESFM_WARNING_FLAGS})
+target_link_libraries(densesfm PRIVATE
+  densesfm_util densesfm_scene densesfm_io densesfm_gt densesfm_eval densesfm_synth
+  CLI11::CLI11)
+# The README promises the program at build/densesfm.
+set_target_properties(densesfm PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+
+if(DENSESFM_BUILD_TESTS)
+  # End-to-end checks of the program itself live in tests/cli/*.sh.
+  file(GLOB DENSESFM_CLI_TESTS ${PROJECT_SOURCE_DIR}/tests/cli/*.sh)
+  foreach(script ${DENSESFM_CLI_TESTS})
+    get_filename_component(test_name ${script} NAME_WE)
+    add_test(NAME cli.${test_name}
+      COMMAND bash ${script} $<TARGET_FILE:densesfm>
+      WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  endforeach()
+endif()

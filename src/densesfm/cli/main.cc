@@ -1,0 +1,40 @@
+// densesfm command-line entry point: a thin layer over the stage libraries.
+
+#include <cstdio>
+#include <exception>
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "densesfm/cli/commands.h"
+#include "densesfm/util/error.h"
+#include "densesfm/util/logging.h"
+#include "densesfm/version.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"densesfm: dense Structure-from-Motion (Dense-SfM, CVPR 2025) on the CPU"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", std::string("densesfm ") + densesfm::kVersion);
+  std::string log_level = "info";
+  app.add_option("--log-level", log_level, "trace, debug, info, warn, error or off")
+      ->capture_default_str();
+  app.parse_complete_callback([&] { densesfm::SetLogLevel(log_level); });
+
+  densesfm::cli::RegisterImportGtCommand(app);
+  densesfm::cli::RegisterEvaluateCommand(app);
+  densesfm::cli::RegisterSynthCommand(app);
+  densesfm::cli::RegisterModelConvertCommand(app);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const densesfm::Error& e) {
+    std::fprintf(stderr, "densesfm: error: %s\n", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "densesfm: internal error: %s\n", e.what());
+    return 3;
+  }
+  return 0;
+}

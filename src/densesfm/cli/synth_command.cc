@@ -1,0 +1,6 @@
+// PLACEHOLDER: replaced by the owner of this command.
+#include "densesfm/cli/commands.h"
+
+namespace densesfm::cli {
+void RegisterSynthCommand(CLI::App& app) { (void)app; }
+}  // namespace densesfm::cli

@@ -1,0 +1,2 @@
+// PLACEHOLDER: replaced by the owner of this library.
+namespace densesfm { void io_placeholder() {} }
