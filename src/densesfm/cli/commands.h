@@ -11,5 +11,7 @@ void RegisterImportGtCommand(CLI::App& app);
 void RegisterEvaluateCommand(CLI::App& app);
 void RegisterSynthCommand(CLI::App& app);
 void RegisterModelConvertCommand(CLI::App& app);
+void RegisterMatchCommand(CLI::App& app);
+void RegisterExportMatchesCommand(CLI::App& app);
 
 }  // namespace densesfm::cli

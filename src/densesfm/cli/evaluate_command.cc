@@ -1,6 +1,181 @@
-// PLACEHOLDER: replaced by the owner of this command.
+// `densesfm evaluate poses|points|model`: the paper's metrics on models and
+// point clouds, as an aligned table on stdout or as JSON (--json).
+
+#include <cmath>
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include <fmt/format.h>
+
 #include "densesfm/cli/commands.h"
+#include "densesfm/eval/eval_json.h"
+#include "densesfm/eval/model_stats.h"
+#include "densesfm/eval/point_cloud_eval.h"
+#include "densesfm/eval/pose_auc.h"
+#include "densesfm/io/colmap_model.h"
+#include "densesfm/io/ply.h"
+#include "densesfm/util/error.h"
+#include "densesfm/util/string_util.h"
 
 namespace densesfm::cli {
-void RegisterEvaluateCommand(CLI::App& app) { (void)app; }
+namespace {
+
+namespace fs = std::filesystem;
+
+struct EvaluateArgs {
+  std::string gt;
+  std::string model;
+  std::string thresholds = "1,3,5,10,20";
+  std::string tolerances = "0.01,0.02,0.05";
+  double voxel_size = 0.01;
+  bool json = false;
+};
+
+std::vector<double> ParsePositiveList(const std::string& text, const std::string& option) {
+  const auto values = ParseDoubleList(text);
+  if (!values || values->empty()) {
+    ThrowError("{}: expected comma-separated numbers, got '{}'", option, text);
+  }
+  for (const double v : *values) {
+    if (!(v > 0.0)) ThrowError("{}: values must be positive, got '{}'", option, text);
+  }
+  return *values;
+}
+
+Reconstruction ReadModelDir(const std::string& path) {
+  if (!fs::is_directory(path)) ThrowError("{}: not a directory (expected a COLMAP model)", path);
+  if (!IsColmapModelDir(path)) {
+    ThrowError("{}: no cameras/images/points3D .bin or .txt files (not a COLMAP model)", path);
+  }
+  return ReadColmapModel(path);
+}
+
+std::vector<Eigen::Vector3d> ReadPoints(const std::string& path) {
+  if (fs::is_directory(path)) return PointCloudFromReconstruction(ReadModelDir(path)).points;
+  if (!fs::is_regular_file(path)) ThrowError("{}: no such file or directory", path);
+  if (ToLower(fs::path(path).extension().string()) != ".ply") {
+    ThrowError("{}: expected a .ply file or a COLMAP model directory", path);
+  }
+  return ReadPly(path).points;
+}
+
+std::string Deg(double value) {
+  return std::isfinite(value) ? fmt::format("{:.4f}", value) : std::string("inf");
+}
+
+void RunPoses(const EvaluateArgs& args) {
+  PoseAucOptions options;
+  options.thresholds_deg = ParsePositiveList(args.thresholds, "--thresholds");
+  const Reconstruction gt = ReadModelDir(args.gt);
+  if (gt.Images().size() < 2) ThrowError("{}: needs at least 2 images for pose AUC", args.gt);
+  const Reconstruction estimate = ReadModelDir(args.model);
+  const PoseEvaluation eval = EvaluatePoses(gt, estimate, options);
+  if (args.json) {
+    fmt::print("{}\n", ToJson(eval, gt).dump(2));
+    return;
+  }
+  fmt::print("Pose AUC (all GT pairs; a pair with an unregistered image has infinite error)\n");
+  fmt::print("  {:<32}{} / {}\n", "registered images", eval.num_registered, eval.num_gt_images);
+  fmt::print("  {:<32}{}\n", "image pairs", eval.pairs.size());
+  for (size_t i = 0; i < eval.thresholds_deg.size(); ++i) {
+    fmt::print("  {:<32}{:8.2f}\n", fmt::format("AUC@{:g} deg (%)", eval.thresholds_deg[i]),
+               eval.auc_percent[i]);
+  }
+  fmt::print("  {:<32}{:>8}\n", "median rotation error (deg)", Deg(eval.median_rotation_error_deg));
+  fmt::print("  {:<32}{:>8}\n", "median translation error (deg)",
+             Deg(eval.median_translation_error_deg));
+}
+
+void RunPoints(const EvaluateArgs& args) {
+  PointCloudEvalOptions options;
+  options.tolerances = ParsePositiveList(args.tolerances, "--tolerances");
+  options.voxel_size = args.voxel_size;
+  if (!(options.voxel_size > 0.0) || !std::isfinite(options.voxel_size)) {
+    ThrowError("--voxel-size: must be positive, got {}", options.voxel_size);
+  }
+  const std::vector<Eigen::Vector3d> gt = ReadPoints(args.gt);
+  if (gt.empty()) ThrowError("{}: ground-truth point cloud has no points", args.gt);
+  const std::vector<Eigen::Vector3d> reconstruction = ReadPoints(args.model);
+  const PointCloudEvaluation eval = EvaluatePointCloud(reconstruction, gt, options);
+  if (args.json) {
+    fmt::print("{}\n", ToJson(eval).dump(2));
+    return;
+  }
+  fmt::print("Point cloud accuracy / completeness (ETH3D-style voxel averaging, voxel {:g};\n"
+             "  NO laser-beam occlusion model: every reconstruction point counts for accuracy)\n",
+             options.voxel_size);
+  fmt::print("  {:<24}{}\n", "reconstruction points", eval.num_reconstruction_points);
+  fmt::print("  {:<24}{}\n", "ground-truth points", eval.num_gt_points);
+  fmt::print("  {:>12}{:>15}{:>19}{:>9}\n", "tolerance", "accuracy (%)", "completeness (%)",
+             "F1 (%)");
+  for (size_t t = 0; t < eval.tolerances.size(); ++t) {
+    fmt::print("  {:>12g}{:>15.2f}{:>19.2f}{:>9.2f}\n", eval.tolerances[t],
+               100.0 * eval.accuracy[t], 100.0 * eval.completeness[t], 100.0 * eval.f1[t]);
+  }
+}
+
+void RunModel(const EvaluateArgs& args) {
+  const ModelStatistics stats = ComputeModelStatistics(ReadModelDir(args.model));
+  if (args.json) {
+    fmt::print("{}\n", ToJson(stats).dump(2));
+    return;
+  }
+  fmt::print("Model statistics\n");
+  fmt::print("  {:<32}{}\n", "cameras", stats.num_cameras);
+  fmt::print("  {:<32}{}\n", "registered images", stats.num_registered_images);
+  fmt::print("  {:<32}{}\n", "points", stats.num_points3D);
+  fmt::print("  {:<32}{}\n", "observations", stats.num_observations);
+  fmt::print("  {:<32}{:.4f}\n", "mean track length", stats.mean_track_length);
+  fmt::print("  {:<32}{:g}\n", "median track length", stats.median_track_length);
+  fmt::print("  {:<32}{:.4f}\n", "mean observations per image", stats.mean_observations_per_image);
+  fmt::print("  {:<32}{:.4f}\n", "mean reprojection error (px)", stats.mean_reprojection_error);
+  if (!stats.track_length_histogram.empty()) {
+    fmt::print("  track length histogram\n  {:>12}{:>12}\n", "length", "points");
+    for (const auto& [length, count] : stats.track_length_histogram) {
+      fmt::print("  {:>12}{:>12}\n", length, count);
+    }
+  }
+  if (!stats.observations_per_image.empty()) {
+    fmt::print("  observations per image\n  {:>10}  {:>12}  {}\n", "image_id", "observations",
+               "name");
+    for (const ImageObservationCount& image : stats.observations_per_image) {
+      fmt::print("  {:>10}  {:>12}  {}\n", image.image_id, image.num_observations, image.name);
+    }
+  }
+}
+
+}  // namespace
+
+void RegisterEvaluateCommand(CLI::App& app) {
+  CLI::App* evaluate = app.add_subcommand("evaluate", "Evaluate poses, point clouds or a model");
+  evaluate->require_subcommand(1);
+  auto args = std::make_shared<EvaluateArgs>();
+
+  CLI::App* poses = evaluate->add_subcommand(
+      "poses", "Multi-view pose AUC of --model against --gt (images matched by name)");
+  poses->add_option("--gt", args->gt, "Ground-truth COLMAP model directory")->required();
+  poses->add_option("--model", args->model, "Estimated COLMAP model directory")->required();
+  poses->add_option("--thresholds", args->thresholds, "AUC thresholds in degrees")
+      ->capture_default_str();
+  poses->add_flag("--json", args->json, "Print JSON instead of a table");
+  poses->callback([args] { RunPoses(*args); });
+
+  CLI::App* points = evaluate->add_subcommand(
+      "points", "Accuracy/completeness of a point cloud against a GT cloud (no occlusion model)");
+  points->add_option("--gt", args->gt, "Ground-truth point cloud (.ply)")->required();
+  points->add_option("--model", args->model, "COLMAP model directory or .ply file")->required();
+  points->add_option("--tolerances", args->tolerances, "Distance tolerances in model units")
+      ->capture_default_str();
+  points->add_option("--voxel-size", args->voxel_size, "Voxel size in model units")
+      ->capture_default_str();
+  points->add_flag("--json", args->json, "Print JSON instead of a table");
+  points->callback([args] { RunPoints(*args); });
+
+  CLI::App* model = evaluate->add_subcommand("model", "Statistics of a COLMAP model");
+  model->add_option("--model", args->model, "COLMAP model directory")->required();
+  model->add_flag("--json", args->json, "Print JSON instead of a table");
+  model->callback([args] { RunModel(*args); });
+}
+
 }  // namespace densesfm::cli

@@ -24,6 +24,8 @@ int main(int argc, char** argv) {
   densesfm::cli::RegisterEvaluateCommand(app);
   densesfm::cli::RegisterSynthCommand(app);
   densesfm::cli::RegisterModelConvertCommand(app);
+  densesfm::cli::RegisterMatchCommand(app);
+  densesfm::cli::RegisterExportMatchesCommand(app);
 
   try {
     app.parse(argc, argv);

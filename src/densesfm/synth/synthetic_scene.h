@@ -52,7 +52,8 @@ class SyntheticScene {
   // Cameras and GT poses; no 3D points.
   const Reconstruction& model() const { return model_; }
   const std::vector<SyntheticView>& views() const { return views_; }
-  // Surface samples (with colours) of the scene geometry.
+  // Surface samples (area-weighted; with colours and outward normals) of the
+  // visible scene surfaces (parts inside another solid are left out).
   const PointCloud& gt_points() const { return gt_points_; }
 
   // First surface hit of the ray through pixel xy (COLMAP convention) of an image.
@@ -60,13 +61,20 @@ class SyntheticScene {
   // True when the world point lies in front of the camera, inside the image
   // and is not hidden by other geometry (relative tolerance on depth).
   bool IsVisible(image_t image_id, const Eigen::Vector3d& point) const;
+  // As above: hidden when geometry is hit before (1 - relative_tolerance)
+  // times the distance to the point.
+  bool IsVisible(image_t image_id, const Eigen::Vector3d& point,
+                 double relative_tolerance) const;
+  static constexpr double kDefaultVisibilityTolerance = 1e-4;
   // Where pixel xy_a of image_a lands in image_b, if that surface point is
   // visible there.
   std::optional<Eigen::Vector2d> Correspondence(image_t image_a, image_t image_b,
                                                 const Eigen::Vector2d& xy_a) const;
 
   // Writes DIR/images/*.png, DIR/sparse/ (GT COLMAP text model, empty points),
-  // DIR/depth/<name>.bin (COLMAP depth-map format) and DIR/gt-points.ply.
+  // DIR/depth/<name>.bin (COLMAP depth-map format, see depth_map.h) and
+  // DIR/gt-points.ply (with colours and normals). <name> is the image name in
+  // the model ("view_000.png"), so depth maps are e.g. depth/view_000.png.bin.
   void Write(const std::filesystem::path& dir) const;
 
  private:

@@ -1,0 +1,343 @@
+#include "densesfm/ba/bundle_adjustment.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <thread>
+#include <unordered_map>
+#include <vector>
+
+#include <Eigen/Geometry>
+#include <ceres/ceres.h>
+#include <fmt/format.h>
+
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+namespace {
+
+// Pixel residual of one observation; parameter blocks are the quaternion
+// (Eigen order x, y, z, w), translation, point and camera parameters.
+template <typename Model>
+struct ReprojectionCost {
+  explicit ReprojectionCost(const Eigen::Vector2d& observed) : observed(observed) {}
+
+  template <typename T>
+  bool operator()(const T* quat, const T* trans, const T* point, const T* params,
+                  T* residual) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> rotation(quat);
+    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> translation(trans);
+    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> xyz(point);
+    const Eigen::Matrix<T, 3, 1> in_cam = rotation * xyz + translation;
+    T x, y;
+    ImgFromCam<Model>(params, in_cam[0] / in_cam[2], in_cam[1] / in_cam[2], &x, &y);
+    residual[0] = x - T(observed.x());
+    residual[1] = y - T(observed.y());
+    return true;
+  }
+
+  static ceres::CostFunction* Create(const Eigen::Vector2d& observed) {
+    return new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 4, 3, 3, Model::kNumParams>(
+        new ReprojectionCost(observed));
+  }
+
+  Eigen::Vector2d observed;
+};
+
+ceres::LossFunction* MakeLoss(const BundleAdjustmentOptions& options) {
+  using Loss = BundleAdjustmentOptions::Loss;
+  switch (options.loss) {
+    case Loss::kTrivial: return nullptr;
+    case Loss::kCauchy: return new ceres::CauchyLoss(options.loss_scale);
+    case Loss::kHuber: return new ceres::HuberLoss(options.loss_scale);
+    case Loss::kSoftL1: return new ceres::SoftLOneLoss(options.loss_scale);
+  }
+  return nullptr;
+}
+
+double MeanError(const Reconstruction& rec, const std::vector<point3D_t>& point_ids) {
+  double sum = 0.0;
+  size_t count = 0;
+  for (const point3D_t id : point_ids) {
+    const Point3D& point = rec.GetPoint3D(id);
+    for (const TrackElement& el : point.track) {
+      const double error = rec.ReprojectionError(point, el);
+      if (!std::isfinite(error)) continue;  // Behind the camera.
+      sum += error;
+      ++count;
+    }
+  }
+  return count == 0 ? 0.0 : sum / static_cast<double>(count);
+}
+
+// Indices of the intrinsics that stay fixed.
+std::vector<int> ConstantCameraParams(const BundleAdjustmentOptions& options,
+                                      const Camera& camera) {
+  std::vector<int> constant;
+  const auto append = [&](const std::vector<int>& idxs) {
+    constant.insert(constant.end(), idxs.begin(), idxs.end());
+  };
+  if (!options.refine_focal_length) append(camera.FocalLengthIdxs());
+  if (!options.refine_principal_point) append(camera.PrincipalPointIdxs());
+  if (!options.refine_extra_params) append(camera.ExtraParamsIdxs());
+  std::sort(constant.begin(), constant.end());
+  return constant;
+}
+
+}  // namespace
+
+void BundleAdjustmentOptions::Check() const {
+  DENSESFM_CHECK_OPTION("bundle adjustment", loss_scale > 0.0);
+  DENSESFM_CHECK_OPTION("bundle adjustment", max_num_iterations >= 0);
+  DENSESFM_CHECK_OPTION("bundle adjustment", function_tolerance >= 0.0);
+  DENSESFM_CHECK_OPTION("bundle adjustment", gradient_tolerance >= 0.0);
+  DENSESFM_CHECK_OPTION("bundle adjustment", parameter_tolerance >= 0.0);
+  DENSESFM_CHECK_OPTION("bundle adjustment", num_threads == -1 || num_threads >= 1);
+  DENSESFM_CHECK_OPTION("bundle adjustment", std::isfinite(filter_max_reproj_error));
+  DENSESFM_CHECK_OPTION("bundle adjustment", min_track_length >= 1);
+}
+
+std::string BundleAdjustmentSummary::Report() const {
+  return fmt::format(
+      "BA: {} images, {} points, {} residuals, cost {:.6g} -> {:.6g}, mean error {:.4f} -> "
+      "{:.4f} px, {} iterations in {:.3f} s ({}), filter removed {} observations and {} "
+      "points; {}",
+      num_images, num_points, num_residuals, initial_cost, final_cost,
+      initial_mean_reproj_error, final_mean_reproj_error, num_iterations, solve_seconds,
+      linear_solver, filter.num_observations_removed, filter.num_points_removed, termination);
+}
+
+BundleAdjustmentSummary RunBundleAdjustment(const BundleAdjustmentOptions& options,
+                                            Reconstruction* rec) {
+  options.Check();
+  const auto start = std::chrono::steady_clock::now();
+  BundleAdjustmentSummary summary;
+
+  ceres::Problem::Options problem_options;
+  // One shared loss object; the problem must not delete it per residual.
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  std::unique_ptr<ceres::LossFunction> loss(MakeLoss(options));
+
+  std::vector<point3D_t> point_ids;
+  std::unordered_map<image_t, size_t> image_residuals;
+  std::unordered_map<camera_t, bool> cameras_used;
+  for (auto& [point_id, point] : rec->Points3D()) {
+    if (static_cast<int>(point.track.size()) < options.min_track_length) continue;
+    point_ids.push_back(point_id);
+  }
+  for (const point3D_t point_id : point_ids) {
+    Point3D& point = rec->GetPoint3D(point_id);
+    for (const TrackElement& el : point.track) {
+      Image& image = rec->GetImage(el.image_id);
+      Camera& camera = rec->GetCamera(image.camera_id);
+      if (el.point2D_idx >= image.points2D.size()) {
+        ThrowError("bundle adjustment: point {} refers to missing observation {} of image {}",
+                   point_id, el.point2D_idx, el.image_id);
+      }
+      if (!camera.VerifyParams()) {
+        ThrowError("bundle adjustment: camera {} has invalid parameters", camera.camera_id);
+      }
+      if (image_residuals.count(el.image_id) == 0) image.cam_from_world.rotation.normalize();
+      // A point behind the camera has no meaningful residual (and z = 0 would
+      // poison the cost); the filter removes such observations afterwards.
+      if (!((image.cam_from_world * point.xyz).z() > 0.0)) {
+        ++summary.num_skipped_behind;
+        continue;
+      }
+      ceres::CostFunction* cost = VisitCameraModel(camera.model_id, [&](auto model) {
+        return ReprojectionCost<decltype(model)>::Create(image.points2D[el.point2D_idx].xy);
+      });
+      problem.AddResidualBlock(cost, loss.get(), image.cam_from_world.rotation.coeffs().data(),
+                               image.cam_from_world.translation.data(), point.xyz.data(),
+                               camera.params.data());
+      ++image_residuals[el.image_id];
+      cameras_used[image.camera_id] = true;
+      ++summary.num_residuals;
+    }
+  }
+  summary.num_images = image_residuals.size();
+  summary.num_points = point_ids.size();
+  summary.initial_mean_reproj_error = MeanError(*rec, point_ids);
+
+  // Poses: unit quaternions on their manifold; constant ones fixed.
+  std::vector<image_t> variable_images, constant_images;
+  for (const auto& [image_id, count] : image_residuals) {
+    Image& image = rec->GetImage(image_id);
+    double* quat = image.cam_from_world.rotation.coeffs().data();
+    problem.SetManifold(quat, new ceres::EigenQuaternionManifold);
+    if (!options.refine_poses || options.constant_image_ids.count(image_id) > 0) {
+      problem.SetParameterBlockConstant(quat);
+      problem.SetParameterBlockConstant(image.cam_from_world.translation.data());
+      constant_images.push_back(image_id);
+    } else {
+      variable_images.push_back(image_id);
+    }
+  }
+  std::sort(variable_images.begin(), variable_images.end());  // Deterministic gauge.
+
+  // Gauge (7 dof of a similarity) when points are free: like the DFSfM
+  // refiner, fix the pose of one image and, for scale, one translation
+  // coordinate of the image farthest from it.
+  const bool points_free = options.refine_points && options.constant_point_ids.empty();
+  if (options.refine_poses && points_free && constant_images.size() < 2 &&
+      !variable_images.empty()) {
+    image_t first = kInvalidImageId, second = kInvalidImageId;
+    double best = -1.0;
+    const auto consider = [&](image_t a, image_t b) {
+      const double d =
+          (rec->GetImage(a).ProjectionCenter() - rec->GetImage(b).ProjectionCenter()).norm();
+      if (d > best) {
+        best = d;
+        first = a;
+        second = b;
+      }
+    };
+    if (constant_images.size() == 1) {
+      for (const image_t b : variable_images) consider(constant_images[0], b);
+    } else {
+      for (size_t i = 0; i < variable_images.size(); ++i) {
+        for (size_t j = i + 1; j < variable_images.size(); ++j) {
+          consider(variable_images[i], variable_images[j]);
+        }
+      }
+      if (first == kInvalidImageId) first = variable_images[0];  // A single image.
+      Image& image = rec->GetImage(first);
+      problem.SetParameterBlockConstant(image.cam_from_world.rotation.coeffs().data());
+      problem.SetParameterBlockConstant(image.cam_from_world.translation.data());
+      std::erase(variable_images, first);
+    }
+    summary.gauge_image_id1 = first;
+    if (second != kInvalidImageId) {
+      // The scale acts on the baseline seen from the second camera, so fix
+      // its largest coordinate.
+      const Image& image1 = rec->GetImage(first);
+      Image& image2 = rec->GetImage(second);
+      const Eigen::Vector3d baseline =
+          image2.cam_from_world.rotation * (image1.ProjectionCenter() - image2.ProjectionCenter());
+      int coord = 0;
+      baseline.cwiseAbs().maxCoeff(&coord);
+      problem.SetManifold(image2.cam_from_world.translation.data(),
+                          new ceres::SubsetManifold(3, {coord}));
+      summary.gauge_image_id2 = second;
+      summary.gauge_translation_coord = coord;
+    }
+  }
+
+  // Intrinsics: all, none or a subset fixed.
+  size_t num_variable_cameras = 0;
+  for (const auto& [camera_id, used] : cameras_used) {
+    Camera& camera = rec->GetCamera(camera_id);
+    const std::vector<int> constant = ConstantCameraParams(options, camera);
+    if (constant.size() == camera.params.size()) {
+      problem.SetParameterBlockConstant(camera.params.data());
+    } else {
+      ++num_variable_cameras;
+      if (!constant.empty()) {
+        problem.SetManifold(camera.params.data(),
+                            new ceres::SubsetManifold(static_cast<int>(camera.params.size()),
+                                                      constant));
+      }
+    }
+  }
+
+  size_t num_variable_points = 0;
+  for (const point3D_t point_id : point_ids) {
+    if (!options.refine_points || options.constant_point_ids.count(point_id) > 0) {
+      problem.SetParameterBlockConstant(rec->GetPoint3D(point_id).xyz.data());
+    } else {
+      ++num_variable_points;
+    }
+  }
+
+  ceres::Solver::Options solver_options;
+  solver_options.max_num_iterations = options.max_num_iterations;
+  solver_options.function_tolerance = options.function_tolerance;
+  solver_options.gradient_tolerance = options.gradient_tolerance;
+  solver_options.parameter_tolerance = options.parameter_tolerance;
+  solver_options.num_threads = options.num_threads > 0
+                                   ? options.num_threads
+                                   : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  solver_options.minimizer_progress_to_stdout = options.print_progress;
+  solver_options.logging_type = options.print_progress ? ceres::PER_MINIMIZER_ITERATION
+                                                       : ceres::SILENT;
+  const size_t num_variable_frames = variable_images.size() + num_variable_cameras;
+  const bool sparse_available =
+      ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE);
+  if (num_variable_frames == 0) {
+    // Points only: the normal equations are block diagonal.
+    solver_options.linear_solver_type = sparse_available ? ceres::SPARSE_NORMAL_CHOLESKY
+                                                         : ceres::CGNR;
+  } else if (num_variable_frames <= 50 || num_variable_points == 0) {
+    solver_options.linear_solver_type = ceres::DENSE_SCHUR;
+  } else if (sparse_available && num_variable_frames <= 1000) {
+    solver_options.linear_solver_type = ceres::SPARSE_SCHUR;
+  } else {
+    solver_options.linear_solver_type = ceres::ITERATIVE_SCHUR;
+  }
+  if (solver_options.linear_solver_type == ceres::ITERATIVE_SCHUR) {
+    solver_options.preconditioner_type = ceres::SCHUR_JACOBI;
+  }
+  summary.linear_solver = ceres::LinearSolverTypeToString(solver_options.linear_solver_type);
+
+  if (summary.num_residuals > 0 && (num_variable_frames > 0 || num_variable_points > 0)) {
+    std::string error;
+    if (!solver_options.IsValid(&error)) ThrowError("bundle adjustment: {}", error);
+    ceres::Solver::Summary ceres_summary;
+    ceres::Solve(solver_options, &problem, &ceres_summary);
+    summary.initial_cost = ceres_summary.initial_cost;
+    summary.final_cost = ceres_summary.final_cost;
+    summary.num_iterations = static_cast<int>(ceres_summary.iterations.size()) - 1;
+    summary.solve_seconds = ceres_summary.total_time_in_seconds;
+    summary.termination =
+        fmt::format("{}: {}", ceres::TerminationTypeToString(ceres_summary.termination_type),
+                    ceres_summary.message);
+    summary.converged = ceres_summary.termination_type == ceres::CONVERGENCE;
+    for (auto& [image_id, count] : image_residuals) {
+      rec->GetImage(image_id).cam_from_world.rotation.normalize();
+    }
+  } else {
+    summary.termination = "nothing to optimise";
+    summary.converged = true;
+  }
+  summary.final_mean_reproj_error = MeanError(*rec, point_ids);
+
+  if (options.filter_max_reproj_error > 0.0) {
+    summary.filter =
+        FilterObservations(rec, options.filter_max_reproj_error, options.min_track_length);
+  }
+  rec->UpdatePoint3DErrors();
+  summary.total_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return summary;
+}
+
+FilterSummary FilterObservations(Reconstruction* rec, double max_reproj_error_px,
+                                 int min_track_length) {
+  FilterSummary summary;
+  const size_t min_length = static_cast<size_t>(std::max(2, min_track_length));
+  std::vector<TrackElement> to_remove;
+  std::vector<point3D_t> short_points;
+  for (const auto& [point_id, point] : rec->Points3D()) {
+    to_remove.clear();
+    for (const TrackElement& el : point.track) {
+      // Behind the camera gives +inf, which fails the test as NaN would.
+      const double error = rec->ReprojectionError(point, el);
+      if (!(error <= max_reproj_error_px)) to_remove.push_back(el);
+    }
+    for (const TrackElement& el : to_remove) {
+      rec->DeleteObservation(el.image_id, el.point2D_idx, /*delete_short_tracks=*/false);
+    }
+    summary.num_observations_removed += to_remove.size();
+    if (point.track.size() < min_length) short_points.push_back(point_id);
+  }
+  for (const point3D_t point_id : short_points) {
+    summary.num_observations_removed += rec->GetPoint3D(point_id).track.size();
+    rec->DeletePoint3D(point_id);
+    ++summary.num_points_removed;
+  }
+  return summary;
+}
+
+}  // namespace densesfm

@@ -1,0 +1,91 @@
+#pragma once
+// Bundle adjustment of a Reconstruction with Ceres (paper §3.3.2):
+//   E = sum_j sum_{i in track(j)} rho(|| pi(cam_from_world_i * X_j, C_i) - x_ij ||^2)
+// over poses (unit quaternion + translation), camera intrinsics and points,
+// followed by rejection of observations over eps_f = 3 px.
+
+#include <set>
+#include <string>
+
+#include "densesfm/scene/reconstruction.h"
+
+namespace densesfm {
+
+struct BundleAdjustmentOptions {
+  enum class Loss { kTrivial, kCauchy, kHuber, kSoftL1 };
+
+  // COLMAP's global BA uses the trivial loss; the paper's rho is robust, so
+  // Cauchy at ~1 px is the suggested choice for the refinement loop.
+  Loss loss = Loss::kTrivial;
+  double loss_scale = 1.0;  // Pixels: residual norm where the robust loss bends.
+
+  bool refine_focal_length = true;
+  bool refine_principal_point = false;
+  bool refine_extra_params = true;
+  bool refine_poses = true;
+  bool refine_points = true;
+  std::set<image_t> constant_image_ids;     // Poses held fixed.
+  std::set<point3D_t> constant_point_ids;   // Points held fixed.
+
+  int max_num_iterations = 100;
+  double function_tolerance = 1e-6;
+  double gradient_tolerance = 1e-10;
+  double parameter_tolerance = 1e-8;
+  int num_threads = -1;  // -1: all hardware threads.
+
+  // After the solve, observations with a larger reprojection error are
+  // removed (paper's eps_f); <= 0 disables the filter.
+  double filter_max_reproj_error = 3.0;
+  // Points with shorter tracks are left out of the problem (and removed by
+  // the filter).
+  int min_track_length = 2;
+
+  bool print_progress = false;  // Ceres per-iteration log to stdout.
+
+  void Check() const;
+};
+
+struct FilterSummary {
+  size_t num_observations_removed = 0;  // Including those of deleted points.
+  size_t num_points_removed = 0;
+};
+
+struct BundleAdjustmentSummary {
+  size_t num_images = 0;        // Images with at least one residual.
+  size_t num_points = 0;        // Points in the problem.
+  size_t num_residuals = 0;     // Observations in the problem.
+  size_t num_skipped_behind = 0;  // Observations left out: point behind the camera.
+  double initial_cost = 0.0;    // Ceres cost (0.5 * sum of rho).
+  double final_cost = 0.0;
+  double initial_mean_reproj_error = 0.0;  // Pixels, over the problem's observations.
+  double final_mean_reproj_error = 0.0;    // Pixels, before filtering.
+  int num_iterations = 0;
+  double solve_seconds = 0.0;
+  double total_seconds = 0.0;
+  std::string linear_solver;
+  std::string termination;      // Ceres termination type and message.
+  bool converged = false;       // Ceres reported CONVERGENCE.
+  // Gauge chosen when no or one image was constant (kInvalidImageId when
+  // unused): the pose of gauge_image_id1 is fixed, and translation
+  // coordinate gauge_translation_coord of gauge_image_id2.
+  image_t gauge_image_id1 = kInvalidImageId;
+  image_t gauge_image_id2 = kInvalidImageId;
+  int gauge_translation_coord = -1;
+  FilterSummary filter;
+
+  std::string Report() const;  // One line for the log.
+};
+
+// Refines `reconstruction` in place, then filters observations (see
+// FilterObservations) when options.filter_max_reproj_error > 0 and updates
+// every point's mean error. Throws Error for invalid options or models.
+BundleAdjustmentSummary RunBundleAdjustment(const BundleAdjustmentOptions& options,
+                                            Reconstruction* reconstruction);
+
+// Drops observations with reprojection error > max_reproj_error_px or behind
+// the camera, then deletes points with fewer than max(2, min_track_length)
+// observations.
+FilterSummary FilterObservations(Reconstruction* reconstruction, double max_reproj_error_px,
+                                 int min_track_length = 2);
+
+}  // namespace densesfm

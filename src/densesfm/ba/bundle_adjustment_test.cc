@@ -1,0 +1,376 @@
+#include "densesfm/ba/bundle_adjustment.h"
+
+#include <cmath>
+#include <cstdlib>
+#include <random>
+#include <set>
+
+#include <Eigen/Geometry>
+#include <gtest/gtest.h>
+
+#include "densesfm/scene/rigid3.h"
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+namespace {
+
+// Camera looking from `centre` at `target`, image y pointing down.
+Rigid3d LookAt(const Eigen::Vector3d& centre, const Eigen::Vector3d& target) {
+  const Eigen::Vector3d z = (target - centre).normalized();
+  const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ()).normalized();
+  const Eigen::Vector3d y = z.cross(x);
+  Eigen::Matrix3d r;
+  r.row(0) = x;
+  r.row(1) = y;
+  r.row(2) = z;
+  const Eigen::Quaterniond q(r);
+  return Rigid3d(q, -(q * centre));
+}
+
+struct RingSceneOptions {
+  int num_images = 8;
+  int num_points = 300;
+  CameraModelId model = CameraModelId::kPinhole;
+  double extra = 0.0;  // First distortion coefficient.
+  uint64_t seed = 1;
+};
+
+// Points in a cube seen by a ring of cameras; exact observations in every
+// image where the point projects inside the frame.
+Reconstruction MakeRingScene(const RingSceneOptions& options) {
+  Reconstruction rec;
+  Camera camera = Camera::Create(1, options.model, 600.0, 800, 600);
+  if (!camera.ExtraParamsIdxs().empty()) camera.params[camera.ExtraParamsIdxs()[0]] = options.extra;
+  rec.AddCamera(camera);
+  for (int i = 0; i < options.num_images; ++i) {
+    const double angle = 2.0 * M_PI * i / options.num_images;
+    const Eigen::Vector3d centre(6.0 * std::cos(angle), 6.0 * std::sin(angle), 0.5 * std::sin(3 * angle));
+    Image image;
+    image.image_id = static_cast<image_t>(i + 1);
+    image.name = "img" + std::to_string(i) + ".png";
+    image.camera_id = 1;
+    image.cam_from_world = LookAt(centre, Eigen::Vector3d::Zero());
+    rec.AddImage(image);
+  }
+  std::mt19937_64 rng(options.seed);
+  std::uniform_real_distribution<double> uniform(-1.5, 1.5);
+  for (int p = 0; p < options.num_points; ++p) {
+    const Eigen::Vector3d xyz(uniform(rng), uniform(rng), uniform(rng));
+    std::vector<TrackElement> track;
+    for (const auto& [image_id, image_const] : rec.Images()) {
+      Image& image = rec.GetImage(image_id);
+      Eigen::Vector2d xy;
+      if (!rec.GetCamera(1).ProjectPoint(image.cam_from_world * xyz, &xy)) continue;
+      if (xy.x() < 0 || xy.y() < 0 || xy.x() > 800 || xy.y() > 600) continue;
+      Point2D p2;
+      p2.xy = xy;
+      image.points2D.push_back(p2);
+      track.push_back({image_id, static_cast<point2D_t>(image.points2D.size() - 1)});
+    }
+    if (track.size() >= 2) rec.AddPoint3D(xyz, track);
+  }
+  return rec;
+}
+
+// Rotates by up to `angle` rad about a random axis and shifts the centre by
+// up to `shift`; points get Gaussian noise of `point_sigma`.
+void Perturb(Reconstruction* rec, double angle, double shift, double point_sigma, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  for (auto& [image_id, image_const] : rec->Images()) {
+    Image& image = rec->GetImage(image_id);
+    const Eigen::Vector3d axis = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    const Eigen::Vector3d centre = image.ProjectionCenter() +
+                                   shift * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    image.cam_from_world.rotation =
+        (Eigen::Quaterniond(Eigen::AngleAxisd(angle, axis)) * image.cam_from_world.rotation).normalized();
+    image.cam_from_world.translation = -(image.cam_from_world.rotation * centre);
+  }
+  for (auto& [point_id, point_const] : rec->Points3D()) {
+    Point3D& point = rec->GetPoint3D(point_id);
+    point.xyz += point_sigma * Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+  }
+}
+
+struct AlignedErrors {
+  double max_rotation_rad = 0.0;
+  double max_centre = 0.0;
+  double max_point = 0.0;
+};
+
+// Errors of `rec` against `gt` after the similarity that best maps the
+// estimated camera centres onto the true ones.
+AlignedErrors CompareAligned(const Reconstruction& rec, const Reconstruction& gt) {
+  std::vector<Eigen::Vector3d> src, dst;
+  for (const auto& [id, image] : rec.Images()) {
+    src.push_back(image.ProjectionCenter());
+    dst.push_back(gt.GetImage(id).ProjectionCenter());
+  }
+  Sim3d gt_from_rec;
+  EXPECT_TRUE(EstimateSim3d(src, dst, &gt_from_rec));
+  AlignedErrors errors;
+  for (const auto& [id, image] : rec.Images()) {
+    const Rigid3d aligned = gt_from_rec.TransformPose(image.cam_from_world);
+    const Image& gt_image = gt.GetImage(id);
+    errors.max_rotation_rad = std::max(
+        errors.max_rotation_rad, aligned.rotation.angularDistance(gt_image.cam_from_world.rotation));
+    errors.max_centre = std::max(errors.max_centre, (aligned.Inverse().translation -
+                                                     gt_image.ProjectionCenter()).norm());
+  }
+  for (const auto& [id, point] : rec.Points3D()) {
+    if (!gt.Points3D().contains(id)) continue;
+    errors.max_point =
+        std::max(errors.max_point, (gt_from_rec * point.xyz - gt.GetPoint3D(id).xyz).norm());
+  }
+  return errors;
+}
+
+BundleAdjustmentOptions TestOptions() {
+  BundleAdjustmentOptions options;
+  options.num_threads = 2;
+  options.function_tolerance = 1e-12;
+  options.gradient_tolerance = 1e-14;
+  options.parameter_tolerance = 1e-12;
+  options.max_num_iterations = 200;
+  return options;
+}
+
+TEST(BundleAdjustment, RecoversGroundTruthWithFixedIntrinsics) {
+  const Reconstruction gt = MakeRingScene({});
+  Reconstruction rec = gt;
+  Perturb(&rec, 0.03, 0.05, 0.03, 7);
+  const Reconstruction initial = rec;
+
+  BundleAdjustmentOptions options = TestOptions();
+  options.refine_focal_length = false;
+  options.refine_extra_params = false;
+  const BundleAdjustmentSummary summary = RunBundleAdjustment(options, &rec);
+  SCOPED_TRACE(summary.Report());
+  EXPECT_TRUE(summary.converged);
+  EXPECT_GT(summary.initial_mean_reproj_error, 1.0);
+  EXPECT_LT(summary.final_mean_reproj_error, 1e-6);
+  EXPECT_EQ(summary.filter.num_observations_removed, 0u);
+  EXPECT_EQ(summary.num_residuals, gt.NumObservations());
+
+  const AlignedErrors errors = CompareAligned(rec, gt);
+  EXPECT_LT(errors.max_rotation_rad, 1e-8);
+  EXPECT_LT(errors.max_centre, 1e-7);
+  EXPECT_LT(errors.max_point, 1e-7);
+
+  // Gauge: the pose of the first gauge image and one translation coordinate
+  // of the second did not move at all; the camera was not touched.
+  ASSERT_NE(summary.gauge_image_id1, kInvalidImageId);
+  ASSERT_NE(summary.gauge_image_id2, kInvalidImageId);
+  const Rigid3d& fixed = rec.GetImage(summary.gauge_image_id1).cam_from_world;
+  const Rigid3d& fixed_initial = initial.GetImage(summary.gauge_image_id1).cam_from_world;
+  EXPECT_EQ(fixed.translation, fixed_initial.translation);
+  EXPECT_LT(fixed.rotation.angularDistance(fixed_initial.rotation), 1e-15);
+  const int coord = summary.gauge_translation_coord;
+  EXPECT_EQ(rec.GetImage(summary.gauge_image_id2).cam_from_world.translation[coord],
+            initial.GetImage(summary.gauge_image_id2).cam_from_world.translation[coord]);
+  EXPECT_EQ(rec.GetCamera(1).params, gt.GetCamera(1).params);
+  // Opposite cameras on the ring are the farthest pair.
+  EXPECT_NEAR((rec.GetImage(summary.gauge_image_id1).ProjectionCenter() -
+               rec.GetImage(summary.gauge_image_id2).ProjectionCenter()).norm(),
+              12.0, 0.5);
+  EXPECT_NO_THROW(rec.Validate("ba result"));
+}
+
+TEST(BundleAdjustment, RecoversFocalLengthAndDistortion) {
+  RingSceneOptions scene;
+  scene.model = CameraModelId::kSimpleRadial;
+  scene.extra = -0.05;
+  scene.num_images = 10;
+  const Reconstruction gt = MakeRingScene(scene);
+  Reconstruction rec = gt;
+  Perturb(&rec, 0.02, 0.03, 0.02, 11);
+  rec.GetCamera(1).params[0] *= 1.02;
+  rec.GetCamera(1).params[3] = 0.0;
+
+  const BundleAdjustmentSummary summary = RunBundleAdjustment(TestOptions(), &rec);
+  SCOPED_TRACE(summary.Report());
+  EXPECT_LT(summary.final_mean_reproj_error, 1e-6);
+  // Focal length and distortion are invariant under the gauge similarity.
+  EXPECT_NEAR(rec.GetCamera(1).params[0], 600.0, 1e-5);
+  EXPECT_NEAR(rec.GetCamera(1).params[3], -0.05, 1e-8);
+  // The principal point stays fixed by default.
+  EXPECT_EQ(rec.GetCamera(1).params[1], 400.0);
+  EXPECT_EQ(rec.GetCamera(1).params[2], 300.0);
+  const AlignedErrors errors = CompareAligned(rec, gt);
+  EXPECT_LT(errors.max_rotation_rad, 1e-8);
+  EXPECT_LT(errors.max_centre, 1e-7);
+  EXPECT_LT(errors.max_point, 1e-7);
+}
+
+TEST(BundleAdjustment, ConstantImagesFixTheGaugeAndPointsOnlyKeepsPoses) {
+  const Reconstruction gt = MakeRingScene({});
+  Reconstruction rec = gt;
+  Perturb(&rec, 0.0, 0.0, 0.03, 3);  // Only points are wrong.
+  const Reconstruction initial = rec;
+  BundleAdjustmentOptions options = TestOptions();
+  options.refine_poses = false;
+  options.refine_focal_length = false;
+  options.refine_extra_params = false;
+  const BundleAdjustmentSummary summary = RunBundleAdjustment(options, &rec);
+  SCOPED_TRACE(summary.Report());
+  EXPECT_EQ(summary.gauge_image_id1, kInvalidImageId);
+  for (const auto& [id, image] : rec.Images()) {
+    EXPECT_EQ(image.cam_from_world.translation, initial.GetImage(id).cam_from_world.translation);
+  }
+  for (const auto& [id, point] : rec.Points3D()) {
+    EXPECT_LT((point.xyz - gt.GetPoint3D(id).xyz).norm(), 1e-9);
+  }
+
+  // Two constant images at their true poses: no extra gauge, and the result
+  // is the ground truth itself, without any alignment.
+  rec = gt;
+  Perturb(&rec, 0.02, 0.03, 0.03, 5);
+  rec.GetImage(1).cam_from_world = gt.GetImage(1).cam_from_world;
+  rec.GetImage(5).cam_from_world = gt.GetImage(5).cam_from_world;
+  options.refine_poses = true;
+  options.constant_image_ids = {1, 5};
+  const BundleAdjustmentSummary summary2 = RunBundleAdjustment(options, &rec);
+  SCOPED_TRACE(summary2.Report());
+  EXPECT_EQ(summary2.gauge_image_id1, kInvalidImageId);
+  for (const auto& [id, image] : rec.Images()) {
+    EXPECT_LT((image.ProjectionCenter() - gt.GetImage(id).ProjectionCenter()).norm(), 1e-7);
+  }
+}
+
+TEST(BundleAdjustment, CauchyBeatsTrivialLossAndFilterRemovesExactlyTheOutliers) {
+  RingSceneOptions scene;
+  scene.num_points = 400;
+  const Reconstruction gt = MakeRingScene(scene);
+  Reconstruction corrupted = gt;
+  // Corrupt ~5% of observations, at most one per point and only in tracks
+  // of >= 4 so that no point loses its track when they are filtered.
+  std::mt19937_64 rng(99);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  std::set<std::pair<image_t, point2D_t>> outliers;
+  const size_t target = gt.NumObservations() / 20;
+  for (const auto& [id, point] : gt.Points3D()) {
+    if (outliers.size() >= target) break;
+    if (point.track.size() < 4 || uniform(rng) > 0.6) continue;
+    const TrackElement el = point.track[static_cast<size_t>(uniform(rng) * point.track.size())];
+    const double angle = 2.0 * M_PI * uniform(rng);
+    const double magnitude = 15.0 + 25.0 * uniform(rng);
+    corrupted.GetImage(el.image_id).points2D[el.point2D_idx].xy +=
+        magnitude * Eigen::Vector2d(std::cos(angle), std::sin(angle));
+    outliers.insert({el.image_id, el.point2D_idx});
+  }
+  ASSERT_EQ(outliers.size(), target);
+  Perturb(&corrupted, 0.02, 0.03, 0.02, 13);
+
+  BundleAdjustmentOptions options = TestOptions();
+  options.refine_focal_length = false;
+  options.refine_extra_params = false;
+  options.filter_max_reproj_error = 0.0;
+  Reconstruction trivial = corrupted;
+  RunBundleAdjustment(options, &trivial);
+  const AlignedErrors trivial_errors = CompareAligned(trivial, gt);
+
+  options.loss = BundleAdjustmentOptions::Loss::kCauchy;
+  options.filter_max_reproj_error = 3.0;
+  Reconstruction cauchy = corrupted;
+  const BundleAdjustmentSummary summary = RunBundleAdjustment(options, &cauchy);
+  SCOPED_TRACE(summary.Report());
+  const AlignedErrors cauchy_errors = CompareAligned(cauchy, gt);
+  std::printf("max rotation/centre error: trivial %.3g rad / %.3g, cauchy %.3g rad / %.3g\n",
+              trivial_errors.max_rotation_rad, trivial_errors.max_centre,
+              cauchy_errors.max_rotation_rad, cauchy_errors.max_centre);
+  EXPECT_LT(cauchy_errors.max_rotation_rad, 0.1 * trivial_errors.max_rotation_rad);
+  EXPECT_LT(cauchy_errors.max_centre, 0.1 * trivial_errors.max_centre);
+  EXPECT_LT(cauchy_errors.max_centre, 1e-3);
+
+  EXPECT_EQ(summary.filter.num_observations_removed, outliers.size());
+  EXPECT_EQ(summary.filter.num_points_removed, 0u);
+  for (const auto& [id, image] : cauchy.Images()) {
+    for (point2D_t idx = 0; idx < image.points2D.size(); ++idx) {
+      EXPECT_EQ(image.points2D[idx].HasPoint3D(), outliers.count({id, idx}) == 0);
+    }
+  }
+  EXPECT_LT(cauchy.ComputeMeanReprojectionError(), 0.05);
+}
+
+TEST(BundleAdjustment, FilterDropsLargeErrorsPointsBehindAndShortTracks) {
+  Reconstruction rec = MakeRingScene({.num_images = 4, .num_points = 3});
+  ASSERT_EQ(rec.Points3D().size(), 3u);
+  std::vector<point3D_t> ids;
+  for (const auto& [id, point] : rec.Points3D()) ids.push_back(id);
+  // Point 0: one observation 3.5 px off (removed), one 2.5 px off (kept).
+  const Point3D p0 = rec.GetPoint3D(ids[0]);
+  ASSERT_GE(p0.track.size(), 3u);
+  rec.GetImage(p0.track[0].image_id).points2D[p0.track[0].point2D_idx].xy.x() += 3.5;
+  rec.GetImage(p0.track[1].image_id).points2D[p0.track[1].point2D_idx].xy.y() += 2.5;
+  // Point 1: moved behind image 1's camera, whose observation then fails;
+  // keep a 2-track by trimming it first.
+  Point3D& p1 = rec.GetPoint3D(ids[1]);
+  while (p1.track.size() > 2) {
+    rec.DeleteObservation(p1.track.back().image_id, p1.track.back().point2D_idx, false);
+  }
+  const Image& behind = rec.GetImage(p1.track[0].image_id);
+  const Eigen::Vector3d in_cam = behind.cam_from_world * p1.xyz;
+  p1.xyz = behind.cam_from_world.Inverse() * Eigen::Vector3d(in_cam.x(), in_cam.y(), -in_cam.z());
+  const size_t observations = rec.NumObservations();
+
+  const FilterSummary summary = FilterObservations(&rec, 3.0, 2);
+  // Point 1 loses at least its behind observation and, left short, is deleted.
+  EXPECT_EQ(summary.num_points_removed, 1u);
+  EXPECT_FALSE(rec.Points3D().contains(ids[1]));
+  EXPECT_EQ(rec.GetPoint3D(ids[0]).track.size(), p0.track.size() - 1);
+  EXPECT_EQ(rec.NumObservations(), observations - summary.num_observations_removed);
+  EXPECT_EQ(summary.num_observations_removed, 1u + 2u);
+  EXPECT_NO_THROW(rec.Validate("filtered"));
+}
+
+TEST(BundleAdjustment, SkipsObservationsBehindTheCameraAndFiltersThem) {
+  const Reconstruction gt = MakeRingScene({});
+  Reconstruction rec = gt;
+  const point3D_t moved = rec.Points3D().begin()->first;
+  Point3D& point = rec.GetPoint3D(moved);
+  const Image& image = rec.GetImage(point.track[0].image_id);
+  const Eigen::Vector3d in_cam = image.cam_from_world * point.xyz;
+  point.xyz = image.cam_from_world.Inverse() * Eigen::Vector3d(in_cam.x(), in_cam.y(), -in_cam.z());
+  BundleAdjustmentOptions options = TestOptions();
+  options.refine_poses = false;
+  const BundleAdjustmentSummary summary = RunBundleAdjustment(options, &rec);
+  SCOPED_TRACE(summary.Report());
+  EXPECT_GE(summary.num_skipped_behind, 1u);
+  EXPECT_TRUE(std::isfinite(summary.final_cost));
+  EXPECT_LT(summary.num_skipped_behind, point.track.size() - 1);
+  // The views in front pull the point back to the truth, so the skipped
+  // observations fit again and nothing is filtered.
+  EXPECT_LT((rec.GetPoint3D(moved).xyz - gt.GetPoint3D(moved).xyz).norm(), 1e-8);
+  EXPECT_EQ(summary.filter.num_observations_removed, 0u);
+  EXPECT_NO_THROW(rec.Validate("ba result"));
+}
+
+TEST(BundleAdjustment, InvalidOptionsThrow) {
+  BundleAdjustmentOptions options;
+  options.loss_scale = 0.0;
+  EXPECT_THROW(options.Check(), Error);
+  options = {};
+  options.num_threads = 0;
+  Reconstruction rec;
+  EXPECT_THROW(RunBundleAdjustment(options, &rec), Error);
+}
+
+// Timing only: 20 images x 20k points on 2 threads. Run with
+// --gtest_also_run_disabled_tests.
+TEST(BundleAdjustment, DISABLED_Timing20Images20kPoints) {
+  RingSceneOptions scene;
+  scene.num_images = 20;
+  scene.num_points = 20000;
+  const Reconstruction gt = MakeRingScene(scene);
+  Reconstruction rec = gt;
+  Perturb(&rec, 0.02, 0.03, 0.02, 17);
+  BundleAdjustmentOptions options;
+  options.num_threads = 2;
+  options.print_progress = std::getenv("DENSESFM_BA_PROGRESS") != nullptr;
+  const BundleAdjustmentSummary summary = RunBundleAdjustment(options, &rec);
+  std::printf("%s\ntotal %.3f s\n", summary.Report().c_str(), summary.total_seconds);
+  EXPECT_LT(summary.final_mean_reproj_error, 1e-3);
+}
+
+}  // namespace
+}  // namespace densesfm

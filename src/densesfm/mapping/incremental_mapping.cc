@@ -1,0 +1,171 @@
+#include "densesfm/mapping/incremental_mapping.h"
+
+#include <algorithm>
+#include <fstream>
+#include <map>
+#include <set>
+#include <thread>
+
+#include <spdlog/spdlog.h>
+
+#include "densesfm/io/colmap_model.h"
+#include "densesfm/mapping/colmap_database.h"
+#include "densesfm/mapping/colmap_process.h"
+#include "densesfm/util/atomic_file.h"
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+namespace {
+
+std::string Arg(double value) { return fmt::format("{}", value); }
+std::string Arg(int value) { return std::to_string(value); }
+
+int ResolveThreads(int num_threads) {
+  if (num_threads > 0) return num_threads;
+  return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+}
+
+// Keeps the model folder with the most registered images.
+Reconstruction ReadLargestModel(const std::filesystem::path& sparse_dir, size_t* num_models) {
+  Reconstruction best;
+  *num_models = 0;
+  if (!std::filesystem::is_directory(sparse_dir)) return best;
+  std::vector<std::filesystem::path> dirs;
+  for (const auto& entry : std::filesystem::directory_iterator(sparse_dir)) {
+    if (entry.is_directory() && IsColmapModelDir(entry.path())) dirs.push_back(entry.path());
+  }
+  std::sort(dirs.begin(), dirs.end());
+  for (const auto& dir : dirs) {
+    ++*num_models;
+    Reconstruction model = ReadColmapModel(dir);
+    if (model.Images().size() > best.Images().size()) best = std::move(model);
+  }
+  return best;
+}
+
+}  // namespace
+
+void IncrementalMappingOptions::Check() const {
+  DENSESFM_CHECK_OPTION("mapping", quantization_radius >= 0);
+  DENSESFM_CHECK_OPTION("mapping", verification_max_error > 0);
+  DENSESFM_CHECK_OPTION("mapping", verification_max_num_trials > 0);
+  DENSESFM_CHECK_OPTION("mapping",
+                        verification_min_inlier_ratio >= 0 && verification_min_inlier_ratio <= 1);
+  DENSESFM_CHECK_OPTION("mapping", min_num_matches >= 5);
+  DENSESFM_CHECK_OPTION("mapping", init_max_error > 0);
+  DENSESFM_CHECK_OPTION("mapping", abs_pose_max_error > 0);
+  DENSESFM_CHECK_OPTION("mapping", filter_max_reproj_error > 0);
+  DENSESFM_CHECK_OPTION("mapping", min_model_size >= 2);
+  DENSESFM_CHECK_OPTION("mapping", num_threads == -1 || num_threads > 0);
+}
+
+IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& options,
+                                               const std::vector<Camera>& cameras,
+                                               bool prior_focal_length,
+                                               const std::vector<MappingImage>& images,
+                                               const std::vector<ImagePairMatches>& pairs,
+                                               const std::filesystem::path& image_dir,
+                                               const std::filesystem::path& work_dir) {
+  options.Check();
+  const ColmapExecutable colmap = FindColmap();
+  CreateDirectories(work_dir);
+  const std::filesystem::path database_path = work_dir / "database.db";
+  const std::filesystem::path sparse_dir = work_dir / "sparse";
+  const std::filesystem::path log_file = work_dir / "colmap.log";
+  std::filesystem::remove(database_path);
+  std::filesystem::remove_all(sparse_dir);
+  CreateDirectories(sparse_dir);
+
+  std::map<image_t, double> scales;
+  std::map<image_t, const MappingImage*> by_id;
+  for (const MappingImage& image : images) {
+    scales[image.image_id] = image.matching_scale;
+    by_id[image.image_id] = &image;
+  }
+  const QuantizedMatches quantized = QuantizeMatches(pairs, scales, options.quantization_radius);
+
+  IncrementalMappingResult result;
+  {
+    ColmapDatabase db = ColmapDatabase::Create(database_path);
+    db.BeginTransaction();
+    for (const Camera& camera : cameras) db.WriteCamera(camera, prior_focal_length);
+    for (const MappingImage& image : images) {
+      db.WriteImage(image.image_id, image.name, image.camera_id);
+      const auto it = quantized.keypoints.find(image.image_id);
+      const std::vector<Eigen::Vector2f> empty;
+      const auto& keypoints = it == quantized.keypoints.end() ? empty : it->second;
+      db.WriteKeypoints(image.image_id, keypoints);
+      result.num_keypoints += keypoints.size();
+    }
+    for (size_t p = 0; p < pairs.size(); ++p) {
+      const auto& matches = quantized.matches[p];
+      if (static_cast<int>(matches.size()) < options.min_num_matches) continue;
+      db.WriteMatches(pairs[p].image_id1, pairs[p].image_id2, matches);
+      if (!options.colmap_verification) {
+        db.WriteTwoViewGeometry(pairs[p].image_id1, pairs[p].image_id2, matches, /*config=*/3);
+      }
+    }
+    db.CommitTransaction();
+  }
+
+  const std::string threads = Arg(ResolveThreads(options.num_threads));
+  if (options.colmap_verification) {
+    const std::filesystem::path pairs_file = work_dir / "pairs.txt";
+    std::string text;
+    for (size_t p = 0; p < pairs.size(); ++p) {
+      if (static_cast<int>(quantized.matches[p].size()) < options.min_num_matches) continue;
+      text += by_id.at(pairs[p].image_id1)->name + " " + by_id.at(pairs[p].image_id2)->name + "\n";
+    }
+    WriteFileAtomically(pairs_file, text);
+    spdlog::info("COLMAP two-view verification of {} pairs", std::count(text.begin(), text.end(), '\n'));
+    RunColmap(colmap,
+              {"matches_importer", "--database_path", database_path.string(), "--match_list_path",
+               pairs_file.string(), "--match_type", "pairs", "--SiftMatching.use_gpu", "0",
+               "--SiftMatching.num_threads", threads, "--SiftMatching.max_error",
+               Arg(options.verification_max_error), "--SiftMatching.max_num_trials",
+               Arg(options.verification_max_num_trials), "--SiftMatching.min_inlier_ratio",
+               Arg(options.verification_min_inlier_ratio), "--SiftMatching.min_num_inliers",
+               Arg(options.min_num_matches)},
+              log_file);
+  }
+  result.num_verified_pairs = CountDatabaseRows(database_path, "two_view_geometries");
+  if (result.num_verified_pairs == 0) {
+    ThrowError("COLMAP registered no images: no image pair has {} or more verified matches "
+               "({} images, {} matched pairs); see {}",
+               options.min_num_matches, images.size(), pairs.size(), log_file.string());
+  }
+  const std::string refine = options.refine_intrinsics ? "1" : "0";
+  spdlog::info("COLMAP incremental mapping of {} images", images.size());
+  RunColmap(colmap,
+            {"mapper", "--database_path", database_path.string(), "--image_path",
+             image_dir.string(), "--output_path", sparse_dir.string(), "--Mapper.num_threads",
+             threads, "--Mapper.min_num_matches", Arg(options.min_num_matches),
+             "--Mapper.init_max_error", Arg(options.init_max_error), "--Mapper.abs_pose_max_error",
+             Arg(options.abs_pose_max_error), "--Mapper.filter_max_reproj_error",
+             Arg(options.filter_max_reproj_error), "--Mapper.tri_ignore_two_view_tracks",
+             options.ignore_two_view_tracks ? "1" : "0", "--Mapper.min_model_size",
+             Arg(options.min_model_size), "--Mapper.ba_refine_focal_length", refine,
+             "--Mapper.ba_refine_principal_point", "0", "--Mapper.ba_refine_extra_params", refine,
+             "--Mapper.extract_colors", "0"},
+            log_file);
+
+  result.model = ReadLargestModel(sparse_dir, &result.num_models);
+  if (result.model.Images().empty()) {
+    ThrowError("COLMAP registered no images ({} images, {} matched pairs); see {}", images.size(),
+               pairs.size(), log_file.string());
+  }
+  for (const MappingImage& image : images) {
+    if (!result.model.Images().contains(image.image_id)) {
+      result.unregistered_images.push_back(image.name);
+    }
+  }
+  if (!result.unregistered_images.empty()) {
+    std::string names;
+    for (const std::string& n : result.unregistered_images) names += (names.empty() ? "" : ", ") + n;
+    spdlog::warn("{} of {} images did not register: {}", result.unregistered_images.size(),
+                 images.size(), names);
+  }
+  return result;
+}
+
+}  // namespace densesfm

@@ -1,0 +1,64 @@
+#pragma once
+// Coarse poses for unknown-pose input (paper §3.1): quantized dense matches are
+// written to a COLMAP 3.8 database, verified by `colmap matches_importer` (or
+// taken as verified), and registered by `colmap mapper` on the CPU. The model
+// with the most registered images is returned.
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "densesfm/mapping/match_quantization.h"
+#include "densesfm/scene/reconstruction.h"
+
+namespace densesfm {
+
+struct IncrementalMappingOptions {
+  // Snap radius at the matching resolution (paper and DFSfM: r = 4).
+  double quantization_radius = 4.0;
+  // Let COLMAP estimate two-view geometry with RANSAC (matches_importer);
+  // otherwise the matches are written as already verified inliers.
+  bool colmap_verification = true;
+  double verification_max_error = 4.0;  // px; DFSfM uses 4 (texture-poor) to 10 (ETH3D).
+  int verification_max_num_trials = 20000;
+  double verification_min_inlier_ratio = 0.1;
+  int min_num_matches = 15;
+  // COLMAP mapper thresholds (px); quantization adds up to r*s/sqrt(2) of error.
+  double init_max_error = 4.0;
+  double abs_pose_max_error = 12.0;
+  double filter_max_reproj_error = 4.0;
+  bool ignore_two_view_tracks = true;
+  int min_model_size = 3;
+  bool refine_intrinsics = true;  // False keeps user-given intrinsics fixed.
+  int num_threads = -1;           // -1: all cores.
+
+  void Check() const;
+};
+
+struct MappingImage {
+  image_t image_id = kInvalidImageId;
+  std::string name;
+  camera_t camera_id = kInvalidCameraId;
+  double matching_scale = 1.0;  // Original pixels per matching-resolution pixel.
+};
+
+struct IncrementalMappingResult {
+  Reconstruction model;  // Cameras, registered images, COLMAP's (quantized) points.
+  std::vector<std::string> unregistered_images;
+  size_t num_models = 0;
+  size_t num_keypoints = 0;
+  size_t num_verified_pairs = 0;
+};
+
+// cameras: one entry per camera_id used by images; prior_focal_length tells
+// COLMAP to trust the given focal lengths. Work files and COLMAP's log go to
+// work_dir (created). Throws Error when COLMAP fails or registers nothing.
+IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& options,
+                                               const std::vector<Camera>& cameras,
+                                               bool prior_focal_length,
+                                               const std::vector<MappingImage>& images,
+                                               const std::vector<ImagePairMatches>& pairs,
+                                               const std::filesystem::path& image_dir,
+                                               const std::filesystem::path& work_dir);
+
+}  // namespace densesfm

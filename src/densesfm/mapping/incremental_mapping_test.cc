@@ -1,0 +1,122 @@
+#include "densesfm/mapping/incremental_mapping.h"
+
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "densesfm/mapping/colmap_process.h"
+#include "densesfm/testing/testing.h"
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+namespace {
+
+bool HaveColmap() {
+  try {
+    FindColmap();
+    return true;
+  } catch (const Error&) {
+    return false;
+  }
+}
+
+// Cameras on a 70-degree arc looking at random points around the origin.
+struct SyntheticProblem {
+  Reconstruction gt;
+  std::vector<ImagePairMatches> pairs;
+};
+
+SyntheticProblem MakeProblem(int num_images, int num_points, double noise_px) {
+  SyntheticProblem problem;
+  const Camera camera = Camera::Create(1, CameraModelId::kPinhole, 500, 640, 480);
+  problem.gt.AddCamera(camera);
+  for (int i = 0; i < num_images; ++i) {
+    const double angle = (-35.0 + 70.0 * i / (num_images - 1)) * M_PI / 180.0;
+    const Eigen::Vector3d center(5 * std::sin(angle), -0.5, -5 * std::cos(angle));
+    const Eigen::Vector3d z = (-center).normalized();
+    const Eigen::Vector3d x = Eigen::Vector3d::UnitY().cross(z).normalized();
+    const Eigen::Vector3d y = z.cross(x);
+    Eigen::Matrix3d r;
+    r << x.transpose(), y.transpose(), z.transpose();
+    Image image;
+    image.image_id = static_cast<image_t>(i + 1);
+    image.name = "img" + std::to_string(i) + ".png";
+    image.camera_id = 1;
+    image.cam_from_world = Rigid3d(Eigen::Quaterniond(r), -r * center);
+    problem.gt.AddImage(image);
+  }
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> uniform(-1.5, 1.5);
+  std::normal_distribution<double> noise(0.0, noise_px);
+  std::vector<Eigen::Vector3d> points;
+  for (int p = 0; p < num_points; ++p) points.emplace_back(uniform(rng), uniform(rng), uniform(rng));
+  for (image_t a = 1; a <= static_cast<image_t>(num_images); ++a) {
+    for (image_t b = a + 1; b <= static_cast<image_t>(num_images); ++b) {
+      ImagePairMatches pair{a, b, {}};
+      for (const Eigen::Vector3d& x : points) {
+        Eigen::Vector2d xa, xb;
+        if (!camera.ProjectPoint(problem.gt.GetImage(a).cam_from_world * x, &xa)) continue;
+        if (!camera.ProjectPoint(problem.gt.GetImage(b).cam_from_world * x, &xb)) continue;
+        pair.matches.push_back({(xa + Eigen::Vector2d(noise(rng), noise(rng))).cast<float>(),
+                                (xb + Eigen::Vector2d(noise(rng), noise(rng))).cast<float>(), 1.0f});
+      }
+      problem.pairs.push_back(std::move(pair));
+    }
+  }
+  return problem;
+}
+
+double RelativeRotationErrorDeg(const Reconstruction& gt, const Reconstruction& est, image_t a,
+                                image_t b) {
+  const auto rel = [](const Reconstruction& r, image_t i, image_t j) {
+    return r.GetImage(j).cam_from_world.rotation * r.GetImage(i).cam_from_world.rotation.inverse();
+  };
+  return rel(gt, a, b).angularDistance(rel(est, a, b)) * 180.0 / M_PI;
+}
+
+TEST(IncrementalMapping, RegistersSyntheticSceneWithUnknownFocalLength) {
+  if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
+  const SyntheticProblem problem = MakeProblem(6, 1500, 0.3);
+  // Start from a wrong focal length (1.2 x width, COLMAP's default guess).
+  const Camera guess = Camera::Create(1, CameraModelId::kSimpleRadial, 768, 640, 480);
+  std::vector<MappingImage> images;
+  for (const auto& [id, image] : problem.gt.Images()) images.push_back({id, image.name, 1, 1.0});
+  const auto dir = testing::MakeScratchDir();
+  IncrementalMappingOptions options;
+  options.num_threads = 2;
+  const IncrementalMappingResult result = RunIncrementalMapping(
+      options, {guess}, /*prior_focal_length=*/false, images, problem.pairs, dir, dir / "work");
+  EXPECT_TRUE(result.unregistered_images.empty());
+  ASSERT_EQ(result.model.Images().size(), 6u);
+  EXPECT_GT(result.num_verified_pairs, 10u);
+  EXPECT_GT(result.model.Points3D().size(), 500u);
+  EXPECT_NEAR(result.model.GetCamera(1).MeanFocalLength(), 500.0, 10.0);
+  for (image_t a = 1; a <= 6; ++a) {
+    for (image_t b = a + 1; b <= 6; ++b) {
+      EXPECT_LT(RelativeRotationErrorDeg(problem.gt, result.model, a, b), 0.5);
+    }
+  }
+  EXPECT_TRUE(std::filesystem::exists(dir / "work" / "colmap.log"));
+}
+
+TEST(IncrementalMapping, FailsClearlyWhenNothingMatches) {
+  if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
+  const Camera guess = Camera::Create(1, CameraModelId::kSimpleRadial, 768, 640, 480);
+  std::vector<MappingImage> images{{1, "a.png", 1, 1.0}, {2, "b.png", 1, 1.0}};
+  const auto dir = testing::MakeScratchDir();
+  try {
+    RunIncrementalMapping({}, {guess}, false, images, {}, dir, dir / "work");
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("registered no images"), std::string::npos) << e.what();
+  }
+}
+
+TEST(ColmapProcess, ReportsVersion) {
+  if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
+  EXPECT_EQ(FindColmap().version.substr(0, 3), "3.8");
+}
+
+}  // namespace
+}  // namespace densesfm

@@ -1,0 +1,41 @@
+#pragma once
+// Turns pairwise dense matches into COLMAP keypoints and index matches by
+// snapping them to an r-pixel grid at the matching resolution, as
+// DetectorFreeSfM does: q = round(p / (r s)) * r s with s = original pixels per
+// matching pixel. Matches in different pairs then share keypoints, which gives
+// COLMAP multi-view tracks (paper: mean track length 2.11 -> 3.23 at r = 4).
+
+#include <map>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "densesfm/scene/types.h"
+
+namespace densesfm {
+
+struct PixelMatch {
+  Eigen::Vector2f xy1;  // COLMAP pixels in the first image.
+  Eigen::Vector2f xy2;  // COLMAP pixels in the second image.
+  float certainty = 1.0f;
+};
+
+struct ImagePairMatches {
+  image_t image_id1 = kInvalidImageId;
+  image_t image_id2 = kInvalidImageId;
+  std::vector<PixelMatch> matches;
+};
+
+struct QuantizedMatches {
+  std::map<image_t, std::vector<Eigen::Vector2f>> keypoints;  // Per image, COLMAP pixels.
+  // Per input pair (same order), unique (keypoint in image 1, keypoint in image 2).
+  std::vector<std::vector<std::pair<uint32_t, uint32_t>>> matches;
+};
+
+// `scale` maps image id -> original pixels per matching-resolution pixel.
+// radius <= 0 disables snapping (keypoints are only deduplicated).
+QuantizedMatches QuantizeMatches(const std::vector<ImagePairMatches>& pairs,
+                                 const std::map<image_t, double>& scale, double radius);
+
+}  // namespace densesfm

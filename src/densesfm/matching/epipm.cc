@@ -1,0 +1,756 @@
+#include "densesfm/matching/epipm.h"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include <Eigen/Dense>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/ximgproc.hpp>
+#include <spdlog/spdlog.h>
+
+namespace densesfm {
+namespace {
+
+constexpr int kHalfWindow = 3;  // 7x7 ZNCC window.
+constexpr int kMinSamples = 25;  // At least half the window must land inside B.
+constexpr float kInvalidCost = 3.f;
+constexpr int kNumLevels = 3;
+constexpr float kHomographyResidualPx = 6.f;  // Residual search around H, dense px.
+const float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+struct V3 {
+  float x, y, z;
+};
+
+// Per-pixel hypothesis: parallax rho = w.p at the pixel centre, slant (w1, w2)
+// per pixel of window offset, and tau, the second residual direction used
+// only in homography mode.
+struct State {
+  float rho = 0, w1 = 0, w2 = 0, tau = 0;
+};
+
+// The geometry of one direction at one pyramid level (level pixels, COLMAP).
+struct LevelGeometry {
+  float h[9];  // H0, row-major.
+  V3 e, f;     // Parallax direction e' and (homography mode) second direction.
+};
+
+struct Model {
+  Eigen::Matrix3d H0;
+  Eigen::Vector3d e, f;
+  bool homography_mode = false;
+  float rho_lo = 0, rho_hi = 0, tau_lo = 0, tau_hi = 0;
+};
+
+LevelGeometry ModelAtLevel(const Model& model, int level) {
+  const double s = std::ldexp(1.0, -level);
+  const Eigen::DiagonalMatrix<double, 3> S(s, s, 1.0);
+  const Eigen::Matrix3d H = S * model.H0 * S.inverse();
+  const Eigen::Vector3d e = S * model.e, f = S * model.f;
+  LevelGeometry g;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) g.h[3 * r + c] = static_cast<float>(H(r, c));
+  }
+  g.e = {static_cast<float>(e.x()), static_cast<float>(e.y()), static_cast<float>(e.z())};
+  g.f = {static_cast<float>(f.x()), static_cast<float>(f.y()), static_cast<float>(f.z())};
+  return g;
+}
+
+inline uint32_t Hash(uint32_t a, uint32_t b, uint32_t c) {
+  uint32_t h = a * 0x9E3779B1u ^ (b + 0x7F4A7C15u) * 0x85EBCA77u ^ (c + 0x165667B1u) * 0xC2B2AE3Du;
+  h ^= h >> 15;
+  h *= 0x2C1B3C6Du;
+  h ^= h >> 12;
+  h *= 0x297A2D39u;
+  h ^= h >> 15;
+  return h;
+}
+// Uniform in [-1, 1), deterministic per pixel so results do not depend on threads.
+inline float Uniform(uint32_t a, uint32_t b, uint32_t c) {
+  return static_cast<float>(Hash(a, b, c) >> 8) * (2.f / 16777216.f) - 1.f;
+}
+
+class DirectionSolver {
+ public:
+  DirectionSolver(const std::vector<cv::Mat>& pyr_a, const std::vector<cv::Mat>& pyr_b,
+                  const Model& model, int threads, uint32_t seed)
+      : pyr_a_(pyr_a), pyr_b_(pyr_b), model_(model), threads_(threads), seed_(seed) {}
+
+  // Runs the coarse-to-fine optimisation; leaves the level-0 states and costs.
+  void Solve(const std::vector<Eigen::Vector2d>& inliers_a,
+             const std::vector<Eigen::Vector2d>& inliers_b);
+  // Warp (level-0 B px, COLMAP; NaN where invalid), ZNCC and distinctiveness.
+  void Outputs(cv::Mat* warp, cv::Mat* zncc, cv::Mat* distinct) const;
+
+ private:
+  float Cost(int level, int x, int y, const State& s) const;
+  // |d x_B / d rho| and |d x_B / d tau| in level pixels at the window centre.
+  void Jacobians(int level, int x, int y, const State& s, float* j_rho, float* j_tau) const;
+  void InitCoarsest(int level, const std::vector<Eigen::Vector2d>& inliers_a,
+                    const std::vector<Eigen::Vector2d>& inliers_b);
+  void Upsample(int from_level);
+  void Iterate(int level, int iterations, float radius0, float slope0);
+  float RhoFromTarget(const LevelGeometry& g, float px, float py, float tx, float ty,
+                      float* tau) const;
+  void Clamp(State* s) const;
+  bool Inside(int level, int x, int y) const {
+    const cv::Mat& a = pyr_a_[level];
+    return x >= kHalfWindow && y >= kHalfWindow && x < a.cols - kHalfWindow &&
+           y < a.rows - kHalfWindow;
+  }
+
+  const std::vector<cv::Mat>& pyr_a_;
+  const std::vector<cv::Mat>& pyr_b_;
+  Model model_;
+  std::array<LevelGeometry, kNumLevels> geometry_{};
+  int threads_;
+  uint32_t seed_;
+  int width_ = 0, height_ = 0;
+  std::vector<State> states_;
+  std::vector<float> costs_;
+};
+
+float DirectionSolver::Cost(int level, int x, int y, const State& s) const {
+  const LevelGeometry& g = geometry_[level];
+  const cv::Mat& A = pyr_a_[level];
+  const cv::Mat& B = pyr_b_[level];
+  const float px = x + 0.5f, py = y + 0.5f;
+  const float* h = g.h;
+  // Window point q = p + (dx, dy): n(q) = c0 + dx * cx + dy * cy (linear in q).
+  const float c0x = h[0] * px + h[1] * py + h[2] + s.rho * g.e.x + s.tau * g.f.x;
+  const float c0y = h[3] * px + h[4] * py + h[5] + s.rho * g.e.y + s.tau * g.f.y;
+  const float c0z = h[6] * px + h[7] * py + h[8] + s.rho * g.e.z + s.tau * g.f.z;
+  const float cxx = h[0] + s.w1 * g.e.x, cxy = h[3] + s.w1 * g.e.y, cxz = h[6] + s.w1 * g.e.z;
+  const float cyx = h[1] + s.w2 * g.e.x, cyy = h[4] + s.w2 * g.e.y, cyz = h[7] + s.w2 * g.e.z;
+  const float max_u = static_cast<float>(B.cols - 1), max_v = static_cast<float>(B.rows - 1);
+  const size_t step = B.step1();
+  const float* bdata = B.ptr<float>(0);
+  float sa = 0, saa = 0, sb = 0, sbb = 0, sab = 0;
+  int n = 0;
+  for (int dy = -kHalfWindow; dy <= kHalfWindow; ++dy) {
+    const float* arow = A.ptr<float>(y + dy) + x;
+    float nx = c0x + dy * cyx - kHalfWindow * cxx;
+    float ny = c0y + dy * cyy - kHalfWindow * cxy;
+    float nz = c0z + dy * cyz - kHalfWindow * cxz;
+    for (int dx = -kHalfWindow; dx <= kHalfWindow; ++dx, nx += cxx, ny += cxy, nz += cxz) {
+      if (nz <= 1e-6f) continue;  // Behind camera B (cheirality sign is normalised to +).
+      const float inv = 1.f / nz;
+      const float u = nx * inv - 0.5f, v = ny * inv - 0.5f;
+      if (!(u >= 0.f && v >= 0.f && u < max_u && v < max_v)) continue;
+      const int iu = static_cast<int>(u), iv = static_cast<int>(v);
+      const float fu = u - iu, fv = v - iv;
+      const float* b0 = bdata + iv * step + iu;
+      const float* b1 = b0 + step;
+      const float top = b0[0] + fu * (b0[1] - b0[0]);
+      const float bottom = b1[0] + fu * (b1[1] - b1[0]);
+      const float bv = top + fv * (bottom - top);
+      const float av = arow[dx];
+      sa += av;
+      saa += av * av;
+      sb += bv;
+      sbb += bv * bv;
+      sab += av * bv;
+      ++n;
+    }
+  }
+  if (n < kMinSamples) return kInvalidCost;
+  const float inv_n = 1.f / n;
+  const float va = saa - sa * sa * inv_n;
+  const float vb = sbb - sb * sb * inv_n;
+  if (va <= 1e-7f * n || vb <= 1e-7f * n) return 1.f;  // Flat: no evidence either way.
+  const float zncc = (sab - sa * sb * inv_n) / std::sqrt(va * vb);
+  return 1.f - zncc;
+}
+
+void DirectionSolver::Jacobians(int level, int x, int y, const State& s, float* j_rho,
+                                float* j_tau) const {
+  const LevelGeometry& g = geometry_[level];
+  const float* h = g.h;
+  const float px = x + 0.5f, py = y + 0.5f;
+  const float nx = h[0] * px + h[1] * py + h[2] + s.rho * g.e.x + s.tau * g.f.x;
+  const float ny = h[3] * px + h[4] * py + h[5] + s.rho * g.e.y + s.tau * g.f.y;
+  const float nz = h[6] * px + h[7] * py + h[8] + s.rho * g.e.z + s.tau * g.f.z;
+  const float inv2 = 1.f / std::max(nz * nz, 1e-12f);
+  const auto norm = [&](const V3& d) {
+    const float du = (d.x * nz - nx * d.z) * inv2, dv = (d.y * nz - ny * d.z) * inv2;
+    return std::max(std::sqrt(du * du + dv * dv), 1e-6f);
+  };
+  *j_rho = norm(g.e);
+  *j_tau = model_.homography_mode ? norm(g.f) : 1.f;
+}
+
+float DirectionSolver::RhoFromTarget(const LevelGeometry& g, float px, float py, float tx,
+                                     float ty, float* tau) const {
+  const float* h = g.h;
+  const Eigen::Vector3f hp(h[0] * px + h[1] * py + h[2], h[3] * px + h[4] * py + h[5],
+                           h[6] * px + h[7] * py + h[8]);
+  if (model_.homography_mode) {
+    // e' = (k,0,0), f' = (0,k,0): x' * hz = hx + rho k, y' * hz = hy + tau k.
+    *tau = (ty * hp.z() - hp.y()) / g.f.y;
+    return (tx * hp.z() - hp.x()) / g.e.x;
+  }
+  *tau = 0;
+  const Eigen::Vector3f t(tx, ty, 1.f), e(g.e.x, g.e.y, g.e.z);
+  const Eigen::Vector3f u = t.cross(e), v = t.cross(hp);
+  const float uu = u.squaredNorm();
+  return uu > 0 ? -u.dot(v) / uu : 0.f;
+}
+
+void DirectionSolver::Clamp(State* s) const {
+  s->rho = std::clamp(s->rho, model_.rho_lo, model_.rho_hi);
+  s->tau = std::clamp(s->tau, model_.tau_lo, model_.tau_hi);
+}
+
+void DirectionSolver::InitCoarsest(int level, const std::vector<Eigen::Vector2d>& inliers_a,
+                                   const std::vector<Eigen::Vector2d>& inliers_b) {
+  const cv::Mat& A = pyr_a_[level];
+  width_ = A.cols;
+  height_ = A.rows;
+  states_.assign(static_cast<size_t>(width_) * height_, State{});
+  costs_.assign(states_.size(), kInvalidCost);
+  // Edge-aware interpolation of the sparse inliers gives a second initial guess.
+  cv::Mat flow;
+  const double s = std::ldexp(1.0, -level);
+  try {
+    std::vector<cv::Point2f> from, to;
+    for (size_t k = 0; k < inliers_a.size(); ++k) {
+      from.emplace_back(static_cast<float>(inliers_a[k].x() * s - 0.5),
+                        static_cast<float>(inliers_a[k].y() * s - 0.5));
+      to.emplace_back(static_cast<float>(inliers_b[k].x() * s - 0.5),
+                      static_cast<float>(inliers_b[k].y() * s - 0.5));
+    }
+    cv::Mat a8, b8, a3, b3;
+    A.convertTo(a8, CV_8U, 255.0);
+    pyr_b_[level].convertTo(b8, CV_8U, 255.0);
+    cv::cvtColor(a8, a3, cv::COLOR_GRAY2BGR);
+    cv::cvtColor(b8, b3, cv::COLOR_GRAY2BGR);
+    auto interpolator = cv::ximgproc::createEdgeAwareInterpolator();
+    interpolator->setK(std::min<int>(128, static_cast<int>(from.size())));
+    interpolator->interpolate(a3, from, b3, to, flow);
+  } catch (const cv::Exception& e) {
+    spdlog::debug("EpiPM: edge-aware initialisation unavailable ({})", e.what());
+    flow.release();
+  }
+  const LevelGeometry& g = geometry_[level];
+#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
+  for (int y = 0; y < height_; ++y) {
+    for (int x = 0; x < width_; ++x) {
+      if (!Inside(level, x, y)) continue;
+      const size_t idx = static_cast<size_t>(y) * width_ + x;
+      State random;
+      random.rho = model_.rho_lo + 0.5f * (Uniform(seed_, static_cast<uint32_t>(idx), 1) + 1.f) *
+                                       (model_.rho_hi - model_.rho_lo);
+      random.tau = model_.tau_lo + 0.5f * (Uniform(seed_, static_cast<uint32_t>(idx), 2) + 1.f) *
+                                       (model_.tau_hi - model_.tau_lo);
+      State best = random;
+      float best_cost = Cost(level, x, y, random);
+      if (!flow.empty()) {
+        const cv::Vec2f d = flow.at<cv::Vec2f>(y, x);
+        State guess;
+        guess.rho = RhoFromTarget(g, x + 0.5f, y + 0.5f, x + 0.5f + d[0], y + 0.5f + d[1],
+                                  &guess.tau);
+        Clamp(&guess);
+        const float c = Cost(level, x, y, guess);
+        if (c < best_cost) {
+          best = guess;
+          best_cost = c;
+        }
+      }
+      states_[idx] = best;
+      costs_[idx] = best_cost;
+    }
+  }
+}
+
+void DirectionSolver::Upsample(int from_level) {
+  const int level = from_level - 1;
+  const int w = pyr_a_[level].cols, h = pyr_a_[level].rows;
+  std::vector<State> fine(static_cast<size_t>(w) * h);
+  std::vector<float> fine_costs(fine.size(), kInvalidCost);
+  const int cw = width_, ch = height_;
+#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const int xc = std::min(x / 2, cw - 1), yc = std::min(y / 2, ch - 1);
+      const State& c = states_[static_cast<size_t>(yc) * cw + xc];
+      State s = c;
+      // Extrapolate the coarse plane to the fine pixel centre, then rescale
+      // the slant: w_fine = w_coarse / 2 because coordinates double.
+      s.rho = c.rho + c.w1 * ((x + 0.5f) * 0.5f - (xc + 0.5f)) +
+              c.w2 * ((y + 0.5f) * 0.5f - (yc + 0.5f));
+      s.w1 = c.w1 * 0.5f;
+      s.w2 = c.w2 * 0.5f;
+      Clamp(&s);
+      const size_t idx = static_cast<size_t>(y) * w + x;
+      fine[idx] = s;
+      if (Inside(level, x, y)) fine_costs[idx] = Cost(level, x, y, s);
+    }
+  }
+  states_ = std::move(fine);
+  costs_ = std::move(fine_costs);
+  width_ = w;
+  height_ = h;
+}
+
+void DirectionSolver::Iterate(int level, int iterations, float radius0, float slope0) {
+  static constexpr int kOffsets[8][2] = {{-1, 0}, {1, 0}, {0, -1}, {0, 1},
+                                         {-5, 0}, {5, 0}, {0, -5}, {0, 5}};
+  const float rho_tol = 1e-5f * (model_.rho_hi - model_.rho_lo + 1e-6f);
+  const bool hmode = model_.homography_mode;
+  for (int it = 0; it < iterations; ++it) {
+    const float radius = std::max(radius0 * std::ldexp(1.f, -it), 0.25f);
+    const float slope = std::max(slope0 * std::ldexp(1.f, -it), 0.02f);
+    const uint32_t salt = static_cast<uint32_t>(level * 64 + it) * 16u + 7u;
+    // Red-black: neighbours at odd offsets have the other colour, so one
+    // colour updates in parallel without races.
+    for (int colour = 0; colour < 2; ++colour) {
+#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
+      for (int y = kHalfWindow; y < height_ - kHalfWindow; ++y) {
+        int x0 = kHalfWindow + ((kHalfWindow + y + colour) & 1);
+        for (int x = x0; x < width_ - kHalfWindow; x += 2) {
+          const size_t idx = static_cast<size_t>(y) * width_ + x;
+          State best = states_[idx];
+          float best_cost = costs_[idx];
+          for (const auto& o : kOffsets) {
+            const int nx = x + o[0], ny = y + o[1];
+            if (nx < 0 || ny < 0 || nx >= width_ || ny >= height_) continue;
+            const State& n = states_[static_cast<size_t>(ny) * width_ + nx];
+            State cand = n;
+            cand.rho = n.rho - n.w1 * o[0] - n.w2 * o[1];
+            if (std::abs(cand.rho - best.rho) <= rho_tol && cand.w1 == best.w1 &&
+                cand.w2 == best.w2 && cand.tau == best.tau) {
+              continue;
+            }
+            Clamp(&cand);
+            const float c = Cost(level, x, y, cand);
+            if (c < best_cost) {
+              best = cand;
+              best_cost = c;
+            }
+          }
+          float j_rho, j_tau;
+          Jacobians(level, x, y, best, &j_rho, &j_tau);
+          for (int k = 0; k < 3; ++k) {
+            const uint32_t key = salt + static_cast<uint32_t>(k) * 3u;
+            const float u0 = Uniform(seed_ ^ key, static_cast<uint32_t>(idx), 11);
+            const float u1 = Uniform(seed_ ^ key, static_cast<uint32_t>(idx), 12);
+            const float u2 = Uniform(seed_ ^ key, static_cast<uint32_t>(idx), 13);
+            State cand = best;
+            if (hmode) {
+              // Residual translation only; k selects x, y or both.
+              if (k != 2) cand.rho += u0 * radius / j_rho;
+              if (k != 1) cand.tau += u1 * radius / j_tau;
+            } else {
+              if (k != 1) cand.rho += u0 * radius / j_rho;
+              if (k != 0) {
+                cand.w1 = std::clamp(cand.w1 + u1 * slope / j_rho, -2.f / j_rho, 2.f / j_rho);
+                cand.w2 = std::clamp(cand.w2 + u2 * slope / j_rho, -2.f / j_rho, 2.f / j_rho);
+              }
+            }
+            Clamp(&cand);
+            const float c = Cost(level, x, y, cand);
+            if (c < best_cost) {
+              best = cand;
+              best_cost = c;
+            }
+          }
+          states_[idx] = best;
+          costs_[idx] = best_cost;
+        }
+      }
+    }
+  }
+}
+
+void DirectionSolver::Solve(const std::vector<Eigen::Vector2d>& inliers_a,
+                            const std::vector<Eigen::Vector2d>& inliers_b) {
+  const int levels = static_cast<int>(pyr_a_.size());
+  for (int l = 0; l < levels; ++l) geometry_[l] = ModelAtLevel(model_, l);
+  const int top = levels - 1;
+  InitCoarsest(top, inliers_a, inliers_b);
+  const bool hmode = model_.homography_mode;
+  // Coarsest: wide random search (32 px at full matching resolution); finer
+  // levels only polish (2 px).
+  Iterate(top, 6, 32.f * std::ldexp(1.f, -(top + 1)), hmode ? 0.f : 0.5f);
+  for (int l = top; l > 0; --l) {
+    Upsample(l);
+    Iterate(l - 1, 3, 2.f, hmode ? 0.f : 0.1f);
+  }
+}
+
+void DirectionSolver::Outputs(cv::Mat* warp, cv::Mat* zncc, cv::Mat* distinct) const {
+  *warp = cv::Mat(height_, width_, CV_32FC2, cv::Scalar(kNaN, kNaN));
+  *zncc = cv::Mat(height_, width_, CV_32F, cv::Scalar(0));
+  *distinct = cv::Mat(height_, width_, CV_32F, cv::Scalar(0));
+  static constexpr float kSlides[] = {2, 3, 4, 6, 8, 11, 16};
+  const LevelGeometry& g = geometry_[0];
+  const bool hmode = model_.homography_mode;
+#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
+  for (int y = 0; y < height_; ++y) {
+    for (int x = 0; x < width_; ++x) {
+      const size_t idx = static_cast<size_t>(y) * width_ + x;
+      const float cost = costs_[idx];
+      if (cost >= 2.f) continue;
+      const State& s = states_[idx];
+      const float px = x + 0.5f, py = y + 0.5f;
+      const float* h = g.h;
+      const float nx = h[0] * px + h[1] * py + h[2] + s.rho * g.e.x + s.tau * g.f.x;
+      const float ny = h[3] * px + h[4] * py + h[5] + s.rho * g.e.y + s.tau * g.f.y;
+      const float nz = h[6] * px + h[7] * py + h[8] + s.rho * g.e.z + s.tau * g.f.z;
+      if (nz <= 1e-6f) continue;
+      warp->at<cv::Vec2f>(y, x) = cv::Vec2f(nx / nz, ny / nz);
+      zncc->at<float>(y, x) = 1.f - cost;
+      // Distinctiveness: how much worse the best alternative along the
+      // epipolar line (or, for H, in x and y) is than the chosen match.
+      float j_rho, j_tau;
+      Jacobians(0, x, y, s, &j_rho, &j_tau);
+      float alt = kInvalidCost;
+      for (float d : kSlides) {
+        for (float sign : {-1.f, 1.f}) {
+          State c = s;
+          c.rho += sign * d / j_rho;
+          alt = std::min(alt, Cost(0, x, y, c));
+          if (hmode) {
+            State t = s;
+            t.tau += sign * d / j_tau;
+            alt = std::min(alt, Cost(0, x, y, t));
+          }
+        }
+      }
+      distinct->at<float>(y, x) = alt >= 2.f ? 0.5f : alt - cost;
+    }
+  }
+}
+
+// Bilinear sample of a CV_32FC2 map at COLMAP position (x, y); NaN propagates.
+cv::Vec2f SampleWarp(const cv::Mat& warp, float x, float y) {
+  const float u = x - 0.5f, v = y - 0.5f;
+  if (!(u >= 0.f && v >= 0.f && u <= warp.cols - 1 && v <= warp.rows - 1)) {
+    return {kNaN, kNaN};
+  }
+  const int iu = std::min(static_cast<int>(u), warp.cols - 2 < 0 ? 0 : warp.cols - 2);
+  const int iv = std::min(static_cast<int>(v), warp.rows - 2 < 0 ? 0 : warp.rows - 2);
+  const float fu = u - iu, fv = v - iv;
+  const int iu1 = std::min(iu + 1, warp.cols - 1), iv1 = std::min(iv + 1, warp.rows - 1);
+  const cv::Vec2f a = warp.at<cv::Vec2f>(iv, iu), b = warp.at<cv::Vec2f>(iv, iu1);
+  const cv::Vec2f c = warp.at<cv::Vec2f>(iv1, iu), d = warp.at<cv::Vec2f>(iv1, iu1);
+  return (a * (1 - fu) + b * fu) * (1 - fv) + (c * (1 - fu) + d * fu) * fv;
+}
+
+// Immerkaer's fast noise estimate (1996) on a [0,1] grey image.
+float EstimateNoiseSigma(const cv::Mat& grey) {
+  if (grey.cols < 3 || grey.rows < 3) return 0.008f;
+  const cv::Mat kernel = (cv::Mat_<float>(3, 3) << 1, -2, 1, -2, 4, -2, 1, -2, 1);
+  cv::Mat response;
+  cv::filter2D(grey, response, CV_32F, kernel);
+  const double sum = cv::sum(cv::abs(response))[0];
+  const double sigma = std::sqrt(M_PI / 2.0) * sum / (6.0 * grey.cols * grey.rows);
+  return static_cast<float>(std::clamp(sigma, 0.001, 0.03));
+}
+
+// Drops connected components (4-neighbours with warps agreeing within 1 px)
+// smaller than min_size: isolated blobs are usually wrong.
+void SpeckleFilter(const cv::Mat& warp, cv::Mat* cert, float min_cert, int min_size) {
+  const int w = cert->cols, h = cert->rows;
+  std::vector<int> label(static_cast<size_t>(w) * h, -1);
+  std::vector<int> stack, members;
+  int next = 0;
+  for (int start = 0; start < w * h; ++start) {
+    if (label[start] >= 0 || cert->at<float>(start / w, start % w) <= min_cert) continue;
+    stack.assign(1, start);
+    members.clear();
+    label[start] = next;
+    while (!stack.empty()) {
+      const int p = stack.back();
+      stack.pop_back();
+      members.push_back(p);
+      const int px = p % w, py = p / w;
+      const cv::Vec2f wp = warp.at<cv::Vec2f>(py, px);
+      const int nbrs[4][2] = {{px - 1, py}, {px + 1, py}, {px, py - 1}, {px, py + 1}};
+      for (const auto& n : nbrs) {
+        if (n[0] < 0 || n[1] < 0 || n[0] >= w || n[1] >= h) continue;
+        const int q = n[1] * w + n[0];
+        if (label[q] >= 0 || cert->at<float>(n[1], n[0]) <= min_cert) continue;
+        const cv::Vec2f wq = warp.at<cv::Vec2f>(n[1], n[0]);
+        if (std::abs(wq[0] - wp[0]) > 1.f || std::abs(wq[1] - wp[1]) > 1.f) continue;
+        label[q] = next;
+        stack.push_back(q);
+      }
+    }
+    if (static_cast<int>(members.size()) < min_size) {
+      for (int p : members) cert->at<float>(p / w, p % w) = 0.f;
+    }
+    ++next;
+  }
+}
+
+std::vector<cv::Mat> BuildPyramid(const cv::Mat& base, int levels) {
+  std::vector<cv::Mat> pyr{base};
+  for (int l = 1; l < levels; ++l) {
+    const cv::Mat& prev = pyr.back();
+    const int w = prev.cols / 2, h = prev.rows / 2;
+    if (w < 4 * kHalfWindow + 8 || h < 4 * kHalfWindow + 8) break;
+    // Crop to even sizes so coordinates halve exactly (COLMAP convention).
+    cv::Mat next;
+    cv::resize(prev(cv::Rect(0, 0, 2 * w, 2 * h)), next, cv::Size(w, h), 0, 0, cv::INTER_AREA);
+    pyr.push_back(next);
+  }
+  return pyr;
+}
+
+cv::Mat ToGreyFloat(const cv::Mat& image) {
+  cv::Mat grey = image;
+  if (image.channels() == 3) cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
+  if (image.channels() == 4) cv::cvtColor(image, grey, cv::COLOR_BGRA2GRAY);
+  cv::Mat f;
+  grey.convertTo(f, CV_32F, image.depth() == CV_16U ? 1.0 / 65535.0 : 1.0 / 255.0);
+  return f;
+}
+
+// Builds the per-direction parameterisation from F (dense px, x_b^T F x_a = 0)
+// and the inliers. Returns false (with a reason) when it is degenerate.
+bool BuildModel(const Eigen::Matrix3d& F, const Eigen::Matrix3d& H, bool homography_mode,
+                const std::vector<Eigen::Vector2d>& ia, const std::vector<Eigen::Vector2d>& ib,
+                Model* model, std::string* reason) {
+  model->homography_mode = homography_mode;
+  const size_t n = ia.size();
+  if (homography_mode) {
+    model->H0 = H / H(2, 2);
+    model->e = Eigen::Vector3d(1, 0, 0);
+    model->f = Eigen::Vector3d(0, 1, 0);
+  } else {
+    // e' spans the left null space of F; M = [e']x F; H0 = M + e' v0^T with v0
+    // fitted so H0 maps the inliers (the dominant plane).
+    Eigen::JacobiSVD<Eigen::Matrix3d> svd(F.transpose(), Eigen::ComputeFullV);
+    Eigen::Vector3d e = svd.matrixV().col(2).normalized();
+    Eigen::Matrix3d ex;
+    ex << 0, -e.z(), e.y(), e.z(), 0, -e.x(), -e.y(), e.x(), 0;
+    const Eigen::Matrix3d M = ex * (F / F.norm());
+    Eigen::MatrixXd lhs(3 * n, 3);
+    Eigen::VectorXd rhs(3 * n);
+    for (size_t k = 0; k < n; ++k) {
+      const Eigen::Vector3d q(ia[k].x(), ia[k].y(), 1), t(ib[k].x(), ib[k].y(), 1);
+      const Eigen::Vector3d te = t.cross(e), tm = t.cross(M * q);
+      // t x (M q + e (v0.q)) = 0  ->  (t x e) q^T v0 = -(t x M q).
+      lhs.block<3, 3>(3 * k, 0) = te * q.transpose();
+      rhs.segment<3>(3 * k) = -tm;
+    }
+    const Eigen::Vector3d v0 = lhs.colPivHouseholderQr().solve(rhs);
+    model->H0 = M + e * v0.transpose();
+    model->e = e;
+    model->f = Eigen::Vector3d::Zero();
+  }
+  // Parallax of every inlier; normalise scale and the cheirality sign so the
+  // third coordinate of H0 q + rho e' is about +1 at the inliers.
+  std::vector<double> rhos, taus, zs;
+  for (size_t k = 0; k < n; ++k) {
+    const Eigen::Vector3d hq = model->H0 * Eigen::Vector3d(ia[k].x(), ia[k].y(), 1);
+    double rho, tau = 0;
+    if (homography_mode) {
+      rho = ib[k].x() * hq.z() - hq.x();
+      tau = ib[k].y() * hq.z() - hq.y();
+    } else {
+      const Eigen::Vector3d t(ib[k].x(), ib[k].y(), 1);
+      const Eigen::Vector3d u = t.cross(model->e), v = t.cross(hq);
+      rho = u.squaredNorm() > 0 ? -u.dot(v) / u.squaredNorm() : 0.0;
+    }
+    rhos.push_back(rho);
+    taus.push_back(tau);
+    zs.push_back(hq.z() + rho * model->e.z() + tau * model->f.z());
+  }
+  std::vector<double> abs_z;
+  int positive = 0;
+  for (double z : zs) {
+    abs_z.push_back(std::abs(z));
+    positive += z > 0;
+  }
+  std::nth_element(abs_z.begin(), abs_z.begin() + n / 2, abs_z.end());
+  const double median_z = abs_z[n / 2];
+  if (!(median_z > 1e-12)) {
+    *reason = "pair failed: degenerate plane-induced homography";
+    return false;
+  }
+  const double sign = 2 * positive >= static_cast<int>(n) ? 1.0 : -1.0;
+  const double kappa = sign / median_z;
+  model->H0 *= kappa;
+  model->e *= kappa;
+  model->f *= kappa;
+  if (homography_mode) {
+    // z of H0 q is ~ +1 at the inliers now, so unit e' = (1,0,0), f' = (0,1,0)
+    // make rho and tau residual shifts in B pixels.
+    model->e = Eigen::Vector3d(1, 0, 0);
+    model->f = Eigen::Vector3d(0, 1, 0);
+    model->rho_lo = model->tau_lo = -kHomographyResidualPx;
+    model->rho_hi = model->tau_hi = kHomographyResidualPx;
+    return true;
+  }
+  // rho is invariant to the common scale of H0 and e'.
+  std::vector<double> sorted = rhos;
+  std::sort(sorted.begin(), sorted.end());
+  const double lo = sorted[static_cast<size_t>(0.02 * (n - 1))];
+  const double hi = sorted[static_cast<size_t>(0.98 * (n - 1))];
+  double span = hi - lo;
+  // Typical |d x_B / d rho| converts a minimum span of 8 px into rho units.
+  std::vector<double> jac;
+  for (size_t k = 0; k < n; ++k) {
+    const Eigen::Vector3d nq = model->H0 * Eigen::Vector3d(ia[k].x(), ia[k].y(), 1) +
+                               rhos[k] * model->e;
+    const Eigen::Vector2d d = (model->e.head<2>() * nq.z() - nq.head<2>() * model->e.z()) /
+                              (nq.z() * nq.z());
+    jac.push_back(d.norm());
+  }
+  std::nth_element(jac.begin(), jac.begin() + n / 2, jac.end());
+  const double j = std::max(jac[n / 2], 1e-9);
+  span = std::max(span, 8.0 / j);
+  const double mid = 0.5 * (lo + hi);
+  model->rho_lo = static_cast<float>(mid - 0.5 * span - 0.3 * span);
+  model->rho_hi = static_cast<float>(mid + 0.5 * span + 0.3 * span);
+  model->tau_lo = model->tau_hi = 0;
+  return true;
+}
+
+}  // namespace
+
+cv::Mat ResizeForMatching(const cv::Mat& image, int max_size) {
+  const int longest = std::max(image.cols, image.rows);
+  const double scale = longest > max_size ? static_cast<double>(max_size) / longest : 1.0;
+  const int w = std::max(2, static_cast<int>(std::lround(image.cols * scale / 2)) * 2);
+  const int h = std::max(2, static_cast<int>(std::lround(image.rows * scale / 2)) * 2);
+  if (w == image.cols && h == image.rows) return image;
+  cv::Mat resized;
+  cv::resize(image, resized, cv::Size(w, h), 0, 0,
+             w < image.cols ? cv::INTER_AREA : cv::INTER_LINEAR);
+  return resized;
+}
+
+EpiPMMatcher::EpiPMMatcher(MatchingOptions options, std::shared_ptr<FeatureCache> cache)
+    : options_(std::move(options)),
+      cache_(cache ? std::move(cache) : std::make_shared<FeatureCache>()),
+      num_threads_(options_.num_threads) {
+  options_.Check();
+}
+
+DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
+  DenseWarp result;
+  result.original_a = a.OriginalSize();
+  result.original_b = b.OriginalSize();
+  const cv::Mat ma = ResizeForMatching(a.image, options_.max_image_size);
+  const cv::Mat mb = ResizeForMatching(b.image, options_.max_image_size);
+  result.grid_a = cv::Size(ma.cols / 2, ma.rows / 2);
+  result.grid_b = cv::Size(mb.cols / 2, mb.rows / 2);
+  result.match_pixel_a = static_cast<double>(result.original_a.width) / ma.cols;
+  result.match_pixel_b = static_cast<double>(result.original_b.width) / mb.cols;
+  result.warp_ab = cv::Mat(result.grid_a, CV_32FC2, cv::Scalar(kNaN, kNaN));
+  result.warp_ba = cv::Mat(result.grid_b, CV_32FC2, cv::Scalar(kNaN, kNaN));
+  result.cert_ab = cv::Mat::zeros(result.grid_a, CV_32F);
+  result.cert_ba = cv::Mat::zeros(result.grid_b, CV_32F);
+
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto since = [&t0] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  const auto fa = cache_->Get(a.name, ma, options_);
+  const auto fb = cache_->Get(b.name, mb, options_);
+  const TwoViewGeometry geometry = EstimateTwoViewGeometry(*fa, *fb, options_);
+  spdlog::debug("EpiPM {} - {}: {} SIFT matches, {} inliers{} ({:.2f} s)", a.name, b.name,
+                geometry.num_matches, geometry.inliers_a.size(),
+                geometry.homography_mode ? ", homography mode" : "", since());
+  if (!geometry.ok()) {
+    result.failure = geometry.failure;
+    return result;
+  }
+  // Dense px = matching px / 2 exactly (even matching sizes).
+  const Eigen::DiagonalMatrix<double, 3> S(0.5, 0.5, 1.0);
+  const Eigen::Matrix3d F = S.inverse() * geometry.F * S.inverse();
+  const Eigen::Matrix3d H = S * geometry.H * S.inverse();
+  std::vector<Eigen::Vector2d> ia, ib;
+  for (size_t k = 0; k < geometry.inliers_a.size(); ++k) {
+    ia.push_back(geometry.inliers_a[k] * 0.5);
+    ib.push_back(geometry.inliers_b[k] * 0.5);
+  }
+  Model model_ab, model_ba;
+  std::string reason;
+  if (!BuildModel(F, H, geometry.homography_mode, ia, ib, &model_ab, &reason) ||
+      !BuildModel(F.transpose(), H.inverse(), geometry.homography_mode, ib, ia, &model_ba,
+                  &reason)) {
+    result.failure = reason;
+    return result;
+  }
+
+  cv::Mat ga, gb;
+  cv::resize(ToGreyFloat(ma), ga, result.grid_a, 0, 0, cv::INTER_AREA);
+  cv::resize(ToGreyFloat(mb), gb, result.grid_b, 0, 0, cv::INTER_AREA);
+  const std::vector<cv::Mat> pyr_a = BuildPyramid(ga, kNumLevels);
+  const std::vector<cv::Mat> pyr_b = BuildPyramid(gb, kNumLevels);
+  std::vector<cv::Mat> pa = pyr_a, pb = pyr_b;
+  const size_t levels = std::min(pyr_a.size(), pyr_b.size());
+  pa.resize(levels);
+  pb.resize(levels);
+
+  cv::Mat warp[2], zncc[2], distinct[2];
+  {
+    DirectionSolver ab(pa, pb, model_ab, num_threads_, 0x1234u);
+    ab.Solve(ia, ib);
+    ab.Outputs(&warp[0], &zncc[0], &distinct[0]);
+  }
+  {
+    DirectionSolver ba(pb, pa, model_ba, num_threads_, 0x5678u);
+    ba.Solve(ib, ia);
+    ba.Outputs(&warp[1], &zncc[1], &distinct[1]);
+  }
+
+  spdlog::debug("EpiPM {} - {}: dense stage done ({:.2f} s)", a.name, b.name, since());
+  // Two-way check at 3 matching px = 1.5 dense px, SNR gate, calibrated
+  // logistic certainty (dense-matching.md §3.1 step 7), speckle filter.
+  const float check_dense = static_cast<float>(options_.mutual_check_px * 0.5);
+  const cv::Mat* grey[2] = {&ga, &gb};
+  cv::Mat* cert_out[2] = {&result.cert_ab, &result.cert_ba};
+  cv::Mat* warp_out[2] = {&result.warp_ab, &result.warp_ba};
+  const cv::Size original[2] = {result.original_b, result.original_a};
+  const cv::Size grid_target[2] = {result.grid_b, result.grid_a};
+  for (int d = 0; d < 2; ++d) {
+    const cv::Mat& fwd = warp[d];
+    const cv::Mat& bwd = warp[1 - d];
+    cv::Mat mean, sq;
+    cv::boxFilter(*grey[d], mean, CV_32F, cv::Size(7, 7));
+    cv::boxFilter(grey[d]->mul(*grey[d]), sq, CV_32F, cv::Size(7, 7));
+    const float min_sigma = 2.f * EstimateNoiseSigma(*grey[d]);
+    cv::Mat cert(fwd.size(), CV_32F, cv::Scalar(0));
+    for (int y = 0; y < fwd.rows; ++y) {
+      for (int x = 0; x < fwd.cols; ++x) {
+        const cv::Vec2f p = fwd.at<cv::Vec2f>(y, x);
+        if (std::isnan(p[0])) continue;
+        const cv::Vec2f back = SampleWarp(bwd, p[0], p[1]);
+        if (std::isnan(back[0])) continue;
+        const float dx = back[0] - (x + 0.5f), dy = back[1] - (y + 0.5f);
+        if (dx * dx + dy * dy > check_dense * check_dense) continue;
+        const float m = mean.at<float>(y, x);
+        const float sigma = std::sqrt(std::max(sq.at<float>(y, x) - m * m, 0.f));
+        if (sigma < min_sigma) continue;
+        const float z = -8.1f + 10.9f * zncc[d].at<float>(y, x) +
+                        4.65f * std::clamp(distinct[d].at<float>(y, x), -0.5f, 0.5f);
+        cert.at<float>(y, x) = 1.f / (1.f + std::exp(-z));
+      }
+    }
+    SpeckleFilter(fwd, &cert, 0.1f, 30);
+    // Dense B px -> original B px.
+    const double sx = static_cast<double>(original[d].width) / grid_target[d].width;
+    const double sy = static_cast<double>(original[d].height) / grid_target[d].height;
+    for (int y = 0; y < fwd.rows; ++y) {
+      for (int x = 0; x < fwd.cols; ++x) {
+        const cv::Vec2f p = fwd.at<cv::Vec2f>(y, x);
+        warp_out[d]->at<cv::Vec2f>(y, x) =
+            cv::Vec2f(static_cast<float>(p[0] * sx), static_cast<float>(p[1] * sy));
+      }
+    }
+    cert.copyTo(*cert_out[d]);
+  }
+  return result;
+}
+
+}  // namespace densesfm

@@ -1,0 +1,266 @@
+#include "densesfm/matching/match_images.h"
+
+#include <algorithm>
+#include <atomic>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <set>
+#include <thread>
+#include <unordered_set>
+
+#include <opencv2/core.hpp>
+#include <spdlog/spdlog.h>
+
+#include "densesfm/matching/epipm.h"
+#include "densesfm/matching/image_loader.h"
+#include "densesfm/matching/sampling.h"
+#include "densesfm/matching/sparse_geometry.h"
+#include "densesfm/util/atomic_file.h"
+#include "densesfm/util/error.h"
+#include "densesfm/util/progress.h"
+#include "densesfm/util/string_util.h"
+
+namespace densesfm {
+namespace {
+
+// Loads each image once, on first use; failures are remembered (one warning).
+class ImageCache {
+ public:
+  ImageCache(std::filesystem::path dir, int max_size) : dir_(std::move(dir)), max_size_(max_size) {}
+
+  std::shared_ptr<const MatchImage> Get(const std::string& name) {
+    std::call_once(Slot(name).once, [&] {
+      auto image = LoadMatchImage(dir_, name, max_size_);
+      if (image) Slot(name).image = std::make_shared<const MatchImage>(std::move(*image));
+    });
+    return Slot(name).image;
+  }
+
+ private:
+  struct Entry {
+    std::once_flag once;
+    std::shared_ptr<const MatchImage> image;
+  };
+  Entry& Slot(const std::string& name) {
+    std::lock_guard lock(mutex_);
+    auto& entry = entries_[name];
+    if (!entry) entry = std::make_unique<Entry>();
+    return *entry;
+  }
+
+  std::filesystem::path dir_;
+  int max_size_;
+  std::mutex mutex_;
+  std::map<std::string, std::unique_ptr<Entry>> entries_;
+};
+
+}  // namespace
+
+std::vector<std::string> ListImages(const std::filesystem::path& dir) {
+  static const std::set<std::string> kExtensions = {".jpg", ".jpeg", ".png", ".tif",
+                                                    ".tiff", ".bmp", ".pgm", ".ppm"};
+  std::error_code ec;
+  if (!std::filesystem::is_directory(dir, ec)) {
+    ThrowError("{}: image directory does not exist", dir.string());
+  }
+  std::vector<std::string> names;
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(dir, ec)) {
+    if (!entry.is_regular_file()) continue;
+    if (!kExtensions.count(ToLower(entry.path().extension().string()))) continue;
+    names.push_back(std::filesystem::relative(entry.path(), dir).generic_string());
+  }
+  if (ec) ThrowError("{}: cannot list images ({})", dir.string(), ec.message());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+std::vector<ImagePair> ReadPairsFile(const std::filesystem::path& path,
+                                     const std::vector<std::string>& known_names) {
+  const std::string text = ReadFileToString(path);
+  const std::unordered_set<std::string> known(known_names.begin(), known_names.end());
+  std::vector<ImagePair> pairs;
+  std::set<ImagePair> seen;
+  int line_number = 0;
+  for (const std::string& line : Split(text, '\n')) {
+    ++line_number;
+    const std::string_view trimmed = Trim(line);
+    if (trimmed.empty() || trimmed.front() == '#') continue;
+    const auto tokens = SplitWhitespace(trimmed);
+    if (tokens.size() != 2) {
+      ThrowError("{}:{}: expected 'NAME_A NAME_B', got {} fields", path.string(), line_number,
+                 tokens.size());
+    }
+    for (const auto& name : tokens) {
+      if (!known.empty() && !known.count(name)) {
+        ThrowError("{}:{}: unknown image '{}'", path.string(), line_number, name);
+      }
+    }
+    if (tokens[0] == tokens[1]) continue;
+    const ImagePair key = std::minmax(tokens[0], tokens[1]);
+    if (!seen.insert(key).second) continue;
+    pairs.emplace_back(tokens[0], tokens[1]);
+  }
+  return pairs;
+}
+
+std::vector<ImagePair> ExhaustivePairs(const std::vector<std::string>& names) {
+  std::vector<ImagePair> pairs;
+  for (size_t i = 0; i < names.size(); ++i) {
+    for (size_t j = i + 1; j < names.size(); ++j) pairs.emplace_back(names[i], names[j]);
+  }
+  return pairs;
+}
+
+std::vector<ImagePair> SelectPairs(const std::filesystem::path& image_dir,
+                                   const std::vector<std::string>& names,
+                                   const MatchingOptions& options) {
+  if (static_cast<int>(names.size()) <= options.exhaustive_max_images) {
+    return ExhaustivePairs(names);
+  }
+  const int n = static_cast<int>(names.size());
+  std::vector<SiftFeatures> features(n);
+  {
+    ProgressBar bar("retrieval features", n);
+    std::atomic<int> next{0};
+    auto work = [&] {
+      for (int i; (i = next++) < n;) {
+        if (auto image = LoadMatchImage(image_dir, names[i], options.max_image_size)) {
+          features[i] = ExtractSiftFeatures(image->image, options, 1024);
+        }
+        bar.Tick();
+      }
+    };
+    std::vector<std::thread> threads;
+    for (int t = 0; t < options.num_threads; ++t) threads.emplace_back(work);
+    for (auto& t : threads) t.join();
+  }
+  // Inlier counts for all pairs of the small feature sets.
+  std::vector<std::vector<std::pair<int, int>>> scores(n);  // (inliers, partner)
+  std::mutex mutex;
+  {
+    const auto all = ExhaustivePairs(names);
+    ProgressBar bar("retrieval", all.size());
+    std::atomic<size_t> next{0};
+    MatchingOptions relaxed = options;
+    relaxed.min_inliers = 8;
+    relaxed.min_inlier_ratio = 0;
+    auto work = [&] {
+      for (size_t k; (k = next++) < static_cast<size_t>(n) * (n - 1) / 2;) {
+        // Decode the k-th (i, j), i < j.
+        int i = 0;
+        size_t rest = k;
+        while (rest >= static_cast<size_t>(n - 1 - i)) rest -= n - 1 - i++;
+        const int j = i + 1 + static_cast<int>(rest);
+        const auto geometry = EstimateTwoViewGeometry(features[i], features[j], relaxed);
+        const int inliers = geometry.ok() ? static_cast<int>(geometry.inliers_a.size()) : 0;
+        {
+          std::lock_guard lock(mutex);
+          scores[i].emplace_back(inliers, j);
+          scores[j].emplace_back(inliers, i);
+        }
+        bar.Tick();
+      }
+    };
+    std::vector<std::thread> threads;
+    for (int t = 0; t < options.num_threads; ++t) threads.emplace_back(work);
+    for (auto& t : threads) t.join();
+  }
+  std::set<std::pair<int, int>> chosen;
+  for (int i = 0; i < n; ++i) {
+    auto& s = scores[i];
+    std::sort(s.begin(), s.end(), std::greater<>());
+    for (int k = 0; k < std::min<int>(options.pair_top_k, static_cast<int>(s.size())); ++k) {
+      if (s[k].first > 0) chosen.insert(std::minmax(i, s[k].second));
+    }
+  }
+  std::vector<ImagePair> pairs;
+  for (const auto& [i, j] : chosen) pairs.emplace_back(names[i], names[j]);
+  return pairs;
+}
+
+MatchSummary MatchImages(const std::filesystem::path& image_dir,
+                         const std::vector<std::string>& names,
+                         const std::vector<ImagePair>& pairs, const MatchingOptions& options,
+                         const MatchStore& store) {
+  options.Check();
+  (void)names;  // Pairs name the images; kept for callers that validate names.
+  MatchSummary summary;
+  summary.num_pairs = static_cast<int>(pairs.size());
+  std::vector<ImagePair> todo;
+  for (const auto& pair : pairs) {
+    if (store.Contains(pair.first, pair.second)) {
+      ++summary.num_skipped;
+    } else {
+      todo.push_back(pair);
+    }
+  }
+  if (summary.num_skipped > 0) {
+    spdlog::info("matching: {} of {} pairs already stored, skipped", summary.num_skipped,
+                 summary.num_pairs);
+  }
+  if (todo.empty()) return summary;
+
+  // Pairs in parallel; any threads left over go to OpenMP inside a pair.
+  const int workers = std::max(1, std::min<int>(options.num_threads, static_cast<int>(todo.size())));
+  const int inner_threads = std::max(1, options.num_threads / workers);
+  ImageCache images(image_dir, options.max_image_size);
+  auto features = std::make_shared<FeatureCache>();
+  ProgressBar bar("matching", todo.size());
+  std::atomic<size_t> next{0};
+  std::atomic<int> failed{0};
+  std::atomic<size_t> total_matches{0};
+  std::mutex error_mutex;
+  std::string first_error;
+  auto work = [&] {
+    EpiPMMatcher matcher(options, features);
+    matcher.set_num_threads(inner_threads);
+    for (size_t k; (k = next++) < todo.size();) {
+      const auto& [name_a, name_b] = todo[k];
+      PairMatches result;
+      result.name_a = name_a;
+      result.name_b = name_b;
+      try {
+        const auto a = images.Get(name_a);
+        const auto b = images.Get(name_b);
+        if (!a || !b) {
+          result.failure = fmt::format("pair failed: image '{}' could not be read",
+                                       a ? name_b : name_a);
+        } else {
+          const DenseWarp warp = matcher.Match(*a, *b);
+          if (warp.ok()) {
+            result.matches =
+                SampleMatches(warp, MakeSamplingOptions(options, warp, matcher.SampleThreshold()));
+            if (result.matches.empty()) result.failure = "pair failed: no verified matches";
+          } else {
+            result.failure = warp.failure;
+          }
+        }
+        if (!result.ok()) {
+          spdlog::warn("{} - {}: {}", name_a, name_b, result.failure);
+          ++failed;
+        }
+        total_matches += result.matches.size();
+        store.Write(result);
+        bar.SetStatus(fmt::format("{} matches", total_matches.load()));
+      } catch (const std::exception& e) {
+        // Storage errors (disk full, permissions) are not per-pair failures.
+        std::lock_guard lock(error_mutex);
+        if (first_error.empty()) first_error = e.what();
+        next = todo.size();
+      }
+      bar.Tick();
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int t = 0; t < workers; ++t) threads.emplace_back(work);
+  for (auto& t : threads) t.join();
+  bar.Finish();
+  if (!first_error.empty()) throw Error(first_error);
+  summary.num_computed = static_cast<int>(todo.size());
+  summary.num_failed = failed;
+  summary.num_matches = total_matches;
+  return summary;
+}
+
+}  // namespace densesfm

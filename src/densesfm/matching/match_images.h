@@ -1,0 +1,48 @@
+#pragma once
+// Pair selection and the matching driver: runs pairs in parallel, stores each
+// pair as it finishes, never recomputes a stored pair, and records failures.
+
+#include <filesystem>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "densesfm/matching/match_store.h"
+#include "densesfm/matching/matching_options.h"
+
+namespace densesfm {
+
+using ImagePair = std::pair<std::string, std::string>;
+
+// Image files (jpg, jpeg, png, tif, tiff, bmp, pgm, ppm) under dir, as sorted
+// paths relative to it.
+std::vector<std::string> ListImages(const std::filesystem::path& dir);
+
+// COLMAP pair list: "NAME_A NAME_B" per line, '#' comments, blank lines;
+// throws Error with file:line for malformed lines or unknown names (when
+// known_names is not empty). Duplicates and self-pairs are dropped.
+std::vector<ImagePair> ReadPairsFile(const std::filesystem::path& path,
+                                     const std::vector<std::string>& known_names = {});
+
+std::vector<ImagePair> ExhaustivePairs(const std::vector<std::string>& names);
+
+// Exhaustive up to options.exhaustive_max_images; else every image with its
+// top-k partners by SIFT inlier count (cheap 1024-feature retrieval).
+std::vector<ImagePair> SelectPairs(const std::filesystem::path& image_dir,
+                                   const std::vector<std::string>& names,
+                                   const MatchingOptions& options);
+
+struct MatchSummary {
+  int num_pairs = 0;
+  int num_computed = 0;
+  int num_skipped = 0;  // Already in the store.
+  int num_failed = 0;
+  size_t num_matches = 0;  // Over the computed pairs.
+};
+
+MatchSummary MatchImages(const std::filesystem::path& image_dir,
+                         const std::vector<std::string>& names,
+                         const std::vector<ImagePair>& pairs, const MatchingOptions& options,
+                         const MatchStore& store);
+
+}  // namespace densesfm

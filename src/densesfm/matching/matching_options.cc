@@ -1,0 +1,30 @@
+#include "densesfm/matching/matching_options.h"
+
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+
+int MatchingOptions::EffectiveNmsRadius(double original_pixels) const {
+  if (nms_radius >= 0) return nms_radius;
+  return original_pixels >= 1.0e6 ? 4 : 2;
+}
+
+void MatchingOptions::Check() const {
+  DENSESFM_CHECK_OPTION("matching", max_image_size >= 64);
+  DENSESFM_CHECK_OPTION("matching", nms_radius >= -1);
+  DENSESFM_CHECK_OPTION("matching", certainty_threshold <= 1.0);
+  DENSESFM_CHECK_OPTION("matching", max_matches_per_pair >= 0);
+  DENSESFM_CHECK_OPTION("matching", mutual_check_px > 0.0);
+  DENSESFM_CHECK_OPTION("matching", num_threads >= 1);
+  DENSESFM_CHECK_OPTION("matching", sift_max_features >= 100);
+  DENSESFM_CHECK_OPTION("matching", sift_contrast_threshold > 0.0);
+  DENSESFM_CHECK_OPTION("matching", sift_ratio > 0.0 && sift_ratio <= 1.0);
+  DENSESFM_CHECK_OPTION("matching", ransac_threshold_px > 0.0);
+  DENSESFM_CHECK_OPTION("matching", min_inliers >= 8);
+  DENSESFM_CHECK_OPTION("matching", min_inlier_ratio >= 0.0 && min_inlier_ratio < 1.0);
+  DENSESFM_CHECK_OPTION("matching", homography_inlier_share > 0.0);
+  DENSESFM_CHECK_OPTION("matching", exhaustive_max_images >= 2);
+  DENSESFM_CHECK_OPTION("matching", pair_top_k >= 1);
+}
+
+}  // namespace densesfm

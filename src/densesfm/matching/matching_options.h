@@ -1,0 +1,44 @@
+#pragma once
+// Options of the dense two-view matching stage (Dense-SfM §3.1, §4.2). Defaults
+// follow the paper and the EpiPM design note (dense-matching.md §3).
+
+#include <string>
+
+namespace densesfm {
+
+struct MatchingOptions {
+  // Longest side of the matching resolution (~0.5 MP). The dense EpiPM stage
+  // runs at half of it; SIFT runs at it.
+  int max_image_size = 840;
+  // SuperPoint-style NMS radius in matching-resolution pixels (kernel 2r+1);
+  // -1 = auto: 4 for images of at least 1 MP, 2 below (paper §4.2).
+  int nms_radius = -1;
+  // Certainty threshold for sampling; < 0 uses the matcher's SampleThreshold().
+  double certainty_threshold = -1.0;
+  // 0 = no cap; otherwise the most certain matches of a pair are kept.
+  int max_matches_per_pair = 0;
+  // Bidirectional check ||p_a - W_ba(W_ab(p_a))|| <= this, in matching px (Eq. 2).
+  double mutual_check_px = 3.0;
+  // Worker threads (pairs in parallel, OpenMP inside a pair).
+  int num_threads = 2;
+
+  // Sparse geometry (SIFT + MAGSAC) and its failure gates.
+  int sift_max_features = 8000;
+  double sift_contrast_threshold = 0.02;
+  double sift_ratio = 0.85;
+  double ransac_threshold_px = 1.0;
+  int min_inliers = 30;
+  double min_inlier_ratio = 0.15;
+  // Homography mode when H explains more than this share of the F inliers.
+  double homography_inlier_share = 0.8;
+
+  // Pair selection: exhaustive up to this many images, else top-k partners.
+  int exhaustive_max_images = 40;
+  int pair_top_k = 20;
+
+  // Resolves nms_radius = -1 for an image of the given pixel count.
+  int EffectiveNmsRadius(double original_pixels) const;
+  void Check() const;
+};
+
+}  // namespace densesfm

@@ -1,0 +1,34 @@
+#pragma once
+// Lists the input photos of a folder the way a careful user expects: every
+// readable image below it (sorted by relative path), non-image and corrupt
+// files skipped with a warning, byte-identical duplicates skipped with a
+// warning, clear errors for a missing folder or fewer than two images.
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <cstdint>
+
+namespace densesfm {
+
+struct ListedImage {
+  std::string name;    // Path relative to the folder, '/'-separated (COLMAP's image name).
+  std::string folder;  // Relative sub-folder ("" for the top level).
+  uint64_t width = 0;  // After EXIF orientation, as the image is decoded.
+  uint64_t height = 0;
+};
+
+struct ImageListResult {
+  std::vector<ListedImage> images;
+  std::vector<std::string> warnings;  // One line per skipped file.
+};
+
+// Throws Error when the folder is missing or holds fewer than `min_images`
+// usable images.
+ImageListResult ListImages(const std::filesystem::path& dir, size_t min_images = 2);
+
+// Case-insensitive check of the file extension against the formats OpenCV reads.
+bool HasImageExtension(const std::filesystem::path& path);
+
+}  // namespace densesfm

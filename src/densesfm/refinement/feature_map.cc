@@ -1,0 +1,219 @@
+#include "densesfm/refinement/feature_map.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include <opencv2/imgproc.hpp>
+
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+namespace {
+
+constexpr int kDaisyOrientations = 8;
+constexpr int kDaisyRingPoints = 4;
+
+cv::Mat Blur(const cv::Mat& image, double sigma) {
+  cv::Mat out;
+  cv::GaussianBlur(image, out, cv::Size(0, 0), sigma, sigma, cv::BORDER_REFLECT);
+  return out;
+}
+
+// Derivative of the order (dx, dy) with unit-gain central differences.
+cv::Mat Derivative(const cv::Mat& image, int dx, int dy) {
+  cv::Mat out;
+  // The 3x3 Sobel kernels are 8x (first order) and 4x (second order) the
+  // derivative of the [1 2 1]-smoothed image.
+  const double scale = (dx + dy == 1) ? 1.0 / 8.0 : 1.0 / 4.0;
+  cv::Sobel(image, out, CV_32F, dx, dy, 3, scale, 0.0, cv::BORDER_REFLECT);
+  return out;
+}
+
+cv::Mat ToGrey(const cv::Mat& image) {
+  cv::Mat grey;
+  if (image.channels() == 1) {
+    grey = image;
+  } else if (image.channels() == 3) {
+    cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
+  } else {
+    cv::cvtColor(image, grey, cv::COLOR_BGRA2GRAY);
+  }
+  cv::Mat out;
+  const double scale = image.depth() == CV_8U ? 1.0 / 255.0 : image.depth() == CV_16U ? 1.0 / 65535.0 : 1.0;
+  grey.convertTo(out, CV_32F, scale);
+  return out;
+}
+
+std::vector<cv::Mat> IntensityGradientChannels(const cv::Mat& grey, double base) {
+  std::vector<cv::Mat> channels;
+  constexpr double kStep = 1.5;
+  double sigma = base;
+  cv::Mat blurred = Blur(grey, sigma);
+  for (int s = 0; s < 5; ++s) {
+    const cv::Mat coarser = Blur(grey, sigma * kStep);
+    channels.push_back(blurred - coarser);
+    // sigma * derivative is invariant to the scale of the structure.
+    channels.push_back(Derivative(blurred, 1, 0) * sigma);
+    channels.push_back(Derivative(blurred, 0, 1) * sigma);
+    blurred = coarser;
+    sigma *= kStep;
+  }
+  channels.push_back(Blur(grey, base) - Blur(grey, 8.0 * sigma));
+  return channels;
+}
+
+std::vector<cv::Mat> LocalJetChannels(const cv::Mat& grey, double base) {
+  std::vector<cv::Mat> channels;
+  for (const double factor : {1.5, 3.0, 6.0}) {
+    const double sigma = base * factor;
+    const cv::Mat blurred = Blur(grey, sigma);
+    channels.push_back(blurred - Blur(grey, 2.0 * sigma));
+    channels.push_back(Derivative(blurred, 1, 0) * sigma);
+    channels.push_back(Derivative(blurred, 0, 1) * sigma);
+    channels.push_back(Derivative(blurred, 2, 0) * (sigma * sigma));
+    channels.push_back(Derivative(blurred, 1, 1) * (sigma * sigma));
+    channels.push_back(Derivative(blurred, 0, 2) * (sigma * sigma));
+  }
+  return channels;
+}
+
+// A copy of `map` shifted so that out(x, y) = map(x + dx, y + dy).
+cv::Mat Shifted(const cv::Mat& map, int dx, int dy) {
+  cv::Mat out;
+  const cv::Mat transform = (cv::Mat_<double>(2, 3) << 1, 0, -dx, 0, 1, -dy);
+  cv::warpAffine(map, out, transform, map.size(), cv::INTER_NEAREST, cv::BORDER_REFLECT);
+  return out;
+}
+
+std::vector<cv::Mat> DaisyChannels(const cv::Mat& grey, double base) {
+  const cv::Mat smooth = Blur(grey, 0.5 * base);
+  const cv::Mat gx = Derivative(smooth, 1, 0);
+  const cv::Mat gy = Derivative(smooth, 0, 1);
+  const double centre_sigma = 1.5 * base;
+  const double ring_sigma = 2.5 * base;
+  const int ring_radius = static_cast<int>(std::lround(4.0 * base));
+  std::vector<cv::Mat> centre, ring;
+  for (int o = 0; o < kDaisyOrientations; ++o) {
+    const double angle = 2.0 * std::numbers::pi * o / kDaisyOrientations;
+    cv::Mat directional = gx * std::cos(angle) + gy * std::sin(angle);
+    directional = cv::max(directional, 0.0);
+    centre.push_back(Blur(directional, centre_sigma));
+    ring.push_back(Blur(directional, ring_sigma));
+  }
+  std::vector<cv::Mat> channels = centre;
+  const int offsets[kDaisyRingPoints][2] = {
+      {ring_radius, 0}, {0, ring_radius}, {-ring_radius, 0}, {0, -ring_radius}};
+  for (const auto& offset : offsets) {
+    for (const cv::Mat& map : ring) channels.push_back(Shifted(map, offset[0], offset[1]));
+  }
+  return channels;
+}
+
+}  // namespace
+
+std::string_view FeatureMapTypeName(FeatureMapType type) {
+  switch (type) {
+    case FeatureMapType::kIntensityGradient: return "intensity_gradient";
+    case FeatureMapType::kLocalJet: return "local_jet";
+    case FeatureMapType::kDaisy: return "daisy";
+  }
+  return "unknown";
+}
+
+FeatureMapType FeatureMapTypeFromName(std::string_view name) {
+  for (const FeatureMapType type :
+       {FeatureMapType::kIntensityGradient, FeatureMapType::kLocalJet, FeatureMapType::kDaisy}) {
+    if (FeatureMapTypeName(type) == name) return type;
+  }
+  ThrowError("unknown feature map type '{}' (intensity_gradient, local_jet, daisy)", name);
+}
+
+int FeatureMapOptions::NumChannels() const {
+  switch (type) {
+    case FeatureMapType::kIntensityGradient: return 16;
+    case FeatureMapType::kLocalJet: return 18;
+    case FeatureMapType::kDaisy: return kDaisyOrientations * (1 + kDaisyRingPoints);
+  }
+  return 0;
+}
+
+void FeatureMapOptions::Check() const {
+  DENSESFM_CHECK_OPTION("feature map", base_sigma >= 0.25 && base_sigma <= 16.0);
+  DENSESFM_CHECK_OPTION("feature map", NumChannels() > 0);
+}
+
+FeatureMap::FeatureMap(int width, int height, int channels)
+    : width_(width),
+      height_(height),
+      channels_(channels),
+      data_(static_cast<size_t>(width) * static_cast<size_t>(height) *
+                static_cast<size_t>(channels),
+            0.0f) {}
+
+void FeatureMap::Sample(double x, double y, float* out) const {
+  // COLMAP -> OpenCV pixel indices.
+  const double u = std::clamp(x - 0.5, 0.0, static_cast<double>(width_ - 1));
+  const double v = std::clamp(y - 0.5, 0.0, static_cast<double>(height_ - 1));
+  const int c0 = std::min(static_cast<int>(u), width_ - 1);
+  const int r0 = std::min(static_cast<int>(v), height_ - 1);
+  const int c1 = std::min(c0 + 1, width_ - 1);
+  const int r1 = std::min(r0 + 1, height_ - 1);
+  const float fu = static_cast<float>(u - c0);
+  const float fv = static_cast<float>(v - r0);
+  const float w00 = (1.0f - fu) * (1.0f - fv), w01 = fu * (1.0f - fv);
+  const float w10 = (1.0f - fu) * fv, w11 = fu * fv;
+  const float* p00 = Pixel(c0, r0);
+  const float* p01 = Pixel(c1, r0);
+  const float* p10 = Pixel(c0, r1);
+  const float* p11 = Pixel(c1, r1);
+  for (int c = 0; c < channels_; ++c) {
+    out[c] = w00 * p00[c] + w01 * p01[c] + w10 * p10[c] + w11 * p11[c];
+  }
+}
+
+FeatureMap ComputeFeatureMap(const FeatureMapOptions& options, const cv::Mat& image) {
+  options.Check();
+  if (image.empty()) ThrowError("feature map: empty image");
+  const int depth = image.depth();
+  if ((depth != CV_8U && depth != CV_16U && depth != CV_32F) ||
+      (image.channels() != 1 && image.channels() != 3 && image.channels() != 4)) {
+    ThrowError("feature map: unsupported image type {} (need 8U/16U/32F with 1, 3 or 4 channels)",
+               image.type());
+  }
+  const cv::Mat grey = ToGrey(image);
+  std::vector<cv::Mat> channels;
+  switch (options.type) {
+    case FeatureMapType::kIntensityGradient:
+      channels = IntensityGradientChannels(grey, options.base_sigma);
+      break;
+    case FeatureMapType::kLocalJet: channels = LocalJetChannels(grey, options.base_sigma); break;
+    case FeatureMapType::kDaisy: channels = DaisyChannels(grey, options.base_sigma); break;
+  }
+  const int num_channels = static_cast<int>(channels.size());
+  FeatureMap map(grey.cols, grey.rows, num_channels);
+  std::vector<const float*> rows(channels.size());
+  for (int r = 0; r < grey.rows; ++r) {
+    for (int c = 0; c < num_channels; ++c) rows[c] = channels[c].ptr<float>(r);
+    for (int col = 0; col < grey.cols; ++col) {
+      float* out = map.Pixel(col, r);
+      float mean = 0.0f;
+      for (int c = 0; c < num_channels; ++c) {
+        out[c] = rows[c][col];
+        mean += out[c];
+      }
+      mean = options.center_channels ? mean / static_cast<float>(num_channels) : 0.0f;
+      float norm2 = 0.0f;
+      for (int c = 0; c < num_channels; ++c) {
+        out[c] -= mean;
+        norm2 += out[c] * out[c];
+      }
+      // The floor keeps flat regions near zero instead of amplifying noise.
+      const float scale = 1.0f / std::sqrt(norm2 + 1e-8f);
+      for (int c = 0; c < num_channels; ++c) out[c] *= scale;
+    }
+  }
+  return map;
+}
+
+}  // namespace densesfm

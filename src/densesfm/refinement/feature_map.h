@@ -1,0 +1,84 @@
+#pragma once
+// Dense per-pixel descriptors for track refinement without trained weights.
+// They stand in for the S2DNet hypercolumns of the paper (§3.3): each image
+// is described once, every pixel by a float32 vector of unit L2 norm, and the
+// matcher samples them bilinearly around keypoints.
+
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+namespace densesfm {
+
+enum class FeatureMapType {
+  // Multi-scale normalised intensity: difference of Gaussians and
+  // scale-normalised gradients at 5 scales, plus a coarse local contrast (16).
+  kIntensityGradient,
+  // Local jet: scale-normalised Gaussian derivatives up to order 2 at 3 scales
+  // plus difference of Gaussians (18).
+  kLocalJet,
+  // DAISY-like: rectified directional derivatives in 8 orientations, pooled
+  // with a Gaussian at the centre and on a ring of 4 points (40).
+  kDaisy,
+};
+
+std::string_view FeatureMapTypeName(FeatureMapType type);
+// Throws Error for unknown names ("intensity_gradient", "local_jet", "daisy").
+FeatureMapType FeatureMapTypeFromName(std::string_view name);
+
+struct FeatureMapOptions {
+  FeatureMapType type = FeatureMapType::kDaisy;
+  // Pixels; all filter scales are multiples of it (larger images -> larger).
+  double base_sigma = 1.0;
+  // Subtract each pixel's channel mean before normalising, so that cosine
+  // similarities use the full [-1, 1] range (histograms are non-negative).
+  bool center_channels = true;
+
+  int NumChannels() const;
+  void Check() const;
+};
+
+// Row-major, channels interleaved: pixel (col, row) starts at
+// data()[(row * width + col) * channels].
+class FeatureMap {
+ public:
+  FeatureMap() = default;
+  FeatureMap(int width, int height, int channels);
+
+  int width() const { return width_; }
+  int height() const { return height_; }
+  int channels() const { return channels_; }
+  bool empty() const { return data_.empty(); }
+  const float* data() const { return data_.data(); }
+  float* Pixel(int col, int row) { return &data_[Offset(col, row)]; }
+  const float* Pixel(int col, int row) const { return &data_[Offset(col, row)]; }
+  size_t MemoryBytes() const { return data_.size() * sizeof(float); }
+
+  // Bilinear sample at pixel position xy in the COLMAP convention (centre of
+  // the top-left pixel at (0.5, 0.5)); positions outside are clamped to the
+  // border. Writes channels() floats; the result is not renormalised.
+  void Sample(double x, double y, float* out) const;
+  // True when xy (COLMAP convention) lies inside the image.
+  bool Contains(double x, double y) const {
+    return x >= 0.0 && y >= 0.0 && x <= width_ && y <= height_;
+  }
+
+ private:
+  size_t Offset(int col, int row) const {
+    return (static_cast<size_t>(row) * static_cast<size_t>(width_) + static_cast<size_t>(col)) *
+           static_cast<size_t>(channels_);
+  }
+
+  int width_ = 0;
+  int height_ = 0;
+  int channels_ = 0;
+  std::vector<float> data_;
+};
+
+// Image: CV_8U, CV_16U or CV_32F (values in [0, 1] for float), 1, 3 or 4
+// channels (BGR order as OpenCV reads them). Throws Error for other types.
+FeatureMap ComputeFeatureMap(const FeatureMapOptions& options, const cv::Mat& image);
+
+}  // namespace densesfm

@@ -1,0 +1,80 @@
+#pragma once
+// Multi-view kernelized matching of one track (paper §3.3, Fig. 5) without a
+// trained decoder. For each query view a Gaussian process is conditioned on
+// the query window's features (inputs) and the encoding of their pixel
+// coordinates (targets); its posterior at every candidate reference pixel
+// gives where that pixel lands in the query and how certain that is:
+//   mean(r) = k_rQ (K_QQ + s2 I)^-1 chi_Q,   var(r) = 1 - k_rQ (K_QQ + s2 I)^-1 k_Qr,
+// with k(a, b) = exp((cos(f_a, f_b) - 1) / T), solved by Cholesky (LLT).
+// The encoding chi is the (infinite) Fourier feature map of a Gaussian kernel
+// on pixel offsets, so the posterior mean is decoded by its inner products
+// with the C x C anchor encodings: score_a = sum_j alpha_j exp(-|x_j - a|^2 / 2 s_e^2).
+
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "densesfm/refinement/feature_map.h"
+
+namespace densesfm {
+
+struct KernelMatcherOptions {
+  int search_window = 15;    // W: query window side in pixels (odd); paper 15 -> 11.
+  int reference_window = 7;  // w: candidate reference positions per side (odd); 7 -> 3.
+  int num_anchors = 7;       // C: anchors per side, spread evenly over the query window.
+  // Spacing of the GP's training pixels in the query window. 1 uses every
+  // pixel (W^2 of them, slow); 2 is about 10x faster.
+  int query_stride = 1;
+  double kernel_temperature = 0.2;  // T of the release (tau = 5).
+  double gp_noise = 0.1;            // sigma_n^2.
+  // Bandwidth of the coordinate-encoding kernel in pixels; 0 = anchor spacing.
+  double encoding_sigma = 0.0;
+  // Anchor scores below this fraction of the best one get zero probability.
+  double anchor_floor = 0.1;
+
+  double AnchorSpacing() const {
+    return static_cast<double>(search_window - 1) / static_cast<double>(num_anchors - 1);
+  }
+  void Check() const;
+};
+
+struct MatchView {
+  const FeatureMap* features = nullptr;
+  Eigen::Vector2d xy = Eigen::Vector2d::Zero();  // COLMAP pixel convention.
+};
+
+struct MultiViewMatch {
+  Eigen::Vector2d reference_xy = Eigen::Vector2d::Zero();
+  double reference_score = 0.0;  // Sum of query confidences at the chosen position.
+  std::vector<Eigen::Vector2d> query_xy;
+  std::vector<double> confidence;  // Per query in [0, 1]; 0 = not matched (xy unchanged).
+};
+
+// Not thread-safe (it keeps scratch buffers): use one per thread.
+class MultiViewKernelMatcher {
+ public:
+  explicit MultiViewKernelMatcher(const KernelMatcherOptions& options);
+  const KernelMatcherOptions& options() const { return options_; }
+
+  // fix_reference keeps the reference keypoint (used once it was moved in an
+  // earlier bag of the same track).
+  MultiViewMatch Match(const MatchView& reference, const std::vector<MatchView>& queries,
+                       bool fix_reference = false);
+
+ private:
+  using MatrixXf = Eigen::MatrixXf;
+  void SamplePatch(const MatchView& view, const std::vector<Eigen::Vector2d>& offsets,
+                   MatrixXf* features) const;
+
+  KernelMatcherOptions options_;
+  std::vector<Eigen::Vector2d> query_offsets_;      // GP training pixels (n).
+  std::vector<Eigen::Vector2d> reference_offsets_;  // Candidates (w^2).
+  std::vector<Eigen::Vector2d> anchors_;            // C^2 offsets in the query window.
+  MatrixXf anchor_kernel_;  // n x C^2: encoding inner products <chi(x_j), chi(a)>.
+  // Scratch.
+  MatrixXf reference_features_, query_features_, k_qq_, k_qr_, scores_;
+  std::vector<MatrixXf> query_scores_;
+  std::vector<Eigen::VectorXf> query_confidence_;
+};
+
+}  // namespace densesfm

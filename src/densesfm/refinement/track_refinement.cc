@@ -1,0 +1,279 @@
+#include "densesfm/refinement/track_refinement.h"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <memory>
+#include <mutex>
+
+#include <fmt/format.h>
+
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+namespace {
+
+double SecondsSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+int ThreadCount(int num_threads) { return num_threads > 0 ? num_threads : omp_get_max_threads(); }
+
+// f / depth of each track element; <= 0 when the point is behind the camera.
+std::vector<double> TrackScales(const Reconstruction& reconstruction, const Point3D& point) {
+  std::vector<double> scales;
+  scales.reserve(point.track.size());
+  for (const TrackElement& element : point.track) {
+    const Image& image = reconstruction.GetImage(element.image_id);
+    const double depth = (image.cam_from_world * point.xyz).z();
+    scales.push_back(depth > 0.0 ? reconstruction.CameraOf(image).MeanFocalLength() / depth
+                                 : 0.0);
+  }
+  return scales;
+}
+
+struct TrackResult {
+  std::vector<ObservationRefinement> observations;
+  bool refined = false;
+};
+
+}  // namespace
+
+void TrackRefinementOptions::Check() const {
+  matcher.Check();
+  features.Check();
+  DENSESFM_CHECK_OPTION("track refinement", max_bag_size >= 2);
+  DENSESFM_CHECK_OPTION("track refinement", min_confidence >= 0.0 && min_confidence <= 1.0);
+  DENSESFM_CHECK_OPTION("track refinement", num_threads == -1 || num_threads >= 1);
+}
+
+std::string TrackRefinementStats::Report() const {
+  return fmt::format(
+      "refined {}/{} tracks, moved {}/{} observations by {:.3f} px on average, mean confidence "
+      "{:.3f}, features {:.2f} s, matching {:.2f} s ({:.0f} tracks/s)",
+      num_tracks_refined, num_tracks, num_observations_moved, num_observations, mean_movement_px,
+      mean_confidence, feature_seconds, match_seconds, TracksPerSecond());
+}
+
+FeatureMapSet ComputeFeatureMaps(const FeatureMapOptions& options, const ImageLoader& loader,
+                                 const Reconstruction& reconstruction, int num_threads) {
+  options.Check();
+  std::vector<image_t> image_ids;
+  for (const auto& [image_id, image] : reconstruction.Images()) {
+    if (image.NumPoints3D() > 0) image_ids.push_back(image_id);
+  }
+  std::vector<FeatureMap> maps(image_ids.size());
+  std::exception_ptr failure;
+  std::mutex mutex;
+#pragma omp parallel for schedule(dynamic, 1) num_threads(ThreadCount(num_threads))
+  for (size_t k = 0; k < image_ids.size(); ++k) {
+    try {
+      const Image& image = reconstruction.GetImage(image_ids[k]);
+      const Camera& camera = reconstruction.CameraOf(image);
+      cv::Mat pixels;
+      {
+        const std::lock_guard<std::mutex> lock(mutex);
+        if (failure) continue;
+        pixels = loader(image.image_id);
+      }
+      if (pixels.empty()) ThrowError("refinement: no image for '{}' (id {})", image.name, image.image_id);
+      if (static_cast<uint64_t>(pixels.cols) != camera.width ||
+          static_cast<uint64_t>(pixels.rows) != camera.height) {
+        ThrowError("refinement: image '{}' is {}x{} but its camera is {}x{}", image.name,
+                   pixels.cols, pixels.rows, camera.width, camera.height);
+      }
+      maps[k] = ComputeFeatureMap(options, pixels);
+    } catch (...) {
+      const std::lock_guard<std::mutex> lock(mutex);
+      if (!failure) failure = std::current_exception();
+    }
+  }
+  if (failure) std::rethrow_exception(failure);
+  FeatureMapSet result;
+  for (size_t k = 0; k < image_ids.size(); ++k) result.emplace(image_ids[k], std::move(maps[k]));
+  return result;
+}
+
+size_t SelectReferenceElement(const Reconstruction& reconstruction, const Point3D& point) {
+  const std::vector<double> scales = TrackScales(reconstruction, point);
+  std::vector<size_t> order;
+  for (size_t k = 0; k < scales.size(); ++k) {
+    if (scales[k] > 0.0) order.push_back(k);
+  }
+  if (order.empty()) return 0;
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    return scales[a] < scales[b] || (scales[a] == scales[b] && a < b);
+  });
+  return order[(order.size() - 1) / 2];
+}
+
+std::vector<std::vector<size_t>> MakeTrackBags(const Reconstruction& reconstruction,
+                                               const Point3D& point, size_t reference,
+                                               int max_bag_size) {
+  if (max_bag_size < 2) ThrowError("refinement: bag size {} < 2", max_bag_size);
+  const std::vector<double> scales = TrackScales(reconstruction, point);
+  const double reference_scale = scales.at(reference);
+  auto scale_gap = [&](size_t k) {
+    return scales[k] > 0.0 && reference_scale > 0.0 ? std::abs(std::log(scales[k] / reference_scale))
+                                                    : 1e9;
+  };
+  std::vector<size_t> queries;
+  for (size_t k = 0; k < point.track.size(); ++k) {
+    if (k != reference) queries.push_back(k);
+  }
+  std::stable_sort(queries.begin(), queries.end(),
+                   [&](size_t a, size_t b) { return scale_gap(a) < scale_gap(b); });
+  std::vector<std::vector<size_t>> bags;
+  const auto per_bag = static_cast<size_t>(max_bag_size - 1);
+  for (size_t start = 0; start < queries.size(); start += per_bag) {
+    const size_t end = std::min(queries.size(), start + per_bag);
+    bags.emplace_back(queries.begin() + static_cast<std::ptrdiff_t>(start),
+                      queries.begin() + static_cast<std::ptrdiff_t>(end));
+  }
+  return bags;
+}
+
+TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
+                                  const FeatureMapSet& feature_maps,
+                                  Reconstruction* reconstruction,
+                                  const RefinementProgress& progress,
+                                  std::vector<ObservationRefinement>* details) {
+  options.Check();
+  if (reconstruction == nullptr) ThrowError("refinement: no reconstruction given");
+  const auto start = std::chrono::steady_clock::now();
+  std::vector<point3D_t> point_ids;
+  for (const auto& [point_id, point] : reconstruction->Points3D()) {
+    if (point.track.size() >= 2) point_ids.push_back(point_id);
+  }
+
+  const int num_threads = ThreadCount(options.num_threads);
+  std::vector<std::unique_ptr<MultiViewKernelMatcher>> matchers(static_cast<size_t>(num_threads));
+  std::vector<TrackResult> results(point_ids.size());
+  std::atomic<size_t> done{0};
+  std::mutex progress_mutex;
+  std::exception_ptr failure;
+  const Reconstruction& model = *reconstruction;
+  auto find_map = [&](image_t image_id) -> const FeatureMap* {
+    const auto it = feature_maps.find(image_id);
+    return it == feature_maps.end() ? nullptr : &it->second;
+  };
+
+#pragma omp parallel for schedule(dynamic, 64) num_threads(num_threads)
+  for (size_t t = 0; t < point_ids.size(); ++t) {
+    try {
+      auto& matcher = matchers[static_cast<size_t>(omp_get_thread_num())];
+      if (!matcher) matcher = std::make_unique<MultiViewKernelMatcher>(options.matcher);
+      const point3D_t point_id = point_ids[t];
+      const Point3D& point = model.GetPoint3D(point_id);
+      TrackResult& result = results[t];
+      result.observations.resize(point.track.size());
+      for (size_t k = 0; k < point.track.size(); ++k) {
+        const TrackElement& element = point.track[k];
+        ObservationRefinement& observation = result.observations[k];
+        observation.point3D_id = point_id;
+        observation.image_id = element.image_id;
+        observation.point2D_idx = element.point2D_idx;
+        observation.old_xy = model.GetImage(element.image_id).points2D.at(element.point2D_idx).xy;
+        observation.new_xy = observation.old_xy;
+      }
+      const size_t reference = SelectReferenceElement(model, point);
+      result.observations[reference].is_reference = true;
+      MatchView reference_view{find_map(point.track[reference].image_id),
+                               result.observations[reference].old_xy};
+      bool reference_moved = false;
+      std::vector<MatchView> query_views;
+      for (const std::vector<size_t>& bag :
+           MakeTrackBags(model, point, reference, options.max_bag_size)) {
+        query_views.clear();
+        for (const size_t k : bag) {
+          query_views.push_back({find_map(point.track[k].image_id), result.observations[k].old_xy});
+        }
+        // Once a bag moved the reference, later bags match against that position.
+        const MultiViewMatch match = matcher->Match(reference_view, query_views, reference_moved);
+        bool accepted = false;
+        for (size_t i = 0; i < bag.size(); ++i) {
+          if (match.confidence[i] <= 0.0 || match.confidence[i] < options.min_confidence) continue;
+          ObservationRefinement& observation = result.observations[bag[i]];
+          observation.new_xy = match.query_xy[i];
+          observation.confidence = match.confidence[i];
+          accepted = true;
+        }
+        if (accepted && !reference_moved) {
+          reference_view.xy = match.reference_xy;
+          result.observations[reference].new_xy = match.reference_xy;
+          result.observations[reference].confidence = match.reference_score;
+          reference_moved = true;
+        }
+        result.refined = result.refined || accepted;
+      }
+      const size_t count = done.fetch_add(1) + 1;
+      if (progress && (count % 1024 == 0 || count == point_ids.size())) {
+        const std::lock_guard<std::mutex> lock(progress_mutex);
+        progress(count, point_ids.size());
+      }
+    } catch (...) {
+      const std::lock_guard<std::mutex> lock(progress_mutex);
+      if (!failure) failure = std::current_exception();
+    }
+  }
+  if (failure) std::rethrow_exception(failure);
+
+  TrackRefinementStats stats;
+  stats.num_tracks = point_ids.size();
+  double movement_sum = 0.0, confidence_sum = 0.0;
+  size_t num_confident = 0;
+  for (const TrackResult& result : results) {
+    stats.num_tracks_refined += result.refined ? 1 : 0;
+    for (const ObservationRefinement& observation : result.observations) {
+      ++stats.num_observations;
+      if (!observation.is_reference && observation.confidence > 0.0) {
+        confidence_sum += observation.confidence;
+        ++num_confident;
+      }
+      if (observation.new_xy == observation.old_xy) continue;
+      reconstruction->GetImage(observation.image_id).points2D[observation.point2D_idx].xy =
+          observation.new_xy;
+      ++stats.num_observations_moved;
+      movement_sum += (observation.new_xy - observation.old_xy).norm();
+    }
+    if (details != nullptr) {
+      details->insert(details->end(), result.observations.begin(), result.observations.end());
+    }
+  }
+  if (stats.num_observations_moved > 0) {
+    stats.mean_movement_px = movement_sum / static_cast<double>(stats.num_observations_moved);
+  }
+  if (num_confident > 0) stats.mean_confidence = confidence_sum / static_cast<double>(num_confident);
+  stats.match_seconds = SecondsSince(start);
+  return stats;
+}
+
+TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
+                                  const ImageLoader& loader, Reconstruction* reconstruction,
+                                  const RefinementProgress& progress) {
+  options.Check();
+  if (reconstruction == nullptr) ThrowError("refinement: no reconstruction given");
+  const auto start = std::chrono::steady_clock::now();
+  const FeatureMapSet maps =
+      ComputeFeatureMaps(options.features, loader, *reconstruction, options.num_threads);
+  const double feature_seconds = SecondsSince(start);
+  TrackRefinementStats stats = RefineTracks(options, maps, reconstruction, progress);
+  stats.feature_seconds = feature_seconds;
+  return stats;
+}
+
+TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
+                                  const std::vector<cv::Mat>& images,
+                                  Reconstruction* reconstruction,
+                                  const RefinementProgress& progress) {
+  const ImageLoader loader = [&](image_t image_id) {
+    return image_id < images.size() ? images[image_id] : cv::Mat();
+  };
+  return RefineTracks(options, loader, reconstruction, progress);
+}
+
+}  // namespace densesfm

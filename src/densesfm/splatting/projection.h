@@ -1,0 +1,237 @@
+#pragma once
+// EWA projection of one Gaussian and its backward (gaussian-splatting.md §2,
+// §4). Internal to the splatting library.
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/Core>
+
+#include "densesfm/splatting/rasterizer.h"
+
+namespace densesfm {
+
+template <typename T>
+struct ProjectionConstants {
+  T lim_x_neg, lim_x_pos, lim_y_neg, lim_y_pos;  // Jacobian clamp on x/z and y/z.
+  T near_plane;
+  Eigen::Matrix<T, 3, 1> center;
+};
+
+template <typename T>
+ProjectionConstants<T> MakeProjectionConstants(const RenderCamera<T>& cam,
+                                               const RenderSettings& settings) {
+  ProjectionConstants<T> pc;
+  // gsplat's asymmetric limits: the image border plus 30% of the half field of view.
+  const T tan_x = T(0.5) * T(cam.width) / cam.fx, tan_y = T(0.5) * T(cam.height) / cam.fy;
+  pc.lim_x_pos = (T(cam.width) - cam.cx) / cam.fx + T(0.3) * tan_x;
+  pc.lim_x_neg = cam.cx / cam.fx + T(0.3) * tan_x;
+  pc.lim_y_pos = (T(cam.height) - cam.cy) / cam.fy + T(0.3) * tan_y;
+  pc.lim_y_neg = cam.cy / cam.fy + T(0.3) * tan_y;
+  pc.near_plane = T(settings.near_plane);
+  pc.center = cam.Center();
+  return pc;
+}
+
+constexpr double kDilation = 0.3;  // px², added to the 2D covariance.
+
+template <typename T>
+Eigen::Matrix<T, 3, 3> QuatToRotation(T w, T x, T y, T z) {
+  Eigen::Matrix<T, 3, 3> R;
+  R << T(1) - T(2) * (y * y + z * z), T(2) * (x * y - w * z), T(2) * (x * z + w * y),
+      T(2) * (x * y + w * z), T(1) - T(2) * (x * x + z * z), T(2) * (y * z - w * x),
+      T(2) * (x * z - w * y), T(2) * (y * z + w * x), T(1) - T(2) * (x * x + y * y);
+  return R;
+}
+
+// Quantities of the projection that forward and backward share.
+template <typename T>
+struct ProjectionState {
+  Eigen::Matrix<T, 3, 1> t_c;      // Camera-space mean.
+  Eigen::Matrix<T, 3, 3> Rq, M, Sigma_c;
+  Eigen::Matrix<T, 3, 1> scale;
+  Eigen::Matrix<T, 2, 3> J;
+  T tx, ty;                        // Clamped x, y used in J.
+  bool clamp_x, clamp_y;
+  T qnorm;
+  Eigen::Matrix<T, 4, 1> qhat;
+  Eigen::Matrix<T, 2, 2> Sigma2;   // Dilated.
+  T det;
+  Eigen::Matrix<T, 2, 2> Q;        // Conic.
+  Eigen::Matrix<T, 3, 1> dir;      // View direction for SH (unit), dir_norm its length.
+  T dir_norm;
+  T raw_rgb[3];                    // Before the max(0, .) clamp.
+};
+
+// Fills state; returns false when culled (behind the near plane or degenerate).
+template <typename T>
+bool ComputeProjection(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& cam,
+                       const ProjectionConstants<T>& pc, int sh_degree, ProjectionState<T>* st) {
+  const Eigen::Map<const Eigen::Matrix<T, 3, 1>> mu(&g.mean[3 * i]);
+  st->t_c = cam.rotation * mu + cam.translation;
+  const T x = st->t_c.x(), y = st->t_c.y(), z = st->t_c.z();
+  if (!(z >= pc.near_plane)) return false;
+  for (int j = 0; j < 3; ++j) st->scale[j] = std::exp(g.log_scale[3 * i + j]);
+  const T* q = &g.quat[4 * i];
+  st->qnorm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+  if (!(st->qnorm > T(0))) return false;
+  st->qhat << q[0] / st->qnorm, q[1] / st->qnorm, q[2] / st->qnorm, q[3] / st->qnorm;
+  st->Rq = QuatToRotation(st->qhat[0], st->qhat[1], st->qhat[2], st->qhat[3]);
+  st->M = st->Rq * st->scale.asDiagonal();
+  st->Sigma_c = cam.rotation * (st->M * st->M.transpose()) * cam.rotation.transpose();
+  const T rx = x / z, ry = y / z;
+  st->clamp_x = rx < -pc.lim_x_neg || rx > pc.lim_x_pos;
+  st->clamp_y = ry < -pc.lim_y_neg || ry > pc.lim_y_pos;
+  st->tx = z * std::clamp(rx, -pc.lim_x_neg, pc.lim_x_pos);
+  st->ty = z * std::clamp(ry, -pc.lim_y_neg, pc.lim_y_pos);
+  st->J << cam.fx / z, T(0), -cam.fx * st->tx / (z * z), T(0), cam.fy / z,
+      -cam.fy * st->ty / (z * z);
+  st->Sigma2 = st->J * st->Sigma_c * st->J.transpose();
+  st->Sigma2(0, 0) += T(kDilation);
+  st->Sigma2(1, 1) += T(kDilation);
+  const T a = st->Sigma2(0, 0), b = st->Sigma2(0, 1), c = st->Sigma2(1, 1);
+  st->det = a * c - b * b;
+  if (!(st->det > T(0))) return false;
+  st->Q << c / st->det, -b / st->det, -b / st->det, a / st->det;
+  // View-dependent colour: degree 0 (DC) or 1.
+  const int stride = g.sh_stride();
+  const T* f = &g.sh[static_cast<size_t>(stride) * i];
+  const Eigen::Matrix<T, 3, 1> v = mu - pc.center;
+  st->dir_norm = v.norm();
+  st->dir = st->dir_norm > T(0) ? Eigen::Matrix<T, 3, 1>(v / st->dir_norm)
+                                : Eigen::Matrix<T, 3, 1>(T(0), T(0), T(1));
+  for (int ch = 0; ch < 3; ++ch) {
+    T value = T(kShC0) * f[ch];
+    if (sh_degree >= 1 && g.sh_degree >= 1) {
+      value += T(kShC1) * (-st->dir.y() * f[3 + ch] + st->dir.z() * f[6 + ch] -
+                           st->dir.x() * f[9 + ch]);
+    }
+    st->raw_rgb[ch] = value + T(0.5);
+  }
+  return true;
+}
+
+template <typename T>
+void ProjectGaussian(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& cam,
+                     const ProjectionConstants<T>& pc, int sh_degree, Splat<T>* s, T* depth,
+                     ProjectionState<T>* state_out) {
+  ProjectionState<T> local;
+  ProjectionState<T>* st = state_out != nullptr ? state_out : &local;
+  s->x0 = 1;
+  s->x1 = 0;
+  s->y0 = 1;
+  s->y1 = 0;
+  *depth = T(0);
+  if (!ComputeProjection(g, i, cam, pc, sh_degree, st)) return;
+  const T x = st->t_c.x(), y = st->t_c.y(), z = st->t_c.z();
+  s->u = cam.fx * x / z + cam.cx;
+  s->v = cam.fy * y / z + cam.cy;
+  s->conic[0] = st->Q(0, 0);
+  s->conic[1] = st->Q(0, 1);
+  s->conic[2] = st->Q(1, 1);
+  s->opacity = i < g.num_fixed ? T(1) : T(1) / (T(1) + std::exp(-g.opacity_logit[i]));
+  for (int ch = 0; ch < 3; ++ch) s->rgb[ch] = std::max(T(0), st->raw_rgb[ch]);
+  *depth = z;
+  const T a = st->Sigma2(0, 0), c = st->Sigma2(1, 1);
+  const T mid = T(0.5) * (a + c);
+  const T lambda = mid + std::sqrt(std::max(T(0.1), mid * mid - st->det));
+  const T r = std::ceil(T(3) * std::sqrt(lambda));
+  // Pixel j's centre is j + 0.5; keep centres within [u - r, u + r].
+  const T fx0 = std::ceil(s->u - r - T(0.5)), fx1 = std::floor(s->u + r - T(0.5));
+  const T fy0 = std::ceil(s->v - r - T(0.5)), fy1 = std::floor(s->v + r - T(0.5));
+  if (!(fx1 >= T(0) && fy1 >= T(0) && fx0 <= T(cam.width - 1) && fy0 <= T(cam.height - 1))) {
+    return;
+  }
+  s->x0 = static_cast<int32_t>(std::max(fx0, T(0)));
+  s->x1 = static_cast<int32_t>(std::min(fx1, T(cam.width - 1)));
+  s->y0 = static_cast<int32_t>(std::max(fy0, T(0)));
+  s->y1 = static_cast<int32_t>(std::min(fy1, T(cam.height - 1)));
+}
+
+// Chains the splat gradients sg (du, dv, dQ00, dQ01, dQ11, d_opacity,
+// d_rgb[3]) of trainable Gaussian i back to its parameters.
+template <typename T>
+void BackpropGaussian(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& cam,
+                      const ProjectionConstants<T>& pc, int sh_degree, const T* sg,
+                      GaussianGradients<T>* grads) {
+  using Vec3 = Eigen::Matrix<T, 3, 1>;
+  using Mat3 = Eigen::Matrix<T, 3, 3>;
+  using Mat2 = Eigen::Matrix<T, 2, 2>;
+  ProjectionState<T> st;
+  if (!ComputeProjection(g, i, cam, pc, sh_degree, &st)) return;
+  const size_t k = i - g.num_fixed;
+  const T x = st.t_c.x(), y = st.t_c.y(), z = st.t_c.z();
+  const T fx = cam.fx, fy = cam.fy;
+  // Conic -> Sigma2 (dilation is a constant).
+  Mat2 GQ;
+  GQ << sg[2], T(0.5) * sg[3], T(0.5) * sg[3], sg[4];
+  const Mat2 dSigma2 = -st.Q * GQ * st.Q;
+  // Sigma2 -> Sigma_c and J.
+  const Mat3 dSigma_c = st.J.transpose() * dSigma2 * st.J;
+  const Eigen::Matrix<T, 2, 3> dJ = T(2) * dSigma2 * st.J * st.Sigma_c;
+  // Mean and J -> t_c.
+  Vec3 dt(fx / z * sg[0], fy / z * sg[1], -(fx * x * sg[0] + fy * y * sg[1]) / (z * z));
+  const T z2 = z * z, z3 = z2 * z;
+  if (!st.clamp_x) {
+    dt.x() += -fx / z2 * dJ(0, 2);
+  } else {
+    dt.z() += -fx * st.tx / z3 * dJ(0, 2);
+  }
+  if (!st.clamp_y) {
+    dt.y() += -fy / z2 * dJ(1, 2);
+  } else {
+    dt.z() += -fy * st.ty / z3 * dJ(1, 2);
+  }
+  dt.z() += -fx / z2 * dJ(0, 0) - fy / z2 * dJ(1, 1) + T(2) * fx * st.tx / z3 * dJ(0, 2) +
+            T(2) * fy * st.ty / z3 * dJ(1, 2);
+  Vec3 dmu = cam.rotation.transpose() * dt;
+  // Sigma = M M^T, M = Rq diag(s).
+  const Mat3 dSigma = cam.rotation.transpose() * dSigma_c * cam.rotation;
+  const Mat3 dM = (dSigma + dSigma.transpose()) * st.M;
+  for (int j = 0; j < 3; ++j) {
+    T ds = T(0);
+    for (int r = 0; r < 3; ++r) ds += st.Rq(r, j) * dM(r, j);
+    grads->log_scale[3 * k + j] += st.scale[j] * ds;
+  }
+  const Mat3 G = dM * st.scale.asDiagonal();
+  const T w = st.qhat[0], qx = st.qhat[1], qy = st.qhat[2], qz = st.qhat[3];
+  Eigen::Matrix<T, 4, 1> dqhat;
+  dqhat[0] = T(2) * (qx * (G(2, 1) - G(1, 2)) + qy * (G(0, 2) - G(2, 0)) + qz * (G(1, 0) - G(0, 1)));
+  dqhat[1] = T(2) * (T(-2) * qx * (G(1, 1) + G(2, 2)) + qy * (G(1, 0) + G(0, 1)) +
+                     qz * (G(2, 0) + G(0, 2)) + w * (G(2, 1) - G(1, 2)));
+  dqhat[2] = T(2) * (qx * (G(1, 0) + G(0, 1)) - T(2) * qy * (G(0, 0) + G(2, 2)) +
+                     qz * (G(2, 1) + G(1, 2)) + w * (G(0, 2) - G(2, 0)));
+  dqhat[3] = T(2) * (qx * (G(2, 0) + G(0, 2)) + qy * (G(2, 1) + G(1, 2)) -
+                     T(2) * qz * (G(0, 0) + G(1, 1)) + w * (G(1, 0) - G(0, 1)));
+  const Eigen::Matrix<T, 4, 1> dq = (dqhat - st.qhat * st.qhat.dot(dqhat)) / st.qnorm;
+  for (int j = 0; j < 4; ++j) grads->quat[4 * k + j] += dq[j];
+  // Opacity.
+  const T o = T(1) / (T(1) + std::exp(-g.opacity_logit[i]));
+  grads->opacity_logit[k] += o * (T(1) - o) * sg[5];
+  // SH; the direction term feeds back into the mean.
+  const int stride = g.sh_stride();
+  const T* f = &g.sh[static_cast<size_t>(stride) * i];
+  T* df = &grads->sh[static_cast<size_t>(stride) * k];
+  Vec3 ddir = Vec3::Zero();
+  for (int ch = 0; ch < 3; ++ch) {
+    const T dc = st.raw_rgb[ch] < T(0) ? T(0) : sg[6 + ch];
+    df[ch] += T(kShC0) * dc;
+    if (sh_degree >= 1 && g.sh_degree >= 1) {
+      df[3 + ch] += -T(kShC1) * st.dir.y() * dc;
+      df[6 + ch] += T(kShC1) * st.dir.z() * dc;
+      df[9 + ch] += -T(kShC1) * st.dir.x() * dc;
+      ddir.x() += -T(kShC1) * f[9 + ch] * dc;
+      ddir.y() += -T(kShC1) * f[3 + ch] * dc;
+      ddir.z() += T(kShC1) * f[6 + ch] * dc;
+    }
+  }
+  if (st.dir_norm > T(0)) dmu += (ddir - st.dir * st.dir.dot(ddir)) / st.dir_norm;
+  for (int j = 0; j < 3; ++j) grads->mean[3 * k + j] += dmu[j];
+}
+
+// Projection + depth sort + tile binning (the first half of RenderForward).
+template <typename T>
+void ProjectAndBin(const GaussiansT<T>& g, const RenderCamera<T>& cam,
+                   const RenderSettings& settings, RenderResult<T>* r);
+
+}  // namespace densesfm

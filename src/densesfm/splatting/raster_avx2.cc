@@ -1,0 +1,137 @@
+// AVX2 + FMA raster kernels (this file alone is compiled with -mavx2 -mfma;
+// callers dispatch with __builtin_cpu_supports). A tile row of 16 pixels is
+// two 8-lane halves; lanes outside the Gaussian's box or already finished are
+// masked, which reproduces the scalar loop exactly up to exp() rounding.
+#include "densesfm/splatting/raster_kernels.h"
+
+#if defined(__AVX2__) && defined(__FMA__)
+#include <immintrin.h>
+#endif
+
+namespace densesfm::raster_internal {
+
+#if defined(__AVX2__) && defined(__FMA__)
+
+bool Avx2Compiled() { return true; }
+
+namespace {
+
+// exp for x in [-30, 0] (Cephes polynomial, ~1 ulp); inputs are clamped.
+inline __m256 Exp(__m256 x) {
+  x = _mm256_max_ps(x, _mm256_set1_ps(-30.0f));
+  const __m256 fx = _mm256_floor_ps(_mm256_fmadd_ps(x, _mm256_set1_ps(1.44269504088896341f),
+                                                    _mm256_set1_ps(0.5f)));
+  x = _mm256_fnmadd_ps(fx, _mm256_set1_ps(0.693359375f), x);
+  x = _mm256_fnmadd_ps(fx, _mm256_set1_ps(-2.12194440e-4f), x);
+  __m256 y = _mm256_set1_ps(1.9875691500E-4f);
+  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(1.3981999507E-3f));
+  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(8.3334519073E-3f));
+  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(4.1665795894E-2f));
+  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(1.6666665459E-1f));
+  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(5.0000001201E-1f));
+  y = _mm256_fmadd_ps(y, _mm256_mul_ps(x, x), _mm256_add_ps(x, _mm256_set1_ps(1.0f)));
+  const __m256i n = _mm256_slli_epi32(
+      _mm256_add_epi32(_mm256_cvtps_epi32(fx), _mm256_set1_epi32(127)), 23);
+  return _mm256_mul_ps(y, _mm256_castsi256_ps(n));
+}
+
+}  // namespace
+
+void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
+                     const TileRect& tile, float* T_buf, float* C_buf, int32_t* last) {
+  alignas(32) int32_t done[kTilePixels];
+  for (int p = 0; p < kTilePixels; ++p) {
+    T_buf[p] = 1.0f;
+    C_buf[p] = C_buf[kTilePixels + p] = C_buf[2 * kTilePixels + p] = 0.0f;
+    last[p] = 0;
+    // Lanes outside a partial tile count as finished.
+    done[p] = ((p % kTileSize) < tile.w && (p / kTileSize) < tile.h) ? 0 : -1;
+  }
+  int active = tile.w * tile.h;
+  const __m256 lane = _mm256_setr_ps(0.5f, 1.5f, 2.5f, 3.5f, 4.5f, 5.5f, 6.5f, 7.5f);
+  const __m256i lane_i = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
+  const __m256 max_alpha = _mm256_set1_ps(static_cast<float>(kMaxAlpha));
+  const __m256 min_alpha = _mm256_set1_ps(static_cast<float>(kMinAlpha));
+  const __m256 min_T = _mm256_set1_ps(static_cast<float>(kMinTransmittance));
+  for (int k = 0; k < count && active > 0; ++k) {
+    const Splat<float>& s = splats[ids[k]];
+    const int ya = std::max(s.y0, tile.y0), yb = std::min(s.y1, tile.y0 + tile.h - 1);
+    const int xa = std::max(s.x0, tile.x0) - tile.x0, xb = std::min(s.x1, tile.x0 + tile.w - 1) - tile.x0;
+    if (ya > yb || xa > xb) continue;
+    const __m256 u = _mm256_set1_ps(s.u), qa = _mm256_set1_ps(s.conic[0]);
+    const __m256 qb = _mm256_set1_ps(s.conic[1]), qc = _mm256_set1_ps(s.conic[2]);
+    const __m256 op = _mm256_set1_ps(s.opacity);
+    const __m256 r = _mm256_set1_ps(s.rgb[0]), g = _mm256_set1_ps(s.rgb[1]), b = _mm256_set1_ps(s.rgb[2]);
+    const __m256i kk = _mm256_set1_epi32(k + 1);
+    const int h0 = xa / 8, h1 = xb / 8;
+    for (int y = ya; y <= yb; ++y) {
+      const float dyf = s.v - (static_cast<float>(y) + 0.5f);
+      const __m256 dy = _mm256_set1_ps(dyf);
+      const __m256 cdy2 = _mm256_set1_ps(-0.5f * s.conic[2] * dyf * dyf);
+      const int row = (y - tile.y0) * kTileSize;
+      for (int half = h0; half <= h1; ++half) {
+        const int base = row + 8 * half;
+        const __m256i xi = _mm256_add_epi32(lane_i, _mm256_set1_epi32(8 * half));
+        // In box: xa <= x <= xb.
+        const __m256i in_box = _mm256_andnot_si256(
+            _mm256_or_si256(_mm256_cmpgt_epi32(_mm256_set1_epi32(xa), xi),
+                            _mm256_cmpgt_epi32(xi, _mm256_set1_epi32(xb))),
+            _mm256_set1_epi32(-1));
+        const __m256i done_v = _mm256_load_si256(reinterpret_cast<const __m256i*>(done + base));
+        __m256 mask = _mm256_castsi256_ps(_mm256_andnot_si256(done_v, in_box));
+        if (_mm256_testz_ps(mask, mask)) continue;
+        const __m256 px = _mm256_add_ps(_mm256_set1_ps(static_cast<float>(tile.x0 + 8 * half)), lane);
+        const __m256 dx = _mm256_sub_ps(u, px);
+        // power = -0.5 (a dx² + c dy²) - b dx dy
+        __m256 power = _mm256_fmadd_ps(_mm256_mul_ps(_mm256_set1_ps(-0.5f), qa), _mm256_mul_ps(dx, dx), cdy2);
+        power = _mm256_fnmadd_ps(_mm256_mul_ps(qb, dx), dy, power);
+        mask = _mm256_and_ps(mask, _mm256_cmp_ps(power, zero, _CMP_LE_OQ));
+        const __m256 alpha = _mm256_min_ps(max_alpha, _mm256_mul_ps(op, Exp(power)));
+        mask = _mm256_and_ps(mask, _mm256_cmp_ps(alpha, min_alpha, _CMP_GE_OQ));
+        if (_mm256_testz_ps(mask, mask)) continue;
+        const __m256 T = _mm256_loadu_ps(T_buf + base);
+        const __m256 test_T = _mm256_mul_ps(T, _mm256_sub_ps(one, alpha));
+        const __m256 stop = _mm256_and_ps(mask, _mm256_cmp_ps(test_T, min_T, _CMP_LT_OQ));
+        const int stop_bits = _mm256_movemask_ps(stop);
+        if (stop_bits != 0) {
+          active -= __builtin_popcount(static_cast<unsigned>(stop_bits));
+          _mm256_store_si256(reinterpret_cast<__m256i*>(done + base),
+                             _mm256_or_si256(done_v, _mm256_castps_si256(stop)));
+        }
+        const __m256 comp = _mm256_andnot_ps(stop, mask);
+        const __m256 w = _mm256_and_ps(comp, _mm256_mul_ps(alpha, T));
+        _mm256_storeu_ps(C_buf + base, _mm256_fmadd_ps(w, r, _mm256_loadu_ps(C_buf + base)));
+        float* cg = C_buf + kTilePixels + base;
+        _mm256_storeu_ps(cg, _mm256_fmadd_ps(w, g, _mm256_loadu_ps(cg)));
+        float* cb = C_buf + 2 * kTilePixels + base;
+        _mm256_storeu_ps(cb, _mm256_fmadd_ps(w, b, _mm256_loadu_ps(cb)));
+        _mm256_storeu_ps(T_buf + base, _mm256_blendv_ps(T, test_T, comp));
+        const __m256i old_last = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(last + base));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(last + base),
+                            _mm256_castps_si256(_mm256_blendv_ps(
+                                _mm256_castsi256_ps(old_last), _mm256_castsi256_ps(kk), comp)));
+      }
+    }
+  }
+}
+
+#else
+
+bool Avx2Compiled() { return false; }
+
+void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
+                     const TileRect& tile, float* T_buf, float* C_buf, int32_t* last) {
+  ForwardTileScalar(splats, ids, count, tile, T_buf, C_buf, last);
+}
+
+#endif
+
+// The backward raster has no AVX2 path yet: the scalar loop is used.
+void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, const TileRect& tile,
+                      const float* final_T, const int32_t* last, const float* g_C,
+                      const float* bg, float* splat_grads) {
+  BackwardTileScalar(splats, ids, tile, final_T, last, g_C, bg, splat_grads);
+}
+
+}  // namespace densesfm::raster_internal

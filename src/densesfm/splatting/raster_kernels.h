@@ -1,0 +1,149 @@
+#pragma once
+// Per-tile raster loops shared by the forward, backward and visibility passes.
+// Tile buffers are planar (channel-major) with kTileSize * kTileSize lanes.
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+
+#include "densesfm/splatting/rasterizer.h"
+
+namespace densesfm::raster_internal {
+
+constexpr int kTilePixels = kTileSize * kTileSize;
+constexpr double kMaxAlpha = 0.99;
+constexpr double kMinAlpha = 1.0 / 255.0;
+constexpr double kMinTransmittance = 1e-4;
+
+// Tile geometry: pixel origin and size (edge tiles are partial).
+struct TileRect {
+  int x0, y0, w, h;
+};
+
+// Gaussian weight exponent at pixel centre (x + 0.5, y + 0.5).
+template <typename T>
+inline T Power(const Splat<T>& s, int x, int y, T* dx_out, T* dy_out) {
+  const T dx = s.u - (T(x) + T(0.5));
+  const T dy = s.v - (T(y) + T(0.5));
+  *dx_out = dx;
+  *dy_out = dy;
+  return T(-0.5) * (s.conic[0] * dx * dx + s.conic[2] * dy * dy) - s.conic[1] * dx * dy;
+}
+
+// Front-to-back compositing of one tile. T_buf/last are kTilePixels long,
+// C_buf 3 * kTilePixels (planar). Writes transmittance, colour, walk length.
+template <typename T>
+void ForwardTileScalar(const Splat<T>* splats, const uint32_t* ids, int count,
+                       const TileRect& tile, T* T_buf, T* C_buf, int32_t* last) {
+  bool done[kTilePixels];
+  int active = tile.w * tile.h;
+  for (int p = 0; p < kTilePixels; ++p) {
+    T_buf[p] = T(1);
+    C_buf[p] = C_buf[kTilePixels + p] = C_buf[2 * kTilePixels + p] = T(0);
+    last[p] = 0;
+    done[p] = false;
+  }
+  for (int k = 0; k < count && active > 0; ++k) {
+    const Splat<T>& s = splats[ids[k]];
+    const int ya = std::max(s.y0, tile.y0), yb = std::min(s.y1, tile.y0 + tile.h - 1);
+    const int xa = std::max(s.x0, tile.x0), xb = std::min(s.x1, tile.x0 + tile.w - 1);
+    for (int y = ya; y <= yb; ++y) {
+      for (int x = xa; x <= xb; ++x) {
+        const int p = (y - tile.y0) * kTileSize + (x - tile.x0);
+        if (done[p]) continue;
+        T dx, dy;
+        const T power = Power(s, x, y, &dx, &dy);
+        if (power > T(0)) continue;
+        const T alpha = std::min(T(kMaxAlpha), s.opacity * std::exp(power));
+        if (alpha < T(kMinAlpha)) continue;
+        const T test_T = T_buf[p] * (T(1) - alpha);
+        if (test_T < T(kMinTransmittance)) {
+          done[p] = true;
+          --active;
+          continue;
+        }
+        const T w = alpha * T_buf[p];
+        C_buf[p] += w * s.rgb[0];
+        C_buf[kTilePixels + p] += w * s.rgb[1];
+        C_buf[2 * kTilePixels + p] += w * s.rgb[2];
+        T_buf[p] = test_T;
+        last[p] = k + 1;
+      }
+    }
+  }
+}
+
+// Number of values per splat in the splat-gradient arrays:
+// du, dv, dQ00, dQ01, dQ11, d_opacity, d_rgb[3].
+constexpr int kSplatGradSize = 9;
+
+// Backward of ForwardTileScalar. final_T/last are the tile's forward outputs,
+// g_C the planar colour gradient; adds into splat_grads[id * 9 + ...].
+template <typename T>
+void BackwardTileScalar(const Splat<T>* splats, const uint32_t* ids, const TileRect& tile,
+                        const T* final_T, const int32_t* last, const T* g_C, const T* bg,
+                        T* splat_grads) {
+  T T_cur[kTilePixels], S[3][kTilePixels], bg_term[kTilePixels];
+  int max_last = 0;
+  for (int p = 0; p < kTilePixels; ++p) {
+    T_cur[p] = final_T[p];
+    S[0][p] = S[1][p] = S[2][p] = T(0);
+    bg_term[p] = final_T[p] * (bg[0] * g_C[p] + bg[1] * g_C[kTilePixels + p] +
+                               bg[2] * g_C[2 * kTilePixels + p]);
+    max_last = std::max(max_last, last[p]);
+  }
+  for (int k = max_last - 1; k >= 0; --k) {
+    const Splat<T>& s = splats[ids[k]];
+    T acc[kSplatGradSize] = {};
+    const int ya = std::max(s.y0, tile.y0), yb = std::min(s.y1, tile.y0 + tile.h - 1);
+    const int xa = std::max(s.x0, tile.x0), xb = std::min(s.x1, tile.x0 + tile.w - 1);
+    for (int y = ya; y <= yb; ++y) {
+      for (int x = xa; x <= xb; ++x) {
+        const int p = (y - tile.y0) * kTileSize + (x - tile.x0);
+        if (k >= last[p]) continue;
+        T dx, dy;
+        const T power = Power(s, x, y, &dx, &dy);
+        if (power > T(0)) continue;
+        const T G = std::exp(power);
+        const T raw_alpha = s.opacity * G;
+        const T alpha = std::min(T(kMaxAlpha), raw_alpha);
+        if (alpha < T(kMinAlpha)) continue;
+        const T one_minus = T(1) - alpha;
+        T_cur[p] /= one_minus;
+        const T w = alpha * T_cur[p];
+        const T gc0 = g_C[p], gc1 = g_C[kTilePixels + p], gc2 = g_C[2 * kTilePixels + p];
+        acc[6] += w * gc0;
+        acc[7] += w * gc1;
+        acc[8] += w * gc2;
+        const T inv = T(1) / one_minus;
+        const T d_alpha = (s.rgb[0] * T_cur[p] - S[0][p] * inv) * gc0 +
+                          (s.rgb[1] * T_cur[p] - S[1][p] * inv) * gc1 +
+                          (s.rgb[2] * T_cur[p] - S[2][p] * inv) * gc2 - bg_term[p] * inv;
+        S[0][p] += w * s.rgb[0];
+        S[1][p] += w * s.rgb[1];
+        S[2][p] += w * s.rgb[2];
+        // The 0.99 clamp has zero derivative.
+        if (raw_alpha >= T(kMaxAlpha)) continue;
+        acc[5] += G * d_alpha;
+        const T d_power = raw_alpha * d_alpha;
+        acc[2] += T(-0.5) * dx * dx * d_power;
+        acc[3] += -dx * dy * d_power;
+        acc[4] += T(-0.5) * dy * dy * d_power;
+        acc[0] += -(s.conic[0] * dx + s.conic[1] * dy) * d_power;
+        acc[1] += -(s.conic[1] * dx + s.conic[2] * dy) * d_power;
+      }
+    }
+    T* out = splat_grads + static_cast<size_t>(ids[k]) * kSplatGradSize;
+    for (int j = 0; j < kSplatGradSize; ++j) out[j] += acc[j];
+  }
+}
+
+// AVX2 versions for float (raster_avx2.cc); same contract as the scalar ones.
+void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
+                     const TileRect& tile, float* T_buf, float* C_buf, int32_t* last);
+void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, const TileRect& tile,
+                      const float* final_T, const int32_t* last, const float* g_C,
+                      const float* bg, float* splat_grads);
+bool Avx2Compiled();
+
+}  // namespace densesfm::raster_internal

@@ -1,0 +1,117 @@
+#include "densesfm/splatting/track_extension.h"
+
+#include <chrono>
+#include <cmath>
+
+#include <Eigen/Geometry>
+
+#include "densesfm/splatting/rasterizer.h"
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+
+void TrackExtensionOptions::Check() const {
+  visibility.Check();
+  DENSESFM_CHECK_OPTION("track extension", max_sampson_error_px > 0);
+}
+
+double SampsonDistancePx(const Camera& camera1, const Image& image1, const Eigen::Vector2d& xy1,
+                         const Camera& camera2, const Image& image2, const Eigen::Vector2d& xy2) {
+  // Undistorted pixels: K * normalised coordinates, so F is exact for any model.
+  const Eigen::Matrix3d K1 = camera1.CalibrationMatrix(), K2 = camera2.CalibrationMatrix();
+  const Eigen::Vector3d x1 = K1 * camera1.CamFromImg(xy1).homogeneous();
+  const Eigen::Vector3d x2 = K2 * camera2.CamFromImg(xy2).homogeneous();
+  const Rigid3d cam2_from_cam1 = image2.cam_from_world * image1.cam_from_world.Inverse();
+  const Eigen::Vector3d t = cam2_from_cam1.translation;
+  Eigen::Matrix3d tx;
+  tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
+  const Eigen::Matrix3d E = tx * cam2_from_cam1.rotation.toRotationMatrix();
+  const Eigen::Matrix3d F = K2.inverse().transpose() * E * K1.inverse();
+  const Eigen::Vector3d Fx1 = F * x1, Ftx2 = F.transpose() * x2;
+  const double num = x2.dot(Fx1);
+  const double den = Fx1.x() * Fx1.x() + Fx1.y() * Fx1.y() + Ftx2.x() * Ftx2.x() + Ftx2.y() * Ftx2.y();
+  if (!(den > 0)) return 0.0;  // Pure rotation: no epipolar constraint.
+  return std::abs(num) / std::sqrt(den);
+}
+
+TrackExtensionReport ExtendTracks(const Gaussians& gaussians, const SfmGaussianInfo& info,
+                                  const TrackExtensionOptions& options,
+                                  Reconstruction* reconstruction,
+                                  std::vector<std::vector<float>>* visibility_out) {
+  options.Check();
+  if (info.point_ids.size() != gaussians.num_fixed) {
+    ThrowError("track extension: {} SfM Gaussians but {} point ids", gaussians.num_fixed,
+               info.point_ids.size());
+  }
+  Reconstruction& rec = *reconstruction;
+  TrackExtensionReport report;
+  report.num_points = rec.Points3D().size();
+  report.mean_track_length_before = rec.MeanTrackLength();
+  report.histogram_before = rec.TrackLengthHistogram();
+  // Original observations, frozen before any extension.
+  std::vector<std::vector<TrackElement>> original(info.point_ids.size());
+  for (size_t g = 0; g < info.point_ids.size(); ++g) {
+    original[g] = rec.GetPoint3D(info.point_ids[g]).track;
+  }
+  std::vector<char> extended(info.point_ids.size(), 0);
+  if (visibility_out != nullptr) visibility_out->clear();
+  double visibility_ms = 0.0;
+  size_t num_views = 0;
+  std::vector<image_t> image_ids;
+  for (const auto& [id, image] : rec.Images()) image_ids.push_back(id);
+  for (const image_t image_id : image_ids) {
+    Image& image = rec.GetImage(image_id);
+    const Camera& camera = rec.CameraOf(image);
+    const auto t0 = std::chrono::steady_clock::now();
+    const std::vector<float> vis = ComputeSfmVisibility(
+        gaussians, RenderCamera<float>::FromImage(camera, image, 1.0), options.visibility);
+    visibility_ms +=
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    ++num_views;
+    for (size_t g = 0; g < vis.size(); ++g) {
+      if (!(vis[g] > options.visibility.threshold)) continue;
+      const point3D_t point_id = info.point_ids[g];
+      Point3D& point = rec.GetPoint3D(point_id);
+      bool in_track = false;
+      for (const TrackElement& el : point.track) in_track = in_track || el.image_id == image_id;
+      if (in_track) continue;
+      ++report.visible_candidates;
+      Eigen::Vector2d xy;
+      if (!camera.ProjectPoint(image.cam_from_world * point.xyz, &xy) || xy.x() < 0 ||
+          xy.y() < 0 || xy.x() >= static_cast<double>(camera.width) ||
+          xy.y() >= static_cast<double>(camera.height)) {
+        ++report.rejected_projection;
+        continue;
+      }
+      bool consistent = true;
+      for (const TrackElement& el : original[g]) {
+        const Image& other = rec.GetImage(el.image_id);
+        const double d = SampsonDistancePx(rec.CameraOf(other), other,
+                                           other.points2D[el.point2D_idx].xy, camera, image, xy);
+        if (d > options.max_sampson_error_px) {
+          consistent = false;
+          break;
+        }
+      }
+      if (!consistent) {
+        ++report.rejected_geometry;
+        continue;
+      }
+      Point2D p2;
+      p2.xy = xy;
+      image.points2D.push_back(p2);
+      rec.AddObservation(point_id,
+                         TrackElement{image_id, static_cast<point2D_t>(image.points2D.size() - 1)});
+      ++report.observations_added;
+      extended[g] = 1;
+    }
+    if (visibility_out != nullptr) visibility_out->push_back(vis);
+  }
+  for (char e : extended) report.tracks_extended += e ? 1 : 0;
+  report.mean_track_length_after = rec.MeanTrackLength();
+  report.histogram_after = rec.TrackLengthHistogram();
+  report.visibility_ms_per_view = num_views > 0 ? visibility_ms / num_views : 0.0;
+  return report;
+}
+
+}  // namespace densesfm

@@ -1,0 +1,201 @@
+#include "densesfm/splatting/track_extension.h"
+
+#include <chrono>
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "densesfm/splatting/trainer.h"
+#include "densesfm/synth/synthetic_scene.h"
+#include "densesfm/testing/testing.h"
+
+namespace densesfm {
+namespace {
+
+// SfM model of a synthetic scene: GT surface points, each observed (exactly,
+// by projection) in the first two views where it is truly visible.
+struct TestScene {
+  SyntheticScene scene;
+  Reconstruction model;
+  std::vector<TrainingImage> images;
+};
+
+TestScene MakeScene(int num_points) {
+  SyntheticSceneOptions so;
+  so.num_images = 5;
+  so.width = 128;
+  so.height = 96;
+  so.focal_length = 110.0;
+  so.num_gt_points = num_points;
+  so.supersampling = 1;
+  TestScene t{GenerateSyntheticScene(so), {}, {}};
+  t.model = t.scene.model();
+  const PointCloud& gt = t.scene.gt_points();
+  for (size_t i = 0; i < gt.points.size(); ++i) {
+    std::vector<TrackElement> track;
+    for (const auto& [image_id, image] : t.model.Images()) {
+      if (track.size() == 2) break;
+      if (!t.scene.IsVisible(image_id, gt.points[i])) continue;
+      Eigen::Vector2d xy;
+      t.model.CameraOf(image).ProjectPoint(image.cam_from_world * gt.points[i], &xy);
+      Image& mutable_image = t.model.GetImage(image_id);
+      Point2D p2;
+      p2.xy = xy;
+      mutable_image.points2D.push_back(p2);
+      track.push_back({image_id, static_cast<point2D_t>(mutable_image.points2D.size() - 1)});
+    }
+    if (track.size() == 2) {
+      t.model.AddPoint3D(gt.points[i], track, gt.colors.empty() ? Vector3ub(128, 128, 128) : gt.colors[i]);
+    }
+  }
+  for (const SyntheticView& v : t.scene.views()) t.images.push_back({v.image_id, v.image});
+  return t;
+}
+
+TEST(SfmGaussians, ScaleIsMaxTrackDepthOverFocal) {
+  const TestScene t = MakeScene(300);
+  SfmGaussianInfo info;
+  const Gaussians g = SfmGaussiansFromReconstruction(t.model, 1, &info);
+  ASSERT_EQ(g.num_fixed, t.model.Points3D().size());
+  ASSERT_GT(g.num_fixed, 50u);
+  for (size_t i = 0; i < g.num_fixed; ++i) {
+    const Point3D& p = t.model.GetPoint3D(info.point_ids[i]);
+    double d_max = 0;
+    for (const TrackElement& el : p.track) {
+      d_max = std::max(d_max, (t.model.GetImage(el.image_id).cam_from_world * p.xyz).z());
+    }
+    EXPECT_NEAR(std::exp(g.log_scale[3 * i]), d_max / 110.0, 1e-6 * d_max);
+    EXPECT_EQ(g.log_scale[3 * i], g.log_scale[3 * i + 2]);
+    EXPECT_EQ(g.quat[4 * i], 1.0f);
+    EXPECT_NEAR(g.sh[g.sh_stride() * i] * kShC0 + 0.5, p.color[0] / 255.0, 1e-6);
+    EXPECT_EQ(g.sh[g.sh_stride() * i + 3], 0.0f);
+  }
+}
+
+TEST(GaussianTrainer, LossDecreasesAndFixedBlockIsUntouched) {
+  const TestScene t = MakeScene(1500);
+  GaussianTrainerOptions o;
+  o.num_iterations = 120;
+  o.resolution_scale = 0.5;
+  o.densify_from = 40;
+  o.densify_interval = 40;
+  o.densify_until = 120;
+  o.densify_grad_threshold = 2e-4;
+  o.position_lr_max_steps = 120;
+  o.sh_degree_interval = 60;
+  o.opacity_reset_start = 100;
+  o.prune_from = 40;
+  GaussianTrainer trainer(t.model, t.images, o);
+  const Gaussians initial = trainer.gaussians();
+  std::vector<double> losses;
+  std::vector<size_t> counts;
+  trainer.Train([&](int, double loss, size_t count) {
+    losses.push_back(loss);
+    counts.push_back(count);
+  });
+  ASSERT_EQ(losses.size(), 120u);
+  double first = 0, last = 0;
+  for (int i = 0; i < 10; ++i) first += losses[i], last += losses[110 + i];
+  EXPECT_LT(last, 0.8 * first);
+  const Gaussians& g = trainer.gaussians();
+  ASSERT_EQ(g.num_fixed, initial.num_fixed);
+  for (size_t i = 0; i < 3 * g.num_fixed; ++i) {
+    ASSERT_EQ(g.mean[i], initial.mean[i]);
+    ASSERT_EQ(g.log_scale[i], initial.log_scale[i]);
+  }
+  for (size_t i = 0; i < g.num_fixed; ++i) ASSERT_EQ(g.opacity_logit[i], initial.opacity_logit[i]);
+  EXPECT_NE(counts.back(), counts.front()) << "densification/pruning changed nothing";
+  // Opacity reset at 100 capped every trainable opacity.
+  const auto& ti = trainer.timings();
+  EXPECT_EQ(ti.iterations, 120);
+  // The model exports as a standard 3DGS PLY.
+  const auto dir = testing::MakeScratchDir();
+  WriteGaussiansPly(dir / "model.ply", g);
+  std::ifstream in(dir / "model.ply", std::ios::binary);
+  std::string line, header;
+  while (std::getline(in, line) && line != "end_header") header += line + "\n";
+  EXPECT_NE(header.find(fmt::format("element vertex {}", g.size())), std::string::npos);
+  EXPECT_NE(header.find("property float f_rest_8"), std::string::npos);
+  EXPECT_NE(header.find("property float rot_3"), std::string::npos);
+  const auto body_start = in.tellg();
+  in.seekg(0, std::ios::end);
+  EXPECT_EQ(static_cast<size_t>(in.tellg() - body_start), g.size() * 26 * sizeof(float));
+}
+
+TEST(GaussianTrainer, OptionsAreChecked) {
+  GaussianTrainerOptions o;
+  o.densify_interval = 0;
+  EXPECT_THROW(o.Check(), Error);
+  o = GaussianTrainerOptions{};
+  o.max_sh_degree = 3;
+  EXPECT_THROW(o.Check(), Error);
+  VisibilityOptions v;
+  v.stop_transmittance = 0.9;  // Would change the 0.5 decision.
+  EXPECT_THROW(v.Check(), Error);
+}
+
+TEST(TrackExtension, AddsTrulyVisibleObservations) {
+  TestScene t = MakeScene(2500);
+  GaussianTrainerOptions o;
+  o.num_iterations = 150;
+  o.resolution_scale = 0.5;
+  o.densify_from = 100;
+  o.densify_interval = 50;
+  o.densify_until = 150;
+  o.position_lr_max_steps = 150;
+  GaussianTrainer trainer(t.model, t.images, o);
+  trainer.Train();
+  const Reconstruction before = t.model;
+  TrackExtensionOptions eo;
+  std::vector<std::vector<float>> vis;
+  const TrackExtensionReport report =
+      ExtendTracks(trainer.gaussians(), trainer.sfm_info(), eo, &t.model, &vis);
+  EXPECT_NO_THROW(t.model.Validate("extended"));
+  EXPECT_GT(report.observations_added, 0u);
+  EXPECT_GT(report.mean_track_length_after, report.mean_track_length_before);
+  EXPECT_DOUBLE_EQ(report.mean_track_length_before, 2.0);
+  // Precision/recall of the visibility decision on (point, image) pairs
+  // outside the original track that project into the image.
+  size_t tp = 0, fp = 0, fn = 0;
+  const auto& ids = trainer.sfm_info().point_ids;
+  std::vector<image_t> image_ids;
+  for (const auto& [id, image] : t.model.Images()) image_ids.push_back(id);
+  for (size_t v = 0; v < image_ids.size(); ++v) {
+    const Image& image = t.model.GetImage(image_ids[v]);
+    const Camera& camera = t.model.CameraOf(image);
+    for (size_t g = 0; g < ids.size(); ++g) {
+      const Point3D& p0 = before.GetPoint3D(ids[g]);
+      bool in_track = false;
+      for (const auto& el : p0.track) in_track = in_track || el.image_id == image_ids[v];
+      Eigen::Vector2d xy;
+      if (in_track || !camera.ProjectPoint(image.cam_from_world * p0.xyz, &xy) || xy.x() < 0 ||
+          xy.y() < 0 || xy.x() >= camera.width || xy.y() >= camera.height) {
+        continue;
+      }
+      const bool predicted = vis[v][g] > 0.5f;
+      const bool truth = t.scene.IsVisible(image_ids[v], p0.xyz, 1e-2);
+      tp += predicted && truth;
+      fp += predicted && !truth;
+      fn += !predicted && truth;
+    }
+  }
+  const double precision = tp / std::max<double>(1, tp + fp);
+  const double recall = tp / std::max<double>(1, tp + fn);
+  std::printf("visibility precision %.3f recall %.3f (tp %zu fp %zu fn %zu), %zu observations "
+              "added, track length %.3f -> %.3f, visibility %.2f ms/view\n",
+              precision, recall, tp, fp, fn, report.observations_added,
+              report.mean_track_length_before, report.mean_track_length_after,
+              report.visibility_ms_per_view);
+  EXPECT_GT(precision, 0.9);
+  EXPECT_GT(recall, 0.3);
+  // Every added observation is the exact projection in a new image.
+  for (const auto& [id, point] : t.model.Points3D()) {
+    EXPECT_LE(point.track.size(), t.model.Images().size());
+    for (const auto& el : point.track) {
+      EXPECT_LT(t.model.ReprojectionError(point, el), 1e-6);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace densesfm

@@ -1,0 +1,120 @@
+#pragma once
+// Trains the Gaussians of the track-extension stage (paper §3.2, FSGS recipe
+// with the Dense-SfM schedule; gaussian-splatting.md §5-7). The SfM block is
+// fixed; the trainable block starts as standard 3DGS Gaussians at the SfM
+// points (the paper leaves this open; it is what FSGS does with its SfM
+// input, so the recipe's thresholds apply unchanged).
+
+#include <functional>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "densesfm/scene/reconstruction.h"
+#include "densesfm/splatting/gaussians.h"
+#include "densesfm/splatting/rasterizer.h"
+
+namespace densesfm {
+
+struct GaussianTrainerOptions {
+  int num_iterations = 6000;
+  double resolution_scale = 0.5;    // Training images are resized by this factor.
+  int max_sh_degree = 1;            // 0 or 1.
+  int sh_degree_interval = 500;     // Active degree += 1 every this many iterations.
+  double lambda_dssim = 0.2;
+  // Adam learning rates (FSGS); position ones are multiplied by the extent.
+  double position_lr_init = 1.6e-4;
+  double position_lr_final = 1.6e-6;
+  int position_lr_max_steps = 6000;
+  double sh_dc_lr = 2.5e-3;
+  double sh_rest_lr = 1.25e-4;
+  double opacity_lr = 0.05;
+  double scaling_lr = 0.005;
+  double rotation_lr = 0.001;
+  double adam_beta1 = 0.9;
+  double adam_beta2 = 0.999;
+  double adam_epsilon = 1e-15;
+  double init_opacity = 0.1;
+  // Densification at iterations densify_from, +interval, ..., <= densify_until.
+  int densify_from = 1500;
+  int densify_until = 5000;
+  int densify_interval = 500;
+  double densify_grad_threshold = 5e-4;   // Mean NDC gradient norm.
+  double percent_dense = 0.01;            // Clone if max scale <= this * extent, else split.
+  double split_knn_threshold = 10.0;      // Also split: mean 3-NN sq. dist > this * extent ...
+  // ... and max scale > extent (FSGS).
+  bool proximity_unpooling = true;
+  int proximity_until = 5000;             // Unpool at densification steps up to here.
+  double proximity_dist_threshold = 5.0;  // Source: mean 3-NN sq. dist > this * extent ...
+  double proximity_scale_threshold = 1.0; // ... and max scale > this * extent.
+  bool proximity_literal_pairing = false; // FSGS's mismatched source/neighbour rows.
+  double prune_opacity = 0.005;
+  int prune_from = 500;
+  int opacity_reset_start = 2001;         // Then every opacity_reset_interval.
+  int opacity_reset_interval = 3000;
+  double opacity_reset_value = 0.05;
+  size_t max_gaussians = 400000;          // Cap on all Gaussians (fixed included).
+  bool white_background = false;
+  bool deterministic = false;
+  uint64_t seed = 0;
+
+  void Check() const;
+};
+
+// One training image: BGR 8-bit (as OpenCV reads it) at the camera's size.
+struct TrainingImage {
+  image_t image_id = kInvalidImageId;
+  cv::Mat image;
+};
+
+struct TrainingTimings {  // Accumulated milliseconds.
+  double forward = 0, backward = 0, loss = 0, adam = 0, densify = 0;
+  int iterations = 0;
+};
+
+class GaussianTrainer {
+ public:
+  GaussianTrainer(const Reconstruction& reconstruction, const std::vector<TrainingImage>& images,
+                  const GaussianTrainerOptions& options);
+
+  // Runs the remaining iterations; progress(iteration, loss, num_gaussians).
+  void Train(const std::function<void(int, double, size_t)>& progress = {});
+  // One iteration (1-based); returns the loss.
+  double Step(int iteration);
+
+  const Gaussians& gaussians() const { return gaussians_; }
+  Gaussians& mutable_gaussians() { return gaussians_; }
+  const SfmGaussianInfo& sfm_info() const { return sfm_info_; }
+  double extent() const { return extent_; }
+  const TrainingTimings& timings() const { return timings_; }
+  int iteration() const { return iteration_; }
+
+  // Densification and opacity reset (exposed for tests).
+  void DensifyAndPrune(int iteration);
+  void ResetOpacity();
+
+ private:
+  struct View {
+    image_t image_id;
+    RenderCamera<float> camera;
+    std::vector<float> target;  // H*W*3 RGB in [0, 1].
+  };
+  void ResizeState(const std::vector<char>& keep_trainable, size_t num_appended);
+
+  GaussianTrainerOptions options_;
+  Gaussians gaussians_;
+  SfmGaussianInfo sfm_info_;
+  std::vector<View> views_;
+  double extent_ = 1.0;
+  GaussianGradients<float> grads_, adam_m_, adam_v_;
+  std::vector<float> grad_accum_;   // Sum of per-view NDC mean-gradient norms.
+  std::vector<int> grad_count_;
+  std::vector<size_t> view_order_;
+  size_t view_cursor_ = 0;
+  uint64_t rng_state_;
+  int iteration_ = 0;
+  int adam_step_ = 0;
+  TrainingTimings timings_;
+};
+
+}  // namespace densesfm

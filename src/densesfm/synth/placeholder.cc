@@ -1,2 +1,0 @@
-// PLACEHOLDER: replaced by the owner of this library.
-namespace densesfm { void synth_placeholder() {} }

@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# `densesfm evaluate`: GT poses against themselves score 100, and bad
+# arguments fail with a clear one-line message. Argument 1: the densesfm program.
+set -u
+prog="$1"
+here="$(cd "$(dirname "$0")" && pwd)"
+data="${DENSESFM_SHARED_DATA:-$here/../../../shared/data}"
+scratch="$(mktemp -d)"
+trap 'rm -rf "$scratch"' EXIT
+fail() { echo "FAIL: $*" >&2; exit 1; }
+
+# Runs the program expecting failure whose stderr contains $1.
+expect_error() {
+  local pattern="$1"; shift
+  if "$prog" "$@" >"$scratch/out" 2>"$scratch/err"; then
+    fail "expected failure: $*"
+  fi
+  grep -q -- "$pattern" "$scratch/err" "$scratch/out" ||
+    fail "message for '$*' lacks '$pattern': $(cat "$scratch/err")"
+}
+
+# Bad arguments (no shared data needed).
+expect_error "required" evaluate poses --gt "$scratch"
+expect_error "subcommand" evaluate
+expect_error "no-such-dir: not a directory" evaluate poses --gt "$scratch/no-such-dir" --model "$scratch"
+expect_error "not a COLMAP model" evaluate model --model "$scratch"
+expect_error "no such file" evaluate points --gt "$scratch/missing.ply" --model "$scratch"
+expect_error "--tolerances" evaluate points --gt a.ply --model b.ply --tolerances 0.01,abc
+expect_error "--voxel-size" evaluate points --gt a.ply --model b.ply --voxel-size -1
+expect_error "--thresholds" evaluate poses --gt "$scratch" --model "$scratch" --thresholds 0
+
+gt="$data/middlebury-templeSparseRing/gt-colmap"
+if [ ! -d "$gt" ]; then
+  echo "SKIP: shared data set middlebury-templeSparseRing not found at $gt"
+  exit 0
+fi
+
+"$prog" evaluate poses --gt "$gt" --model "$gt" >"$scratch/table" 2>"$scratch/err" ||
+  fail "evaluate poses failed: $(cat "$scratch/err")"
+cat "$scratch/table"
+grep -q "registered images *16 / 16" "$scratch/table" || fail "expected 16 / 16 registered"
+for t in 1 3 5 10 20; do
+  grep -q "AUC@$t deg (%) *100.00$" "$scratch/table" || fail "AUC@$t is not 100"
+done
+
+"$prog" evaluate poses --gt "$gt" --model "$gt" --json >"$scratch/json" ||
+  fail "evaluate poses --json failed"
+python3 - "$scratch/json" <<'PY' || fail "JSON check failed"
+import json, sys
+j = json.load(open(sys.argv[1]))
+assert j["num_registered"] == 16 and j["num_pairs"] == 120, j
+assert all(abs(a["auc_percent"] - 100.0) < 1e-9 for a in j["auc"]), j["auc"]
+PY
+
+"$prog" evaluate model --model "$gt" >"$scratch/model" || fail "evaluate model failed"
+grep -q "registered images *16$" "$scratch/model" || fail "model stats: expected 16 images"
+echo "PASS"
