@@ -20,7 +20,10 @@ expect_error() {
   fi
   grep -q -- "$pattern" "$scratch/err" "$scratch/out" ||
     fail "message for '$*' lacks '$pattern': $(cat "$scratch/err")"
-  [ "$(wc -l <"$scratch/err")" -le 1 ] || fail "multi-line error for '$*': $(cat "$scratch/err")"
+  # Our own errors are one line; CLI11's usage errors add a --help hint.
+  if grep -q "densesfm: error" "$scratch/err"; then
+    [ "$(wc -l <"$scratch/err")" -eq 1 ] || fail "multi-line error for '$*': $(cat "$scratch/err")"
+  fi
 }
 
 # A camera at C = (0, 0, -5) with identity camera-to-world rotation.
@@ -55,6 +58,11 @@ expect_error "--image-size" import-gt --format dtu --input "$scratch/empty" --ou
 # Shared data sets: same names, intrinsics and poses as gt-colmap/.
 compare_models() {  # ours expected
   awk -v tol=1e-6 '
+    function center(w, x, y, z, t1, t2, t3, c) {
+      c[1] = -((1 - 2*(y*y + z*z)) * t1 + 2*(x*y + w*z) * t2 + 2*(x*z - w*y) * t3)
+      c[2] = -(2*(x*y - w*z) * t1 + (1 - 2*(x*x + z*z)) * t2 + 2*(y*z + w*x) * t3)
+      c[3] = -(2*(x*z + w*y) * t1 + 2*(y*z - w*x) * t2 + (1 - 2*(x*x + y*y)) * t3)
+    }
     FNR == 1 { file++ }
     /^#/ || NF == 0 { next }
     file == 1 && NF >= 10 && $10 ~ /\./ { ours[$10] = $0; next }
@@ -64,15 +72,24 @@ compare_models() {  # ours expected
       split(ours[$10], o, " ")
       dot = o[2] * $2 + o[3] * $3 + o[4] * $4 + o[5] * $5
       if (dot < 0) dot = -dot
-      # 1 - |q.q'| ~ angle^2 / 8: 1e-12 allows ~3e-6 rad.
+      # 1 - abs(dot) ~ angle^2 / 8: 1e-12 allows ~3e-6 rad.
       if (1 - dot > 1e-12) { print "rotation differs for " $10; bad = 1 }
-      for (i = 6; i <= 8; i++) {
-        d = o[i] - $i; if (d < 0) d = -d
-        s = $i; if (s < 0) s = -s
-        if (d > tol * (1 + s)) { print "translation differs for " $10; bad = 1 }
+      # Camera centres C = -R(q)^T t agree to 1e-6 of the scene extent.
+      center(o[2], o[3], o[4], o[5], o[6], o[7], o[8], a)
+      center($2, $3, $4, $5, $6, $7, $8, b)
+      for (i = 1; i <= 3; i++) {
+        d = a[i] - b[i]; if (d < 0) d = -d
+        if (d > max_d) { max_d = d; worst = $10 }
+        if (n == 1 || b[i] < lo[i]) lo[i] = b[i]
+        if (n == 1 || b[i] > hi[i]) hi[i] = b[i]
       }
     }
-    END { if (n == 0) { print "no images compared"; bad = 1 } exit bad }
+    END {
+      if (n == 0) { print "no images compared"; bad = 1 }
+      extent = sqrt((hi[1] - lo[1])^2 + (hi[2] - lo[2])^2 + (hi[3] - lo[3])^2)
+      if (max_d > tol * extent) { print "camera centre of " worst " differs by " max_d; bad = 1 }
+      exit bad
+    }
   ' "$1/images.txt" "$2/images.txt" || return 1
   awk 'FNR == 1 { file++ } /^#/ || NF == 0 { next }
        file == 1 { ours[$1] = $0; next }

@@ -17,7 +17,7 @@ done
 [ ! -e "$tmp/scene/images/view_003.png" ] || fail "unexpected fourth view"
 # COLMAP depth-map header, then 64*48 float32 values.
 [ "$(head -c 7 "$tmp/scene/depth/view_000.png.bin")" = "64&48&1" ] || fail "bad depth header"
-[ "$(stat -c %s "$tmp/scene/depth/view_000.png.bin")" -eq $((9 + 64 * 48 * 4)) ] ||
+[ "$(stat -c %s "$tmp/scene/depth/view_000.png.bin")" -eq $((8 + 64 * 48 * 4)) ] ||
   fail "bad depth size"
 grep -q "PINHOLE 64 48" "$tmp/scene/sparse/cameras.txt" || fail "camera not written"
 grep -q "view_001.png" "$tmp/scene/sparse/images.txt" || fail "image not written"

@@ -13,5 +13,7 @@ void RegisterSynthCommand(CLI::App& app);
 void RegisterModelConvertCommand(CLI::App& app);
 void RegisterMatchCommand(CLI::App& app);
 void RegisterExportMatchesCommand(CLI::App& app);
+void RegisterMapCommand(CLI::App& app);
+void RegisterExtendCommand(CLI::App& app);
 
 }  // namespace densesfm::cli

@@ -26,6 +26,8 @@ int main(int argc, char** argv) {
   densesfm::cli::RegisterModelConvertCommand(app);
   densesfm::cli::RegisterMatchCommand(app);
   densesfm::cli::RegisterExportMatchesCommand(app);
+  densesfm::cli::RegisterMapCommand(app);
+  densesfm::cli::RegisterExtendCommand(app);
 
   try {
     app.parse(argc, argv);

@@ -1,5 +1,5 @@
-// `densesfm match`: dense two-view matching (EpiPM) of an image folder into a
-// match store; `densesfm export-matches`: the store as plain text.
+// `densesfm match`: dense two-view matching (EpiPM or a TorchScript plug-in)
+// of an image folder into a match store; `densesfm export-matches`: the store as plain text.
 
 #include <filesystem>
 #include <memory>
@@ -42,11 +42,14 @@ void RunMatch(const MatchArgs& args) {
 
 void RegisterMatchCommand(CLI::App& app) {
   auto args = std::make_shared<MatchArgs>();
-  CLI::App* cmd = app.add_subcommand("match", "Dense two-view matching (EpiPM) of an image folder");
+  CLI::App* cmd = app.add_subcommand("match", "Dense two-view matching of an image folder");
   cmd->add_option("--images", args->images, "Image directory")->required();
   cmd->add_option("--output", args->output, "Match store directory (resumable)")->required();
   cmd->add_option("--pairs", args->pairs, "COLMAP pair list (NAME_A NAME_B per line)");
   MatchingOptions& o = args->options;
+  cmd->add_option("--matcher", o.matcher,
+                  "epipm (built-in) or torchscript:PATH (LibTorch module + PATH.json sidecar)")
+      ->capture_default_str();
   cmd->add_option("--max-image-size", o.max_image_size, "Longest side at matching resolution")
       ->capture_default_str();
   cmd->add_option("--nms-radius", o.nms_radius,

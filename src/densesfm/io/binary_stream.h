@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <string>
 #include <type_traits>
+#include <utility>
 
 #include "densesfm/util/error.h"
 

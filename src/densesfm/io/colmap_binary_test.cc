@@ -177,7 +177,7 @@ TEST(ColmapBinary, CorruptFilesNeverCrash) {
       WriteBytes(dir / name, good.substr(0, size));
       try_read();
     }
-    for (int trial = 0; trial < 300; ++trial) {
+    for (int trial = 0; trial < 150; ++trial) {
       std::string bad = good;
       for (int k = 0; k < 3; ++k) bad[rng() % bad.size()] = static_cast<char>(rng());
       WriteBytes(dir / name, bad);

@@ -167,6 +167,7 @@ TEST_F(ColmapText, ReadColmapModelPicksBinaryThenText) {
 TEST(ColmapTextShared, GroundTruthModelsRoundTrip) {
   const auto shared = testing::SharedDataDir();
   if (!shared) GTEST_SKIP() << "no shared data directory";
+  const auto scratch = testing::MakeScratchDir();
   int count = 0;
   for (const auto& entry : std::filesystem::directory_iterator(*shared)) {
     const auto model_dir = entry.path() / "gt-colmap";
@@ -174,7 +175,7 @@ TEST(ColmapTextShared, GroundTruthModelsRoundTrip) {
     SCOPED_TRACE(model_dir.string());
     const Reconstruction gt = ReadColmapModel(model_dir);
     EXPECT_GT(gt.Images().size(), 0u);
-    const auto dir = testing::MakeScratchDir() / entry.path().filename();
+    const auto dir = scratch / entry.path().filename();
     WriteColmapModelText(gt, dir / "txt");
     io_testing::ExpectModelsEqual(gt, ReadColmapModelText(dir / "txt"));
     WriteColmapModelBinary(gt, dir / "bin");

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -221,9 +222,9 @@ void CheckCountFits(const PlyElement& element, size_t remaining, size_t min_reco
   }
 }
 
-void ReadBinaryBody(const std::string& data, const PlyHeader& header,
-                    const std::filesystem::path& path, PointCloud* cloud) {
-  BinaryReader in(data, path);
+void ReadBinaryBody(std::string data, const PlyHeader& header, const std::filesystem::path& path,
+                    PointCloud* cloud) {
+  BinaryReader in(std::move(data), path);
   in.Skip(header.body_offset, "header");
   for (const PlyElement& element : header.elements) {
     const size_t min_bytes = element.MinBinaryBytes();
@@ -335,14 +336,14 @@ void ReadAsciiBody(const std::string& data, const PlyHeader& header,
 }  // namespace
 
 PointCloud ReadPly(const std::filesystem::path& path) {
-  const std::string data = io_detail::ReadBinaryFile(path);
+  std::string data = io_detail::ReadBinaryFile(path);
   const PlyHeader header = ParseHeader(data, path);
   bool has_vertex = false;
   for (const PlyElement& element : header.elements) has_vertex |= element.name == "vertex";
   if (!has_vertex) ThrowError("{}: bad PLY header: no vertex element", path.string());
   PointCloud cloud;
   if (header.binary) {
-    ReadBinaryBody(data, header, path, &cloud);
+    ReadBinaryBody(std::move(data), header, path, &cloud);
   } else {
     ReadAsciiBody(data, header, path, &cloud);
   }

@@ -57,7 +57,7 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
                                                const std::vector<Camera>& cameras,
                                                bool prior_focal_length,
                                                const std::vector<MappingImage>& images,
-                                               const std::vector<ImagePairMatches>& pairs,
+                                               const std::vector<ImagePairCoordinateMatches>& pairs,
                                                const std::filesystem::path& image_dir,
                                                const std::filesystem::path& work_dir);
 

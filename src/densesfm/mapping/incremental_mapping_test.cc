@@ -24,7 +24,7 @@ bool HaveColmap() {
 // Cameras on a 70-degree arc looking at random points around the origin.
 struct SyntheticProblem {
   Reconstruction gt;
-  std::vector<ImagePairMatches> pairs;
+  std::vector<ImagePairCoordinateMatches> pairs;
 };
 
 SyntheticProblem MakeProblem(int num_images, int num_points, double noise_px) {
@@ -53,13 +53,13 @@ SyntheticProblem MakeProblem(int num_images, int num_points, double noise_px) {
   for (int p = 0; p < num_points; ++p) points.emplace_back(uniform(rng), uniform(rng), uniform(rng));
   for (image_t a = 1; a <= static_cast<image_t>(num_images); ++a) {
     for (image_t b = a + 1; b <= static_cast<image_t>(num_images); ++b) {
-      ImagePairMatches pair{a, b, {}};
+      ImagePairCoordinateMatches pair{a, b, {}};
       for (const Eigen::Vector3d& x : points) {
         Eigen::Vector2d xa, xb;
         if (!camera.ProjectPoint(problem.gt.GetImage(a).cam_from_world * x, &xa)) continue;
         if (!camera.ProjectPoint(problem.gt.GetImage(b).cam_from_world * x, &xb)) continue;
-        pair.matches.push_back({(xa + Eigen::Vector2d(noise(rng), noise(rng))).cast<float>(),
-                                (xb + Eigen::Vector2d(noise(rng), noise(rng))).cast<float>(), 1.0f});
+        pair.matches.push_back({xa + Eigen::Vector2d(noise(rng), noise(rng)),
+                                xb + Eigen::Vector2d(noise(rng), noise(rng))});
       }
       problem.pairs.push_back(std::move(pair));
     }

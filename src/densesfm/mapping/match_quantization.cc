@@ -23,15 +23,15 @@ struct KeypointIndex {
   }
 };
 
-Eigen::Vector2f Snap(const Eigen::Vector2f& xy, double step) {
-  if (step <= 0) return xy;
+Eigen::Vector2f Snap(const Eigen::Vector2d& xy, double step) {
+  if (step <= 0) return xy.cast<float>();
   return Eigen::Vector2f(static_cast<float>(std::round(xy.x() / step) * step),
                          static_cast<float>(std::round(xy.y() / step) * step));
 }
 
 }  // namespace
 
-QuantizedMatches QuantizeMatches(const std::vector<ImagePairMatches>& pairs,
+QuantizedMatches QuantizeMatches(const std::vector<ImagePairCoordinateMatches>& pairs,
                                  const std::map<image_t, double>& scale, double radius) {
   std::map<image_t, KeypointIndex> indices;
   QuantizedMatches result;
@@ -41,13 +41,13 @@ QuantizedMatches QuantizeMatches(const std::vector<ImagePairMatches>& pairs,
     return radius * (it == scale.end() ? 1.0 : it->second);
   };
   for (size_t p = 0; p < pairs.size(); ++p) {
-    const ImagePairMatches& pair = pairs[p];
+    const ImagePairCoordinateMatches& pair = pairs[p];
     const double step1 = step_of(pair.image_id1), step2 = step_of(pair.image_id2);
     KeypointIndex& index1 = indices[pair.image_id1];
     KeypointIndex& index2 = indices[pair.image_id2];
     auto& out = result.matches[p];
     out.reserve(pair.matches.size());
-    for (const PixelMatch& m : pair.matches) {
+    for (const CoordinateMatch& m : pair.matches) {
       out.emplace_back(index1.Insert(Snap(m.xy1, step1)), index2.Insert(Snap(m.xy2, step2)));
     }
     std::sort(out.begin(), out.end());

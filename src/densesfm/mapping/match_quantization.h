@@ -12,20 +12,9 @@
 #include <Eigen/Core>
 
 #include "densesfm/scene/types.h"
+#include "densesfm/sfm/track_builder.h"
 
 namespace densesfm {
-
-struct PixelMatch {
-  Eigen::Vector2f xy1;  // COLMAP pixels in the first image.
-  Eigen::Vector2f xy2;  // COLMAP pixels in the second image.
-  float certainty = 1.0f;
-};
-
-struct ImagePairMatches {
-  image_t image_id1 = kInvalidImageId;
-  image_t image_id2 = kInvalidImageId;
-  std::vector<PixelMatch> matches;
-};
 
 struct QuantizedMatches {
   std::map<image_t, std::vector<Eigen::Vector2f>> keypoints;  // Per image, COLMAP pixels.
@@ -35,7 +24,7 @@ struct QuantizedMatches {
 
 // `scale` maps image id -> original pixels per matching-resolution pixel.
 // radius <= 0 disables snapping (keypoints are only deduplicated).
-QuantizedMatches QuantizeMatches(const std::vector<ImagePairMatches>& pairs,
+QuantizedMatches QuantizeMatches(const std::vector<ImagePairCoordinateMatches>& pairs,
                                  const std::map<image_t, double>& scale, double radius);
 
 }  // namespace densesfm

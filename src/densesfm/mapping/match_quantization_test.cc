@@ -6,8 +6,8 @@ namespace densesfm {
 namespace {
 
 TEST(MatchQuantization, SnapsToGridAndSharesKeypointsAcrossPairs) {
-  ImagePairMatches ab{1, 2, {{{10.9f, 21.2f}, {100.0f, 50.0f}, 1.0f}}};
-  ImagePairMatches ac{1, 3, {{{11.7f, 22.4f}, {30.0f, 30.0f}, 1.0f}}};
+  ImagePairCoordinateMatches ab{1, 2, {{{10.9, 21.2}, {100.0, 50.0}}}};
+  ImagePairCoordinateMatches ac{1, 3, {{{11.7, 22.4}, {30.0, 30.0}}}};
   // Scale 2: the grid step is r * s = 8 original pixels for image 1.
   const QuantizedMatches q = QuantizeMatches({ab, ac}, {{1, 2.0}, {2, 1.0}, {3, 1.0}}, 4.0);
   // (10.9, 21.2) and (11.7, 22.4) both snap to (8, 24).
@@ -21,9 +21,9 @@ TEST(MatchQuantization, SnapsToGridAndSharesKeypointsAcrossPairs) {
 }
 
 TEST(MatchQuantization, DuplicateMatchesCollapse) {
-  ImagePairMatches ab{1, 2, {}};
+  ImagePairCoordinateMatches ab{1, 2, {}};
   for (int i = 0; i < 5; ++i) {
-    ab.matches.push_back({{10.0f + 0.1f * i, 10.0f}, {40.0f, 40.0f + 0.2f * i}, 1.0f});
+    ab.matches.push_back({{10.0 + 0.1 * i, 10.0}, {40.0, 40.0 + 0.2 * i}});
   }
   const QuantizedMatches q = QuantizeMatches({ab}, {}, 4.0);
   EXPECT_EQ(q.keypoints.at(1).size(), 1u);
@@ -32,7 +32,7 @@ TEST(MatchQuantization, DuplicateMatchesCollapse) {
 }
 
 TEST(MatchQuantization, RadiusZeroOnlyDeduplicatesPixels) {
-  ImagePairMatches ab{1, 2, {{{10.2f, 10.3f}, {5.5f, 6.5f}, 1.0f}, {{10.7f, 10.9f}, {7.5f, 6.5f}, 1.0f}}};
+  ImagePairCoordinateMatches ab{1, 2, {{{10.2, 10.3}, {5.5, 6.5}}, {{10.7, 10.9}, {7.5, 6.5}}}};
   const QuantizedMatches q = QuantizeMatches({ab}, {}, 0.0);
   ASSERT_EQ(q.keypoints.at(1).size(), 1u);  // Same integer pixel (10, 10).
   EXPECT_FLOAT_EQ(q.keypoints.at(1)[0].x(), 10.2f);

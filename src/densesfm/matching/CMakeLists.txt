@@ -1,12 +1,30 @@
+# LibTorch is confined to torch_matcher.cc (one slow TU); without it the stub
+# reports a clear error for --matcher torchscript:PATH.
+if(DENSESFM_WITH_TORCH)
+  set(DENSESFM_TORCH_MATCHER_SRC torch_matcher.cc)
+else()
+  set(DENSESFM_TORCH_MATCHER_SRC torch_matcher_stub.cc)
+endif()
+
 densesfm_add_library(NAME densesfm_matching
   SRCS matching_options.cc sparse_geometry.cc epipm.cc sampling.cc match_store.cc
-       image_loader.cc match_images.cc
+       image_loader.cc match_images.cc learned_matcher.cc ${DENSESFM_TORCH_MATCHER_SRC}
   PUBLIC_DEPS densesfm_scene ${OpenCV_LIBS}
-  PRIVATE_DEPS OpenMP::OpenMP_CXX)
+  PRIVATE_DEPS OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json)
+if(DENSESFM_WITH_TORCH)
+  target_link_libraries(densesfm_matching PRIVATE torch)
+endif()
 
 densesfm_add_test(NAME matching_test
   SRCS test_scenes.cc epipm_test.cc sampling_test.cc match_store_test.cc match_images_test.cc
-  DEPS densesfm_matching)
+       learned_matcher_test.cc synthetic_accuracy_test.cc
+  DEPS densesfm_matching densesfm_synth)
+
+# The test builds its own TorchScript module, so it needs LibTorch headers too.
+if(DENSESFM_WITH_TORCH)
+  densesfm_add_test(NAME matching_torch_test SRCS torch_matcher_test.cc
+    DEPS densesfm_matching torch)
+endif()
 
 if(DENSESFM_BUILD_BENCHMARKS)
   add_executable(match_pair ${PROJECT_SOURCE_DIR}/bench/match_pair.cc)

@@ -84,8 +84,11 @@ class DirectionSolver {
   // Runs the coarse-to-fine optimisation; leaves the level-0 states and costs.
   void Solve(const std::vector<Eigen::Vector2d>& inliers_a,
              const std::vector<Eigen::Vector2d>& inliers_b);
-  // Warp (level-0 B px, COLMAP; NaN where invalid), ZNCC and distinctiveness.
-  void Outputs(cv::Mat* warp, cv::Mat* zncc, cv::Mat* distinct) const;
+  // Warp (level-0 B px, COLMAP; NaN where invalid) and ZNCC.
+  void Outputs(cv::Mat* warp, cv::Mat* zncc) const;
+  // Distinctiveness where gate (CV_8U) is set, 0 elsewhere: it costs 14-28
+  // ZNCC evaluations per cell, so only cells that can still be kept pay.
+  cv::Mat Distinctiveness(const cv::Mat& gate) const;
 
  private:
   float Cost(int level, int x, int y, const State& s) const;
@@ -113,6 +116,11 @@ class DirectionSolver {
   int width_ = 0, height_ = 0;
   std::vector<State> states_;
   std::vector<float> costs_;
+  // Pass stamps (2 * iteration + colour) of the last state change and the
+  // last evaluation of every pixel. A neighbour whose state has not changed
+  // since a pixel last tried it cannot win now (costs only decrease), so the
+  // skip is exact and saves most propagation work after the first pass.
+  std::vector<int> changed_, evaluated_;
 };
 
 float DirectionSolver::Cost(int level, int x, int y, const State& s) const {
@@ -302,6 +310,8 @@ void DirectionSolver::Iterate(int level, int iterations, float radius0, float sl
                                          {-5, 0}, {5, 0}, {0, -5}, {0, 5}};
   const float rho_tol = 1e-5f * (model_.rho_hi - model_.rho_lo + 1e-6f);
   const bool hmode = model_.homography_mode;
+  changed_.assign(states_.size(), -1);
+  evaluated_.assign(states_.size(), -1);
   for (int it = 0; it < iterations; ++it) {
     const float radius = std::max(radius0 * std::ldexp(1.f, -it), 0.25f);
     const float slope = std::max(slope0 * std::ldexp(1.f, -it), 0.02f);
@@ -309,6 +319,7 @@ void DirectionSolver::Iterate(int level, int iterations, float radius0, float sl
     // Red-black: neighbours at odd offsets have the other colour, so one
     // colour updates in parallel without races.
     for (int colour = 0; colour < 2; ++colour) {
+      const int pass = 2 * it + colour;
 #pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
       for (int y = kHalfWindow; y < height_ - kHalfWindow; ++y) {
         int x0 = kHalfWindow + ((kHalfWindow + y + colour) & 1);
@@ -316,10 +327,15 @@ void DirectionSolver::Iterate(int level, int iterations, float radius0, float sl
           const size_t idx = static_cast<size_t>(y) * width_ + x;
           State best = states_[idx];
           float best_cost = costs_[idx];
+          const int last_evaluated = evaluated_[idx];
+          evaluated_[idx] = pass;
+          bool improved = false;
           for (const auto& o : kOffsets) {
             const int nx = x + o[0], ny = y + o[1];
             if (nx < 0 || ny < 0 || nx >= width_ || ny >= height_) continue;
-            const State& n = states_[static_cast<size_t>(ny) * width_ + nx];
+            const size_t nidx = static_cast<size_t>(ny) * width_ + nx;
+            if (changed_[nidx] < last_evaluated) continue;
+            const State& n = states_[nidx];
             State cand = n;
             cand.rho = n.rho - n.w1 * o[0] - n.w2 * o[1];
             if (std::abs(cand.rho - best.rho) <= rho_tol && cand.w1 == best.w1 &&
@@ -331,6 +347,7 @@ void DirectionSolver::Iterate(int level, int iterations, float radius0, float sl
             if (c < best_cost) {
               best = cand;
               best_cost = c;
+              improved = true;
             }
           }
           float j_rho, j_tau;
@@ -357,10 +374,14 @@ void DirectionSolver::Iterate(int level, int iterations, float radius0, float sl
             if (c < best_cost) {
               best = cand;
               best_cost = c;
+              improved = true;
             }
           }
-          states_[idx] = best;
-          costs_[idx] = best_cost;
+          if (improved) {
+            states_[idx] = best;
+            costs_[idx] = best_cost;
+            changed_[idx] = pass;
+          }
         }
       }
     }
@@ -383,14 +404,10 @@ void DirectionSolver::Solve(const std::vector<Eigen::Vector2d>& inliers_a,
   }
 }
 
-void DirectionSolver::Outputs(cv::Mat* warp, cv::Mat* zncc, cv::Mat* distinct) const {
+void DirectionSolver::Outputs(cv::Mat* warp, cv::Mat* zncc) const {
   *warp = cv::Mat(height_, width_, CV_32FC2, cv::Scalar(kNaN, kNaN));
   *zncc = cv::Mat(height_, width_, CV_32F, cv::Scalar(0));
-  *distinct = cv::Mat(height_, width_, CV_32F, cv::Scalar(0));
-  static constexpr float kSlides[] = {2, 3, 4, 6, 8, 11, 16};
   const LevelGeometry& g = geometry_[0];
-  const bool hmode = model_.homography_mode;
-#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
   for (int y = 0; y < height_; ++y) {
     for (int x = 0; x < width_; ++x) {
       const size_t idx = static_cast<size_t>(y) * width_ + x;
@@ -405,8 +422,24 @@ void DirectionSolver::Outputs(cv::Mat* warp, cv::Mat* zncc, cv::Mat* distinct) c
       if (nz <= 1e-6f) continue;
       warp->at<cv::Vec2f>(y, x) = cv::Vec2f(nx / nz, ny / nz);
       zncc->at<float>(y, x) = 1.f - cost;
-      // Distinctiveness: how much worse the best alternative along the
-      // epipolar line (or, for H, in x and y) is than the chosen match.
+    }
+  }
+}
+
+cv::Mat DirectionSolver::Distinctiveness(const cv::Mat& gate) const {
+  cv::Mat distinct(height_, width_, CV_32F, cv::Scalar(0));
+  static constexpr float kSlides[] = {2, 3, 4, 6, 8, 11, 16};
+  const bool hmode = model_.homography_mode;
+#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
+  for (int y = 0; y < height_; ++y) {
+    const uchar* gate_row = gate.ptr<uchar>(y);
+    for (int x = 0; x < width_; ++x) {
+      if (!gate_row[x]) continue;
+      const size_t idx = static_cast<size_t>(y) * width_ + x;
+      const float cost = costs_[idx];
+      const State& s = states_[idx];
+      // How much worse the best alternative along the epipolar line (or, for
+      // H, in x and y) is than the chosen match.
       float j_rho, j_tau;
       Jacobians(0, x, y, s, &j_rho, &j_tau);
       float alt = kInvalidCost;
@@ -422,9 +455,10 @@ void DirectionSolver::Outputs(cv::Mat* warp, cv::Mat* zncc, cv::Mat* distinct) c
           }
         }
       }
-      distinct->at<float>(y, x) = alt >= 2.f ? 0.5f : alt - cost;
+      distinct.at<float>(y, x) = alt >= 2.f ? 0.5f : alt - cost;
     }
   }
+  return distinct;
 }
 
 // Bilinear sample of a CV_32FC2 map at COLMAP position (x, y); NaN propagates.
@@ -692,17 +726,14 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
   pa.resize(levels);
   pb.resize(levels);
 
-  cv::Mat warp[2], zncc[2], distinct[2];
-  {
-    DirectionSolver ab(pa, pb, model_ab, num_threads_, 0x1234u);
-    ab.Solve(ia, ib);
-    ab.Outputs(&warp[0], &zncc[0], &distinct[0]);
-  }
-  {
-    DirectionSolver ba(pb, pa, model_ba, num_threads_, 0x5678u);
-    ba.Solve(ib, ia);
-    ba.Outputs(&warp[1], &zncc[1], &distinct[1]);
-  }
+  cv::Mat warp[2], zncc[2];
+  DirectionSolver ab(pa, pb, model_ab, num_threads_, 0x1234u);
+  ab.Solve(ia, ib);
+  ab.Outputs(&warp[0], &zncc[0]);
+  DirectionSolver ba(pb, pa, model_ba, num_threads_, 0x5678u);
+  ba.Solve(ib, ia);
+  ba.Outputs(&warp[1], &zncc[1]);
+  const DirectionSolver* solver[2] = {&ab, &ba};
 
   spdlog::debug("EpiPM {} - {}: dense stage done ({:.2f} s)", a.name, b.name, since());
   // Two-way check at 3 matching px = 1.5 dense px, SNR gate, calibrated
@@ -720,7 +751,7 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
     cv::boxFilter(*grey[d], mean, CV_32F, cv::Size(7, 7));
     cv::boxFilter(grey[d]->mul(*grey[d]), sq, CV_32F, cv::Size(7, 7));
     const float min_sigma = 2.f * EstimateNoiseSigma(*grey[d]);
-    cv::Mat cert(fwd.size(), CV_32F, cv::Scalar(0));
+    cv::Mat gate(fwd.size(), CV_8U, cv::Scalar(0));
     for (int y = 0; y < fwd.rows; ++y) {
       for (int x = 0; x < fwd.cols; ++x) {
         const cv::Vec2f p = fwd.at<cv::Vec2f>(y, x);
@@ -732,8 +763,16 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
         const float m = mean.at<float>(y, x);
         const float sigma = std::sqrt(std::max(sq.at<float>(y, x) - m * m, 0.f));
         if (sigma < min_sigma) continue;
+        gate.at<uchar>(y, x) = 1;
+      }
+    }
+    const cv::Mat distinct = solver[d]->Distinctiveness(gate);
+    cv::Mat cert(fwd.size(), CV_32F, cv::Scalar(0));
+    for (int y = 0; y < fwd.rows; ++y) {
+      for (int x = 0; x < fwd.cols; ++x) {
+        if (!gate.at<uchar>(y, x)) continue;
         const float z = -8.1f + 10.9f * zncc[d].at<float>(y, x) +
-                        4.65f * std::clamp(distinct[d].at<float>(y, x), -0.5f, 0.5f);
+                        4.65f * std::clamp(distinct.at<float>(y, x), -0.5f, 0.5f);
         cert.at<float>(y, x) = 1.f / (1.f + std::exp(-z));
       }
     }

@@ -14,6 +14,7 @@
 
 #include "densesfm/matching/epipm.h"
 #include "densesfm/matching/image_loader.h"
+#include "densesfm/matching/learned_matcher.h"
 #include "densesfm/matching/sampling.h"
 #include "densesfm/matching/sparse_geometry.h"
 #include "densesfm/util/atomic_file.h"
@@ -179,6 +180,18 @@ std::vector<ImagePair> SelectPairs(const std::filesystem::path& image_dir,
   return pairs;
 }
 
+std::unique_ptr<DenseMatcher> CreateDenseMatcher(const MatchingOptions& options,
+                                                 std::shared_ptr<FeatureCache> cache,
+                                                 int num_threads) {
+  const MatcherName name = ParseMatcherName(options.matcher);
+  if (name.kind == MatcherName::Kind::kTorchScript) {
+    return CreateTorchScriptMatcher(name.path, num_threads);
+  }
+  auto matcher = std::make_unique<EpiPMMatcher>(options, std::move(cache));
+  matcher->set_num_threads(num_threads);
+  return matcher;
+}
+
 MatchSummary MatchImages(const std::filesystem::path& image_dir,
                          const std::vector<std::string>& names,
                          const std::vector<ImagePair>& pairs, const MatchingOptions& options,
@@ -201,20 +214,29 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
   }
   if (todo.empty()) return summary;
 
-  // Pairs in parallel; any threads left over go to OpenMP inside a pair.
-  const int workers = std::max(1, std::min<int>(options.num_threads, static_cast<int>(todo.size())));
+  // Pairs in parallel; any threads left over go to OpenMP inside a pair. A
+  // learned matcher runs one pair at a time with all threads in LibTorch (one
+  // model in memory).
+  const bool learned = ParseMatcherName(options.matcher).kind != MatcherName::Kind::kEpiPM;
+  const int workers =
+      learned ? 1 : std::max(1, std::min<int>(options.num_threads, static_cast<int>(todo.size())));
   const int inner_threads = std::max(1, options.num_threads / workers);
   ImageCache images(image_dir, options.max_image_size);
   auto features = std::make_shared<FeatureCache>();
+  // Load the model up front so a bad model file fails before any pair runs.
+  std::vector<std::unique_ptr<DenseMatcher>> matchers;
+  for (int t = 0; t < workers; ++t) {
+    matchers.push_back(CreateDenseMatcher(options, features, inner_threads));
+  }
   ProgressBar bar("matching", todo.size());
   std::atomic<size_t> next{0};
   std::atomic<int> failed{0};
   std::atomic<size_t> total_matches{0};
   std::mutex error_mutex;
   std::string first_error;
+  std::atomic<int> next_matcher{0};
   auto work = [&] {
-    EpiPMMatcher matcher(options, features);
-    matcher.set_num_threads(inner_threads);
+    DenseMatcher& matcher = *matchers[next_matcher++];
     for (size_t k; (k = next++) < todo.size();) {
       const auto& [name_a, name_b] = todo[k];
       PairMatches result;

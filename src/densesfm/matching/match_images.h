@@ -3,10 +3,12 @@
 // pair as it finishes, never recomputes a stored pair, and records failures.
 
 #include <filesystem>
+#include <memory>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "densesfm/matching/dense_matcher.h"
 #include "densesfm/matching/match_store.h"
 #include "densesfm/matching/matching_options.h"
 
@@ -31,6 +33,14 @@ std::vector<ImagePair> ExhaustivePairs(const std::vector<std::string>& names);
 std::vector<ImagePair> SelectPairs(const std::filesystem::path& image_dir,
                                    const std::vector<std::string>& names,
                                    const MatchingOptions& options);
+
+class FeatureCache;
+
+// The matcher options.matcher names, using num_threads threads inside a pair;
+// cache (EpiPM's SIFT features) may be shared between matchers.
+std::unique_ptr<DenseMatcher> CreateDenseMatcher(const MatchingOptions& options,
+                                                 std::shared_ptr<FeatureCache> cache,
+                                                 int num_threads);
 
 struct MatchSummary {
   int num_pairs = 0;

@@ -4,12 +4,27 @@
 
 namespace densesfm {
 
+MatcherName ParseMatcherName(const std::string& name) {
+  MatcherName out;
+  static const std::string kTorch = "torchscript:";
+  if (name == "epipm") return out;
+  if (name.rfind(kTorch, 0) == 0 && name.size() > kTorch.size()) {
+    out.kind = MatcherName::Kind::kTorchScript;
+    out.path = name.substr(kTorch.size());
+    return out;
+  }
+  ThrowError("invalid matching option: unknown matcher '{}' (expected 'epipm' or "
+             "'torchscript:PATH')",
+             name);
+}
+
 int MatchingOptions::EffectiveNmsRadius(double original_pixels) const {
   if (nms_radius >= 0) return nms_radius;
   return original_pixels >= 1.0e6 ? 4 : 2;
 }
 
 void MatchingOptions::Check() const {
+  ParseMatcherName(matcher);
   DENSESFM_CHECK_OPTION("matching", max_image_size >= 64);
   DENSESFM_CHECK_OPTION("matching", nms_radius >= -1);
   DENSESFM_CHECK_OPTION("matching", certainty_threshold <= 1.0);

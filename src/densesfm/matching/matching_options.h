@@ -6,7 +6,18 @@
 
 namespace densesfm {
 
+// "epipm" (built-in) or "torchscript:PATH" (LibTorch plug-in, PATH.json sidecar).
+struct MatcherName {
+  enum class Kind { kEpiPM, kTorchScript };
+  Kind kind = Kind::kEpiPM;
+  std::string path;  // TorchScript module file.
+};
+// Throws Error for an unknown name or an empty path.
+MatcherName ParseMatcherName(const std::string& name);
+
 struct MatchingOptions {
+  // Dense matcher, see ParseMatcherName.
+  std::string matcher = "epipm";
   // Longest side of the matching resolution (~0.5 MP). The dense EpiPM stage
   // runs at half of it; SIFT runs at it.
   int max_image_size = 840;

@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <limits>
+#include <vector>
 
 #include <fmt/format.h>
 #include <opencv2/calib3d.hpp>
@@ -16,6 +19,54 @@ cv::Mat ToGrey(const cv::Mat& image) {
   cv::Mat grey;
   cv::cvtColor(image, grey, image.channels() == 4 ? cv::COLOR_BGRA2GRAY : cv::COLOR_BGR2GRAY);
   return grey;
+}
+
+constexpr int kDim = 128;
+constexpr int kColumnBlock = 256;  // 128 KB of B descriptors: stays in L2.
+
+using V8 = float __attribute__((vector_size(32)));
+
+inline V8 Load8(const float* p) {
+  V8 v;
+  std::memcpy(&v, p, sizeof(v));
+  return v;
+}
+
+inline float Sum8(V8 v) {
+  return ((v[0] + v[4]) + (v[1] + v[5])) + ((v[2] + v[6]) + (v[3] + v[7]));
+}
+
+// Dot products of rows a0, a1 with num_cols consecutive 128-float rows of b
+// (num_cols a multiple of 4). Cloned for AVX2+FMA with a plain fallback, so
+// the binary still runs on any x86-64.
+__attribute__((target_clones("arch=haswell", "default"))) void DotTwoRows(
+    const float* a0, const float* a1, const float* b, int num_cols, float* out0, float* out1) {
+  for (int j = 0; j < num_cols; j += 4) {
+    const float* b0 = b + static_cast<size_t>(j) * kDim;
+    V8 acc[8] = {};
+    for (int k = 0; k < kDim; k += 8) {
+      const V8 x0 = Load8(a0 + k), x1 = Load8(a1 + k);
+      for (int c = 0; c < 4; ++c) {
+        const V8 y = Load8(b0 + c * kDim + k);
+        acc[c] += x0 * y;
+        acc[4 + c] += x1 * y;
+      }
+    }
+    for (int c = 0; c < 4; ++c) {
+      out0[j + c] = Sum8(acc[c]);
+      out1[j + c] = Sum8(acc[4 + c]);
+    }
+  }
+}
+
+// Rows padded with zeros to a multiple of `multiple`.
+std::vector<float> PaddedRows(const cv::Mat& d, int multiple) {
+  const int rows = (d.rows + multiple - 1) / multiple * multiple;
+  std::vector<float> out(static_cast<size_t>(rows) * kDim, 0.f);
+  for (int r = 0; r < d.rows; ++r) {
+    std::memcpy(out.data() + static_cast<size_t>(r) * kDim, d.ptr<float>(r), kDim * sizeof(float));
+  }
+  return out;
 }
 
 }  // namespace
@@ -53,16 +104,59 @@ std::vector<std::pair<int, int>> MatchSiftFeatures(const SiftFeatures& a, const 
                                                    double ratio) {
   std::vector<std::pair<int, int>> matches;
   if (a.descriptors.rows < 2 || b.descriptors.rows < 2) return matches;
-  cv::BFMatcher matcher(cv::NORM_L2);
-  std::vector<std::vector<cv::DMatch>> ab, ba;
-  matcher.knnMatch(a.descriptors, b.descriptors, ab, 2);
-  matcher.knnMatch(b.descriptors, a.descriptors, ba, 1);
-  for (const auto& m : ab) {
-    if (m.size() < 2) continue;
-    if (m[0].distance > ratio * m[1].distance) continue;
-    const int j = m[0].trainIdx;
-    if (ba[j].empty() || ba[j][0].trainIdx != m[0].queryIdx) continue;
-    matches.emplace_back(m[0].queryIdx, j);
+  CV_Assert(a.descriptors.cols == kDim && b.descriptors.cols == kDim &&
+            a.descriptors.type() == CV_32F && b.descriptors.type() == CV_32F);
+  // RootSIFT rows have unit L2 norm, so |x - y|^2 = 2 - 2 x.y: one pass of
+  // dot products gives A's two nearest neighbours and B's nearest (for the
+  // mutual check) at once, instead of two brute-force searches.
+  const int na = a.descriptors.rows, nb = b.descriptors.rows;
+  const std::vector<float> pa = PaddedRows(a.descriptors, 2);
+  const std::vector<float> pb = PaddedRows(b.descriptors, kColumnBlock);
+  const int nb_padded = static_cast<int>(pb.size() / kDim);
+  const float kLow = -std::numeric_limits<float>::infinity();
+  std::vector<float> best1(na + 1, kLow), best2(na + 1, kLow), col_best(nb, kLow);
+  std::vector<int> arg1(na + 1, -1), col_arg(nb, -1);
+  std::vector<float> out0(kColumnBlock), out1(kColumnBlock);
+  for (int j0 = 0; j0 < nb_padded; j0 += kColumnBlock) {
+    const int cols = std::min(kColumnBlock, nb - j0);
+    if (cols <= 0) break;
+    for (int i = 0; i < na; i += 2) {
+      DotTwoRows(pa.data() + static_cast<size_t>(i) * kDim,
+                 pa.data() + static_cast<size_t>(i + 1) * kDim,
+                 pb.data() + static_cast<size_t>(j0) * kDim, kColumnBlock, out0.data(),
+                 out1.data());
+      const float* outs[2] = {out0.data(), out1.data()};
+      for (int r = 0; r < 2 && i + r < na; ++r) {
+        const float* dots = outs[r];
+        float& b1 = best1[i + r];
+        float& b2 = best2[i + r];
+        for (int c = 0; c < cols; ++c) {
+          const float v = dots[c];
+          if (v > b2) {
+            if (v > b1) {
+              b2 = b1;
+              b1 = v;
+              arg1[i + r] = j0 + c;
+            } else {
+              b2 = v;
+            }
+          }
+          if (v > col_best[j0 + c]) {
+            col_best[j0 + c] = v;
+            col_arg[j0 + c] = i + r;
+          }
+        }
+      }
+    }
+  }
+  const double ratio2 = ratio * ratio;
+  for (int i = 0; i < na; ++i) {
+    const int j = arg1[i];
+    if (j < 0 || col_arg[j] != i) continue;
+    const double d1 = std::max(0.0, 2.0 - 2.0 * best1[i]);
+    const double d2 = std::max(0.0, 2.0 - 2.0 * best2[i]);
+    if (d1 > ratio2 * d2) continue;
+    matches.emplace_back(i, j);
   }
   return matches;
 }

@@ -37,7 +37,7 @@ bool HasImageExtension(const std::filesystem::path& path) {
   return kExtensions.count(ToLower(path.extension().string())) > 0;
 }
 
-ImageListResult ListImages(const std::filesystem::path& dir, size_t min_images) {
+ImageListResult ListInputImages(const std::filesystem::path& dir, size_t min_images) {
   std::error_code ec;
   if (!std::filesystem::is_directory(dir, ec)) {
     ThrowError("{}: image folder does not exist or is not a folder", dir.string());

@@ -26,7 +26,7 @@ struct ImageListResult {
 
 // Throws Error when the folder is missing or holds fewer than `min_images`
 // usable images.
-ImageListResult ListImages(const std::filesystem::path& dir, size_t min_images = 2);
+ImageListResult ListInputImages(const std::filesystem::path& dir, size_t min_images = 2);
 
 // Case-insensitive check of the file extension against the formats OpenCV reads.
 bool HasImageExtension(const std::filesystem::path& path);

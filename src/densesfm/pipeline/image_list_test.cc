@@ -28,7 +28,7 @@ TEST(ImageList, SkipsNonImagesCorruptFilesAndDuplicates) {
   std::ofstream(dir / "notes.txt") << "hello";
   std::ofstream(dir / "broken.png") << "not a png";
   WriteImage(dir / "ünïcode name.png", 40, 30, 4);
-  const ImageListResult result = ListImages(dir);
+  const ImageListResult result = ListInputImages(dir);
   ASSERT_EQ(result.images.size(), 4u);
   EXPECT_EQ(result.images[0].name, "a.png");
   EXPECT_EQ(result.images[1].name, "b.png");
@@ -40,16 +40,16 @@ TEST(ImageList, SkipsNonImagesCorruptFilesAndDuplicates) {
 }
 
 TEST(ImageList, ErrorsForMissingFolderAndTooFewImages) {
-  EXPECT_THROW(ListImages("/nonexistent-densesfm-folder"), Error);
+  EXPECT_THROW(ListInputImages("/nonexistent-densesfm-folder"), Error);
   const auto dir = testing::MakeScratchDir();
   try {
-    ListImages(dir);
+    ListInputImages(dir);
     FAIL();
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("found 0 usable image(s)"), std::string::npos);
   }
   WriteImage(dir / "one.png", 8, 8, 1);
-  EXPECT_THROW(ListImages(dir), Error);
+  EXPECT_THROW(ListInputImages(dir), Error);
 }
 
 TEST(CameraSetup, SharesPerFolderAndSize) {

@@ -40,7 +40,9 @@ cv::Mat ToGrey(const cv::Mat& image) {
     cv::cvtColor(image, grey, cv::COLOR_BGRA2GRAY);
   }
   cv::Mat out;
-  const double scale = image.depth() == CV_8U ? 1.0 / 255.0 : image.depth() == CV_16U ? 1.0 / 65535.0 : 1.0;
+  const double scale = image.depth() == CV_8U    ? 1.0 / 255.0
+                       : image.depth() == CV_16U ? 1.0 / 65535.0
+                                                 : 1.0;
   grey.convertTo(out, CV_32F, scale);
   return out;
 }

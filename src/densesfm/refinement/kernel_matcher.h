@@ -12,6 +12,7 @@
 
 #include <vector>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
 #include "densesfm/refinement/feature_map.h"
@@ -22,18 +23,28 @@ struct KernelMatcherOptions {
   int search_window = 15;    // W: query window side in pixels (odd); paper 15 -> 11.
   int reference_window = 7;  // w: candidate reference positions per side (odd); 7 -> 3.
   int num_anchors = 7;       // C: anchors per side, spread evenly over the query window.
-  // Spacing of the GP's training pixels in the query window. 1 uses every
-  // pixel (W^2 of them, slow); 2 is about 10x faster.
-  int query_stride = 1;
+  // Spacing of the GP's training pixels in the query window (coarse stage).
+  // 1 uses every pixel (W^2 of them, ~15x slower than 2).
+  int query_stride = 2;
+  // Fine stage: a second, full-resolution GP on a fine_window^2 patch centred
+  // on the coarse estimate, evaluated only at the chosen reference position
+  // and decoded over fine_anchors^2 anchors. It recovers the accuracy the
+  // coarse stride loses at a fraction of the cost. 0 disables it.
+  int fine_window = 7;
+  int fine_anchors = 7;
   double kernel_temperature = 0.2;  // T of the release (tau = 5).
   double gp_noise = 0.1;            // sigma_n^2.
   // Bandwidth of the coordinate-encoding kernel in pixels; 0 = anchor spacing.
   double encoding_sigma = 0.0;
   // Anchor scores below this fraction of the best one get zero probability.
-  double anchor_floor = 0.1;
+  // 0.3 cuts the pull of far anchors toward the window centre.
+  double anchor_floor = 0.3;
 
   double AnchorSpacing() const {
     return static_cast<double>(search_window - 1) / static_cast<double>(num_anchors - 1);
+  }
+  double FineAnchorSpacing() const {
+    return static_cast<double>(fine_window - 1) / static_cast<double>(fine_anchors - 1);
   }
   void Check() const;
 };
@@ -63,16 +74,31 @@ class MultiViewKernelMatcher {
 
  private:
   using MatrixXf = Eigen::MatrixXf;
+  using VectorXf = Eigen::VectorXf;
   void SamplePatch(const MatchView& view, const std::vector<Eigen::Vector2d>& offsets,
                    MatrixXf* features) const;
+  // GP posterior at the test features given training features: per test
+  // column the anchor scores, variance and the total weight mass.
+  void SolveGp(const MatrixXf& train, const MatrixXf& test, const MatrixXf& anchor_kernel,
+               MatrixXf* scores, VectorXf* variance, VectorXf* mass);
+  // Floor-thresholded weighted mean of the anchors (offset from the centre);
+  // false when no score is positive.
+  bool DecodeAnchors(const Eigen::Ref<const VectorXf>& scores,
+                     const std::vector<Eigen::Vector2d>& anchors,
+                     Eigen::Vector2d* offset) const;
 
   KernelMatcherOptions options_;
   std::vector<Eigen::Vector2d> query_offsets_;      // GP training pixels (n).
   std::vector<Eigen::Vector2d> reference_offsets_;  // Candidates (w^2).
   std::vector<Eigen::Vector2d> anchors_;            // C^2 offsets in the query window.
   MatrixXf anchor_kernel_;  // n x C^2: encoding inner products <chi(x_j), chi(a)>.
+  std::vector<Eigen::Vector2d> fine_offsets_, fine_anchors_;
+  MatrixXf fine_anchor_kernel_;
   // Scratch.
+  Eigen::LLT<MatrixXf> llt_;
   MatrixXf reference_features_, query_features_, k_qq_, k_qr_, scores_;
+  MatrixXf fine_features_, fine_reference_, fine_scores_;
+  VectorXf variance_, mass_;
   std::vector<MatrixXf> query_scores_;
   std::vector<Eigen::VectorXf> query_confidence_;
 };

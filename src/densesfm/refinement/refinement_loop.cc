@@ -28,7 +28,8 @@ TrackRefinementOptions IterativeRefinementOptions::RefinementForIteration(int it
   options.matcher.search_window = PerIteration(search_windows, iteration);
   options.matcher.reference_window = PerIteration(reference_windows, iteration);
   // Anchors cannot outnumber the pixels of a smaller window.
-  options.matcher.num_anchors = std::min(options.matcher.num_anchors, options.matcher.search_window);
+  options.matcher.num_anchors =
+      std::min(options.matcher.num_anchors, options.matcher.search_window);
   options.matcher.query_stride =
       std::min(options.matcher.query_stride, std::max(1, options.matcher.search_window / 2));
   return options;
@@ -71,7 +72,8 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
     BundleAdjustmentOptions ba = options.bundle_adjustment;
     ba.filter_max_reproj_error = options.FilterThresholdForIteration(i);
     summary.bundle_adjustment.push_back(RunBundleAdjustment(ba, reconstruction));
-    spdlog::info("refinement iteration {} BA: {}", i + 1, summary.bundle_adjustment.back().Report());
+    spdlog::info("refinement iteration {} BA: {}", i + 1,
+                 summary.bundle_adjustment.back().Report());
   }
   return summary;
 }

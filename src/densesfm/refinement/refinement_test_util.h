@@ -19,6 +19,9 @@ inline SyntheticSceneOptions SceneOptions(int num_images = 6) {
   options.num_images = num_images;
   options.add_occluder = false;
   options.num_gt_points = 100;
+  // 4 degrees between neighbouring views (20 in total). Over the default 60
+  // degrees patches distort enough that untrained features lose accuracy.
+  options.orbit_arc_degrees = 20.0;
   options.seed = 7;
   return options;
 }

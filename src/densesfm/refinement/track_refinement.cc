@@ -80,7 +80,9 @@ FeatureMapSet ComputeFeatureMaps(const FeatureMapOptions& options, const ImageLo
         if (failure) continue;
         pixels = loader(image.image_id);
       }
-      if (pixels.empty()) ThrowError("refinement: no image for '{}' (id {})", image.name, image.image_id);
+      if (pixels.empty()) {
+        ThrowError("refinement: no image for '{}' (id {})", image.name, image.image_id);
+      }
       if (static_cast<uint64_t>(pixels.cols) != camera.width ||
           static_cast<uint64_t>(pixels.rows) != camera.height) {
         ThrowError("refinement: image '{}' is {}x{} but its camera is {}x{}", image.name,
@@ -118,8 +120,9 @@ std::vector<std::vector<size_t>> MakeTrackBags(const Reconstruction& reconstruct
   const std::vector<double> scales = TrackScales(reconstruction, point);
   const double reference_scale = scales.at(reference);
   auto scale_gap = [&](size_t k) {
-    return scales[k] > 0.0 && reference_scale > 0.0 ? std::abs(std::log(scales[k] / reference_scale))
-                                                    : 1e9;
+    return scales[k] > 0.0 && reference_scale > 0.0
+               ? std::abs(std::log(scales[k] / reference_scale))
+               : 1e9;
   };
   std::vector<size_t> queries;
   for (size_t k = 0; k < point.track.size(); ++k) {
@@ -247,7 +250,9 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
   if (stats.num_observations_moved > 0) {
     stats.mean_movement_px = movement_sum / static_cast<double>(stats.num_observations_moved);
   }
-  if (num_confident > 0) stats.mean_confidence = confidence_sum / static_cast<double>(num_confident);
+  if (num_confident > 0) {
+    stats.mean_confidence = confidence_sum / static_cast<double>(num_confident);
+  }
   stats.match_seconds = SecondsSince(start);
   return stats;
 }

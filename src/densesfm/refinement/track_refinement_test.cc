@@ -3,10 +3,14 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
+#include <map>
+#include <tuple>
 
 #include <gtest/gtest.h>
 
 #include "densesfm/refinement/refinement_test_util.h"
+#include "densesfm/util/error.h"
 
 namespace densesfm {
 namespace {
@@ -29,8 +33,9 @@ const SyntheticScene& Scene() {
 }
 
 const FeatureMapSet& Maps(const FeatureMapOptions& options, const Reconstruction& model) {
-  static std::map<std::pair<int, bool>, FeatureMapSet> cache;
-  const auto key = std::make_pair(static_cast<int>(options.type), options.center_channels);
+  static std::map<std::tuple<int, bool, double>, FeatureMapSet> cache;
+  const auto key = std::make_tuple(static_cast<int>(options.type), options.center_channels,
+                                   options.base_sigma);
   auto it = cache.find(key);
   if (it == cache.end()) {
     const std::vector<cv::Mat> images = refinement_test::ImagesById(Scene());
@@ -71,7 +76,9 @@ void Print(const char* label, const Outcome& o) {
               o.tracks_per_second);
 }
 
-// Measurement sweep, run by hand: --gtest_also_run_disabled_tests.
+// Measurement sweep, run by hand: --gtest_also_run_disabled_tests. Median
+// query error (px) after refinement, 400 tracks, 1 / 2 px noise, stride 1:
+// intensity_gradient 0.383 / 0.446, local_jet 0.282 / 0.329, daisy 0.246 / 0.281.
 TEST(TrackRefinement, DISABLED_Sweep) {
   for (const FeatureMapType type :
        {FeatureMapType::kIntensityGradient, FeatureMapType::kLocalJet, FeatureMapType::kDaisy}) {
@@ -89,31 +96,143 @@ TEST(TrackRefinement, DISABLED_Sweep) {
   }
 }
 
-}  // namespace
-}  // namespace densesfm
+TEST(TrackRefinement, RefinesNoisyGtTracksToSubpixel) {
+  TrackRefinementOptions options;
+  const Outcome one = RunOnGt(options, 1.0, 150);
+  Print("daisy, 1 px noise", one);
+  EXPECT_GT(one.median_before, 1.4);  // Two noisy keypoints: about sqrt(2) * 1.18 px.
+  EXPECT_LE(one.median_after, 0.3);
+  const Outcome two = RunOnGt(options, 2.0, 150, 2);
+  Print("daisy, 2 px noise", two);
+  EXPECT_LE(two.median_after, 0.4);
+  // Confidence ranks errors: the confident half is markedly better.
+  EXPECT_LT(one.median_top_half, 0.75 * one.median_bottom_half);
+  EXPECT_LT(two.median_top_half, 0.75 * two.median_bottom_half);
+  EXPECT_EQ(one.stats.num_tracks, 150u);
+  EXPECT_GT(one.stats.num_tracks_refined, 140u);
+  EXPECT_GT(one.stats.mean_movement_px, 0.5);
+  EXPECT_GT(one.stats.mean_confidence, 0.0);
+  EXPECT_LE(one.stats.mean_confidence, 1.0);
+}
 
-namespace densesfm {
-namespace {
+TEST(TrackRefinement, FastStrideStillHalvesTheError) {
+  TrackRefinementOptions options;
+  options.matcher.query_stride = 2;
+  const Outcome o = RunOnGt(options, 1.0, 200);
+  Print("daisy stride 2, 1 px noise", o);
+  EXPECT_LE(o.median_after, 0.45);
+}
 
-TEST(TrackRefinement, DISABLED_Diagnose) {
-  const char* env_type = std::getenv("FT");
-  TrackRefinementOptions base;
-  base.features.type = env_type ? FeatureMapTypeFromName(env_type) : FeatureMapType::kDaisy;
-  if (const char* s = std::getenv("STRIDE")) base.matcher.query_stride = std::atoi(s);
-  if (const char* s = std::getenv("ENC")) base.matcher.encoding_sigma = std::atof(s);
-  if (const char* s = std::getenv("FLOOR")) base.matcher.anchor_floor = std::atof(s);
-  if (const char* s = std::getenv("TEMP")) base.matcher.kernel_temperature = std::atof(s);
-  if (const char* s = std::getenv("NOISE")) base.matcher.gp_noise = std::atof(s);
-  if (const char* s = std::getenv("ANCH")) base.matcher.num_anchors = std::atoi(s);
-  for (const int ref_window : {1, 7}) {
-    for (const double noise : {0.0, 1.0, 2.0}) {
-      TrackRefinementOptions options = base;
-      options.matcher.reference_window = ref_window;
-      const Outcome o = RunOnGt(options, noise, 300);
-      const std::string label = fmt::format("ref window {} noise {}", ref_window, noise);
-      Print(label.c_str(), o);
+TEST(TrackRefinement, WritesModelAndReportsProgress) {
+  const Reconstruction gt = refinement_test::MakeGtTracks(Scene(), 40, 3, 5, 5);
+  Reconstruction model = gt;
+  refinement_test::PerturbKeypoints(1.0, 9, &model);
+  const Reconstruction before = model;
+  const std::vector<cv::Mat> images = refinement_test::ImagesById(Scene());
+  TrackRefinementOptions options;
+  size_t last_done = 0, last_total = 0;
+  const TrackRefinementStats stats =
+      RefineTracks(options, images, &model, [&](size_t done, size_t total) {
+        last_done = done;
+        last_total = total;
+      });
+  EXPECT_EQ(last_done, 40u);
+  EXPECT_EQ(last_total, 40u);
+  EXPECT_GT(stats.feature_seconds, 0.0);
+  size_t moved = 0;
+  for (const auto& [point_id, point] : model.Points3D()) {
+    for (const TrackElement& element : point.track) {
+      const Eigen::Vector2d a = before.GetImage(element.image_id).points2D[element.point2D_idx].xy;
+      const Eigen::Vector2d b = model.GetImage(element.image_id).points2D[element.point2D_idx].xy;
+      moved += (a != b) ? 1 : 0;
+      EXPECT_LT((a - b).norm(), 7.0 + 3.0 * std::sqrt(2.0) + 1e-9);  // Window bounds.
     }
   }
+  EXPECT_EQ(moved, stats.num_observations_moved);
+  EXPECT_GT(moved, stats.num_observations / 2);
+  EXPECT_EQ(model.NumObservations(), before.NumObservations());
+}
+
+TEST(TrackRefinement, Throughput) {
+  // Tracks of length 5 on 2 threads with precomputed features. The CPU time
+  // is printed too: on a shared machine the wall clock mostly measures load.
+  const Reconstruction gt = refinement_test::MakeGtTracks(Scene(), 200, 5, 5, 11);
+  for (const int stride : {1, 2}) {
+    Reconstruction model = gt;
+    refinement_test::PerturbKeypoints(1.0, 12, &model);
+    TrackRefinementOptions options;
+    options.num_threads = 2;
+    options.matcher.query_stride = stride;
+    const FeatureMapSet& maps = Maps(options.features, model);
+    const std::clock_t cpu_start = std::clock();
+    const TrackRefinementStats stats = RefineTracks(options, maps, &model);
+    const double cpu_seconds = static_cast<double>(std::clock() - cpu_start) / CLOCKS_PER_SEC;
+    std::printf("stride %d: %zu tracks, %.0f tracks/s wall, %.0f tracks per CPU second\n",
+                stride, stats.num_tracks, stats.TracksPerSecond(),
+                static_cast<double>(stats.num_tracks) / cpu_seconds);
+    EXPECT_EQ(stats.num_tracks, 200u);
+  }
+}
+
+TEST(TrackRefinement, SelectsMedianScaleReferenceAndBags) {
+  Reconstruction model;
+  model.AddCamera(Camera::Create(1, CameraModelId::kPinhole, 100.0, 64, 64));
+  // Cameras on the z axis at distances 1..5 in shuffled order; the point is
+  // the origin, so scale f / depth is largest for the nearest camera.
+  const double distances[] = {3.0, 1.0, 5.0, 2.0, 4.0};
+  std::vector<TrackElement> track;
+  for (image_t id = 1; id <= 5; ++id) {
+    Image image;
+    image.image_id = id;
+    image.name = fmt::format("{}.png", id);
+    image.camera_id = 1;
+    image.cam_from_world.translation = Eigen::Vector3d(0, 0, distances[id - 1]);
+    Point2D point2D;
+    point2D.xy = Eigen::Vector2d(32, 32);
+    image.points2D.push_back(point2D);
+    model.AddImage(image);
+    track.push_back({id, 0});
+  }
+  const point3D_t point_id = model.AddPoint3D(Eigen::Vector3d::Zero(), track);
+  const Point3D& point = model.GetPoint3D(point_id);
+  const size_t reference = SelectReferenceElement(model, point);
+  EXPECT_EQ(point.track[reference].image_id, 1u);  // Distance 3: the median.
+  const auto bags = MakeTrackBags(model, point, reference, 3);
+  ASSERT_EQ(bags.size(), 2u);
+  ASSERT_EQ(bags[0].size(), 2u);
+  ASSERT_EQ(bags[1].size(), 2u);
+  // Closest scales first: distances 2 and 4 (|log| 0.405, 0.288 -> 4 then 2).
+  EXPECT_EQ(point.track[bags[0][0]].image_id, 5u);
+  EXPECT_EQ(point.track[bags[0][1]].image_id, 4u);
+  EXPECT_THROW(MakeTrackBags(model, point, reference, 1), Error);
+}
+
+TEST(TrackRefinement, BadInputThrows) {
+  Reconstruction model = refinement_test::MakeGtTracks(Scene(), 5, 3, 4, 3);
+  TrackRefinementOptions options;
+  EXPECT_THROW(RefineTracks(options, std::vector<cv::Mat>{}, &model), Error);
+  std::vector<cv::Mat> small(10, cv::Mat(10, 10, CV_8UC3, cv::Scalar(0, 0, 0)));
+  EXPECT_THROW(RefineTracks(options, small, &model), Error);
+  EXPECT_THROW(RefineTracks(options, refinement_test::ImagesById(Scene()), nullptr), Error);
+}
+
+TEST(TrackRefinement, OptionsCheck) {
+  TrackRefinementOptions options;
+  EXPECT_NO_THROW(options.Check());
+  options.max_bag_size = 1;
+  EXPECT_THROW(options.Check(), Error);
+  options = {};
+  options.min_confidence = 1.5;
+  EXPECT_THROW(options.Check(), Error);
+  options = {};
+  options.num_threads = 0;
+  EXPECT_THROW(options.Check(), Error);
+  options = {};
+  options.matcher.search_window = 14;
+  EXPECT_THROW(options.Check(), Error);
+  options = {};
+  options.features.base_sigma = 0.0;
+  EXPECT_THROW(options.Check(), Error);
 }
 
 }  // namespace

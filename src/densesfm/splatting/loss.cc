@@ -1,5 +1,6 @@
 #include "densesfm/splatting/loss.h"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 
@@ -20,32 +21,41 @@ std::array<T, 2 * kRadius + 1> Window() {
 }
 
 // Separable blur with zero padding. The window is symmetric, so this is also
-// its own adjoint (used by the backward).
+// its own adjoint (used by the backward). Both passes run the taps in the
+// outer loop over a zero-padded row so the inner loop is a plain vectorisable
+// multiply-add; rows are split statically over threads (per-pixel results do
+// not depend on the thread count).
 template <typename T>
 void Blur(const std::vector<T>& in, int w, int h, std::vector<T>* tmp, std::vector<T>* out) {
   static const auto k = Window<T>();
   tmp->resize(in.size());
   out->resize(in.size());
-#pragma omp parallel for schedule(static)
-  for (int y = 0; y < h; ++y) {
-    const T* row = &in[static_cast<size_t>(y) * w];
-    T* dst = &(*tmp)[static_cast<size_t>(y) * w];
-    for (int x = 0; x < w; ++x) {
-      T sum = T(0);
-      const int lo = std::max(-kRadius, -x), hi = std::min(kRadius, w - 1 - x);
-      for (int i = lo; i <= hi; ++i) sum += k[i + kRadius] * row[x + i];
-      dst[x] = sum;
+#pragma omp parallel
+  {
+    std::vector<T> padded(static_cast<size_t>(w) + 2 * kRadius, T(0));
+#pragma omp for schedule(static)
+    for (int y = 0; y < h; ++y) {
+      const T* row = &in[static_cast<size_t>(y) * w];
+      std::copy(row, row + w, padded.begin() + kRadius);
+      T* dst = &(*tmp)[static_cast<size_t>(y) * w];
+      const T* src = padded.data();
+      for (int x = 0; x < w; ++x) dst[x] = k[0] * src[x];
+      for (int i = 1; i <= 2 * kRadius; ++i) {
+        const T kv = k[i];
+        const T* s = src + i;
+        for (int x = 0; x < w; ++x) dst[x] += kv * s[x];
+      }
     }
-  }
-#pragma omp parallel for schedule(static)
-  for (int y = 0; y < h; ++y) {
-    T* dst = &(*out)[static_cast<size_t>(y) * w];
-    for (int x = 0; x < w; ++x) dst[x] = T(0);
-    const int lo = std::max(-kRadius, -y), hi = std::min(kRadius, h - 1 - y);
-    for (int i = lo; i <= hi; ++i) {
-      const T kv = k[i + kRadius];
-      const T* src = &(*tmp)[static_cast<size_t>(y + i) * w];
-      for (int x = 0; x < w; ++x) dst[x] += kv * src[x];
+#pragma omp for schedule(static)
+    for (int y = 0; y < h; ++y) {
+      T* dst = &(*out)[static_cast<size_t>(y) * w];
+      for (int x = 0; x < w; ++x) dst[x] = T(0);
+      const int lo = std::max(-kRadius, -y), hi = std::min(kRadius, h - 1 - y);
+      for (int i = lo; i <= hi; ++i) {
+        const T kv = k[i + kRadius];
+        const T* src = &(*tmp)[static_cast<size_t>(y + i) * w];
+        for (int x = 0; x < w; ++x) dst[x] += kv * src[x];
+      }
     }
   }
 }
@@ -64,28 +74,36 @@ T SsimPlane(const std::vector<T>& x, const std::vector<T>& y, int w, int h, std:
   for (size_t i = 0; i < n; ++i) prod[i] = x[i] * y[i];
   Blur(prod, w, h, &tmp, &sxy);
   const T C1 = T(0.01 * 0.01), C2 = T(0.03 * 0.03);
-  double total = 0.0;
   std::vector<T> d_mu, d_xx, d_xy;
   if (grad != nullptr) {
     d_mu.resize(n);
     d_xx.resize(n);
     d_xy.resize(n);
   }
-  for (size_t i = 0; i < n; ++i) {
-    const T mux = mx[i], muy = my[i];
-    const T A1 = T(2) * mux * muy + C1;
-    const T A2 = T(2) * (sxy[i] - mux * muy) + C2;
-    const T B1 = mux * mux + muy * muy + C1;
-    const T B2 = (sxx[i] - mux * mux) + (syy[i] - muy * muy) + C2;
-    const T S = A1 * A2 / (B1 * B2);
-    total += S;
-    if (grad != nullptr) {
-      const T inv = T(1) / (B1 * B2);
-      d_mu[i] = T(2) * (muy * (A2 - A1) + mux * S * (B1 - B2)) * inv;
-      d_xx[i] = -S / B2;
-      d_xy[i] = T(2) * A1 * inv;
+  // Per-row sums added in row order: the total is independent of threads.
+  std::vector<double> row_sum(static_cast<size_t>(h), 0.0);
+#pragma omp parallel for schedule(static)
+  for (int row = 0; row < h; ++row) {
+    double sum = 0.0;
+    for (size_t i = static_cast<size_t>(row) * w; i < static_cast<size_t>(row + 1) * w; ++i) {
+      const T mux = mx[i], muy = my[i];
+      const T A1 = T(2) * mux * muy + C1;
+      const T A2 = T(2) * (sxy[i] - mux * muy) + C2;
+      const T B1 = mux * mux + muy * muy + C1;
+      const T B2 = (sxx[i] - mux * mux) + (syy[i] - muy * muy) + C2;
+      const T S = A1 * A2 / (B1 * B2);
+      sum += S;
+      if (grad != nullptr) {
+        const T inv = T(1) / (B1 * B2);
+        d_mu[i] = T(2) * (muy * (A2 - A1) + mux * S * (B1 - B2)) * inv;
+        d_xx[i] = -S / B2;
+        d_xy[i] = T(2) * A1 * inv;
+      }
     }
+    row_sum[static_cast<size_t>(row)] = sum;
   }
+  double total = 0.0;
+  for (double v : row_sum) total += v;
   if (grad != nullptr) {
     std::vector<T> b_mu, b_xx, b_xy;
     Blur(d_mu, w, h, &tmp, &b_mu);

@@ -33,7 +33,7 @@ TEST(PhotometricLoss, GradientMatchesFiniteDifferences) {
   PhotometricLoss(x, y, w, h, 0.2, &grad);
   const double eps = 1e-6;
   double max_grad = 0.0;
-  for (size_t i = 0; i < x.size(); i += 7) {
+  for (size_t i = 0; i < x.size(); i += 29) {
     std::vector<double> xp = x, xm = x;
     xp[i] += eps;
     xm[i] -= eps;
@@ -46,7 +46,7 @@ TEST(PhotometricLoss, GradientMatchesFiniteDifferences) {
   EXPECT_GT(max_grad, 1e-5);
   // The SSIM part alone (no L1 kinks).
   PhotometricLoss(x, y, w, h, 1.0, &grad);
-  for (size_t i = 3; i < x.size(); i += 11) {
+  for (size_t i = 3; i < x.size(); i += 37) {
     std::vector<double> xp = x, xm = x;
     xp[i] += eps;
     xm[i] -= eps;

@@ -1,4 +1,4 @@
-// AVX2 + FMA raster kernels (this file alone is compiled with -mavx2 -mfma;
+// AVX2 + FMA raster kernels (forward and backward) (this file alone is compiled with -mavx2 -mfma;
 // callers dispatch with __builtin_cpu_supports). A tile row of 16 pixels is
 // two 8-lane halves; lanes outside the Gaussian's box or already finished are
 // masked, which reproduces the scalar loop exactly up to exp() rounding.
@@ -60,7 +60,7 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
     const int xa = std::max(s.x0, tile.x0) - tile.x0, xb = std::min(s.x1, tile.x0 + tile.w - 1) - tile.x0;
     if (ya > yb || xa > xb) continue;
     const __m256 u = _mm256_set1_ps(s.u), qa = _mm256_set1_ps(s.conic[0]);
-    const __m256 qb = _mm256_set1_ps(s.conic[1]), qc = _mm256_set1_ps(s.conic[2]);
+    const __m256 qb = _mm256_set1_ps(s.conic[1]);
     const __m256 op = _mm256_set1_ps(s.opacity);
     const __m256 r = _mm256_set1_ps(s.rgb[0]), g = _mm256_set1_ps(s.rgb[1]), b = _mm256_set1_ps(s.rgb[2]);
     const __m256i kk = _mm256_set1_epi32(k + 1);
@@ -116,6 +116,113 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
   }
 }
 
+void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
+                      const TileRect& tile, const float* final_T, const int32_t* last,
+                      const float* g_C, const float* bg, float* entry_grads) {
+  alignas(32) float T_cur[kTilePixels];
+  alignas(32) float S[3][kTilePixels];
+  alignas(32) float bg_term[kTilePixels];
+  int max_last = 0;
+  for (int p = 0; p < kTilePixels; ++p) {
+    T_cur[p] = final_T[p];
+    S[0][p] = S[1][p] = S[2][p] = 0.0f;
+    bg_term[p] = final_T[p] * (bg[0] * g_C[p] + bg[1] * g_C[kTilePixels + p] +
+                               bg[2] * g_C[2 * kTilePixels + p]);
+    max_last = std::max(max_last, last[p]);
+  }
+  std::fill(entry_grads + static_cast<size_t>(max_last) * kSplatGradSize,
+            entry_grads + static_cast<size_t>(count) * kSplatGradSize, 0.0f);
+  const __m256 lane = _mm256_setr_ps(0.5f, 1.5f, 2.5f, 3.5f, 4.5f, 5.5f, 6.5f, 7.5f);
+  const __m256i lane_i = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
+  const __m256 half_neg = _mm256_set1_ps(-0.5f);
+  const __m256 max_alpha = _mm256_set1_ps(static_cast<float>(kMaxAlpha));
+  const __m256 min_alpha = _mm256_set1_ps(static_cast<float>(kMinAlpha));
+  for (int k = max_last - 1; k >= 0; --k) {
+    const Splat<float>& s = splats[ids[k]];
+    __m256 acc[kSplatGradSize];
+    for (__m256& a : acc) a = zero;
+    const int ya = std::max(s.y0, tile.y0), yb = std::min(s.y1, tile.y0 + tile.h - 1);
+    const int xa = std::max(s.x0, tile.x0) - tile.x0, xb = std::min(s.x1, tile.x0 + tile.w - 1) - tile.x0;
+    if (ya <= yb && xa <= xb) {
+      const __m256 u = _mm256_set1_ps(s.u), qa = _mm256_set1_ps(s.conic[0]);
+      const __m256 qb = _mm256_set1_ps(s.conic[1]), qc = _mm256_set1_ps(s.conic[2]);
+      const __m256 op = _mm256_set1_ps(s.opacity);
+      const __m256 r = _mm256_set1_ps(s.rgb[0]), g = _mm256_set1_ps(s.rgb[1]), b = _mm256_set1_ps(s.rgb[2]);
+      const __m256i kk = _mm256_set1_epi32(k);
+      const __m256i xa_v = _mm256_set1_epi32(xa), xb_v = _mm256_set1_epi32(xb);
+      const int h0 = xa / 8, h1 = xb / 8;
+      for (int y = ya; y <= yb; ++y) {
+        // Same arithmetic as ForwardTileAvx2, so alpha (and T) match it exactly.
+        const float dyf = s.v - (static_cast<float>(y) + 0.5f);
+        const __m256 dy = _mm256_set1_ps(dyf);
+        const __m256 cdy2 = _mm256_set1_ps(-0.5f * s.conic[2] * dyf * dyf);
+        const int row = (y - tile.y0) * kTileSize;
+        for (int half = h0; half <= h1; ++half) {
+          const int base = row + 8 * half;
+          const __m256i xi = _mm256_add_epi32(lane_i, _mm256_set1_epi32(8 * half));
+          const __m256i out_box =
+              _mm256_or_si256(_mm256_cmpgt_epi32(xa_v, xi), _mm256_cmpgt_epi32(xi, xb_v));
+          const __m256i walked = _mm256_cmpgt_epi32(
+              _mm256_load_si256(reinterpret_cast<const __m256i*>(last + base)), kk);
+          __m256 mask = _mm256_castsi256_ps(_mm256_andnot_si256(out_box, walked));
+          if (_mm256_testz_ps(mask, mask)) continue;
+          const __m256 px = _mm256_add_ps(_mm256_set1_ps(static_cast<float>(tile.x0 + 8 * half)), lane);
+          const __m256 dx = _mm256_sub_ps(u, px);
+          __m256 power = _mm256_fmadd_ps(_mm256_mul_ps(half_neg, qa), _mm256_mul_ps(dx, dx), cdy2);
+          power = _mm256_fnmadd_ps(_mm256_mul_ps(qb, dx), dy, power);
+          mask = _mm256_and_ps(mask, _mm256_cmp_ps(power, zero, _CMP_LE_OQ));
+          // min(power, 0) keeps masked lanes finite (no inf * 0 below).
+          const __m256 G = Exp(_mm256_min_ps(power, zero));
+          const __m256 raw = _mm256_mul_ps(op, G);
+          const __m256 alpha = _mm256_min_ps(max_alpha, raw);
+          mask = _mm256_and_ps(mask, _mm256_cmp_ps(alpha, min_alpha, _CMP_GE_OQ));
+          if (_mm256_testz_ps(mask, mask)) continue;
+          const __m256 one_minus = _mm256_sub_ps(one, alpha);
+          const __m256 inv = _mm256_div_ps(one, one_minus);
+          const __m256 T_old = _mm256_load_ps(T_cur + base);
+          const __m256 T_new = _mm256_div_ps(T_old, one_minus);
+          _mm256_store_ps(T_cur + base, _mm256_blendv_ps(T_old, T_new, mask));
+          const __m256 w = _mm256_and_ps(mask, _mm256_mul_ps(alpha, T_new));
+          const __m256 gc0 = _mm256_load_ps(g_C + base);
+          const __m256 gc1 = _mm256_load_ps(g_C + kTilePixels + base);
+          const __m256 gc2 = _mm256_load_ps(g_C + 2 * kTilePixels + base);
+          acc[6] = _mm256_fmadd_ps(w, gc0, acc[6]);
+          acc[7] = _mm256_fmadd_ps(w, gc1, acc[7]);
+          acc[8] = _mm256_fmadd_ps(w, gc2, acc[8]);
+          const __m256 s0 = _mm256_load_ps(S[0] + base), s1 = _mm256_load_ps(S[1] + base);
+          const __m256 s2 = _mm256_load_ps(S[2] + base);
+          __m256 d_alpha = _mm256_mul_ps(_mm256_fmsub_ps(r, T_new, _mm256_mul_ps(s0, inv)), gc0);
+          d_alpha = _mm256_fmadd_ps(_mm256_fmsub_ps(g, T_new, _mm256_mul_ps(s1, inv)), gc1, d_alpha);
+          d_alpha = _mm256_fmadd_ps(_mm256_fmsub_ps(b, T_new, _mm256_mul_ps(s2, inv)), gc2, d_alpha);
+          d_alpha = _mm256_fnmadd_ps(_mm256_load_ps(bg_term + base), inv, d_alpha);
+          _mm256_store_ps(S[0] + base, _mm256_fmadd_ps(w, r, s0));
+          _mm256_store_ps(S[1] + base, _mm256_fmadd_ps(w, g, s1));
+          _mm256_store_ps(S[2] + base, _mm256_fmadd_ps(w, b, s2));
+          // The 0.99 clamp has zero derivative.
+          const __m256 gmask = _mm256_and_ps(mask, _mm256_cmp_ps(raw, max_alpha, _CMP_LT_OQ));
+          d_alpha = _mm256_and_ps(gmask, d_alpha);
+          acc[5] = _mm256_fmadd_ps(G, d_alpha, acc[5]);
+          const __m256 dp = _mm256_mul_ps(raw, d_alpha);
+          const __m256 hdp = _mm256_mul_ps(half_neg, dp);
+          acc[2] = _mm256_fmadd_ps(_mm256_mul_ps(dx, dx), hdp, acc[2]);
+          acc[3] = _mm256_fnmadd_ps(_mm256_mul_ps(dx, dy), dp, acc[3]);
+          acc[4] = _mm256_fmadd_ps(_mm256_mul_ps(dy, dy), hdp, acc[4]);
+          acc[0] = _mm256_fnmadd_ps(_mm256_fmadd_ps(qa, dx, _mm256_mul_ps(qb, dy)), dp, acc[0]);
+          acc[1] = _mm256_fnmadd_ps(_mm256_fmadd_ps(qb, dx, _mm256_mul_ps(qc, dy)), dp, acc[1]);
+        }
+      }
+    }
+    float* out = entry_grads + static_cast<size_t>(k) * kSplatGradSize;
+    for (int j = 0; j < kSplatGradSize; ++j) {
+      alignas(32) float lanes[8];
+      _mm256_store_ps(lanes, acc[j]);
+      out[j] = ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3])) +
+               ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]));
+    }
+  }
+}
+
 #else
 
 bool Avx2Compiled() { return false; }
@@ -125,13 +232,12 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
   ForwardTileScalar(splats, ids, count, tile, T_buf, C_buf, last);
 }
 
-#endif
-
-// The backward raster has no AVX2 path yet: the scalar loop is used.
-void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, const TileRect& tile,
-                      const float* final_T, const int32_t* last, const float* g_C,
-                      const float* bg, float* splat_grads) {
-  BackwardTileScalar(splats, ids, tile, final_T, last, g_C, bg, splat_grads);
+void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
+                      const TileRect& tile, const float* final_T, const int32_t* last,
+                      const float* g_C, const float* bg, float* entry_grads) {
+  BackwardTileScalar(splats, ids, count, tile, final_T, last, g_C, bg, entry_grads);
 }
+
+#endif
 
 }  // namespace densesfm::raster_internal

@@ -78,11 +78,14 @@ void ForwardTileScalar(const Splat<T>* splats, const uint32_t* ids, int count,
 constexpr int kSplatGradSize = 9;
 
 // Backward of ForwardTileScalar. final_T/last are the tile's forward outputs,
-// g_C the planar colour gradient; adds into splat_grads[id * 9 + ...].
+// g_C the planar colour gradient. Writes the gradient of tile entry k (the
+// Gaussian ids[k]) to entry_grads[k * 9 + ...] for every k < count, so that
+// the caller can sum them per Gaussian in a fixed order (bit-exact results
+// for any thread count).
 template <typename T>
-void BackwardTileScalar(const Splat<T>* splats, const uint32_t* ids, const TileRect& tile,
-                        const T* final_T, const int32_t* last, const T* g_C, const T* bg,
-                        T* splat_grads) {
+void BackwardTileScalar(const Splat<T>* splats, const uint32_t* ids, int count,
+                        const TileRect& tile, const T* final_T, const int32_t* last,
+                        const T* g_C, const T* bg, T* entry_grads) {
   T T_cur[kTilePixels], S[3][kTilePixels], bg_term[kTilePixels];
   int max_last = 0;
   for (int p = 0; p < kTilePixels; ++p) {
@@ -92,6 +95,8 @@ void BackwardTileScalar(const Splat<T>* splats, const uint32_t* ids, const TileR
                                bg[2] * g_C[2 * kTilePixels + p]);
     max_last = std::max(max_last, last[p]);
   }
+  std::fill(entry_grads + static_cast<size_t>(max_last) * kSplatGradSize,
+            entry_grads + static_cast<size_t>(count) * kSplatGradSize, T(0));
   for (int k = max_last - 1; k >= 0; --k) {
     const Splat<T>& s = splats[ids[k]];
     T acc[kSplatGradSize] = {};
@@ -133,17 +138,17 @@ void BackwardTileScalar(const Splat<T>* splats, const uint32_t* ids, const TileR
         acc[1] += -(s.conic[1] * dx + s.conic[2] * dy) * d_power;
       }
     }
-    T* out = splat_grads + static_cast<size_t>(ids[k]) * kSplatGradSize;
-    for (int j = 0; j < kSplatGradSize; ++j) out[j] += acc[j];
+    T* out = entry_grads + static_cast<size_t>(k) * kSplatGradSize;
+    for (int j = 0; j < kSplatGradSize; ++j) out[j] = acc[j];
   }
 }
 
 // AVX2 versions for float (raster_avx2.cc); same contract as the scalar ones.
 void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
                      const TileRect& tile, float* T_buf, float* C_buf, int32_t* last);
-void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, const TileRect& tile,
-                      const float* final_T, const int32_t* last, const float* g_C,
-                      const float* bg, float* splat_grads);
+void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
+                      const TileRect& tile, const float* final_T, const int32_t* last,
+                      const float* g_C, const float* bg, float* entry_grads);
 bool Avx2Compiled();
 
 }  // namespace densesfm::raster_internal

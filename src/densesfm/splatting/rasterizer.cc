@@ -188,47 +188,62 @@ void RenderBackward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
   const bool simd = UseAvx2<T>(settings);
   const T bg[3] = {T(settings.background[0]), T(settings.background[1]),
                    T(settings.background[2])};
-  const int num_threads = omp_get_max_threads();
-  // Per-thread splat gradients: no atomics, summed in thread order afterwards.
-  std::vector<T> thread_grads(static_cast<size_t>(num_threads) * n * kSplatGradSize, T(0));
+  // Per-entry splat gradients, then summed per Gaussian in tile order: the
+  // result is bit-identical for any schedule and thread count.
+  const size_t num_entries = r.tile_ids.size();
+  std::vector<T> entry_grads(num_entries * kSplatGradSize);
+  auto do_tile = [&](int tile) {
+    const int count = static_cast<int>(r.tile_offsets[tile + 1] - r.tile_offsets[tile]);
+    if (count == 0) return;
+    alignas(64) T final_T[kTilePixels];
+    alignas(64) T g_C[3 * kTilePixels];
+    alignas(64) int32_t last[kTilePixels];
+    const TileRect rect = TileOf(r, tile);
+    for (int p = 0; p < kTilePixels; ++p) {
+      final_T[p] = T(1);
+      last[p] = 0;
+      g_C[p] = g_C[kTilePixels + p] = g_C[2 * kTilePixels + p] = T(0);
+    }
+    for (int y = 0; y < rect.h; ++y) {
+      for (int x = 0; x < rect.w; ++x) {
+        const int p = y * kTileSize + x;
+        const size_t q = static_cast<size_t>(rect.y0 + y) * cam.width + rect.x0 + x;
+        final_T[p] = r.final_T[q];
+        last[p] = r.last[q];
+        for (int c = 0; c < 3; ++c) g_C[c * kTilePixels + p] = d_color[3 * q + c];
+      }
+    }
+    const uint32_t* ids = r.tile_ids.data() + r.tile_offsets[tile];
+    T* out = entry_grads.data() + static_cast<size_t>(r.tile_offsets[tile]) * kSplatGradSize;
+    if constexpr (std::is_same_v<T, float>) {
+      if (simd) {
+        BackwardTileAvx2(r.splats.data(), ids, count, rect, final_T, last, g_C, bg, out);
+        return;
+      }
+    }
+    BackwardTileScalar(r.splats.data(), ids, count, rect, final_T, last, g_C, bg, out);
+  };
+  if (settings.deterministic) {
+#pragma omp parallel for schedule(static)
+    for (int tile = 0; tile < num_tiles; ++tile) do_tile(tile);
+  } else {
+#pragma omp parallel for schedule(dynamic, 4)
+    for (int tile = 0; tile < num_tiles; ++tile) do_tile(tile);
+  }
+  // Each thread owns a contiguous range of Gaussians and adds their entries
+  // in tile order.
+  std::vector<T> splat_grads(n * kSplatGradSize, T(0));
 #pragma omp parallel
   {
-    T* mine = thread_grads.data() + static_cast<size_t>(omp_get_thread_num()) * n * kSplatGradSize;
-    auto do_tile = [&](int tile) {
-      if (r.tile_offsets[tile + 1] == r.tile_offsets[tile]) return;
-      alignas(64) T final_T[kTilePixels];
-      alignas(64) T g_C[3 * kTilePixels];
-      alignas(64) int32_t last[kTilePixels];
-      const TileRect rect = TileOf(r, tile);
-      for (int p = 0; p < kTilePixels; ++p) {
-        final_T[p] = T(1);
-        last[p] = 0;
-        g_C[p] = g_C[kTilePixels + p] = g_C[2 * kTilePixels + p] = T(0);
-      }
-      for (int y = 0; y < rect.h; ++y) {
-        for (int x = 0; x < rect.w; ++x) {
-          const int p = y * kTileSize + x;
-          const size_t q = static_cast<size_t>(rect.y0 + y) * cam.width + rect.x0 + x;
-          final_T[p] = r.final_T[q];
-          last[p] = r.last[q];
-          for (int c = 0; c < 3; ++c) g_C[c * kTilePixels + p] = d_color[3 * q + c];
-        }
-      }
-      const uint32_t* ids = r.tile_ids.data() + r.tile_offsets[tile];
-      if constexpr (std::is_same_v<T, float>) {
-        if (simd) {
-          BackwardTileAvx2(r.splats.data(), ids, rect, final_T, last, g_C, bg, mine);
-          return;
-        }
-      }
-      BackwardTileScalar(r.splats.data(), ids, rect, final_T, last, g_C, bg, mine);
-    };
-    if (settings.deterministic) {
-#pragma omp for schedule(static)
-      for (int tile = 0; tile < num_tiles; ++tile) do_tile(tile);
-    } else {
-#pragma omp for schedule(dynamic, 4)
-      for (int tile = 0; tile < num_tiles; ++tile) do_tile(tile);
+    const size_t nt = static_cast<size_t>(omp_get_num_threads());
+    const size_t t = static_cast<size_t>(omp_get_thread_num());
+    const size_t lo = n * t / nt, hi = n * (t + 1) / nt;
+    for (size_t e = 0; e < num_entries; ++e) {
+      const size_t id = r.tile_ids[e];
+      if (id < lo || id >= hi) continue;
+      const T* src = entry_grads.data() + e * kSplatGradSize;
+      T* dst = splat_grads.data() + id * kSplatGradSize;
+      for (int j = 0; j < kSplatGradSize; ++j) dst[j] += src[j];
     }
   }
   const ProjectionConstants<T> pc = MakeProjectionConstants(cam, settings);
@@ -237,14 +252,7 @@ void RenderBackward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
   for (size_t i = g.num_fixed; i < n; ++i) {
     const Splat<T>& s = r.splats[i];
     if (s.x0 > s.x1) continue;
-    T sg[kSplatGradSize];
-    for (int j = 0; j < kSplatGradSize; ++j) {
-      T sum = T(0);
-      for (int t = 0; t < num_threads; ++t) {
-        sum += thread_grads[(static_cast<size_t>(t) * n + i) * kSplatGradSize + j];
-      }
-      sg[j] = sum;
-    }
+    const T* sg = splat_grads.data() + i * kSplatGradSize;
     if (mean2d_ndc_norm != nullptr) {
       const T gx = sg[0] * T(0.5) * T(cam.width), gy = sg[1] * T(0.5) * T(cam.height);
       (*mean2d_ndc_norm)[i - g.num_fixed] = std::sqrt(gx * gx + gy * gy);

@@ -42,7 +42,9 @@ struct RenderSettings {
   int sh_degree = 0;                 // Active SH degree (<= the storage degree).
   float background[3] = {0, 0, 0};   // RGB in [0, 1].
   double near_plane = 0.01;          // Gaussians with camera z below this are culled.
-  bool deterministic = false;        // Static tile schedule: bit-exact gradients.
+  // Static tile schedule. Results are bit-exact for any thread count either
+  // way (per-entry gradients are summed in tile order).
+  bool deterministic = false;
   bool use_simd = true;              // AVX2 kernels when the CPU has them.
 };
 

@@ -553,7 +553,9 @@ PointCloud SampleGtPoints(const SceneGeometry& geometry, int num_points,
   cloud.points.reserve(num_points);
   cloud.colors.reserve(num_points);
   cloud.normals.reserve(num_points);
-  constexpr double kInsideMargin = 1e-6;
+  // Negative margin: points on another solid's surface (box bottoms on the
+  // ground and the ground beneath them) are hidden too and left out.
+  constexpr double kInsideMargin = -1e-6;
   const int64_t max_attempts = 100 * static_cast<int64_t>(num_points);
   for (int64_t attempt = 0;
        attempt < max_attempts && static_cast<int>(cloud.points.size()) < num_points; ++attempt) {

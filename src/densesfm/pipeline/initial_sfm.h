@@ -1,0 +1,96 @@
+#pragma once
+// Stage 1 of Dense-SfM (paper §3.1 end, §3.3.2): from verified dense matches
+// to a first model. Unknown poses: quantized matches -> COLMAP incremental
+// mapping for coarse poses and intrinsics. Known poses: taken from a model.
+// Then the RAW (unquantized) matches are turned into tracks, triangulated,
+// bundle adjusted (robust loss) and filtered (eps_f = 3 px).
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "densesfm/ba/bundle_adjustment.h"
+#include "densesfm/mapping/incremental_mapping.h"
+#include "densesfm/matching/match_store.h"
+#include "densesfm/pipeline/camera_setup.h"
+#include "densesfm/scene/reconstruction.h"
+#include "densesfm/sfm/triangulation.h"
+
+namespace densesfm {
+
+struct InitialSfmOptions {
+  CameraSetupOptions camera;
+  IncrementalMappingOptions mapping;
+  TriangulationOptions triangulation;
+  // Defaults of InitialSfmOptions() (not of BundleAdjustmentOptions): Cauchy
+  // loss at 1 px, eps_f = 3 px, minimum track length 2.
+  BundleAdjustmentOptions ba = DefaultBundleAdjustmentOptions();
+  // Longest side of the matching resolution the matches were computed at
+  // (`densesfm match --max-image-size`); sets the quantization step r * s.
+  int matching_max_image_size = 840;
+  // User-given intrinsics stay fixed (unknown-pose mode).
+  bool fix_intrinsics = false;
+  // Known-pose mode: also refine the model's intrinsics (poses stay fixed).
+  bool refine_intrinsics_known = false;
+  // Colours of the points sampled from the images.
+  bool extract_colors = true;
+  int num_threads = -1;  // -1: all cores (COLMAP and Ceres).
+
+  static BundleAdjustmentOptions DefaultBundleAdjustmentOptions();
+  void Check() const;
+};
+
+struct InitialSfmTimings {
+  double read_matches_seconds = 0.0;
+  double mapping_seconds = 0.0;  // COLMAP (0 with known poses).
+  double tracks_seconds = 0.0;
+  double triangulation_seconds = 0.0;
+  double ba_seconds = 0.0;  // Including the filter.
+  double colors_seconds = 0.0;
+  double total_seconds = 0.0;
+};
+
+struct InitialSfmSummary {
+  bool known_poses = false;
+  size_t num_input_images = 0;
+  size_t num_pairs = 0;    // Pairs with matches in the store.
+  size_t num_matches = 0;  // Raw matches over those pairs.
+  size_t num_registered_images = 0;
+  std::vector<std::string> unregistered_images;  // Input images without a pose.
+  size_t num_tracks = 0;
+  size_t num_triangulated_points = 0;  // Before BA and filtering.
+  size_t num_points = 0;
+  size_t num_observations = 0;
+  double mean_track_length = 0.0;
+  double mean_reprojection_error = 0.0;  // Pixels, final model.
+  std::string mapping_log;               // COLMAP's log file (unknown poses).
+  TriangulationSummary triangulation;
+  BundleAdjustmentSummary ba;
+  InitialSfmTimings timings;
+  std::string Report() const;  // A few lines for the terminal.
+};
+
+struct InitialSfmResult {
+  Reconstruction model;
+  // COLMAP's model from quantized matches (unknown poses), or the known-pose
+  // input restricted to the image folder; with COLMAP's points.
+  Reconstruction coarse_model;
+  InitialSfmSummary summary;
+};
+
+// Matches as read from a store, restricted to successful pairs.
+std::vector<PairMatches> ReadStoredMatches(const MatchStore& store);
+
+// `matches` name images relative to image_dir. known_poses: a COLMAP model
+// whose images (by name) give poses and intrinsics. Work files (COLMAP's
+// database and log) go to work_dir. Throws Error when COLMAP is missing or
+// fails, nothing registers, there are no matches, or names do not match the
+// image folder.
+InitialSfmResult RunInitialSfm(const InitialSfmOptions& options,
+                               const std::filesystem::path& image_dir,
+                               const std::vector<PairMatches>& matches,
+                               const std::optional<Reconstruction>& known_poses,
+                               const std::filesystem::path& work_dir);
+
+}  // namespace densesfm
