@@ -19,7 +19,7 @@ function(densesfm_add_library)
 endfunction()
 
 # densesfm_add_test(NAME name SRCS ... DEPS ...): one GoogleTest binary, tests
-# discovered into CTest with the library name as prefix ("io.ColmapText...").
+# discovered into CTest with the binary name as prefix ("io_test.ColmapText...").
 function(densesfm_add_test)
   if(NOT DENSESFM_BUILD_TESTS)
     return()
@@ -28,6 +28,6 @@ function(densesfm_add_test)
   add_executable(${ARG_NAME} ${ARG_SRCS})
   target_compile_options(${ARG_NAME} PRIVATE ${DENSESFM_WARNING_FLAGS})
   target_link_libraries(${ARG_NAME} PRIVATE ${ARG_DEPS} densesfm_testing GTest::gtest_main)
-  gtest_discover_tests(${ARG_NAME} DISCOVERY_TIMEOUT 60
+  gtest_discover_tests(${ARG_NAME} DISCOVERY_TIMEOUT 60 TEST_PREFIX "${ARG_NAME}."
     PROPERTIES ENVIRONMENT "DENSESFM_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
 endfunction()
