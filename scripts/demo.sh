@@ -1,8 +1,13 @@
 #!/usr/bin/env bash
-# The bundled demo (make demo). The full reconstruction pipeline is not
-# finished yet (see README "Status"), so for now the demo imports the bundled
-# Pavilion ground truth, checks it with the evaluators, and renders a synthetic
-# scene with exact ground truth.
+# The bundled demo (make demo): reconstructs the twelve Barcelona Pavilion
+# views in data/pavilion-chair-sample (CC-BY 2.0) with `densesfm reconstruct`,
+# imports their ground-truth cameras and scores the estimated poses.
+#
+# To stay within about ten minutes on two idle cores the demo trains the
+# Gaussians for 2000 instead of the paper's 6000 iterations (densification
+# schedule scaled to match); the images are 640x360, so --max-image-size 640
+# matches them at full resolution. Everything else is the paper's default.
+# Set DEMO_FULL=1 for the full schedule.
 set -euo pipefail
 densesfm="${1:-build/densesfm}"
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -11,13 +16,27 @@ sample="$root/data/pavilion-chair-sample"
 rm -rf "$out"
 mkdir -p "$out"
 
-echo "== Importing the ground truth of the bundled Pavilion sample (projection matrices)"
+config=()
+if [ -z "${DEMO_FULL:-}" ]; then
+  cat >"$out/demo-config.json" <<'JSON'
+{"gaussians": {"num_iterations": 2000, "position_lr_max_steps": 2000,
+               "densify_from": 500, "densify_until": 1700, "densify_interval": 200,
+               "proximity_until": 1700, "opacity_reset_start": 1001}}
+JSON
+  config=(--config "$out/demo-config.json")
+fi
+
+echo "== Reconstructing $sample/images"
+start=$SECONDS
+"$densesfm" reconstruct --images "$sample/images" --output "$out/reconstruction" \
+  --max-image-size 640 --seed 0 "${config[@]}"
+echo "== Reconstruction took $((SECONDS - start)) s; outputs in $out/reconstruction"
+echo "== Importing the ground truth (projection matrices)"
 "$densesfm" import-gt --format projmatrix --input "$sample" --output "$out/pavilion-gt"
 echo "== Model statistics"
-"$densesfm" evaluate model --model "$out/pavilion-gt"
-echo "== Pose AUC of the imported ground truth against itself (must be 100)"
-"$densesfm" evaluate poses --gt "$out/pavilion-gt" --model "$out/pavilion-gt"
-echo "== Synthetic scene with exact ground truth"
-"$densesfm" synth --output "$out/synthetic" --num-images 6
-"$densesfm" evaluate model --model "$out/synthetic/sparse"
-echo "Demo outputs are in $out"
+"$densesfm" evaluate model --model "$out/reconstruction/sparse"
+echo "== Pose accuracy against the ground truth"
+"$densesfm" evaluate poses --gt "$out/pavilion-gt" --model "$out/reconstruction/sparse"
+if [ -f "$out/reconstruction/report.html" ]; then
+  echo "Open $out/reconstruction/report.html in a browser for the 3D view and plots."
+fi

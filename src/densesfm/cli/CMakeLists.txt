@@ -9,12 +9,13 @@ add_executable(densesfm
   model_convert_command.cc
   match_command.cc
   map_command.cc
+  refine_command.cc
   extend_command.cc)
 target_include_directories(densesfm PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/include)
 target_compile_options(densesfm PRIVATE ${DENSESFM_WARNING_FLAGS})
 target_link_libraries(densesfm PRIVATE
   densesfm_util densesfm_scene densesfm_io densesfm_gt densesfm_eval densesfm_synth
-  densesfm_matching densesfm_pipeline
+  densesfm_matching densesfm_pipeline densesfm_refinement
   densesfm_splatting
   CLI11::CLI11)
 # The README promises the program at build/densesfm.

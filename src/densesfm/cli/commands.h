@@ -14,6 +14,8 @@ void RegisterModelConvertCommand(CLI::App& app);
 void RegisterMatchCommand(CLI::App& app);
 void RegisterExportMatchesCommand(CLI::App& app);
 void RegisterMapCommand(CLI::App& app);
+void RegisterReconstructCommand(CLI::App& app);
+void RegisterRefineCommand(CLI::App& app);
 void RegisterExtendCommand(CLI::App& app);
 
 }  // namespace densesfm::cli

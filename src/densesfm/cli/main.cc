@@ -27,6 +27,8 @@ int main(int argc, char** argv) {
   densesfm::cli::RegisterMatchCommand(app);
   densesfm::cli::RegisterExportMatchesCommand(app);
   densesfm::cli::RegisterMapCommand(app);
+  densesfm::cli::RegisterReconstructCommand(app);
+  densesfm::cli::RegisterRefineCommand(app);
   densesfm::cli::RegisterExtendCommand(app);
 
   try {

@@ -26,16 +26,6 @@ constexpr int kColumnBlock = 256;  // 128 KB of B descriptors: stays in L2.
 
 using V8 = float __attribute__((vector_size(32)));
 
-inline V8 Load8(const float* p) {
-  V8 v;
-  std::memcpy(&v, p, sizeof(v));
-  return v;
-}
-
-inline float Sum8(V8 v) {
-  return ((v[0] + v[4]) + (v[1] + v[5])) + ((v[2] + v[6]) + (v[3] + v[7]));
-}
-
 // Dot products of rows a0, a1 with num_cols consecutive 128-float rows of b
 // (num_cols a multiple of 4). Cloned for AVX2+FMA with a plain fallback, so
 // the binary still runs on any x86-64.
@@ -43,18 +33,28 @@ __attribute__((target_clones("arch=haswell", "default"))) void DotTwoRows(
     const float* a0, const float* a1, const float* b, int num_cols, float* out0, float* out1) {
   for (int j = 0; j < num_cols; j += 4) {
     const float* b0 = b + static_cast<size_t>(j) * kDim;
+    // V8 values never cross a function boundary (that would change the ABI
+    // between the clones); memcpy compiles to unaligned vector loads.
     V8 acc[8] = {};
     for (int k = 0; k < kDim; k += 8) {
-      const V8 x0 = Load8(a0 + k), x1 = Load8(a1 + k);
+      V8 x0, x1;
+      std::memcpy(&x0, a0 + k, sizeof(V8));
+      std::memcpy(&x1, a1 + k, sizeof(V8));
       for (int c = 0; c < 4; ++c) {
-        const V8 y = Load8(b0 + c * kDim + k);
+        V8 y;
+        std::memcpy(&y, b0 + c * kDim + k, sizeof(V8));
         acc[c] += x0 * y;
         acc[4 + c] += x1 * y;
       }
     }
+    float sums[8];
+    for (int c = 0; c < 8; ++c) {
+      const V8& v = acc[c];
+      sums[c] = ((v[0] + v[4]) + (v[1] + v[5])) + ((v[2] + v[6]) + (v[3] + v[7]));
+    }
     for (int c = 0; c < 4; ++c) {
-      out0[j + c] = Sum8(acc[c]);
-      out1[j + c] = Sum8(acc[4 + c]);
+      out0[j + c] = sums[c];
+      out1[j + c] = sums[4 + c];
     }
   }
 }

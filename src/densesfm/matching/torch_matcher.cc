@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include <ATen/Parallel.h>
 #include <torch/script.h>
 
 #include "densesfm/matching/learned_matcher.h"

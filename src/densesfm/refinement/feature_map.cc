@@ -149,9 +149,34 @@ FeatureMap::FeatureMap(int width, int height, int channels)
     : width_(width),
       height_(height),
       channels_(channels),
-      data_(static_cast<size_t>(width) * static_cast<size_t>(height) *
-                static_cast<size_t>(channels),
-            0.0f) {}
+      codes_(static_cast<size_t>(width) * static_cast<size_t>(height) *
+                 static_cast<size_t>(channels),
+             0),
+      scales_(static_cast<size_t>(width) * static_cast<size_t>(height), 0.0f) {}
+
+void FeatureMap::SetPixel(int col, int row, const float* values) {
+  const size_t index = Index(col, row);
+  float max_abs = 0.0f;
+  for (int c = 0; c < channels_; ++c) max_abs = std::max(max_abs, std::abs(values[c]));
+  signed char* codes = &codes_[index * static_cast<size_t>(channels_)];
+  if (!(max_abs > 0.0f)) {
+    std::fill(codes, codes + channels_, static_cast<signed char>(0));
+    scales_[index] = 0.0f;
+    return;
+  }
+  const float to_code = 127.0f / max_abs;
+  for (int c = 0; c < channels_; ++c) {
+    codes[c] = static_cast<signed char>(std::lround(values[c] * to_code));
+  }
+  scales_[index] = max_abs / 127.0f;
+}
+
+void FeatureMap::GetPixel(int col, int row, float* out) const {
+  const size_t index = Index(col, row);
+  const signed char* codes = &codes_[index * static_cast<size_t>(channels_)];
+  const float scale = scales_[index];
+  for (int c = 0; c < channels_; ++c) out[c] = scale * static_cast<float>(codes[c]);
+}
 
 void FeatureMap::Sample(double x, double y, float* out) const {
   // COLMAP -> OpenCV pixel indices.
@@ -163,14 +188,20 @@ void FeatureMap::Sample(double x, double y, float* out) const {
   const int r1 = std::min(r0 + 1, height_ - 1);
   const float fu = static_cast<float>(u - c0);
   const float fv = static_cast<float>(v - r0);
-  const float w00 = (1.0f - fu) * (1.0f - fv), w01 = fu * (1.0f - fv);
-  const float w10 = (1.0f - fu) * fv, w11 = fu * fv;
-  const float* p00 = Pixel(c0, r0);
-  const float* p01 = Pixel(c1, r0);
-  const float* p10 = Pixel(c0, r1);
-  const float* p11 = Pixel(c1, r1);
+  // The per-pixel scales fold into the bilinear weights.
+  const size_t i00 = Index(c0, r0), i01 = Index(c1, r0), i10 = Index(c0, r1), i11 = Index(c1, r1);
+  const float w00 = (1.0f - fu) * (1.0f - fv) * scales_[i00];
+  const float w01 = fu * (1.0f - fv) * scales_[i01];
+  const float w10 = (1.0f - fu) * fv * scales_[i10];
+  const float w11 = fu * fv * scales_[i11];
+  const auto stride = static_cast<size_t>(channels_);
+  const signed char* p00 = &codes_[i00 * stride];
+  const signed char* p01 = &codes_[i01 * stride];
+  const signed char* p10 = &codes_[i10 * stride];
+  const signed char* p11 = &codes_[i11 * stride];
   for (int c = 0; c < channels_; ++c) {
-    out[c] = w00 * p00[c] + w01 * p01[c] + w10 * p10[c] + w11 * p11[c];
+    out[c] = w00 * static_cast<float>(p00[c]) + w01 * static_cast<float>(p01[c]) +
+             w10 * static_cast<float>(p10[c]) + w11 * static_cast<float>(p11[c]);
   }
 }
 
@@ -195,10 +226,11 @@ FeatureMap ComputeFeatureMap(const FeatureMapOptions& options, const cv::Mat& im
   const int num_channels = static_cast<int>(channels.size());
   FeatureMap map(grey.cols, grey.rows, num_channels);
   std::vector<const float*> rows(channels.size());
+  std::vector<float> pixel(channels.size());
+  float* out = pixel.data();
   for (int r = 0; r < grey.rows; ++r) {
     for (int c = 0; c < num_channels; ++c) rows[c] = channels[c].ptr<float>(r);
     for (int col = 0; col < grey.cols; ++col) {
-      float* out = map.Pixel(col, r);
       float mean = 0.0f;
       for (int c = 0; c < num_channels; ++c) {
         out[c] = rows[c][col];
@@ -213,6 +245,7 @@ FeatureMap ComputeFeatureMap(const FeatureMapOptions& options, const cv::Mat& im
       // The floor keeps flat regions near zero instead of amplifying noise.
       const float scale = 1.0f / std::sqrt(norm2 + 1e-8f);
       for (int c = 0; c < num_channels; ++c) out[c] *= scale;
+      map.SetPixel(col, r, out);
     }
   }
   return map;

@@ -47,8 +47,11 @@ struct FeatureMapOptions {
   void Check() const;
 };
 
-// Row-major, channels interleaved: pixel (col, row) starts at
-// data()[(row * width + col) * channels].
+// Row-major, channels interleaved. Stored as int8 codes with one float scale
+// per pixel (44 B per pixel for DAISY instead of 160 B as float32, so 50
+// images of 1 MP fit in 2.2 GB): value = code * scale, where scale =
+// max |value| / 127, i.e. an error below 0.4 % of the largest channel, which
+// did not change the refinement error measurably (track_refinement_test).
 class FeatureMap {
  public:
   FeatureMap() = default;
@@ -57,11 +60,11 @@ class FeatureMap {
   int width() const { return width_; }
   int height() const { return height_; }
   int channels() const { return channels_; }
-  bool empty() const { return data_.empty(); }
-  const float* data() const { return data_.data(); }
-  float* Pixel(int col, int row) { return &data_[Offset(col, row)]; }
-  const float* Pixel(int col, int row) const { return &data_[Offset(col, row)]; }
-  size_t MemoryBytes() const { return data_.size() * sizeof(float); }
+  bool empty() const { return codes_.empty(); }
+  // Quantises channels() values into pixel (col, row) / reads them back.
+  void SetPixel(int col, int row, const float* values);
+  void GetPixel(int col, int row, float* out) const;
+  size_t MemoryBytes() const { return codes_.size() + scales_.size() * sizeof(float); }
 
   // Bilinear sample at pixel position xy in the COLMAP convention (centre of
   // the top-left pixel at (0.5, 0.5)); positions outside are clamped to the
@@ -73,15 +76,15 @@ class FeatureMap {
   }
 
  private:
-  size_t Offset(int col, int row) const {
-    return (static_cast<size_t>(row) * static_cast<size_t>(width_) + static_cast<size_t>(col)) *
-           static_cast<size_t>(channels_);
+  size_t Index(int col, int row) const {
+    return static_cast<size_t>(row) * static_cast<size_t>(width_) + static_cast<size_t>(col);
   }
 
   int width_ = 0;
   int height_ = 0;
   int channels_ = 0;
-  std::vector<float> data_;
+  std::vector<signed char> codes_;
+  std::vector<float> scales_;
 };
 
 // Image: CV_8U, CV_16U or CV_32F (values in [0, 1] for float), 1, 3 or 4

@@ -1,6 +1,7 @@
 #include "densesfm/refinement/feature_map.h"
 
 #include <cmath>
+#include <vector>
 
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
@@ -36,10 +37,12 @@ TEST(FeatureMap, UnitNormChannelsForEveryType) {
     EXPECT_EQ(FeatureMapTypeFromName(FeatureMapTypeName(type)), type);
     for (int row = 0; row < map.height(); row += 7) {
       for (int col = 0; col < map.width(); col += 5) {
-        const float* f = map.Pixel(col, row);
+        std::vector<float> f(static_cast<size_t>(map.channels()));
+        map.GetPixel(col, row, f.data());
         double norm2 = 0.0;
         for (int c = 0; c < map.channels(); ++c) norm2 += f[c] * f[c];
-        EXPECT_NEAR(norm2, 1.0, 1e-3) << FeatureMapTypeName(type) << " " << col << "," << row;
+        // int8 storage: each value within 0.4 % of the pixel's largest.
+        EXPECT_NEAR(norm2, 1.0, 2e-2) << FeatureMapTypeName(type) << " " << col << "," << row;
       }
     }
   }
@@ -48,15 +51,17 @@ TEST(FeatureMap, UnitNormChannelsForEveryType) {
 TEST(FeatureMap, BilinearSamplingUsesColmapPixelCentres) {
   FeatureMapOptions options;
   const FeatureMap map = ComputeFeatureMap(options, NoiseImage(32, 32));
-  std::vector<float> sample(static_cast<size_t>(map.channels()));
+  const auto n = static_cast<size_t>(map.channels());
+  std::vector<float> sample(n), p57(n), p67(n), p031(n);
+  map.GetPixel(5, 7, p57.data());
+  map.GetPixel(6, 7, p67.data());
+  map.GetPixel(0, 31, p031.data());
   map.Sample(5.5, 7.5, sample.data());  // Centre of pixel (col 5, row 7).
-  for (int c = 0; c < map.channels(); ++c) EXPECT_FLOAT_EQ(sample[c], map.Pixel(5, 7)[c]);
+  for (size_t c = 0; c < n; ++c) EXPECT_FLOAT_EQ(sample[c], p57[c]);
   map.Sample(6.0, 7.5, sample.data());  // Halfway to column 6.
-  for (int c = 0; c < map.channels(); ++c) {
-    EXPECT_NEAR(sample[c], 0.5f * (map.Pixel(5, 7)[c] + map.Pixel(6, 7)[c]), 1e-6f);
-  }
+  for (size_t c = 0; c < n; ++c) EXPECT_NEAR(sample[c], 0.5f * (p57[c] + p67[c]), 1e-6f);
   map.Sample(-3.0, 100.0, sample.data());  // Clamped to the bottom-left pixel.
-  for (int c = 0; c < map.channels(); ++c) EXPECT_FLOAT_EQ(sample[c], map.Pixel(0, 31)[c]);
+  for (size_t c = 0; c < n; ++c) EXPECT_FLOAT_EQ(sample[c], p031[c]);
   EXPECT_TRUE(map.Contains(0.0, 32.0));
   EXPECT_FALSE(map.Contains(32.1, 1.0));
 }
@@ -69,7 +74,25 @@ TEST(FeatureMap, AcceptsGreyAndFloatImages) {
   const FeatureMapOptions options;
   const FeatureMap a = ComputeFeatureMap(options, grey);
   const FeatureMap b = ComputeFeatureMap(options, grey_float);
-  for (int c = 0; c < a.channels(); ++c) EXPECT_NEAR(a.Pixel(9, 9)[c], b.Pixel(9, 9)[c], 1e-4f);
+  const auto n = static_cast<size_t>(a.channels());
+  std::vector<float> pa(n), pb(n);
+  a.GetPixel(9, 9, pa.data());
+  b.GetPixel(9, 9, pb.data());
+  // One int8 step (1/127 of the largest value) at most.
+  for (size_t c = 0; c < n; ++c) EXPECT_NEAR(pa[c], pb[c], 1e-2f);
+}
+
+TEST(FeatureMap, QuantisedStorageRoundTrips) {
+  FeatureMap map(2, 1, 4);
+  const float values[4] = {0.5f, -0.25f, 0.1f, 0.0f};
+  map.SetPixel(1, 0, values);
+  float out[4];
+  map.GetPixel(1, 0, out);
+  for (int c = 0; c < 4; ++c) EXPECT_NEAR(out[c], values[c], 0.5f / 254.0f + 1e-7f);
+  EXPECT_FLOAT_EQ(out[0], 0.5f);  // The largest value is exact.
+  map.GetPixel(0, 0, out);
+  for (int c = 0; c < 4; ++c) EXPECT_EQ(out[c], 0.0f);
+  EXPECT_EQ(map.MemoryBytes(), 2u * 4u + 2u * sizeof(float));
 }
 
 TEST(FeatureMap, BadInputAndOptionsThrow) {

@@ -37,7 +37,41 @@ void KernelMatcherOptions::Check() const {
   DENSESFM_CHECK_OPTION("kernel matcher", gp_noise > 0.0);
   DENSESFM_CHECK_OPTION("kernel matcher", encoding_sigma >= 0.0);
   DENSESFM_CHECK_OPTION("kernel matcher", anchor_floor >= 0.0 && anchor_floor < 1.0);
+  DENSESFM_CHECK_OPTION("kernel matcher",
+                        fine_window == 0 || (fine_window >= 3 && fine_window % 2 == 1));
+  DENSESFM_CHECK_OPTION("kernel matcher", fine_window <= search_window);
+  DENSESFM_CHECK_OPTION("kernel matcher",
+                        fine_window == 0 || (fine_anchors >= 2 && fine_anchors <= fine_window));
 }
+
+namespace {
+
+// n x C^2 inner products of the Gaussian coordinate encodings.
+Eigen::MatrixXf EncodingKernel(const std::vector<Eigen::Vector2d>& pixels,
+                               const std::vector<Eigen::Vector2d>& anchors, double sigma) {
+  Eigen::MatrixXf kernel(static_cast<Eigen::Index>(pixels.size()),
+                         static_cast<Eigen::Index>(anchors.size()));
+  for (size_t j = 0; j < pixels.size(); ++j) {
+    for (size_t a = 0; a < anchors.size(); ++a) {
+      const double d2 = (pixels[j] - anchors[a]).squaredNorm();
+      kernel(static_cast<Eigen::Index>(j), static_cast<Eigen::Index>(a)) =
+          static_cast<float>(std::exp(-0.5 * d2 / (sigma * sigma)));
+    }
+  }
+  return kernel;
+}
+
+std::vector<Eigen::Vector2d> AnchorGrid(int window, int count) {
+  const double half = window / 2;
+  const double spacing = static_cast<double>(window - 1) / static_cast<double>(count - 1);
+  std::vector<Eigen::Vector2d> anchors;
+  for (int j = 0; j < count; ++j) {
+    for (int i = 0; i < count; ++i) anchors.emplace_back(-half + i * spacing, -half + j * spacing);
+  }
+  return anchors;
+}
+
+}  // namespace
 
 MultiViewKernelMatcher::MultiViewKernelMatcher(const KernelMatcherOptions& options)
     : options_(options) {
@@ -45,21 +79,15 @@ MultiViewKernelMatcher::MultiViewKernelMatcher(const KernelMatcherOptions& optio
   const int half = options_.search_window / 2;
   query_offsets_ = GridOffsets(half, options_.query_stride);
   reference_offsets_ = GridOffsets(options_.reference_window / 2, 1);
+  anchors_ = AnchorGrid(options_.search_window, options_.num_anchors);
   const double spacing = options_.AnchorSpacing();
-  for (int j = 0; j < options_.num_anchors; ++j) {
-    for (int i = 0; i < options_.num_anchors; ++i) {
-      anchors_.emplace_back(-half + i * spacing, -half + j * spacing);
-    }
-  }
   const double sigma = options_.encoding_sigma > 0.0 ? options_.encoding_sigma : spacing;
-  anchor_kernel_.resize(static_cast<Eigen::Index>(query_offsets_.size()),
-                        static_cast<Eigen::Index>(anchors_.size()));
-  for (size_t j = 0; j < query_offsets_.size(); ++j) {
-    for (size_t a = 0; a < anchors_.size(); ++a) {
-      const double d2 = (query_offsets_[j] - anchors_[a]).squaredNorm();
-      anchor_kernel_(static_cast<Eigen::Index>(j), static_cast<Eigen::Index>(a)) =
-          static_cast<float>(std::exp(-0.5 * d2 / (sigma * sigma)));
-    }
+  anchor_kernel_ = EncodingKernel(query_offsets_, anchors_, sigma);
+  if (options_.fine_window > 0) {
+    fine_offsets_ = GridOffsets(options_.fine_window / 2, 1);
+    fine_anchors_ = AnchorGrid(options_.fine_window, options_.fine_anchors);
+    fine_anchor_kernel_ =
+        EncodingKernel(fine_offsets_, fine_anchors_, options_.FineAnchorSpacing());
   }
 }
 
@@ -76,6 +104,56 @@ void MultiViewKernelMatcher::SamplePatch(const MatchView& view,
     if (norm > 1e-6f) features->col(static_cast<Eigen::Index>(k)) /= norm;
   }
 }
+
+void MultiViewKernelMatcher::SolveGp(const MatrixXf& train, const MatrixXf& test,
+                                     const MatrixXf& anchor_kernel, MatrixXf* scores,
+                                     VectorXf* variance, VectorXf* mass) {
+  const float inv_temperature = static_cast<float>(1.0 / options_.kernel_temperature);
+  // Only the lower triangle is read by the LLT.
+  k_qq_.resize(train.cols(), train.cols());
+  k_qq_.triangularView<Eigen::Lower>() = train.transpose() * train;
+  ApplyKernel(inv_temperature, &k_qq_);
+  k_qq_.diagonal().array() += static_cast<float>(options_.gp_noise);
+  llt_.compute(k_qq_);
+  k_qr_.noalias() = train.transpose() * test;
+  ApplyKernel(inv_temperature, &k_qr_);
+  // var(r) = k(r, r) - |L^-1 k_Qr|^2 with k(r, r) = 1; then alpha = L^-T L^-1 k_Qr.
+  llt_.matrixL().solveInPlace(k_qr_);
+  *variance = (1.0f - k_qr_.colwise().squaredNorm().array()).matrix().transpose();
+  llt_.matrixU().solveInPlace(k_qr_);
+  scores->noalias() = anchor_kernel.transpose() * k_qr_;
+  *mass = k_qr_.colwise().sum().transpose();
+}
+
+bool MultiViewKernelMatcher::DecodeAnchors(const Eigen::Ref<const VectorXf>& scores,
+                                           const std::vector<Eigen::Vector2d>& anchors,
+                                           Eigen::Vector2d* offset) const {
+  const float peak = scores.maxCoeff();
+  if (!(peak > 0.0f)) return false;
+  const auto floor = static_cast<float>(options_.anchor_floor);
+  Eigen::Vector2d weighted_sum = Eigen::Vector2d::Zero();
+  double weight_sum = 0.0;
+  for (Eigen::Index a = 0; a < scores.size(); ++a) {
+    const float weight = scores(a) - floor * peak;
+    if (weight <= 0.0f) continue;
+    weighted_sum += weight * anchors[static_cast<size_t>(a)];
+    weight_sum += weight;
+  }
+  *offset = weighted_sum / weight_sum;
+  return true;
+}
+
+namespace {
+
+// Certainty of the match (low variance) times how concentrated the posterior
+// is (a flat or multi-modal posterior spreads its mass).
+float Confidence(float peak, float variance, float mass) {
+  const float certainty = std::clamp(1.0f - variance, 0.0f, 1.0f);
+  const float concentration = mass > 1e-6f ? std::clamp(peak / mass, 0.0f, 1.0f) : 0.0f;
+  return certainty * concentration;
+}
+
+}  // namespace
 
 MultiViewMatch MultiViewKernelMatcher::Match(const MatchView& reference,
                                              const std::vector<MatchView>& queries,
@@ -96,13 +174,10 @@ MultiViewMatch MultiViewKernelMatcher::Match(const MatchView& reference,
   const auto num_candidates = static_cast<Eigen::Index>(candidates.size());
   SamplePatch(reference, candidates, &reference_features_);
 
-  const float inv_temperature = static_cast<float>(1.0 / options_.kernel_temperature);
-  const auto noise = static_cast<float>(options_.gp_noise);
   query_scores_.resize(queries.size());
   query_confidence_.resize(queries.size());
   Eigen::VectorXf total_confidence = Eigen::VectorXf::Zero(num_candidates);
   std::vector<bool> valid(queries.size(), false);
-  Eigen::LLT<MatrixXf> llt;
   for (size_t q = 0; q < queries.size(); ++q) {
     const MatchView& query = queries[q];
     if (query.features == nullptr || query.features->empty() ||
@@ -112,30 +187,12 @@ MultiViewMatch MultiViewKernelMatcher::Match(const MatchView& reference,
     }
     valid[q] = true;
     SamplePatch(query, query_offsets_, &query_features_);
-    k_qq_.noalias() = query_features_.transpose() * query_features_;
-    ApplyKernel(inv_temperature, &k_qq_);
-    k_qq_.diagonal().array() += noise;
-    llt.compute(k_qq_);
-    k_qr_.noalias() = query_features_.transpose() * reference_features_;
-    ApplyKernel(inv_temperature, &k_qr_);
-    // var(r) = k(r, r) - |L^-1 k_Qr|^2 with k(r, r) = 1; then alpha = L^-T L^-1 k_Qr.
-    llt.matrixL().solveInPlace(k_qr_);
-    const Eigen::VectorXf variance =
-        (1.0f - k_qr_.colwise().squaredNorm().array()).matrix().transpose();
-    llt.matrixU().solveInPlace(k_qr_);
     MatrixXf& scores = query_scores_[q];
-    scores.noalias() = anchor_kernel_.transpose() * k_qr_;
-    const Eigen::VectorXf mass = k_qr_.colwise().sum().transpose();
+    SolveGp(query_features_, reference_features_, anchor_kernel_, &scores, &variance_, &mass_);
     Eigen::VectorXf& confidence = query_confidence_[q];
     confidence.resize(num_candidates);
     for (Eigen::Index r = 0; r < num_candidates; ++r) {
-      // Certainty of the match (low variance) times how concentrated the
-      // posterior is (a flat or multi-modal posterior spreads its mass).
-      const float peak = scores.col(r).maxCoeff();
-      const float certainty = std::clamp(1.0f - variance(r), 0.0f, 1.0f);
-      const float concentration =
-          mass(r) > 1e-6f ? std::clamp(peak / mass(r), 0.0f, 1.0f) : 0.0f;
-      confidence(r) = certainty * concentration;
+      confidence(r) = Confidence(scores.col(r).maxCoeff(), variance_(r), mass_(r));
     }
     total_confidence += confidence;
   }
@@ -145,22 +202,25 @@ MultiViewMatch MultiViewKernelMatcher::Match(const MatchView& reference,
   result.reference_xy = reference.xy + candidates[static_cast<size_t>(best)];
   result.reference_score = total_confidence(best);
 
-  const auto floor = static_cast<float>(options_.anchor_floor);
+  const double half = options_.search_window / 2;
+  if (options_.fine_window > 0) fine_reference_ = reference_features_.col(best);
   for (size_t q = 0; q < queries.size(); ++q) {
     if (!valid[q]) continue;
-    const auto column = query_scores_[q].col(best);
-    const float peak = column.maxCoeff();
-    if (!(peak > 0.0f)) continue;
-    Eigen::Vector2d weighted_sum = Eigen::Vector2d::Zero();
-    double weight_sum = 0.0;
-    for (Eigen::Index a = 0; a < column.size(); ++a) {
-      const float weight = column(a) - floor * peak;
-      if (weight <= 0.0f) continue;
-      weighted_sum += weight * anchors_[static_cast<size_t>(a)];
-      weight_sum += weight;
+    Eigen::Vector2d offset;
+    if (!DecodeAnchors(query_scores_[q].col(best), anchors_, &offset)) continue;
+    double confidence = query_confidence_[q](best);
+    if (options_.fine_window > 0) {
+      const MatchView centre{queries[q].features, queries[q].xy + offset};
+      SamplePatch(centre, fine_offsets_, &fine_features_);
+      SolveGp(fine_features_, fine_reference_, fine_anchor_kernel_, &fine_scores_, &variance_,
+              &mass_);
+      Eigen::Vector2d fine_offset;
+      if (DecodeAnchors(fine_scores_.col(0), fine_anchors_, &fine_offset)) offset += fine_offset;
     }
-    result.query_xy[q] = queries[q].xy + weighted_sum / weight_sum;
-    result.confidence[q] = query_confidence_[q](best);
+    // The result stays inside the search window.
+    offset = offset.cwiseMax(-half).cwiseMin(half);
+    result.query_xy[q] = queries[q].xy + offset;
+    result.confidence[q] = confidence;
   }
   return result;
 }

@@ -2,7 +2,11 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 
+#include <fmt/format.h>
+
+#include "densesfm/sfm/triangulation.h"
 #include "densesfm/util/error.h"
 #include "densesfm/util/logging.h"
 
@@ -12,6 +16,20 @@ namespace {
 template <typename T>
 T PerIteration(const std::vector<T>& values, int iteration) {
   return values[std::min(static_cast<size_t>(iteration), values.size() - 1)];
+}
+
+double SecondsSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+// Sum of squared reprojection errors over the track (inf if behind a camera).
+double TrackCost(const Reconstruction& reconstruction, const Point3D& point) {
+  double cost = 0.0;
+  for (const TrackElement& element : point.track) {
+    const double error = reconstruction.ReprojectionError(point, element);
+    cost += error * error;
+  }
+  return cost;
 }
 
 }  // namespace
@@ -32,6 +50,21 @@ TrackRefinementOptions IterativeRefinementOptions::RefinementForIteration(int it
       std::min(options.matcher.num_anchors, options.matcher.search_window);
   options.matcher.query_stride =
       std::min(options.matcher.query_stride, std::max(1, options.matcher.search_window / 2));
+  options.matcher.fine_window =
+      std::min(options.matcher.fine_window, options.matcher.search_window);
+  return options;
+}
+
+BundleAdjustmentOptions IterativeRefinementOptions::BundleAdjustmentForIteration(
+    int iteration) const {
+  BundleAdjustmentOptions options = bundle_adjustment;
+  options.filter_max_reproj_error = FilterThresholdForIteration(iteration);
+  if (known_poses) {
+    options.refine_poses = false;
+    options.refine_focal_length = false;
+    options.refine_principal_point = false;
+    options.refine_extra_params = false;
+  }
   return options;
 }
 
@@ -44,6 +77,9 @@ void IterativeRefinementOptions::Check() const {
   DENSESFM_CHECK_OPTION("iterative refinement", !search_windows.empty());
   DENSESFM_CHECK_OPTION("iterative refinement", !reference_windows.empty());
   DENSESFM_CHECK_OPTION("iterative refinement", !filter_max_reproj_errors.empty());
+  DENSESFM_CHECK_OPTION("iterative refinement", max_refiner_rounds >= 1);
+  DENSESFM_CHECK_OPTION("iterative refinement", refiner_stop_ratio >= 0.0);
+  DENSESFM_CHECK_OPTION("iterative refinement", min_mean_movement_px >= 0.0);
   for (int i = 0; i < std::max(num_iterations, 1); ++i) {
     RefinementForIteration(i).Check();
     DENSESFM_CHECK_OPTION("iterative refinement", FilterThresholdForIteration(i) > 0.0);
@@ -51,29 +87,101 @@ void IterativeRefinementOptions::Check() const {
   if (run_bundle_adjustment) bundle_adjustment.Check();
 }
 
+ModelStatistics ComputeModelStatistics(const Reconstruction& reconstruction) {
+  ModelStatistics stats;
+  stats.num_points = reconstruction.Points3D().size();
+  stats.num_observations = reconstruction.NumObservations();
+  stats.mean_reprojection_error = reconstruction.ComputeMeanReprojectionError();
+  return stats;
+}
+
+std::string ModelStatistics::Report() const {
+  return fmt::format("{} points, {} observations, mean reprojection error {:.3f} px", num_points,
+                     num_observations, mean_reprojection_error);
+}
+
+std::string IterationSummary::Report() const {
+  return fmt::format(
+      "{} tracks at {:.0f} tracks/s, mean movement {:.3f} px, {} points re-triangulated, "
+      "{} BA round(s) in {:.2f} s -> {}",
+      refinement.num_tracks, refinement.TracksPerSecond(), refinement.mean_movement_px,
+      num_retriangulated, num_refiner_rounds, bundle_adjustment_seconds, after.Report());
+}
+
+size_t RetriangulatePoints(Reconstruction* reconstruction) {
+  if (reconstruction == nullptr) ThrowError("refinement: no reconstruction given");
+  size_t moved = 0;
+  std::vector<Rigid3d> poses;
+  std::vector<Eigen::Vector2d> normalized;
+  for (const auto& [point_id, point] : reconstruction->Points3D()) {
+    if (point.track.size() < 2) continue;
+    poses.clear();
+    normalized.clear();
+    for (const TrackElement& element : point.track) {
+      const Image& image = reconstruction->GetImage(element.image_id);
+      poses.push_back(image.cam_from_world);
+      normalized.push_back(
+          reconstruction->CameraOf(image).CamFromImg(image.points2D[element.point2D_idx].xy));
+    }
+    Point3D candidate = point;
+    if (!TriangulateDlt(poses, normalized, &candidate.xyz)) continue;
+    if (TrackCost(*reconstruction, candidate) < TrackCost(*reconstruction, point)) {
+      reconstruction->GetPoint3D(point_id).xyz = candidate.xyz;
+      ++moved;
+    }
+  }
+  return moved;
+}
+
 IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptions& options,
                                                   const ImageLoader& loader,
                                                   Reconstruction* reconstruction,
-                                                  const RefinementProgress& progress) {
+                                                  const RefinementProgress& progress,
+                                                  const IterationCallback& on_iteration) {
   options.Check();
   if (reconstruction == nullptr) ThrowError("refinement: no reconstruction given");
   IterativeRefinementSummary summary;
+  summary.before = ComputeModelStatistics(*reconstruction);
   if (options.num_iterations == 0) return summary;
   const auto start = std::chrono::steady_clock::now();
   const FeatureMapSet maps = ComputeFeatureMaps(options.refinement.features, loader,
                                                 *reconstruction, options.refinement.num_threads);
-  summary.feature_seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.feature_seconds = SecondsSince(start);
+  for (const auto& [image_id, map] : maps) summary.feature_bytes += map.MemoryBytes();
+  spdlog::info("refinement: feature maps of {} images ({:.1f} MB) in {:.2f} s", maps.size(),
+               static_cast<double>(summary.feature_bytes) / 1e6, summary.feature_seconds);
   for (int i = 0; i < options.num_iterations; ++i) {
-    summary.refinement.push_back(
-        RefineTracks(options.RefinementForIteration(i), maps, reconstruction, progress));
-    spdlog::info("refinement iteration {}: {}", i + 1, summary.refinement.back().Report());
-    if (!options.run_bundle_adjustment) continue;
-    BundleAdjustmentOptions ba = options.bundle_adjustment;
-    ba.filter_max_reproj_error = options.FilterThresholdForIteration(i);
-    summary.bundle_adjustment.push_back(RunBundleAdjustment(ba, reconstruction));
-    spdlog::info("refinement iteration {} BA: {}", i + 1,
-                 summary.bundle_adjustment.back().Report());
+    IterationSummary iteration;
+    iteration.refinement =
+        RefineTracks(options.RefinementForIteration(i), maps, reconstruction, progress);
+    summary.refinement.push_back(iteration.refinement);
+    if (options.retriangulate) iteration.num_retriangulated = RetriangulatePoints(reconstruction);
+    if (options.run_bundle_adjustment) {
+      const BundleAdjustmentOptions ba = options.BundleAdjustmentForIteration(i);
+      for (int round = 0; round < options.max_refiner_rounds; ++round) {
+        const size_t observations = reconstruction->NumObservations();
+        summary.bundle_adjustment.push_back(RunBundleAdjustment(ba, reconstruction));
+        const BundleAdjustmentSummary& last = summary.bundle_adjustment.back();
+        ++iteration.num_refiner_rounds;
+        iteration.bundle_adjustment_seconds += last.total_seconds;
+        spdlog::debug("refinement iteration {} BA round {}: {}", i + 1, round + 1, last.Report());
+        const double changed = static_cast<double>(last.filter.num_observations_removed);
+        if (observations == 0 ||
+            changed <= options.refiner_stop_ratio * static_cast<double>(observations)) {
+          break;
+        }
+      }
+    } else {
+      reconstruction->UpdatePoint3DErrors();
+    }
+    iteration.after = ComputeModelStatistics(*reconstruction);
+    spdlog::info("refinement iteration {}: {}", i + 1, iteration.Report());
+    if (on_iteration) on_iteration(i, iteration);
+    summary.iterations.push_back(iteration);
+    if (iteration.refinement.mean_movement_px < options.min_mean_movement_px) {
+      summary.stopped_early = i + 1 < options.num_iterations;
+      break;
+    }
   }
   return summary;
 }

@@ -1,9 +1,17 @@
 #pragma once
 // The iterative refinement of paper §3.3: num_iterations rounds of
-// {multi-view track refinement -> bundle adjustment -> filter}, with the
+// {multi-view track refinement -> re-triangulation -> refiner}, with the
 // release's window schedule (query search 15 -> 11 px, reference movement
-// 7 -> 3) and filter thresholds (4 px, then 3 px; the paper says 3 px).
+// 7 -> 3) and filter thresholds (4 px, then 3 px; the paper says 3 px). The
+// refiner follows COLMAP's incremental_model_refiner as the release calls it:
+// up to 5 rounds of {bundle adjustment -> filter}, stopping once a round
+// changes fewer than 0.05 % of the observations (algorithm.md §5.3).
+// Not done: re-registration of images that are not in the model (the
+// release runs COLMAP's image_registrator after iteration 0), and track
+// completion/merging, which need the full match graph rather than a model.
 
+#include <functional>
+#include <string>
 #include <vector>
 
 #include "densesfm/ba/bundle_adjustment.h"
@@ -19,28 +27,67 @@ struct IterativeRefinementOptions {
   std::vector<int> reference_windows = {7, 3};
   std::vector<double> filter_max_reproj_errors = {4.0, 3.0};
   bool run_bundle_adjustment = true;
-  // Its filter threshold is replaced by filter_max_reproj_errors[i]. For the
-  // triangulation task set refine_poses and the intrinsics flags to false.
+  // Triangulation task: poses and intrinsics stay fixed, only points move.
+  bool known_poses = false;
+  // Re-triangulates every point from its refined keypoints (DLT) before the
+  // bundle adjustment, keeping the old position when that fits better.
+  bool retriangulate = true;
+  int max_refiner_rounds = 5;
+  double refiner_stop_ratio = 0.0005;  // Changed / all observations.
+  // Stops the outer loop early when an iteration moved the keypoints less
+  // than this on average (0: always run num_iterations).
+  double min_mean_movement_px = 0.0;
+  // Its filter threshold is replaced by filter_max_reproj_errors[i].
   BundleAdjustmentOptions bundle_adjustment = DefaultBundleAdjustment();
 
   // Robust Cauchy loss at 1 px (the paper's rho), points/poses/focal refined.
   static BundleAdjustmentOptions DefaultBundleAdjustment();
   // Options of iteration i (0-based).
   TrackRefinementOptions RefinementForIteration(int iteration) const;
+  BundleAdjustmentOptions BundleAdjustmentForIteration(int iteration) const;
   double FilterThresholdForIteration(int iteration) const;
   void Check() const;
 };
 
+// The model at one point of the loop.
+struct ModelStatistics {
+  size_t num_points = 0;
+  size_t num_observations = 0;
+  double mean_reprojection_error = 0.0;  // Pixels.
+  std::string Report() const;
+};
+ModelStatistics ComputeModelStatistics(const Reconstruction& reconstruction);
+
+struct IterationSummary {
+  TrackRefinementStats refinement;
+  size_t num_retriangulated = 0;  // Points whose DLT position was kept.
+  int num_refiner_rounds = 0;
+  double bundle_adjustment_seconds = 0.0;  // All rounds.
+  ModelStatistics after;                  // After the refiner.
+  std::string Report() const;
+};
+
 struct IterativeRefinementSummary {
   double feature_seconds = 0.0;
-  std::vector<TrackRefinementStats> refinement;          // One per iteration.
-  std::vector<BundleAdjustmentSummary> bundle_adjustment;  // Empty without BA.
+  size_t feature_bytes = 0;  // Memory of all feature maps.
+  ModelStatistics before;
+  std::vector<IterationSummary> iterations;
+  std::vector<TrackRefinementStats> refinement;            // One per iteration.
+  std::vector<BundleAdjustmentSummary> bundle_adjustment;  // Every refiner round.
+  bool stopped_early = false;  // min_mean_movement_px reached.
 };
+
+using IterationCallback = std::function<void(int iteration, const IterationSummary&)>;
 
 // Feature maps are computed once and reused by every iteration.
 IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptions& options,
                                                   const ImageLoader& loader,
                                                   Reconstruction* reconstruction,
-                                                  const RefinementProgress& progress = {});
+                                                  const RefinementProgress& progress = {},
+                                                  const IterationCallback& on_iteration = {});
+
+// Re-triangulates each point from its current keypoints; returns how many
+// moved (those whose new position has a lower summed reprojection error).
+size_t RetriangulatePoints(Reconstruction* reconstruction);
 
 }  // namespace densesfm

@@ -36,22 +36,47 @@ TEST(RefinementLoop, RefineThenBundleAdjustBeatsBundleAdjustmentAlone) {
 
   IterativeRefinementOptions options;
   // Triangulation task: poses and intrinsics stay fixed.
-  options.bundle_adjustment.refine_poses = false;
-  options.bundle_adjustment.refine_focal_length = false;
-  options.bundle_adjustment.refine_extra_params = false;
+  options.known_poses = true;
   options.bundle_adjustment.num_threads = 2;
 
   Reconstruction baseline = noisy;
-  BundleAdjustmentOptions ba = options.bundle_adjustment;
-  ba.filter_max_reproj_error = 3.0;
+  BundleAdjustmentOptions ba = options.BundleAdjustmentForIteration(1);
+  EXPECT_EQ(ba.filter_max_reproj_error, 3.0);
   RunBundleAdjustment(ba, &baseline);
 
   Reconstruction refined = noisy;
+  int callbacks = 0;
   const IterativeRefinementSummary summary = RunIterativeRefinement(
-      options, [&](image_t id) { return images.at(id); }, &refined);
+      options, [&](image_t id) { return images.at(id); }, &refined, {},
+      [&](int iteration, const IterationSummary&) { EXPECT_EQ(iteration, callbacks++); });
+  EXPECT_EQ(callbacks, 2);
   ASSERT_EQ(summary.refinement.size(), 2u);
-  ASSERT_EQ(summary.bundle_adjustment.size(), 2u);
+  ASSERT_EQ(summary.iterations.size(), 2u);
+  EXPECT_GE(summary.bundle_adjustment.size(), 2u);
   EXPECT_GT(summary.feature_seconds, 0.0);
+  EXPECT_GT(summary.feature_bytes, 0u);
+  EXPECT_EQ(summary.before.num_points, 120u);
+  EXPECT_NEAR(summary.before.mean_reprojection_error, noisy.ComputeMeanReprojectionError(),
+              1e-12);
+  for (const IterationSummary& it : summary.iterations) {
+    EXPECT_GE(it.num_refiner_rounds, 1);
+    EXPECT_LE(it.num_refiner_rounds, options.max_refiner_rounds);
+    EXPECT_GT(it.bundle_adjustment_seconds, 0.0);
+    EXPECT_GT(it.num_retriangulated, 0u);
+  }
+  EXPECT_EQ(summary.iterations[1].after.num_points, refined.Points3D().size());
+  EXPECT_EQ(summary.iterations[1].after.num_observations, refined.NumObservations());
+  EXPECT_LT(summary.iterations[0].after.mean_reprojection_error,
+            summary.before.mean_reprojection_error);
+  // Known poses: poses and intrinsics are bit-identical.
+  for (const auto& [image_id, image] : refined.Images()) {
+    const Image& original = noisy.GetImage(image_id);
+    EXPECT_EQ(image.cam_from_world.rotation.coeffs(), original.cam_from_world.rotation.coeffs());
+    EXPECT_EQ(image.cam_from_world.translation, original.cam_from_world.translation);
+  }
+  for (const auto& [camera_id, camera] : refined.Cameras()) {
+    EXPECT_EQ(camera.params, noisy.GetCamera(camera_id).params);
+  }
   // The second iteration starts from refined keypoints: it moves them less.
   EXPECT_LT(summary.refinement[1].mean_movement_px, summary.refinement[0].mean_movement_px);
 
@@ -66,6 +91,49 @@ TEST(RefinementLoop, RefineThenBundleAdjustBeatsBundleAdjustmentAlone) {
   EXPECT_LT(refined_error, 0.6 * baseline_error);
   EXPECT_LT(refined_distance, baseline_distance);
   EXPECT_GT(refined.Points3D().size(), 100u);
+}
+
+TEST(RefinementLoop, RetriangulationRecoversPointsFromExactKeypoints) {
+  const SyntheticScene scene = GenerateSyntheticScene(refinement_test::SceneOptions());
+  const Reconstruction gt = refinement_test::MakeGtTracks(scene, 30, 3, 5, 4);
+  Reconstruction model = gt;
+  for (const auto& [point_id, point] : gt.Points3D()) {
+    model.GetPoint3D(point_id).xyz += Eigen::Vector3d(0.05, -0.03, 0.02);
+  }
+  EXPECT_EQ(RetriangulatePoints(&model), 30u);
+  for (const auto& [point_id, point] : gt.Points3D()) {
+    EXPECT_LT((model.GetPoint3D(point_id).xyz - point.xyz).norm(), 1e-6);
+  }
+  // Already optimal positions stay.
+  EXPECT_EQ(RetriangulatePoints(&model), 0u);
+  EXPECT_THROW(RetriangulatePoints(nullptr), Error);
+}
+
+TEST(RefinementLoop, StopsEarlyWhenKeypointsStopMoving) {
+  const SyntheticScene scene = GenerateSyntheticScene(refinement_test::SceneOptions());
+  const std::vector<cv::Mat> images = refinement_test::ImagesById(scene);
+  Reconstruction model = refinement_test::MakeGtTracks(scene, 20, 3, 4, 8);
+  IterativeRefinementOptions options;
+  options.num_iterations = 3;
+  options.run_bundle_adjustment = false;
+  options.min_mean_movement_px = 1e6;  // Any movement is "small".
+  const IterativeRefinementSummary summary = RunIterativeRefinement(
+      options, [&](image_t id) { return images.at(id); }, &model);
+  EXPECT_EQ(summary.iterations.size(), 1u);
+  EXPECT_TRUE(summary.stopped_early);
+  EXPECT_TRUE(summary.bundle_adjustment.empty());
+}
+
+TEST(RefinementLoop, KnownPosesFixIntrinsics) {
+  IterativeRefinementOptions options;
+  options.known_poses = true;
+  const BundleAdjustmentOptions ba = options.BundleAdjustmentForIteration(0);
+  EXPECT_FALSE(ba.refine_poses);
+  EXPECT_FALSE(ba.refine_focal_length);
+  EXPECT_FALSE(ba.refine_principal_point);
+  EXPECT_FALSE(ba.refine_extra_params);
+  EXPECT_TRUE(ba.refine_points);
+  EXPECT_EQ(ba.filter_max_reproj_error, 4.0);
 }
 
 TEST(RefinementLoop, WindowScheduleAndOptionsCheck) {
@@ -90,6 +158,8 @@ TEST(RefinementLoop, WindowScheduleAndOptionsCheck) {
   expect_invalid([](IterativeRefinementOptions& o) { o.reference_windows = {7, 4}; });
   expect_invalid([](IterativeRefinementOptions& o) { o.filter_max_reproj_errors = {4.0, 0.0}; });
   expect_invalid([](IterativeRefinementOptions& o) { o.refinement.max_bag_size = 0; });
+  expect_invalid([](IterativeRefinementOptions& o) { o.max_refiner_rounds = 0; });
+  expect_invalid([](IterativeRefinementOptions& o) { o.refiner_stop_ratio = -1.0; });
 
   Reconstruction empty;
   IterativeRefinementOptions none;

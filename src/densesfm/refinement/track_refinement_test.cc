@@ -76,20 +76,31 @@ void Print(const char* label, const Outcome& o) {
               o.tracks_per_second);
 }
 
+struct MatcherSetting {
+  const char* label;
+  int stride;
+  int fine_window;
+};
+// The single-stage full-resolution GP (the earlier default), the coarse stage
+// alone, and coarse-to-fine (the default).
+constexpr MatcherSetting kSettings[] = {
+    {"stride 1", 1, 0}, {"stride 2", 2, 0}, {"stride 2 + fine 7", 2, 7}};
+
 // Measurement sweep, run by hand: --gtest_also_run_disabled_tests. Median
 // query error (px) after refinement, 400 tracks, 1 / 2 px noise, stride 1:
 // intensity_gradient 0.383 / 0.446, local_jet 0.282 / 0.329, daisy 0.246 / 0.281.
 TEST(TrackRefinement, DISABLED_Sweep) {
   for (const FeatureMapType type :
        {FeatureMapType::kIntensityGradient, FeatureMapType::kLocalJet, FeatureMapType::kDaisy}) {
-    for (const int stride : {1, 2}) {
+    for (const MatcherSetting& setting : kSettings) {
       for (const double noise : {1.0, 2.0}) {
         TrackRefinementOptions options;
         options.features.type = type;
-        options.matcher.query_stride = stride;
+        options.matcher.query_stride = setting.stride;
+        options.matcher.fine_window = setting.fine_window;
         const Outcome o = RunOnGt(options, noise, 400);
-        const std::string label = fmt::format("{} stride {} noise {}", FeatureMapTypeName(type),
-                                              stride, noise);
+        const std::string label =
+            fmt::format("{} {} noise {}", FeatureMapTypeName(type), setting.label, noise);
         Print(label.c_str(), o);
       }
     }
@@ -115,12 +126,14 @@ TEST(TrackRefinement, RefinesNoisyGtTracksToSubpixel) {
   EXPECT_LE(one.stats.mean_confidence, 1.0);
 }
 
-TEST(TrackRefinement, FastStrideStillHalvesTheError) {
+TEST(TrackRefinement, FineStageBeatsCoarseOnly) {
   TrackRefinementOptions options;
-  options.matcher.query_stride = 2;
-  const Outcome o = RunOnGt(options, 1.0, 200);
-  Print("daisy stride 2, 1 px noise", o);
-  EXPECT_LE(o.median_after, 0.45);
+  options.matcher.fine_window = 0;
+  const Outcome coarse = RunOnGt(options, 1.0, 150);
+  Print("daisy stride 2 without fine stage", coarse);
+  const Outcome fine = RunOnGt(TrackRefinementOptions{}, 1.0, 150);
+  EXPECT_LE(coarse.median_after, 0.45);
+  EXPECT_LT(fine.median_after, 0.9 * coarse.median_after);
 }
 
 TEST(TrackRefinement, WritesModelAndReportsProgress) {
@@ -157,18 +170,19 @@ TEST(TrackRefinement, Throughput) {
   // Tracks of length 5 on 2 threads with precomputed features. The CPU time
   // is printed too: on a shared machine the wall clock mostly measures load.
   const Reconstruction gt = refinement_test::MakeGtTracks(Scene(), 200, 5, 5, 11);
-  for (const int stride : {1, 2}) {
+  for (const MatcherSetting& setting : kSettings) {
     Reconstruction model = gt;
     refinement_test::PerturbKeypoints(1.0, 12, &model);
     TrackRefinementOptions options;
     options.num_threads = 2;
-    options.matcher.query_stride = stride;
+    options.matcher.query_stride = setting.stride;
+    options.matcher.fine_window = setting.fine_window;
     const FeatureMapSet& maps = Maps(options.features, model);
     const std::clock_t cpu_start = std::clock();
     const TrackRefinementStats stats = RefineTracks(options, maps, &model);
     const double cpu_seconds = static_cast<double>(std::clock() - cpu_start) / CLOCKS_PER_SEC;
-    std::printf("stride %d: %zu tracks, %.0f tracks/s wall, %.0f tracks per CPU second\n",
-                stride, stats.num_tracks, stats.TracksPerSecond(),
+    std::printf("%s: %zu tracks, %.0f tracks/s wall, %.0f tracks per CPU second\n",
+                setting.label, stats.num_tracks, stats.TracksPerSecond(),
                 static_cast<double>(stats.num_tracks) / cpu_seconds);
     EXPECT_EQ(stats.num_tracks, 200u);
   }

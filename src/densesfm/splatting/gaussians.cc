@@ -6,6 +6,7 @@
 
 #include <nanoflann.hpp>
 
+#include "densesfm/splatting/raster_kernels.h"
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
 
@@ -136,7 +137,7 @@ std::vector<double> MeanKnnSquaredDistance(const std::vector<Eigen::Vector3f>& p
   CloudAdaptor adaptor{points};
   KdTree tree(3, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(16));
   const size_t want = static_cast<size_t>(k) + (exclude_self ? 1 : 0);
-#pragma omp parallel for schedule(dynamic, 256)
+#pragma omp parallel for schedule(dynamic, 256) if (raster_internal::WorthParallel(points.size()))
   for (size_t i = 0; i < points.size(); ++i) {
     std::vector<size_t> idx(want);
     std::vector<float> d2(want);

@@ -4,6 +4,8 @@
 #include <array>
 #include <cmath>
 
+#include "densesfm/splatting/raster_kernels.h"
+
 namespace densesfm {
 namespace {
 
@@ -30,7 +32,7 @@ void Blur(const std::vector<T>& in, int w, int h, std::vector<T>* tmp, std::vect
   static const auto k = Window<T>();
   tmp->resize(in.size());
   out->resize(in.size());
-#pragma omp parallel
+#pragma omp parallel if (raster_internal::WorthParallel(in.size()))
   {
     std::vector<T> padded(static_cast<size_t>(w) + 2 * kRadius, T(0));
 #pragma omp for schedule(static)
@@ -82,7 +84,7 @@ T SsimPlane(const std::vector<T>& x, const std::vector<T>& y, int w, int h, std:
   }
   // Per-row sums added in row order: the total is independent of threads.
   std::vector<double> row_sum(static_cast<size_t>(h), 0.0);
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (raster_internal::WorthParallel(n))
   for (int row = 0; row < h; ++row) {
     double sum = 0.0;
     for (size_t i = static_cast<size_t>(row) * w; i < static_cast<size_t>(row + 1) * w; ++i) {

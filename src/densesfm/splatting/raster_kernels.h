@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
 
 #include "densesfm/splatting/rasterizer.h"
@@ -14,6 +15,17 @@ constexpr int kTilePixels = kTileSize * kTileSize;
 constexpr double kMaxAlpha = 0.99;
 constexpr double kMinAlpha = 1.0 / 255.0;
 constexpr double kMinTransmittance = 1e-4;
+
+// Parallel regions only above this much work (Gaussians, pixels or tile
+// entries): on a loaded 2-core machine every OpenMP barrier can cost
+// milliseconds, which made tiny test scenes 20x slower with 2 threads than
+// with 1. Results do not depend on the thread count, so this is only about
+// speed; tests lower it to exercise the parallel paths.
+inline size_t& MinParallelWork() {
+  static size_t value = 16384;
+  return value;
+}
+inline bool WorthParallel(size_t work) { return work >= MinParallelWork(); }
 
 // Tile geometry: pixel origin and size (edge tiles are partial).
 struct TileRect {

@@ -93,7 +93,7 @@ void ProjectAndBin(const GaussiansT<T>& g, const RenderCamera<T>& cam,
   r->splats.resize(n);
   r->depth.resize(n);
   const ProjectionConstants<T> pc = MakeProjectionConstants(cam, settings);
-#pragma omp parallel for schedule(static, 1024)
+#pragma omp parallel for schedule(static, 1024) if (WorthParallel(n))
   for (size_t i = 0; i < n; ++i) {
     ProjectGaussian(g, i, cam, pc, settings.sh_degree, &r->splats[i], &r->depth[i],
                     static_cast<ProjectionState<T>*>(nullptr));
@@ -141,6 +141,7 @@ void RenderForward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
   r->last.resize(num_px);
   const int num_tiles = r->tiles_x * r->tiles_y;
   const bool simd = UseAvx2<T>(settings);
+  const bool parallel = WorthParallel(r->tile_ids.size());
   const T bg[3] = {T(settings.background[0]), T(settings.background[1]),
                    T(settings.background[2])};
   auto do_tile = [&](int tile) {
@@ -170,10 +171,10 @@ void RenderForward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
     }
   };
   if (settings.deterministic) {
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (parallel)
     for (int tile = 0; tile < num_tiles; ++tile) do_tile(tile);
   } else {
-#pragma omp parallel for schedule(dynamic, 4)
+#pragma omp parallel for schedule(dynamic, 4) if (parallel)
     for (int tile = 0; tile < num_tiles; ++tile) do_tile(tile);
   }
 }
@@ -191,6 +192,7 @@ void RenderBackward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
   // Per-entry splat gradients, then summed per Gaussian in tile order: the
   // result is bit-identical for any schedule and thread count.
   const size_t num_entries = r.tile_ids.size();
+  const bool parallel = WorthParallel(num_entries);
   std::vector<T> entry_grads(num_entries * kSplatGradSize);
   auto do_tile = [&](int tile) {
     const int count = static_cast<int>(r.tile_offsets[tile + 1] - r.tile_offsets[tile]);
@@ -224,16 +226,16 @@ void RenderBackward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
     BackwardTileScalar(r.splats.data(), ids, count, rect, final_T, last, g_C, bg, out);
   };
   if (settings.deterministic) {
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (parallel)
     for (int tile = 0; tile < num_tiles; ++tile) do_tile(tile);
   } else {
-#pragma omp parallel for schedule(dynamic, 4)
+#pragma omp parallel for schedule(dynamic, 4) if (parallel)
     for (int tile = 0; tile < num_tiles; ++tile) do_tile(tile);
   }
   // Each thread owns a contiguous range of Gaussians and adds their entries
   // in tile order.
   std::vector<T> splat_grads(n * kSplatGradSize, T(0));
-#pragma omp parallel
+#pragma omp parallel if (parallel)
   {
     const size_t nt = static_cast<size_t>(omp_get_num_threads());
     const size_t t = static_cast<size_t>(omp_get_thread_num());
@@ -248,7 +250,7 @@ void RenderBackward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
   }
   const ProjectionConstants<T> pc = MakeProjectionConstants(cam, settings);
   if (mean2d_ndc_norm != nullptr) mean2d_ndc_norm->assign(g.num_trainable(), T(0));
-#pragma omp parallel for schedule(static, 1024)
+#pragma omp parallel for schedule(static, 1024) if (WorthParallel(n))
   for (size_t i = g.num_fixed; i < n; ++i) {
     const Splat<T>& s = r.splats[i];
     if (s.x0 > s.x1) continue;

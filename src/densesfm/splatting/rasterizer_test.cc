@@ -6,6 +6,9 @@
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <omp.h>
+
+#include "densesfm/splatting/raster_kernels.h"
 
 namespace densesfm {
 namespace {
@@ -258,6 +261,54 @@ TEST(Rasterizer, FixedGaussiansAreOpaqueAndGetNoGradients) {
   grads.Resize(g);
   EXPECT_TRUE(grads.mean.empty());
   RenderBackward(g, cam, RenderSettings{}, r, std::vector<double>(r.color.size(), 1.0), &grads);
+}
+
+
+// Float backward: the AVX2 kernel against the scalar one, and bit-identical
+// gradients for 1 and 2 threads.
+TEST(Rasterizer, FloatBackwardSimdMatchesScalarAndIsThreadIndependent) {
+  const GaussiansT<double> gd = RandomGaussians(30, 170, 1, 0.9, 0.01, 0.25, 21);
+  const Gaussians g = gd.Cast<float>();
+  const RenderCamera<float> cam = TestCamera<float>(45, 37, 40.0f);
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::vector<float> w(3 * 45 * 37);
+  for (float& v : w) v = u(rng);
+  auto run = [&](bool simd, int threads) {
+    const int saved = omp_get_max_threads();
+    const size_t saved_work = raster_internal::MinParallelWork();
+    raster_internal::MinParallelWork() = 1;
+    omp_set_num_threads(threads);
+    RenderSettings settings;
+    settings.sh_degree = 1;
+    settings.background[1] = 0.4f;
+    settings.use_simd = simd;
+    RenderResult<float> r;
+    RenderForward(g, cam, settings, &r);
+    GaussianGradients<float> grads;
+    grads.Resize(g);
+    RenderBackward(g, cam, settings, r, w, &grads);
+    omp_set_num_threads(saved);
+    raster_internal::MinParallelWork() = saved_work;
+    return grads;
+  };
+  const GaussianGradients<float> scalar = run(false, 1), simd = run(true, 1);
+  const GaussianGradients<float> simd2 = run(true, 2), scalar2 = run(false, 2);
+  for (auto member : {&GaussianGradients<float>::mean, &GaussianGradients<float>::log_scale,
+                      &GaussianGradients<float>::quat, &GaussianGradients<float>::opacity_logit,
+                      &GaussianGradients<float>::sh}) {
+    const std::vector<float>& a = scalar.*member;
+    const std::vector<float>& b = simd.*member;
+    double max_abs = 0, max_err = 0;
+    for (size_t i = 0; i < a.size(); ++i) {
+      max_abs = std::max(max_abs, static_cast<double>(std::abs(a[i])));
+      max_err = std::max(max_err, static_cast<double>(std::abs(a[i] - b[i])));
+    }
+    EXPECT_GT(max_abs, 1e-2);
+    EXPECT_LT(max_err, 2e-3 * max_abs + 1e-5);
+    EXPECT_EQ(simd.*member, simd2.*member);
+    EXPECT_EQ(scalar.*member, scalar2.*member);
+  }
 }
 
 }  // namespace

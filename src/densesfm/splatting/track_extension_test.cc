@@ -2,9 +2,13 @@
 
 #include <chrono>
 #include <fstream>
+#include <tuple>
+
+#include <omp.h>
 
 #include <gtest/gtest.h>
 
+#include "densesfm/splatting/raster_kernels.h"
 #include "densesfm/splatting/trainer.h"
 #include "densesfm/synth/synthetic_scene.h"
 #include "densesfm/testing/testing.h"
@@ -73,18 +77,18 @@ TEST(SfmGaussians, ScaleIsMaxTrackDepthOverFocal) {
 }
 
 TEST(GaussianTrainer, LossDecreasesAndFixedBlockIsUntouched) {
-  const TestScene t = MakeScene(1500);
+  const TestScene t = MakeScene(800);
   GaussianTrainerOptions o;
-  o.num_iterations = 120;
+  o.num_iterations = 60;
   o.resolution_scale = 0.5;
-  o.densify_from = 40;
-  o.densify_interval = 40;
-  o.densify_until = 120;
+  o.densify_from = 20;
+  o.densify_interval = 20;
+  o.densify_until = 60;
   o.densify_grad_threshold = 2e-4;
-  o.position_lr_max_steps = 120;
-  o.sh_degree_interval = 60;
-  o.opacity_reset_start = 100;
-  o.prune_from = 40;
+  o.position_lr_max_steps = 60;
+  o.sh_degree_interval = 30;
+  o.opacity_reset_start = 1000;  // No reset: it would dominate the last losses.
+  o.prune_from = 20;
   GaussianTrainer trainer(t.model, t.images, o);
   const Gaussians initial = trainer.gaussians();
   std::vector<double> losses;
@@ -93,9 +97,9 @@ TEST(GaussianTrainer, LossDecreasesAndFixedBlockIsUntouched) {
     losses.push_back(loss);
     counts.push_back(count);
   });
-  ASSERT_EQ(losses.size(), 120u);
+  ASSERT_EQ(losses.size(), 60u);
   double first = 0, last = 0;
-  for (int i = 0; i < 10; ++i) first += losses[i], last += losses[110 + i];
+  for (int i = 0; i < 10; ++i) first += losses[i], last += losses[50 + i];
   EXPECT_LT(last, 0.9 * first);  // Sums of 10 losses.
   const Gaussians& g = trainer.gaussians();
   ASSERT_EQ(g.num_fixed, initial.num_fixed);
@@ -105,9 +109,8 @@ TEST(GaussianTrainer, LossDecreasesAndFixedBlockIsUntouched) {
   }
   for (size_t i = 0; i < g.num_fixed; ++i) ASSERT_EQ(g.opacity_logit[i], initial.opacity_logit[i]);
   EXPECT_NE(counts.back(), counts.front()) << "densification/pruning changed nothing";
-  // Opacity reset at 100 capped every trainable opacity.
   const auto& ti = trainer.timings();
-  EXPECT_EQ(ti.iterations, 120);
+  EXPECT_EQ(ti.iterations, 60);
   // The model exports as a standard 3DGS PLY.
   const auto dir = testing::MakeScratchDir();
   WriteGaussiansPly(dir / "model.ply", g);
@@ -134,37 +137,24 @@ TEST(GaussianTrainer, OptionsAreChecked) {
   EXPECT_THROW(v.Check(), Error);
 }
 
-TEST(TrackExtension, AddsTrulyVisibleObservations) {
-  TestScene t = MakeScene(2500);
-  GaussianTrainerOptions o;
-  o.num_iterations = 150;
-  o.resolution_scale = 0.5;
-  o.densify_from = 100;
-  o.densify_interval = 50;
-  o.densify_until = 150;
-  o.position_lr_max_steps = 150;
-  GaussianTrainer trainer(t.model, t.images, o);
-  trainer.Train();
-  const Reconstruction before = t.model;
-  TrackExtensionOptions eo;
-  std::vector<std::vector<float>> vis;
-  const TrackExtensionReport report =
-      ExtendTracks(trainer.gaussians(), trainer.sfm_info(), eo, &t.model, &vis);
-  EXPECT_NO_THROW(t.model.Validate("extended"));
-  EXPECT_GT(report.observations_added, 0u);
-  EXPECT_GT(report.mean_track_length_after, report.mean_track_length_before);
-  EXPECT_DOUBLE_EQ(report.mean_track_length_before, 2.0);
-  // Precision/recall of the visibility decision on (point, image) pairs
-  // outside the original track that project into the image.
+struct VisibilityScore {
   size_t tp = 0, fp = 0, fn = 0;
-  const auto& ids = trainer.sfm_info().point_ids;
+  double precision() const { return tp / std::max<double>(1, tp + fp); }
+  double recall() const { return tp / std::max<double>(1, tp + fn); }
+};
+
+// Precision/recall of the visibility decision on (point, image) pairs outside
+// the original track that project into the image, against ray-cast GT.
+VisibilityScore ScoreVisibility(const TestScene& t, const SfmGaussianInfo& info,
+                                const std::vector<std::vector<float>>& vis) {
+  VisibilityScore score;
   std::vector<image_t> image_ids;
   for (const auto& [id, image] : t.model.Images()) image_ids.push_back(id);
   for (size_t v = 0; v < image_ids.size(); ++v) {
     const Image& image = t.model.GetImage(image_ids[v]);
     const Camera& camera = t.model.CameraOf(image);
-    for (size_t g = 0; g < ids.size(); ++g) {
-      const Point3D& p0 = before.GetPoint3D(ids[g]);
+    for (size_t g = 0; g < info.point_ids.size(); ++g) {
+      const Point3D& p0 = t.model.GetPoint3D(info.point_ids[g]);
       bool in_track = false;
       for (const auto& el : p0.track) in_track = in_track || el.image_id == image_ids[v];
       Eigen::Vector2d xy;
@@ -174,20 +164,85 @@ TEST(TrackExtension, AddsTrulyVisibleObservations) {
       }
       const bool predicted = vis[v][g] > 0.5f;
       const bool truth = t.scene.IsVisible(image_ids[v], p0.xyz, 1e-2);
-      tp += predicted && truth;
-      fp += predicted && !truth;
-      fn += !predicted && truth;
+      score.tp += predicted && truth;
+      score.fp += predicted && !truth;
+      score.fn += !predicted && truth;
     }
   }
-  const double precision = tp / std::max<double>(1, tp + fp);
-  const double recall = tp / std::max<double>(1, tp + fn);
-  std::printf("visibility precision %.3f recall %.3f (tp %zu fp %zu fn %zu), %zu observations "
-              "added, track length %.3f -> %.3f, visibility %.2f ms/view\n",
-              precision, recall, tp, fp, fn, report.observations_added,
-              report.mean_track_length_before, report.mean_track_length_after,
-              report.visibility_ms_per_view);
-  EXPECT_GT(precision, 0.85);
-  EXPECT_GT(recall, 0.3);
+  return score;
+}
+
+std::vector<std::vector<float>> AllViewsVisibility(const TestScene& t, const Gaussians& g,
+                                                   const VisibilityOptions& options) {
+  std::vector<std::vector<float>> vis;
+  for (const auto& [id, image] : t.model.Images()) {
+    vis.push_back(ComputeSfmVisibility(
+        g, RenderCamera<float>::FromImage(t.model.CameraOf(image), image, 1.0), options));
+  }
+  return vis;
+}
+
+GaussianTrainerOptions ShortTraining(int iterations) {
+  GaussianTrainerOptions o;
+  o.num_iterations = iterations;
+  o.resolution_scale = 0.5;
+  o.densify_from = iterations / 2;
+  o.densify_interval = iterations / 4;
+  o.densify_until = iterations;
+  o.position_lr_max_steps = iterations;
+  o.sh_degree_interval = iterations / 2;
+  return o;
+}
+
+TEST(TrackExtension, AddsTrulyVisibleObservations) {
+  TestScene t = MakeScene(1500);
+  GaussianTrainer trainer(t.model, t.images, ShortTraining(60));
+  trainer.Train();
+  const TestScene original = t;
+  // The literal Eq. 3 pass (plain compositing order, SfM Gaussians as built)
+  // against the default one (1 % occluder depth margin, sigma >= 0.5 px).
+  VisibilityOptions literal;
+  literal.occluder_depth_margin = 0.0;
+  literal.min_sigma_px = 0.0;
+  const VisibilityScore before =
+      ScoreVisibility(original, trainer.sfm_info(), AllViewsVisibility(t, trainer.gaussians(), literal));
+  {  // Diagnostic table (printed only): which change buys what.
+    Gaussians fixed_only = trainer.gaussians();
+    std::vector<char> keep(fixed_only.size(), 0);
+    fixed_only.Filter(keep);
+    for (const auto& [margin, sigma, only_fixed] :
+         {std::tuple{0.0, 0.5, false}, std::tuple{0.01, 0.0, false}, std::tuple{0.03, 0.5, false},
+          std::tuple{0.0, 0.0, true}, std::tuple{0.01, 0.5, true}}) {
+      VisibilityOptions vo;
+      vo.occluder_depth_margin = margin;
+      vo.min_sigma_px = sigma;
+      const VisibilityScore s = ScoreVisibility(
+          original, trainer.sfm_info(),
+          AllViewsVisibility(t, only_fixed ? fixed_only : trainer.gaussians(), vo));
+      std::printf("margin %.2f min_sigma %.1f %s: precision %.3f recall %.3f\n", margin, sigma,
+                  only_fixed ? "SfM Gaussians only" : "all Gaussians", s.precision(), s.recall());
+    }
+  }
+  TrackExtensionOptions eo;
+  std::vector<std::vector<float>> vis;
+  const TrackExtensionReport report =
+      ExtendTracks(trainer.gaussians(), trainer.sfm_info(), eo, &t.model, &vis);
+  const VisibilityScore after = ScoreVisibility(original, trainer.sfm_info(), vis);
+  std::printf("visibility literal: precision %.3f recall %.3f (tp %zu fp %zu fn %zu)\n"
+              "visibility default: precision %.3f recall %.3f (tp %zu fp %zu fn %zu)\n"
+              "%zu observations added, track length %.3f -> %.3f, visibility %.2f ms/view\n",
+              before.precision(), before.recall(), before.tp, before.fp, before.fn,
+              after.precision(), after.recall(), after.tp, after.fp, after.fn,
+              report.observations_added, report.mean_track_length_before,
+              report.mean_track_length_after, report.visibility_ms_per_view);
+  EXPECT_NO_THROW(t.model.Validate("extended"));
+  EXPECT_GT(report.observations_added, 0u);
+  EXPECT_GT(report.mean_track_length_after, report.mean_track_length_before);
+  EXPECT_DOUBLE_EQ(report.mean_track_length_before, 2.0);
+  EXPECT_GT(after.precision(), 0.85);
+  EXPECT_GT(after.precision(), before.precision() - 0.02);
+  EXPECT_GT(after.recall(), 0.75);
+  EXPECT_GT(after.recall(), before.recall() + 0.15);
   // Every added observation is the exact projection in a new image.
   for (const auto& [id, point] : t.model.Points3D()) {
     EXPECT_LE(point.track.size(), t.model.Images().size());
@@ -195,6 +250,52 @@ TEST(TrackExtension, AddsTrulyVisibleObservations) {
       EXPECT_LT(t.model.ReprojectionError(point, el), 1e-6);
     }
   }
+}
+
+TEST(TrackExtension, EarlyExitDoesNotChangeTheDecision) {
+  const TestScene t = MakeScene(800);
+  GaussianTrainer trainer(t.model, t.images, ShortTraining(20));
+  trainer.Train();
+  VisibilityOptions exit_early, full;
+  full.stop_transmittance = 1e-6;
+  const auto a = AllViewsVisibility(t, trainer.gaussians(), exit_early);
+  const auto b = AllViewsVisibility(t, trainer.gaussians(), full);
+  size_t visible = 0;
+  for (size_t v = 0; v < a.size(); ++v) {
+    for (size_t g = 0; g < a[v].size(); ++g) {
+      ASSERT_EQ(a[v][g] > 0.5f, b[v][g] > 0.5f) << "view " << v << " gaussian " << g;
+      visible += a[v][g] > 0.5f;
+    }
+  }
+  EXPECT_GT(visible, a.size() * a[0].size() / 4);
+}
+
+TEST(GaussianTrainer, SameSeedSameResultWithOneOrTwoThreads) {
+  const TestScene t = MakeScene(600);
+  GaussianTrainerOptions o = ShortTraining(16);
+  o.densify_from = 8;
+  o.densify_interval = 4;
+  o.densify_grad_threshold = 1e-5;  // Make densification happen.
+  o.seed = 3;
+  const int saved = omp_get_max_threads();
+  const size_t saved_work = raster_internal::MinParallelWork();
+  raster_internal::MinParallelWork() = 1;  // Every region really runs in parallel.
+  std::vector<Gaussians> results;
+  for (int threads : {1, 2}) {
+    omp_set_num_threads(threads);
+    GaussianTrainer trainer(t.model, t.images, o);
+    trainer.Train();
+    results.push_back(trainer.gaussians());
+  }
+  omp_set_num_threads(saved);
+  raster_internal::MinParallelWork() = saved_work;
+  ASSERT_GT(results[0].num_trainable(), t.model.Points3D().size()) << "nothing densified";
+  ASSERT_EQ(results[0].size(), results[1].size());
+  EXPECT_EQ(results[0].mean, results[1].mean);
+  EXPECT_EQ(results[0].log_scale, results[1].log_scale);
+  EXPECT_EQ(results[0].quat, results[1].quat);
+  EXPECT_EQ(results[0].opacity_logit, results[1].opacity_logit);
+  EXPECT_EQ(results[0].sh, results[1].sh);
 }
 
 }  // namespace

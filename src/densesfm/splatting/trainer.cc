@@ -9,6 +9,7 @@
 
 #include "densesfm/splatting/loss.h"
 #include "densesfm/splatting/projection.h"
+#include "densesfm/splatting/raster_kernels.h"
 #include "densesfm/util/error.h"
 
 namespace densesfm {
@@ -80,7 +81,7 @@ void AdamUpdate(std::vector<float>* param, size_t offset, const std::vector<floa
   const float feps = static_cast<float>(eps);
   const float inv_sqrt_bias2 = 1.0f / std::sqrt(bias2);
   const size_t rows = grad.size() / stride;
-#pragma omp parallel for schedule(static, 4096)
+#pragma omp parallel for schedule(static, 4096) if (raster_internal::WorthParallel(grad.size()))
   for (size_t r = 0; r < rows; ++r) {
     for (size_t c = begin_col; c < end_col; ++c) {
       const size_t j = r * stride + c;

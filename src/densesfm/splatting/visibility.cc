@@ -102,7 +102,7 @@ std::vector<float> ComputeSfmVisibility(const Gaussians& g_in, const RenderCamer
   const float stop = static_cast<float>(options.stop_transmittance);
   const float keep = static_cast<float>(1.0 - options.occluder_depth_margin);
   const bool margin = options.occluder_depth_margin > 0;
-#pragma omp parallel
+#pragma omp parallel if (WorthParallel(r.tile_ids.size()))
   {
     float* mine = thread_max.data() + static_cast<size_t>(omp_get_thread_num()) * nf;
 #pragma omp for schedule(dynamic, 4)

@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# Runs every libFuzzer target for SECONDS each on a copy of its seed corpus.
+#   scripts/run-fuzzers.sh [SECONDS] [FUZZ_BUILD_DIR]     (defaults: 60, build-fuzz)
+# Build first (docs/RELIABILITY.md):
+#   cmake -S . -B build-fuzz -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DDENSESFM_FUZZ=ON \
+#     -DDENSESFM_BUILD_TESTS=OFF && ninja -C build-fuzz fuzzers-core fuzz_pipeline_config
+# Environment: FUZZERS (space-separated subset), FUZZ_OUT (work dir, default BUILD/fuzz-out).
+# Prints executions per target; exits 1 if any target found a crash, leak, timeout or
+# out-of-memory input (reproducer: FUZZ_OUT/<target>/crash-*; rerun it as
+# `BUILD/fuzz/<target> FILE`).
+set -uo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+seconds="${1:-60}"
+build_dir="${2:-$root/build-fuzz}"
+out="${FUZZ_OUT:-$build_dir/fuzz-out}"
+fuzzers="${FUZZERS:-$(cd "$build_dir/fuzz" 2>/dev/null && ls fuzz_* 2>/dev/null | tr '\n' ' ')}"
+if [ -z "${fuzzers// /}" ]; then
+  echo "run-fuzzers.sh: no fuzz_* programs in $build_dir/fuzz (build them first)" >&2
+  exit 2
+fi
+
+export ASAN_OPTIONS="halt_on_error=1:detect_leaks=1:allocator_may_return_null=1"
+export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1"
+status=0
+total=0
+printf '%-24s %12s %8s %6s %s\n' target executions exec/s cov result
+for name in $fuzzers; do
+  bin="$build_dir/fuzz/$name"
+  [ -x "$bin" ] || { echo "run-fuzzers.sh: $bin missing" >&2; status=1; continue; }
+  work="$out/$name"
+  rm -rf "$work"
+  mkdir -p "$work/corpus"
+  # New inputs go to the work copy: the committed seed corpus stays small.
+  cp "$root/fuzz/corpus/$name"/* "$work/corpus/" 2>/dev/null || true
+  # Seeds are < 1 KB; 64 KB leaves room for growth without slow huge inputs.
+  # -close_fd_mask=1 silences the readers' log lines on stdout.
+  "$bin" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len=65536 \
+    -close_fd_mask=1 -print_final_stats=1 -artifact_prefix="$work/" "$work/corpus" \
+    >"$work/log" 2>&1
+  rc=$?
+  execs="$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$work/log" | grep -o '[0-9]*$' | tail -1)"
+  rate="$(grep -o 'stat::average_exec_per_sec: *[0-9]*' "$work/log" | grep -o '[0-9]*$' | tail -1)"
+  cov="$(grep -o 'cov: [0-9]*' "$work/log" | tail -1 | grep -o '[0-9]*')"
+  result=ok
+  if [ "$rc" -ne 0 ] || ls "$work"/crash-* "$work"/leak-* "$work"/timeout-* "$work"/oom-* >/dev/null 2>&1; then
+    result="FINDING (rc $rc, see $work/log)"
+    status=1
+  fi
+  total=$((total + ${execs:-0}))
+  printf '%-24s %12s %8s %6s %s\n' "$name" "${execs:-?}" "${rate:-?}" "${cov:-?}" "$result"
+done
+echo "total executions: $total"
+exit $status

@@ -1,0 +1,121 @@
+// `densesfm refine`: iterative multi-view keypoint refinement and bundle
+// adjustment (paper §3.3) of a COLMAP model, written as a binary model.
+
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <spdlog/spdlog.h>
+
+#include "densesfm/cli/commands.h"
+#include "densesfm/io/colmap_model.h"
+#include "densesfm/refinement/refinement_loop.h"
+#include "densesfm/util/atomic_file.h"
+#include "densesfm/util/error.h"
+#include "densesfm/util/progress.h"
+
+namespace densesfm::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct RefineArgs {
+  std::string images;
+  std::string model;
+  std::string output;
+  std::string features = "daisy";
+  bool no_bundle_adjustment = false;
+  IterativeRefinementOptions options;
+};
+
+nlohmann::json StatsJson(const ModelStatistics& s) {
+  return {{"num_points", s.num_points},
+          {"num_observations", s.num_observations},
+          {"mean_reprojection_error", s.mean_reprojection_error}};
+}
+
+void RunRefine(RefineArgs& args) {
+  IterativeRefinementOptions& options = args.options;
+  options.refinement.features.type = FeatureMapTypeFromName(args.features);
+  options.run_bundle_adjustment = !args.no_bundle_adjustment;
+  options.bundle_adjustment.num_threads = options.refinement.num_threads;
+  options.Check();
+  if (!fs::is_directory(args.images)) ThrowError("{}: image directory does not exist", args.images);
+  if (!IsColmapModelDir(args.model)) {
+    ThrowError("{}: not a COLMAP model (no cameras/images/points3D .bin or .txt)", args.model);
+  }
+  Reconstruction model = ReadColmapModel(args.model);
+  const fs::path images_dir(args.images);
+  const ImageLoader loader = [&](image_t image_id) {
+    const fs::path path = images_dir / model.GetImage(image_id).name;
+    if (!fs::is_regular_file(path)) ThrowError("{}: image of the model not found", path.string());
+    cv::Mat image = cv::imread(path.string(), cv::IMREAD_GRAYSCALE);
+    if (image.empty()) ThrowError("{}: cannot read the image", path.string());
+    return image;
+  };
+
+  size_t num_tracks = 0;
+  for (const auto& [point_id, point] : model.Points3D()) num_tracks += point.track.size() >= 2;
+  std::unique_ptr<ProgressBar> bar;
+  int iteration = 0;
+  const RefinementProgress progress = [&](size_t done, size_t total) {
+    if (!bar) bar = std::make_unique<ProgressBar>(fmt::format("refine {}", iteration + 1), total);
+    bar->Tick(done - bar->done());
+  };
+  const IterationCallback on_iteration = [&](int i, const IterationSummary& summary) {
+    if (bar) bar->Finish();
+    bar.reset();
+    fmt::print("iteration {}: {}\n", i + 1, summary.Report());
+    iteration = i + 1;
+  };
+  fmt::print("before: {} ({} tracks)\n", ComputeModelStatistics(model).Report(), num_tracks);
+  const IterativeRefinementSummary summary =
+      RunIterativeRefinement(options, loader, &model, progress, on_iteration);
+
+  WriteColmapModel(model, args.output, ModelFormat::kBinary);
+  nlohmann::json iterations = nlohmann::json::array();
+  for (const IterationSummary& it : summary.iterations) {
+    iterations.push_back({{"model", StatsJson(it.after)},
+                          {"num_tracks", it.refinement.num_tracks},
+                          {"tracks_per_second", it.refinement.TracksPerSecond()},
+                          {"match_seconds", it.refinement.match_seconds},
+                          {"mean_movement_px", it.refinement.mean_movement_px},
+                          {"num_observations_moved", it.refinement.num_observations_moved},
+                          {"num_retriangulated", it.num_retriangulated},
+                          {"ba_rounds", it.num_refiner_rounds},
+                          {"ba_seconds", it.bundle_adjustment_seconds}});
+  }
+  const nlohmann::json json = {{"known_poses", options.known_poses},
+                               {"feature_seconds", summary.feature_seconds},
+                               {"feature_bytes", summary.feature_bytes},
+                               {"before", StatsJson(summary.before)},
+                               {"iterations", iterations}};
+  WriteFileAtomically(fs::path(args.output) / "refine_summary.json", json.dump(2) + "\n");
+  fmt::print("wrote {}\n", args.output);
+}
+
+}  // namespace
+
+void RegisterRefineCommand(CLI::App& app) {
+  auto args = std::make_shared<RefineArgs>();
+  IterativeRefinementOptions& o = args->options;
+  CLI::App* cmd = app.add_subcommand(
+      "refine", "Iterative SfM refinement: multi-view kernelized keypoint matching + BA");
+  cmd->add_option("--images", args->images, "Image directory")->required();
+  cmd->add_option("--model", args->model, "Input COLMAP model (binary or text)")->required();
+  cmd->add_option("--output", args->output, "Output directory for the binary model")->required();
+  cmd->add_option("--iterations", o.num_iterations, "Refinement iterations")
+      ->capture_default_str();
+  cmd->add_flag("--known-poses", o.known_poses, "Keep poses and intrinsics fixed (points only)");
+  cmd->add_option("--threads", o.refinement.num_threads, "Threads (-1: all)")
+      ->capture_default_str();
+  cmd->add_option("--features", args->features, "daisy, local_jet or intensity_gradient")
+      ->capture_default_str();
+  cmd->add_flag("--no-ba", args->no_bundle_adjustment, "Refine keypoints only");
+  cmd->callback([args] { RunRefine(*args); });
+}
+
+}  // namespace densesfm::cli

@@ -1,0 +1,409 @@
+#include "densesfm/pipeline/pipeline_config.h"
+
+#include <algorithm>
+#include <array>
+#include <limits>
+#include <set>
+#include <thread>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include "densesfm/util/atomic_file.h"
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+namespace {
+
+using nlohmann::json;
+
+// One list of fields per options struct, walked by both the writer and the
+// reader, so the JSON names exist in exactly one place.
+template <typename Enum, size_t N>
+using EnumNames = std::array<std::pair<Enum, const char*>, N>;
+
+constexpr EnumNames<BundleAdjustmentOptions::Loss, 4> kLossNames = {{
+    {BundleAdjustmentOptions::Loss::kTrivial, "trivial"},
+    {BundleAdjustmentOptions::Loss::kCauchy, "cauchy"},
+    {BundleAdjustmentOptions::Loss::kHuber, "huber"},
+    {BundleAdjustmentOptions::Loss::kSoftL1, "soft_l1"},
+}};
+constexpr EnumNames<CameraSetupOptions::Sharing, 3> kSharingNames = {{
+    {CameraSetupOptions::Sharing::kPerFolder, "per_folder"},
+    {CameraSetupOptions::Sharing::kSingle, "single"},
+    {CameraSetupOptions::Sharing::kPerImage, "per_image"},
+}};
+constexpr EnumNames<FeatureMapType, 3> kFeatureNames = {{
+    {FeatureMapType::kIntensityGradient, "intensity_gradient"},
+    {FeatureMapType::kLocalJet, "local_jet"},
+    {FeatureMapType::kDaisy, "daisy"},
+}};
+
+template <typename V>
+void Visit(V& v, MatchingOptions& o) {
+  v("matcher", o.matcher);
+  v("max_image_size", o.max_image_size);
+  v("nms_radius", o.nms_radius);
+  v("certainty_threshold", o.certainty_threshold);
+  v("max_matches_per_pair", o.max_matches_per_pair);
+  v("mutual_check_px", o.mutual_check_px);
+  v("sift_max_features", o.sift_max_features);
+  v("sift_contrast_threshold", o.sift_contrast_threshold);
+  v("sift_ratio", o.sift_ratio);
+  v("ransac_threshold_px", o.ransac_threshold_px);
+  v("min_inliers", o.min_inliers);
+  v("min_inlier_ratio", o.min_inlier_ratio);
+  v("homography_inlier_share", o.homography_inlier_share);
+  v("exhaustive_max_images", o.exhaustive_max_images);
+  v("pair_top_k", o.pair_top_k);
+}
+
+template <typename V>
+void Visit(V& v, BundleAdjustmentOptions& o) {
+  v.Enum("loss", o.loss, kLossNames);
+  v("loss_scale", o.loss_scale);
+  v("refine_focal_length", o.refine_focal_length);
+  v("refine_principal_point", o.refine_principal_point);
+  v("refine_extra_params", o.refine_extra_params);
+  v("refine_poses", o.refine_poses);
+  v("refine_points", o.refine_points);
+  v("max_num_iterations", o.max_num_iterations);
+  v("function_tolerance", o.function_tolerance);
+  v("gradient_tolerance", o.gradient_tolerance);
+  v("parameter_tolerance", o.parameter_tolerance);
+  v("filter_max_reproj_error", o.filter_max_reproj_error);
+  v("min_track_length", o.min_track_length);
+  v("print_progress", o.print_progress);
+}
+
+template <typename V>
+void Visit(V& v, CameraSetupOptions& o) {
+  v("camera_model", o.camera_model);
+  v("camera_params", o.camera_params);
+  v.Enum("sharing", o.sharing, kSharingNames);
+  v("default_focal_factor", o.default_focal_factor);
+}
+
+template <typename V>
+void Visit(V& v, IncrementalMappingOptions& o) {
+  v("quantization_radius", o.quantization_radius);
+  v("colmap_verification", o.colmap_verification);
+  v("verification_max_error", o.verification_max_error);
+  v("verification_max_num_trials", o.verification_max_num_trials);
+  v("verification_min_inlier_ratio", o.verification_min_inlier_ratio);
+  v("min_num_matches", o.min_num_matches);
+  v("init_max_error", o.init_max_error);
+  v("abs_pose_max_error", o.abs_pose_max_error);
+  v("filter_max_reproj_error", o.filter_max_reproj_error);
+  v("ignore_two_view_tracks", o.ignore_two_view_tracks);
+  v("min_model_size", o.min_model_size);
+  v("refine_intrinsics", o.refine_intrinsics);
+}
+
+template <typename V>
+void Visit(V& v, TriangulationOptions& o) {
+  v("max_reproj_error", o.max_reproj_error);
+  v("min_tri_angle_deg", o.min_tri_angle_deg);
+  v("min_track_length", o.min_track_length);
+  v("refine", o.refine);
+  v("max_exhaustive_track_length", o.max_exhaustive_track_length);
+  v("num_sampled_pairs", o.num_sampled_pairs);
+}
+
+template <typename V>
+void Visit(V& v, InitialSfmOptions& o) {
+  v.Nested("camera", o.camera);
+  v.Nested("mapping", o.mapping);
+  v.Nested("triangulation", o.triangulation);
+  v.Nested("ba", o.ba);
+  v("fix_intrinsics", o.fix_intrinsics);
+  v("refine_intrinsics_known", o.refine_intrinsics_known);
+  v("extract_colors", o.extract_colors);
+}
+
+template <typename V>
+void Visit(V& v, GaussianTrainerOptions& o) {
+  v("num_iterations", o.num_iterations);
+  v("resolution_scale", o.resolution_scale);
+  v("max_sh_degree", o.max_sh_degree);
+  v("sh_degree_interval", o.sh_degree_interval);
+  v("lambda_dssim", o.lambda_dssim);
+  v("position_lr_init", o.position_lr_init);
+  v("position_lr_final", o.position_lr_final);
+  v("position_lr_max_steps", o.position_lr_max_steps);
+  v("sh_dc_lr", o.sh_dc_lr);
+  v("sh_rest_lr", o.sh_rest_lr);
+  v("opacity_lr", o.opacity_lr);
+  v("scaling_lr", o.scaling_lr);
+  v("rotation_lr", o.rotation_lr);
+  v("adam_beta1", o.adam_beta1);
+  v("adam_beta2", o.adam_beta2);
+  v("adam_epsilon", o.adam_epsilon);
+  v("init_opacity", o.init_opacity);
+  v("densify_from", o.densify_from);
+  v("densify_until", o.densify_until);
+  v("densify_interval", o.densify_interval);
+  v("densify_grad_threshold", o.densify_grad_threshold);
+  v("percent_dense", o.percent_dense);
+  v("split_knn_threshold", o.split_knn_threshold);
+  v("proximity_unpooling", o.proximity_unpooling);
+  v("proximity_until", o.proximity_until);
+  v("proximity_dist_threshold", o.proximity_dist_threshold);
+  v("proximity_scale_threshold", o.proximity_scale_threshold);
+  v("proximity_literal_pairing", o.proximity_literal_pairing);
+  v("prune_opacity", o.prune_opacity);
+  v("prune_from", o.prune_from);
+  v("opacity_reset_start", o.opacity_reset_start);
+  v("opacity_reset_interval", o.opacity_reset_interval);
+  v("opacity_reset_value", o.opacity_reset_value);
+  v("max_gaussians", o.max_gaussians);
+  v("white_background", o.white_background);
+  v("deterministic", o.deterministic);
+}
+
+template <typename V>
+void Visit(V& v, VisibilityOptions& o) {
+  v("threshold", o.threshold);
+  v("stop_transmittance", o.stop_transmittance);
+  v("occluder_depth_margin", o.occluder_depth_margin);
+  v("min_sigma_px", o.min_sigma_px);
+  v("deterministic", o.deterministic);
+}
+
+template <typename V>
+void Visit(V& v, TrackExtensionOptions& o) {
+  v.Nested("visibility", o.visibility);
+  v("max_sampson_error_px", o.max_sampson_error_px);
+}
+
+template <typename V>
+void Visit(V& v, KernelMatcherOptions& o) {
+  v("search_window", o.search_window);
+  v("reference_window", o.reference_window);
+  v("num_anchors", o.num_anchors);
+  v("query_stride", o.query_stride);
+  v("fine_window", o.fine_window);
+  v("fine_anchors", o.fine_anchors);
+  v("kernel_temperature", o.kernel_temperature);
+  v("gp_noise", o.gp_noise);
+  v("encoding_sigma", o.encoding_sigma);
+  v("anchor_floor", o.anchor_floor);
+}
+
+template <typename V>
+void Visit(V& v, FeatureMapOptions& o) {
+  v.Enum("type", o.type, kFeatureNames);
+  v("base_sigma", o.base_sigma);
+  v("center_channels", o.center_channels);
+}
+
+template <typename V>
+void Visit(V& v, TrackRefinementOptions& o) {
+  v.Nested("matcher", o.matcher);
+  v.Nested("features", o.features);
+  v("max_bag_size", o.max_bag_size);
+  v("min_confidence", o.min_confidence);
+}
+
+template <typename V>
+void Visit(V& v, IterativeRefinementOptions& o) {
+  v.Nested("track_refinement", o.refinement);
+  v("num_iterations", o.num_iterations);
+  v("search_windows", o.search_windows);
+  v("reference_windows", o.reference_windows);
+  v("filter_max_reproj_errors", o.filter_max_reproj_errors);
+  v("run_bundle_adjustment", o.run_bundle_adjustment);
+  v.Nested("bundle_adjustment", o.bundle_adjustment);
+}
+
+template <typename V>
+void Visit(V& v, PipelineConfig& o) {
+  v("threads", o.num_threads);
+  v("seed", o.seed);
+  v("skip_extension", o.skip_extension);
+  v.Nested("matching", o.matching);
+  v.Nested("initial_sfm", o.initial_sfm);
+  v.Nested("gaussians", o.gaussians);
+  v.Nested("extension", o.extension);
+  v.Nested("refinement", o.refinement);
+}
+
+class JsonWriter {
+ public:
+  explicit JsonWriter(json* node) : node_(node) {}
+  template <typename T>
+  void operator()(const char* name, T& value) {
+    (*node_)[name] = value;
+  }
+  template <typename Enum, size_t N>
+  void Enum(const char* name, Enum& value, const EnumNames<Enum, N>& names) {
+    for (const auto& [e, text] : names) {
+      if (e == value) (*node_)[name] = text;
+    }
+  }
+  template <typename T>
+  void Nested(const char* name, T& value) {
+    json child = json::object();
+    JsonWriter writer(&child);
+    Visit(writer, value);
+    (*node_)[name] = std::move(child);
+  }
+
+ private:
+  json* node_;
+};
+
+class JsonReader {
+ public:
+  JsonReader(const json& node, std::string source, std::string prefix)
+      : node_(node), source_(std::move(source)), prefix_(std::move(prefix)) {
+    if (!node_.is_object()) {
+      ThrowError("{}: option '{}' must be a JSON object", source_, Key(""));
+    }
+  }
+
+  template <typename T>
+  void operator()(const char* name, T& value) {
+    const json* item = Take(name);
+    if (item != nullptr) Read(*item, Key(name), &value);
+  }
+  template <typename Enum, size_t N>
+  void Enum(const char* name, Enum& value, const EnumNames<Enum, N>& names) {
+    const json* item = Take(name);
+    if (item == nullptr) return;
+    std::string allowed;
+    for (const auto& [e, text] : names) {
+      if (item->is_string() && item->get<std::string>() == text) {
+        value = e;
+        return;
+      }
+      allowed += allowed.empty() ? text : std::string(", ") + text;
+    }
+    ThrowError("{}: option '{}' must be one of {}", source_, Key(name), allowed);
+  }
+  template <typename T>
+  void Nested(const char* name, T& value) {
+    const json* item = Take(name);
+    if (item == nullptr) return;
+    JsonReader reader(*item, source_, Key(name));
+    Visit(reader, value);
+    reader.CheckAllUsed();
+  }
+  void CheckAllUsed() const {
+    for (const auto& [key, unused] : node_.items()) {
+      if (used_.count(key) == 0) ThrowError("{}: unknown option '{}'", source_, Key(key));
+    }
+  }
+
+ private:
+  std::string Key(const std::string& name) const {
+    if (prefix_.empty()) return name;
+    return name.empty() ? prefix_ : prefix_ + "." + name;
+  }
+  const json* Take(const char* name) {
+    used_.insert(name);
+    const auto it = node_.find(name);
+    return it == node_.end() ? nullptr : &*it;
+  }
+  [[noreturn]] void Wrong(const std::string& key, const char* expected) const {
+    ThrowError("{}: option '{}' must be {}", source_, key, expected);
+  }
+  void Read(const json& j, const std::string& key, bool* out) const {
+    if (!j.is_boolean()) Wrong(key, "true or false");
+    *out = j.get<bool>();
+  }
+  void Read(const json& j, const std::string& key, std::string* out) const {
+    if (!j.is_string()) Wrong(key, "a string");
+    *out = j.get<std::string>();
+  }
+  void Read(const json& j, const std::string& key, double* out) const {
+    if (!j.is_number()) Wrong(key, "a number");
+    *out = j.get<double>();
+  }
+  template <typename T>
+    requires std::is_integral_v<T>
+  void Read(const json& j, const std::string& key, T* out) const {
+    if (!j.is_number_integer()) Wrong(key, "an integer");
+    if constexpr (std::is_unsigned_v<T>) {
+      if (!j.is_number_unsigned()) Wrong(key, "a non-negative integer");
+      *out = static_cast<T>(j.get<uint64_t>());
+    } else {
+      const int64_t v = j.get<int64_t>();
+      if (v < std::numeric_limits<T>::min() || v > std::numeric_limits<T>::max()) {
+        Wrong(key, "an integer in range");
+      }
+      *out = static_cast<T>(v);
+    }
+  }
+  template <typename T>
+  void Read(const json& j, const std::string& key, std::vector<T>* out) const {
+    if (!j.is_array()) Wrong(key, "an array");
+    std::vector<T> values(j.size());
+    for (size_t i = 0; i < j.size(); ++i) Read(j[i], key + "[" + std::to_string(i) + "]", &values[i]);
+    *out = std::move(values);
+  }
+
+  const json& node_;
+  std::string source_;
+  std::string prefix_;
+  std::set<std::string> used_;
+};
+
+}  // namespace
+
+void PipelineConfig::Propagate() {
+  const int threads =
+      num_threads > 0 ? num_threads
+                      : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  matching.num_threads = threads;
+  initial_sfm.num_threads = threads;
+  initial_sfm.mapping.num_threads = threads;
+  initial_sfm.ba.num_threads = threads;
+  initial_sfm.matching_max_image_size = matching.max_image_size;
+  refinement.refinement.num_threads = threads;
+  refinement.bundle_adjustment.num_threads = threads;
+  gaussians.seed = seed;
+}
+
+void PipelineConfig::Check() const {
+  DENSESFM_CHECK_OPTION("pipeline", num_threads >= 0);
+  PipelineConfig copy = *this;
+  copy.Propagate();
+  copy.matching.Check();
+  copy.initial_sfm.Check();
+  copy.gaussians.Check();
+  copy.extension.Check();
+  copy.refinement.Check();
+}
+
+nlohmann::json PipelineConfigToJson(const PipelineConfig& config) {
+  PipelineConfig copy = config;
+  json root = json::object();
+  JsonWriter writer(&root);
+  Visit(writer, copy);
+  return root;
+}
+
+void ApplyPipelineConfigJson(const nlohmann::json& json, const std::string& source,
+                             PipelineConfig* config) {
+  JsonReader reader(json, source, "");
+  Visit(reader, *config);
+  reader.CheckAllUsed();
+}
+
+void ApplyPipelineConfigFile(const std::filesystem::path& path, PipelineConfig* config) {
+  const std::string text = ReadFileToString(path);
+  json parsed;
+  try {
+    parsed = json::parse(text);
+  } catch (const json::parse_error& e) {
+    // nlohmann reports "[json.exception.parse_error.101] parse error at line L, column C: ...".
+    std::string what = e.what();
+    const size_t pos = what.find("] ");
+    ThrowError("{}: invalid JSON: {}", path.string(),
+               pos == std::string::npos ? what : what.substr(pos + 2));
+  }
+  ApplyPipelineConfigJson(parsed, path.string(), config);
+}
+
+}  // namespace densesfm

@@ -1,0 +1,48 @@
+#pragma once
+// Options of every stage of `densesfm reconstruct` in one JSON document.
+// `--print-config` prints PipelineConfigToJson of the defaults; `--config FILE`
+// overrides any subset of it. Thread counts, the seed and the matching
+// resolution appear once at the top level and are copied into each stage
+// (Propagate), so they cannot disagree between stages.
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "densesfm/matching/matching_options.h"
+#include "densesfm/pipeline/initial_sfm.h"
+#include "densesfm/refinement/refinement_loop.h"
+#include "densesfm/splatting/track_extension.h"
+#include "densesfm/splatting/trainer.h"
+
+namespace densesfm {
+
+struct PipelineConfig {
+  MatchingOptions matching;
+  InitialSfmOptions initial_sfm;
+  GaussianTrainerOptions gaussians;
+  TrackExtensionOptions extension;
+  IterativeRefinementOptions refinement;
+  bool skip_extension = false;
+  int num_threads = 0;  // 0: all hardware threads.
+  uint64_t seed = 0;
+
+  // Copies num_threads, seed and matching.max_image_size into the stages.
+  void Propagate();
+  // Propagate()s a copy and checks every stage's options.
+  void Check() const;
+};
+
+// Every option, nested by stage ("matching", "initial_sfm", ...).
+nlohmann::json PipelineConfigToJson(const PipelineConfig& config);
+
+// Overrides the options present in `json`. Throws Error "<source>: ..." naming
+// the dotted key for unknown keys and values of the wrong type.
+void ApplyPipelineConfigJson(const nlohmann::json& json, const std::string& source,
+                             PipelineConfig* config);
+// Parses FILE (JSON) and applies it; parse errors name the file.
+void ApplyPipelineConfigFile(const std::filesystem::path& path, PipelineConfig* config);
+
+}  // namespace densesfm

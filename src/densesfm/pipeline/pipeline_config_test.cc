@@ -1,0 +1,110 @@
+#include "densesfm/pipeline/pipeline_config.h"
+
+#include <gtest/gtest.h>
+
+#include "densesfm/testing/testing.h"
+#include "densesfm/util/atomic_file.h"
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+namespace {
+
+using nlohmann::json;
+
+std::string ErrorOf(const json& j) {
+  PipelineConfig config;
+  try {
+    ApplyPipelineConfigJson(j, "cfg.json", &config);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(PipelineConfig, DefaultsArePapersAndRoundTrip) {
+  const PipelineConfig defaults;
+  const json j = PipelineConfigToJson(defaults);
+  EXPECT_EQ(j.at("refinement").at("num_iterations"), 2);
+  EXPECT_EQ(j.at("refinement").at("search_windows"), json::array({15, 11}));
+  EXPECT_EQ(j.at("refinement").at("reference_windows"), json::array({7, 3}));
+  EXPECT_EQ(j.at("gaussians").at("num_iterations"), 6000);
+  EXPECT_EQ(j.at("matching").at("max_image_size"), 840);
+  EXPECT_EQ(j.at("initial_sfm").at("ba").at("loss"), "cauchy");
+  EXPECT_EQ(j.at("extension").at("visibility").at("threshold"), 0.5);
+  EXPECT_EQ(j.at("refinement").at("track_refinement").at("features").at("type"), "daisy");
+  // Applying the printed defaults changes nothing.
+  PipelineConfig copy;
+  ApplyPipelineConfigJson(j, "defaults", &copy);
+  EXPECT_EQ(PipelineConfigToJson(copy), j);
+  EXPECT_NO_THROW(defaults.Check());
+}
+
+TEST(PipelineConfig, OverridesNestedOptions) {
+  PipelineConfig config;
+  ApplyPipelineConfigJson(
+      json::parse(R"({"seed": 7, "threads": 3, "skip_extension": true,
+        "gaussians": {"num_iterations": 50, "resolution_scale": 1},
+        "initial_sfm": {"camera": {"sharing": "single", "camera_params": [300, 160, 120]}},
+        "refinement": {"bundle_adjustment": {"loss": "huber"}, "search_windows": [13]}})"),
+      "cfg", &config);
+  EXPECT_EQ(config.seed, 7u);
+  EXPECT_TRUE(config.skip_extension);
+  EXPECT_EQ(config.gaussians.num_iterations, 50);
+  EXPECT_EQ(config.gaussians.resolution_scale, 1.0);
+  EXPECT_EQ(config.initial_sfm.camera.sharing, CameraSetupOptions::Sharing::kSingle);
+  EXPECT_EQ(config.initial_sfm.camera.camera_params, (std::vector<double>{300, 160, 120}));
+  EXPECT_EQ(config.refinement.bundle_adjustment.loss, BundleAdjustmentOptions::Loss::kHuber);
+  EXPECT_EQ(config.refinement.search_windows, std::vector<int>{13});
+  // Untouched options keep their defaults.
+  EXPECT_EQ(config.gaussians.densify_from, GaussianTrainerOptions{}.densify_from);
+  config.Propagate();
+  EXPECT_EQ(config.matching.num_threads, 3);
+  EXPECT_EQ(config.initial_sfm.mapping.num_threads, 3);
+  EXPECT_EQ(config.refinement.refinement.num_threads, 3);
+  EXPECT_EQ(config.gaussians.seed, 7u);
+  EXPECT_EQ(config.initial_sfm.matching_max_image_size, config.matching.max_image_size);
+}
+
+TEST(PipelineConfig, BadKeysAndValuesNameTheKey) {
+  EXPECT_EQ(ErrorOf(json::parse(R"({"gaussians": {"num_iteration": 5}})")),
+            "cfg.json: unknown option 'gaussians.num_iteration'");
+  EXPECT_EQ(ErrorOf(json::parse(R"({"colour": 1})")), "cfg.json: unknown option 'colour'");
+  EXPECT_EQ(ErrorOf(json::parse(R"({"seed": -1})")),
+            "cfg.json: option 'seed' must be a non-negative integer");
+  EXPECT_EQ(ErrorOf(json::parse(R"({"matching": {"max_image_size": "big"}})")),
+            "cfg.json: option 'matching.max_image_size' must be an integer");
+  EXPECT_EQ(ErrorOf(json::parse(R"({"matching": {"max_image_size": 1.5}})")),
+            "cfg.json: option 'matching.max_image_size' must be an integer");
+  EXPECT_EQ(ErrorOf(json::parse(R"({"skip_extension": 1})")),
+            "cfg.json: option 'skip_extension' must be true or false");
+  EXPECT_EQ(ErrorOf(json::parse(R"({"refinement": {"search_windows": [15, "x"]}})")),
+            "cfg.json: option 'refinement.search_windows[1]' must be an integer");
+  EXPECT_EQ(ErrorOf(json::parse(R"({"initial_sfm": {"ba": {"loss": "l2"}}})")),
+            "cfg.json: option 'initial_sfm.ba.loss' must be one of trivial, cauchy, huber, soft_l1");
+  EXPECT_EQ(ErrorOf(json::parse(R"({"gaussians": 3})")),
+            "cfg.json: option 'gaussians' must be a JSON object");
+  EXPECT_EQ(ErrorOf(json::parse("[1]")), "cfg.json: option '' must be a JSON object");
+}
+
+TEST(PipelineConfig, FileErrorsNameTheFile) {
+  const auto dir = testing::MakeScratchDir();
+  PipelineConfig config;
+  WriteFileAtomically(dir / "bad.json", "{\"seed\": 1,\n  oops}\n");
+  try {
+    ApplyPipelineConfigFile(dir / "bad.json", &config);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.json: invalid JSON"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("line 2"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(ApplyPipelineConfigFile(dir / "missing.json", &config), Error);
+  WriteFileAtomically(dir / "ok.json", R"({"gaussians": {"num_iterations": 10}})");
+  ApplyPipelineConfigFile(dir / "ok.json", &config);
+  EXPECT_EQ(config.gaussians.num_iterations, 10);
+  // Invalid values are caught by Check, naming the stage.
+  config.gaussians.resolution_scale = 2.0;
+  EXPECT_THROW(config.Check(), Error);
+}
+
+}  // namespace
+}  // namespace densesfm

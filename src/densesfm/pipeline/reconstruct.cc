@@ -1,0 +1,620 @@
+#include "densesfm/pipeline/reconstruct.h"
+
+#include <algorithm>
+#include <chrono>
+#include <fstream>
+#include <memory>
+#include <optional>
+#include <system_error>
+#include <unistd.h>
+#include <vector>
+
+#include <fmt/format.h>
+#include <opencv2/imgcodecs.hpp>
+#include <spdlog/sinks/basic_file_sink.h>
+#include <spdlog/spdlog.h>
+
+#include "densesfm/eval/model_stats.h"
+#include "densesfm/io/colmap_model.h"
+#include "densesfm/io/ply.h"
+#include "densesfm/matching/match_images.h"
+#include "densesfm/matching/match_store.h"
+#include "densesfm/pipeline/image_list.h"
+#include "densesfm/pipeline/initial_sfm.h"
+#include "densesfm/splatting/gaussians.h"
+#include "densesfm/splatting/track_extension.h"
+#include "densesfm/splatting/trainer.h"
+#include "densesfm/util/atomic_file.h"
+#include "densesfm/util/error.h"
+#include "densesfm/util/progress.h"
+#include "densesfm/util/string_util.h"
+
+#if __has_include("densesfm/report/report.h")
+#include "densesfm/report/report.h"
+#define DENSESFM_HAVE_REPORT 1
+#else
+#define DENSESFM_HAVE_REPORT 0
+#endif
+
+namespace densesfm {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+constexpr const char* kMarkerFile = ".densesfm";
+constexpr const char* kDoneFile = "DONE";
+// Everything RunReconstruct writes at the top of the output folder; only these
+// are removed by --overwrite.
+const std::vector<std::string> kOwnedEntries = {
+    kMarkerFile,  "stages",        "sparse",      "sparse-txt", "points.ply",
+    "gaussians.ply", "summary.json", "report.html", "logs"};
+
+double SecondsSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+json ReadJsonFile(const fs::path& path) {
+  try {
+    return json::parse(ReadFileToString(path));
+  } catch (const json::parse_error& e) {
+    ThrowError("{}: invalid JSON ({})", path.string(), e.what());
+  }
+}
+
+void RemoveAll(const fs::path& path) {
+  std::error_code ec;
+  fs::remove_all(path, ec);
+  if (ec) ThrowError("{}: cannot remove: {}", path.string(), ec.message());
+}
+
+// Renames `temp` onto `target`, replacing an old target.
+void ReplaceWith(const fs::path& temp, const fs::path& target) {
+  std::error_code ec;
+  if (fs::exists(target, ec)) RemoveAll(target);
+  fs::rename(temp, target, ec);
+  if (ec) ThrowError("{}: cannot move into place: {}", target.string(), ec.message());
+}
+
+void CopyFileAtomically(const fs::path& from, const fs::path& to) {
+  const fs::path temp = to.string() + fmt::format(".tmp.{}", ::getpid());
+  std::error_code ec;
+  fs::copy_file(from, temp, fs::copy_options::overwrite_existing, ec);
+  if (ec) ThrowError("{}: cannot copy to {}: {}", from.string(), to.string(), ec.message());
+  ReplaceWith(temp, to);
+}
+
+void WriteModelDir(const Reconstruction& model, const fs::path& dir, ModelFormat format) {
+  const fs::path temp = dir.string() + ".tmp";
+  RemoveAll(temp);
+  WriteColmapModel(model, temp, format);
+  ReplaceWith(temp, dir);
+}
+
+json HistogramJson(const std::map<size_t, size_t>& histogram) {
+  json out = json::object();
+  for (const auto& [length, count] : histogram) out[std::to_string(length)] = count;
+  return out;
+}
+
+json ModelJson(const Reconstruction& model) {
+  const ModelStatistics s = ComputeModelStatistics(model);
+  return {{"registered_images", s.num_registered_images},
+          {"points", s.num_points3D},
+          {"observations", s.num_observations},
+          {"mean_track_length", s.mean_track_length},
+          {"median_track_length", s.median_track_length},
+          {"mean_reprojection_error_px", s.mean_reprojection_error},
+          {"track_length_histogram", HistogramJson(s.track_length_histogram)}};
+}
+
+// A stage folder: built in "<name>.tmp", renamed into place after DONE.
+class Stage {
+ public:
+  Stage(const fs::path& stages_dir, std::string name)
+      : name_(std::move(name)), dir_(stages_dir / name_), temp_(stages_dir / (name_ + ".tmp")) {}
+  const std::string& name() const { return name_; }
+  const fs::path& dir() const { return dir_; }
+  bool Done() const { return fs::exists(dir_ / kDoneFile); }
+  const fs::path& BeginTemp() const {
+    RemoveAll(temp_);
+    CreateDirectories(temp_);
+    return temp_;
+  }
+  void Commit(const json& stage_json) const {
+    WriteFileAtomically(temp_ / "stage.json", stage_json.dump(2) + "\n");
+    WriteFileAtomically(temp_ / kDoneFile, "");
+    ReplaceWith(temp_, dir_);
+  }
+  json ReadStageJson() const { return ReadJsonFile(dir_ / "stage.json"); }
+
+ private:
+  std::string name_;
+  fs::path dir_;
+  fs::path temp_;
+};
+
+// Times a stage and records its peak memory.
+class StageClock {
+ public:
+  StageClock() : start_(std::chrono::steady_clock::now()) { ResetPeakRss(); }
+  json Finish(json stats) const {
+    return {{"seconds", SecondsSince(start_)}, {"peak_rss_mb", PeakRssMegabytes()},
+            {"stats", std::move(stats)}};
+  }
+
+ private:
+  std::chrono::steady_clock::time_point start_;
+};
+
+// Sends the run's log lines to OUTPUT/logs/reconstruct.log as well, at info
+// level or finer, whatever --log-level shows on the terminal.
+class RunLog {
+ public:
+  explicit RunLog(const fs::path& file) {
+    logger_ = spdlog::default_logger();
+    old_level_ = logger_->level();
+    for (auto& sink : logger_->sinks()) sink->set_level(old_level_);
+    sink_ = std::make_shared<spdlog::sinks::basic_file_sink_mt>(file.string(), false);
+    sink_->set_level(spdlog::level::info);
+    logger_->sinks().push_back(sink_);
+    logger_->set_level(std::min(old_level_, spdlog::level::info));
+  }
+  ~RunLog() {
+    auto& sinks = logger_->sinks();
+    sinks.erase(std::remove(sinks.begin(), sinks.end(), sink_), sinks.end());
+    logger_->set_level(old_level_);
+  }
+  RunLog(const RunLog&) = delete;
+  RunLog& operator=(const RunLog&) = delete;
+
+ private:
+  std::shared_ptr<spdlog::logger> logger_;
+  std::shared_ptr<spdlog::sinks::basic_file_sink_mt> sink_;
+  spdlog::level::level_enum old_level_;
+};
+
+bool IsInside(const fs::path& child, const fs::path& parent) {
+  const fs::path c = fs::weakly_canonical(child), p = fs::weakly_canonical(parent);
+  auto [pend, cit] = std::mismatch(p.begin(), p.end(), c.begin(), c.end());
+  return pend == p.end();
+}
+
+// What must match for a resumed run to continue the same computation
+// (thread counts do not change results).
+json RunIdentity(const ReconstructOptions& options, const std::vector<std::string>& names) {
+  json config = PipelineConfigToJson(options.config);
+  config.erase("threads");
+  return {{"images", fs::weakly_canonical(options.image_dir).string()},
+          {"image_names", names},
+          {"known_poses", options.known_poses.empty()
+                              ? std::string()
+                              : fs::weakly_canonical(options.known_poses).string()},
+          {"config", config}};
+}
+
+cv::Mat LoadImageOrThrow(const fs::path& image_dir, const Image& image, const Camera& camera) {
+  const fs::path path = image_dir / image.name;
+  // IMREAD_COLOR applies the EXIF orientation, as the image listing and matcher see it.
+  cv::Mat mat = cv::imread(path.string(), cv::IMREAD_COLOR);
+  if (mat.empty()) ThrowError("{}: cannot read image", path.string());
+  if (static_cast<size_t>(mat.cols) != camera.width ||
+      static_cast<size_t>(mat.rows) != camera.height) {
+    ThrowError("{}: image is {}x{} but its camera {} is {}x{}", path.string(), mat.cols, mat.rows,
+               camera.camera_id, camera.width, camera.height);
+  }
+  return mat;
+}
+
+json RunMatchingStage(const ReconstructOptions& options, const PipelineConfig& config,
+                      const std::vector<std::string>& names, const Stage& stage) {
+  spdlog::info("stage matches: {} images, matcher {}, max image size {}", names.size(),
+               config.matching.matcher, config.matching.max_image_size);
+  StageClock clock;
+  // The store itself is resumable pair by pair, so it lives in the stage
+  // folder directly; DONE marks that every pair was attempted.
+  const MatchStore store(stage.dir());
+  const std::vector<ImagePair> pairs = SelectPairs(options.image_dir, names, config.matching);
+  const MatchSummary s = MatchImages(options.image_dir, names, pairs, config.matching, store);
+  json info = clock.Finish({{"pairs", s.num_pairs},
+                            {"computed", s.num_computed},
+                            {"already_stored", s.num_skipped},
+                            {"failed", s.num_failed},
+                            {"matches", s.num_matches}});
+  WriteFileAtomically(stage.dir() / "stage.json", info.dump(2) + "\n");
+  WriteFileAtomically(stage.dir() / kDoneFile, "");
+  spdlog::info("stage matches: {} pairs, {} failed, {} matches", s.num_pairs, s.num_failed,
+               s.num_matches);
+  return info;
+}
+
+json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& config,
+                     const fs::path& matches_dir, const Stage& stage) {
+  spdlog::info("stage initial: {} mode", options.known_poses.empty() ? "unknown-pose" : "known-pose");
+  StageClock clock;
+  std::optional<Reconstruction> known;
+  if (!options.known_poses.empty()) known = ReadColmapModel(options.known_poses);
+  const std::vector<PairMatches> matches = ReadStoredMatches(MatchStore(matches_dir));
+  if (matches.empty()) {
+    ThrowError("{}: no image pair could be matched; the photos may not overlap",
+               options.image_dir.string());
+  }
+  const fs::path work = stage.dir().string() + ".work";
+  RemoveAll(work);
+  InitialSfmOptions sfm_options = config.initial_sfm;
+  if (known) sfm_options.fix_intrinsics = false;
+  const InitialSfmResult result =
+      RunInitialSfm(sfm_options, options.image_dir, matches, known, work);
+  const fs::path temp = stage.BeginTemp();
+  WriteColmapModel(result.model, temp / "model", ModelFormat::kBinary);
+  WriteColmapModel(result.coarse_model, temp / "coarse", ModelFormat::kBinary);
+  if (fs::exists(work / "colmap.log")) fs::copy_file(work / "colmap.log", temp / "colmap.log");
+  const InitialSfmSummary& s = result.summary;
+  json stats = {{"known_poses", s.known_poses},
+                {"input_images", s.num_input_images},
+                {"pairs", s.num_pairs},
+                {"matches", s.num_matches},
+                {"registered_images", s.num_registered_images},
+                {"unregistered_images", s.unregistered_images},
+                {"tracks", s.num_tracks},
+                {"triangulated_points", s.num_triangulated_points},
+                {"points", s.num_points},
+                {"observations", s.num_observations},
+                {"mean_track_length", s.mean_track_length},
+                {"mean_reprojection_error_px", s.mean_reprojection_error},
+                {"ba_initial_mean_reprojection_error_px", s.ba.initial_mean_reproj_error},
+                {"ba_final_mean_reprojection_error_px", s.ba.final_mean_reproj_error},
+                {"ba", s.ba.Report()},
+                {"mapping_seconds", s.timings.mapping_seconds}};
+  const json info = clock.Finish(std::move(stats));
+  stage.Commit(info);
+  RemoveAll(work);
+  for (const std::string& line : Split(s.Report(), '\n')) {
+    if (!Trim(line).empty()) spdlog::info("{}", line);
+  }
+  return info;
+}
+
+json RunExtensionStage(const ReconstructOptions& options, const PipelineConfig& config,
+                       Reconstruction* model, const Stage& stage) {
+  spdlog::info("stage extended: {} Gaussian-splatting iterations on {} images",
+               config.gaussians.num_iterations, model->Images().size());
+  StageClock clock;
+  std::vector<TrainingImage> images;
+  for (const auto& [id, image] : model->Images()) {
+    images.push_back({id, LoadImageOrThrow(options.image_dir, image, model->CameraOf(image))});
+  }
+  GaussianTrainer trainer(*model, images, config.gaussians);
+  images.clear();  // The trainer keeps its own resized copies.
+  double last_loss = 0.0;
+  {
+    ProgressBar bar("gaussian training", static_cast<size_t>(config.gaussians.num_iterations));
+    trainer.Train([&](int iteration, double loss, size_t num_gaussians) {
+      last_loss = loss;
+      bar.Tick();
+      if (iteration % 10 == 0) {
+        bar.SetStatus(fmt::format("loss {:.4f}, {} Gaussians", loss, num_gaussians));
+      }
+    });
+  }
+  const TrackExtensionReport r =
+      ExtendTracks(trainer.gaussians(), trainer.sfm_info(), config.extension, model);
+  const fs::path temp = stage.BeginTemp();
+  WriteColmapModel(*model, temp / "model", ModelFormat::kBinary);
+  WriteGaussiansPly(temp / "gaussians.ply", trainer.gaussians());
+  const TrainingTimings& t = trainer.timings();
+  json stats = {{"iterations", t.iterations},
+                {"final_loss", last_loss},
+                {"gaussians", trainer.gaussians().size()},
+                {"sfm_gaussians", trainer.gaussians().num_fixed},
+                {"training_ms", {{"forward", t.forward}, {"backward", t.backward},
+                                 {"loss", t.loss}, {"adam", t.adam}, {"densify", t.densify}}},
+                {"visible_candidates", r.visible_candidates},
+                {"rejected_projection", r.rejected_projection},
+                {"rejected_geometry", r.rejected_geometry},
+                {"observations_added", r.observations_added},
+                {"tracks_extended", r.tracks_extended},
+                {"mean_track_length_before", r.mean_track_length_before},
+                {"mean_track_length_after", r.mean_track_length_after},
+                {"track_length_histogram_before", HistogramJson(r.histogram_before)},
+                {"track_length_histogram_after", HistogramJson(r.histogram_after)},
+                {"visibility_ms_per_view", r.visibility_ms_per_view}};
+  const json info = clock.Finish(std::move(stats));
+  stage.Commit(info);
+  spdlog::info("stage extended: {} observations added to {} tracks, mean track length {:.2f} -> {:.2f}",
+               r.observations_added, r.tracks_extended, r.mean_track_length_before,
+               r.mean_track_length_after);
+  return info;
+}
+
+json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig& config,
+                        int iteration, Reconstruction* model, const Stage& stage) {
+  spdlog::info("stage {}: track refinement, bundle adjustment, filter", stage.name());
+  StageClock clock;
+  // One stage per iteration so that each is resumable; the per-iteration
+  // windows and thresholds are picked here as the loop would.
+  const IterativeRefinementOptions& all = config.refinement;
+  IterativeRefinementOptions one = all;
+  one.num_iterations = 1;
+  one.refinement = all.RefinementForIteration(iteration);
+  one.search_windows = {one.refinement.matcher.search_window};
+  one.reference_windows = {one.refinement.matcher.reference_window};
+  one.filter_max_reproj_errors = {all.FilterThresholdForIteration(iteration)};
+  if (!options.known_poses.empty()) {
+    // Triangulation task: the given poses are ground truth.
+    one.bundle_adjustment.refine_poses = false;
+    if (!config.initial_sfm.refine_intrinsics_known) {
+      one.bundle_adjustment.refine_focal_length = false;
+      one.bundle_adjustment.refine_principal_point = false;
+      one.bundle_adjustment.refine_extra_params = false;
+    }
+  }
+  const fs::path image_dir = options.image_dir;
+  const ImageLoader loader = [model, &image_dir](image_t id) {
+    const Image& image = model->GetImage(id);
+    return LoadImageOrThrow(image_dir, image, model->CameraOf(image));
+  };
+  const double error_before = model->ComputeMeanReprojectionError();
+  std::unique_ptr<ProgressBar> bar;
+  const IterativeRefinementSummary s =
+      RunIterativeRefinement(one, loader, model, [&](size_t done, size_t total) {
+        if (!bar) bar = std::make_unique<ProgressBar>(fmt::format("refinement {}", iteration + 1), total);
+        if (done > bar->done()) bar->Tick(done - bar->done());
+      });
+  if (bar) bar->Finish();
+  const fs::path temp = stage.BeginTemp();
+  WriteColmapModel(*model, temp / "model", ModelFormat::kBinary);
+  json stats = {{"search_window", one.search_windows[0]},
+                {"reference_window", one.reference_windows[0]},
+                {"filter_max_reproj_error_px", one.filter_max_reproj_errors[0]},
+                {"feature_seconds", s.feature_seconds},
+                {"mean_reprojection_error_before_px", error_before},
+                {"mean_reprojection_error_after_px", model->ComputeMeanReprojectionError()}};
+  if (!s.refinement.empty()) {
+    const TrackRefinementStats& r = s.refinement[0];
+    stats["tracks"] = r.num_tracks;
+    stats["tracks_refined"] = r.num_tracks_refined;
+    stats["observations_moved"] = r.num_observations_moved;
+    stats["mean_movement_px"] = r.mean_movement_px;
+    stats["match_seconds"] = r.match_seconds;
+    spdlog::info("{}", r.Report());
+  }
+  if (!s.bundle_adjustment.empty()) {
+    const BundleAdjustmentSummary& b = s.bundle_adjustment[0];
+    stats["ba_initial_mean_reprojection_error_px"] = b.initial_mean_reproj_error;
+    stats["ba_final_mean_reprojection_error_px"] = b.final_mean_reproj_error;
+    stats["filtered_observations"] = b.filter.num_observations_removed;
+    stats["filtered_points"] = b.filter.num_points_removed;
+    stats["ba"] = b.Report();
+    spdlog::info("{}", b.Report());
+  }
+  const json info = clock.Finish(std::move(stats));
+  stage.Commit(info);
+  return info;
+}
+
+}  // namespace
+
+double PeakRssMegabytes() {
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (!StartsWith(line, "VmHWM:")) continue;
+    const auto tokens = SplitWhitespace(line);
+    if (tokens.size() >= 2) {
+      if (const auto kb = ParseUnsigned(tokens[1])) return static_cast<double>(*kb) / 1024.0;
+    }
+  }
+  return 0.0;
+}
+
+bool ResetPeakRss() {
+  // "5" resets the peak RSS counter (proc(5), Linux >= 4.0).
+  std::ofstream out("/proc/self/clear_refs");
+  out << "5";
+  out.flush();
+  return static_cast<bool>(out);
+}
+
+bool PrepareOutputFolder(const fs::path& output, bool resume, bool overwrite) {
+  std::error_code ec;
+  if (fs::exists(output, ec) && !fs::is_directory(output, ec)) {
+    ThrowError("{}: output exists and is not a folder", output.string());
+  }
+  CreateDirectories(output);
+  std::vector<std::string> entries;
+  for (const auto& entry : fs::directory_iterator(output, ec)) {
+    entries.push_back(entry.path().filename().string());
+  }
+  if (ec) ThrowError("{}: cannot list output folder: {}", output.string(), ec.message());
+  std::sort(entries.begin(), entries.end());
+  const bool previous = fs::exists(output / kMarkerFile);
+  if (previous && resume && !overwrite) return true;
+  if (!entries.empty() && !overwrite) {
+    if (previous) {
+      ThrowError("{}: holds a previous densesfm reconstruction; pass --resume to continue it or "
+                 "--overwrite to replace it",
+                 output.string());
+    }
+    ThrowError("{}: folder is not empty and is not a densesfm output (it holds '{}'); choose a "
+               "new or empty folder, or pass --overwrite",
+               output.string(), entries.front());
+  }
+  for (const std::string& name : kOwnedEntries) RemoveAll(output / name);
+  if (resume) spdlog::info("{}: nothing to resume, starting a new reconstruction", output.string());
+  WriteFileAtomically(output / kMarkerFile, "densesfm reconstruct output folder\n");
+  return false;
+}
+
+std::string ReconstructResult::Report() const {
+  const json& m = summary.at("model");
+  std::string text = fmt::format(
+      "registered {} of {} images, {} points, {} observations, mean track length {:.2f}, "
+      "mean reprojection error {:.3f} px\n",
+      m.at("registered_images").get<size_t>(), summary.at("input").at("images").get<size_t>(),
+      m.at("points").get<size_t>(), m.at("observations").get<size_t>(),
+      m.at("mean_track_length").get<double>(), m.at("mean_reprojection_error_px").get<double>());
+  std::string stages;
+  for (const json& s : summary.at("stages")) {
+    stages += fmt::format("{}{} {}{}", stages.empty() ? "" : ", ", s.at("name").get<std::string>(),
+                          ProgressBar::FormatDuration(s.at("seconds").get<double>()),
+                          s.at("resumed").get<bool>() ? " (resumed)" : "");
+  }
+  text += fmt::format("stages: {}; total {}, peak memory {:.0f} MiB\n", stages,
+                      ProgressBar::FormatDuration(summary.at("total_seconds").get<double>()),
+                      summary.at("peak_rss_mb").get<double>());
+  return text;
+}
+
+ReconstructResult RunReconstruct(const ReconstructOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  PipelineConfig config = options.config;
+  config.Propagate();
+  config.Check();
+  if (!options.known_poses.empty()) {
+    if (!fs::exists(options.known_poses)) {
+      ThrowError("{}: known-pose model does not exist", options.known_poses.string());
+    }
+    if (!IsColmapModelDir(options.known_poses)) {
+      ThrowError("{}: not a COLMAP model (no cameras/images/points3D .bin or .txt)",
+                 options.known_poses.string());
+    }
+  }
+  // Validates the image folder before anything is written.
+  const ImageListResult listing = ListInputImages(options.image_dir);
+  const fs::path output = fs::absolute(options.output_dir).lexically_normal();
+  if (IsInside(output, options.image_dir)) {
+    ThrowError("{}: output folder must not be inside the image folder {}", output.string(),
+               options.image_dir.string());
+  }
+  const bool resumed_run = PrepareOutputFolder(output, options.resume, options.overwrite);
+  CreateDirectories(output / "logs");
+  const RunLog run_log(output / "logs" / "reconstruct.log");
+  spdlog::info("densesfm {} reconstruct: {}", options.version, options.command_line);
+  for (const std::string& warning : listing.warnings) spdlog::warn("{}", warning);
+
+  std::vector<std::string> names;
+  for (const ListedImage& image : listing.images) names.push_back(image.name);
+  const fs::path stages_dir = output / "stages";
+  CreateDirectories(stages_dir);
+  const json identity = RunIdentity(options, names);
+  const fs::path identity_file = stages_dir / "inputs.json";
+  if (resumed_run && fs::exists(identity_file)) {
+    const json previous = ReadJsonFile(identity_file);
+    const json diff = json::diff(previous, identity);
+    if (!diff.empty()) {
+      ThrowError("{}: cannot resume: '{}' differs from the run being resumed; pass --overwrite "
+                 "to start again",
+                 output.string(), diff[0].value("path", std::string("?")));
+    }
+  } else {
+    WriteFileAtomically(identity_file, identity.dump(2) + "\n");
+  }
+
+  json stages = json::array();
+  auto record = [&](const Stage& stage, json info, bool resumed) {
+    info["name"] = stage.name();
+    info["resumed"] = resumed;
+    stages.push_back(std::move(info));
+  };
+  auto reuse = [&](const Stage& stage) {
+    spdlog::info("stage {}: finished in a previous run, reused", stage.name());
+    record(stage, stage.ReadStageJson(), true);
+  };
+
+  const Stage matches_stage(stages_dir, "matches");
+  if (matches_stage.Done()) {
+    reuse(matches_stage);
+  } else {
+    record(matches_stage, RunMatchingStage(options, config, names, matches_stage), false);
+  }
+
+  const Stage initial_stage(stages_dir, "initial");
+  if (initial_stage.Done()) {
+    reuse(initial_stage);
+  } else {
+    record(initial_stage, RunInitialStage(options, config, matches_stage.dir(), initial_stage),
+           false);
+  }
+  // Each later stage starts from the bytes of the previous stage folder.
+  Reconstruction model = ReadColmapModel(initial_stage.dir() / "model");
+  json errors = json::array();
+  errors.push_back({{"stage", "initial"}, {"mean_px", model.ComputeMeanReprojectionError()}});
+  json histograms = {{"initial", HistogramJson(model.TrackLengthHistogram())}};
+
+  const Stage extended_stage(stages_dir, "extended");
+  if (!config.skip_extension) {
+    if (extended_stage.Done()) {
+      reuse(extended_stage);
+    } else {
+      record(extended_stage, RunExtensionStage(options, config, &model, extended_stage), false);
+    }
+    model = ReadColmapModel(extended_stage.dir() / "model");
+    histograms["extended"] = HistogramJson(model.TrackLengthHistogram());
+    errors.push_back({{"stage", "extended"}, {"mean_px", model.ComputeMeanReprojectionError()}});
+  }
+
+  for (int i = 0; i < config.refinement.num_iterations; ++i) {
+    const Stage stage(stages_dir, fmt::format("refined-{}", i + 1));
+    if (stage.Done()) {
+      reuse(stage);
+    } else {
+      record(stage, RunRefinementStage(options, config, i, &model, stage), false);
+    }
+    model = ReadColmapModel(stage.dir() / "model");
+    const json& st = stages.back().at("stats");
+    json e = {{"stage", stage.name()}, {"mean_px", model.ComputeMeanReprojectionError()}};
+    for (const char* key : {"ba_initial_mean_reprojection_error_px",
+                            "ba_final_mean_reprojection_error_px"}) {
+      if (st.contains(key)) e[key] = st.at(key);
+    }
+    errors.push_back(std::move(e));
+  }
+  histograms["final"] = HistogramJson(model.TrackLengthHistogram());
+
+  // Final products, each replaced atomically.
+  WriteModelDir(model, output / "sparse", ModelFormat::kBinary);
+  WriteModelDir(model, output / "sparse-txt", ModelFormat::kText);
+  WritePly(output / "points.ply", PointCloudFromReconstruction(model));
+  if (!config.skip_extension) {
+    CopyFileAtomically(extended_stage.dir() / "gaussians.ply", output / "gaussians.ply");
+  } else {
+    RemoveAll(output / "gaussians.ply");
+  }
+  if (fs::exists(initial_stage.dir() / "colmap.log")) {
+    CopyFileAtomically(initial_stage.dir() / "colmap.log", output / "logs" / "colmap.log");
+  }
+
+  ReconstructResult result;
+  double total_seconds = SecondsSince(start);
+  double peak = PeakRssMegabytes();
+  for (const json& s : stages) {
+    if (s.at("resumed").get<bool>()) total_seconds += s.at("seconds").get<double>();
+    peak = std::max(peak, s.at("peak_rss_mb").get<double>());
+  }
+  result.summary = {{"version", options.version},
+                    {"command", options.command_line},
+                    {"images", fs::weakly_canonical(options.image_dir).string()},
+                    {"known_poses", !options.known_poses.empty()},
+                    {"resumed", resumed_run},
+                    {"input", {{"images", names.size()}, {"warnings", listing.warnings}}},
+                    {"options", PipelineConfigToJson(config)},
+                    {"stages", stages},
+                    {"run_seconds", SecondsSince(start)},
+                    // This run plus the stages reused from earlier runs.
+                    {"total_seconds", total_seconds},
+                    {"peak_rss_mb", peak},
+                    {"model", ModelJson(model)},
+                    {"track_length_histograms", histograms},
+                    {"reprojection_error", errors}};
+  WriteFileAtomically(output / "summary.json", result.summary.dump(2) + "\n");
+#if DENSESFM_HAVE_REPORT
+  WriteReport(output / "summary.json", model, output / "report.html");
+#else
+  spdlog::warn("report.html not written: this build has no report module");
+#endif
+  result.model = std::move(model);
+  return result;
+}
+
+}  // namespace densesfm

@@ -1,0 +1,62 @@
+#pragma once
+// `densesfm reconstruct`: photos -> dense matches -> initial SfM -> track
+// extension by Gaussian-splatting visibility -> iterative refinement (paper
+// §3.1-3.3), as resumable stages under one output folder:
+//
+//   OUTPUT/stages/matches/      match store (one atomic file per pair) + DONE
+//   OUTPUT/stages/initial/      model/ (COLMAP binary), coarse/, stage.json, DONE
+//   OUTPUT/stages/extended/     model/, gaussians.ply, stage.json, DONE
+//   OUTPUT/stages/refined-N/    model/, stage.json, DONE
+//   OUTPUT/sparse/ sparse-txt/ points.ply gaussians.ply summary.json report.html logs/
+//
+// Every stage but matching is built in "<stage>.tmp" and renamed into place
+// once DONE is written, so a killed run leaves either a finished stage or
+// nothing. Later stages always read their input back from the previous stage
+// folder, so a resumed run computes from exactly the bytes an uninterrupted
+// run used.
+
+#include <filesystem>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "densesfm/pipeline/pipeline_config.h"
+#include "densesfm/scene/reconstruction.h"
+
+namespace densesfm {
+
+struct ReconstructOptions {
+  std::filesystem::path image_dir;
+  std::filesystem::path output_dir;
+  std::filesystem::path known_poses;  // COLMAP model; empty: unknown poses.
+  PipelineConfig config;
+  // Continue a previous run in output_dir (finished stages are kept).
+  bool resume = false;
+  // Replace a previous densesfm output (other files in the folder are kept).
+  bool overwrite = false;
+  std::string version;       // Written to summary.json.
+  std::string command_line;  // Written to summary.json.
+};
+
+struct ReconstructResult {
+  Reconstruction model;
+  nlohmann::json summary;  // As written to summary.json.
+  std::string Report() const;  // A few lines for the terminal.
+};
+
+// Runs (or resumes) every stage. Throws Error for bad input, an output folder
+// that holds unrelated files or a previous run without resume/overwrite, a
+// resume whose inputs or options differ, and stage failures.
+ReconstructResult RunReconstruct(const ReconstructOptions& options);
+
+// Checks the output folder and creates it; returns true if a previous run
+// is being resumed. Exposed for tests.
+bool PrepareOutputFolder(const std::filesystem::path& output, bool resume, bool overwrite);
+
+// Peak resident set size of this process in MiB (VmHWM), 0 if unknown.
+double PeakRssMegabytes();
+// Restarts the peak-RSS counter (Linux /proc/self/clear_refs), so the next
+// PeakRssMegabytes() is the peak since this call; false if unsupported.
+bool ResetPeakRss();
+
+}  // namespace densesfm

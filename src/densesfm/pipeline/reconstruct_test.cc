@@ -1,0 +1,187 @@
+#include "densesfm/pipeline/reconstruct.h"
+
+#include <filesystem>
+
+#include <gtest/gtest.h>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "densesfm/io/colmap_model.h"
+#include "densesfm/synth/synthetic_scene.h"
+#include "densesfm/testing/testing.h"
+#include "densesfm/util/atomic_file.h"
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string ErrorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+bool Contains(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
+
+TEST(Reconstruct, PeakRssIsMeasured) {
+  EXPECT_GT(PeakRssMegabytes(), 1.0);
+  if (ResetPeakRss()) EXPECT_GT(PeakRssMegabytes(), 0.0);
+}
+
+TEST(Reconstruct, OutputFolderRules) {
+  const fs::path dir = testing::MakeScratchDir();
+  // New and empty folders are fine; a marker makes them a densesfm output.
+  EXPECT_FALSE(PrepareOutputFolder(dir / "new", false, false));
+  EXPECT_TRUE(fs::exists(dir / "new" / ".densesfm"));
+  // A previous output needs --resume or --overwrite.
+  EXPECT_TRUE(Contains(ErrorOf([&] { PrepareOutputFolder(dir / "new", false, false); }),
+                       "previous densesfm reconstruction; pass --resume"));
+  EXPECT_TRUE(PrepareOutputFolder(dir / "new", true, false));
+  CreateDirectories(dir / "new" / "stages" / "matches");
+  EXPECT_FALSE(PrepareOutputFolder(dir / "new", false, true));
+  EXPECT_FALSE(fs::exists(dir / "new" / "stages"));
+  // Unrelated files: refused, and --overwrite keeps them.
+  WriteFileAtomically(dir / "mine" / "thesis.tex", "x");
+  const std::string message = ErrorOf([&] { PrepareOutputFolder(dir / "mine", true, false); });
+  EXPECT_TRUE(Contains(message, "is not a densesfm output (it holds 'thesis.tex')")) << message;
+  EXPECT_FALSE(fs::exists(dir / "mine" / ".densesfm"));
+  EXPECT_FALSE(PrepareOutputFolder(dir / "mine", false, true));
+  EXPECT_TRUE(fs::exists(dir / "mine" / "thesis.tex"));
+  WriteFileAtomically(dir / "file", "x");
+  EXPECT_TRUE(Contains(ErrorOf([&] { PrepareOutputFolder(dir / "file", false, false); }),
+                       "not a folder"));
+}
+
+// Stores `image` as a JPEG whose EXIF orientation 6 ("rotate 90 degrees
+// clockwise to display") restores it: the pixels are stored rotated back.
+void WriteExifRotatedJpeg(const cv::Mat& image, const fs::path& path) {
+  cv::Mat stored;
+  cv::rotate(image, stored, cv::ROTATE_90_COUNTERCLOCKWISE);
+  std::vector<uchar> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", stored, jpeg, {cv::IMWRITE_JPEG_QUALITY, 98}));
+  // APP1 "Exif": little-endian TIFF, one IFD entry Orientation (0x0112) = 6.
+  const std::vector<uchar> payload = {'E', 'x', 'i', 'f', 0, 0, 'I', 'I', 42, 0, 8, 0, 0, 0,
+                                      1, 0, 0x12, 0x01, 3, 0, 1, 0, 0, 0, 6, 0, 0, 0,
+                                      0, 0, 0, 0};
+  const size_t length = payload.size() + 2;
+  std::vector<uchar> app1 = {0xFF, 0xE1, static_cast<uchar>(length >> 8),
+                             static_cast<uchar>(length & 0xFF)};
+  app1.insert(app1.end(), payload.begin(), payload.end());
+  jpeg.insert(jpeg.begin() + 2, app1.begin(), app1.end());
+  WriteFileAtomically(path, std::string(jpeg.begin(), jpeg.end()));
+}
+
+// Known poses on a tiny synthetic scene: every stage runs, poses stay exact,
+// extension lengthens tracks, and a resumed run reproduces the same bytes.
+TEST(Reconstruct, KnownPosesEndToEndAndResume) {
+  const fs::path dir = testing::MakeScratchDir();
+  SyntheticSceneOptions so;
+  so.num_images = 5;
+  so.orbit_arc_degrees = 40;
+  so.supersampling = 1;
+  so.num_gt_points = 0;
+  so.seed = 3;
+  const SyntheticScene scene = GenerateSyntheticScene(so);
+  scene.Write(dir / "scene");
+  // Awkward but valid input: an EXIF-rotated JPEG, a non-ASCII name, and
+  // files that must be skipped with a warning (not an image, corrupt, duplicate).
+  const fs::path images = dir / "scene" / "images";
+  Reconstruction known = ReadColmapModel(dir / "scene" / "sparse");
+  for (const auto& [id, image] : known.Images()) {
+    Image& mutable_image = known.GetImage(id);
+    if (image.name == "view_001.png") {
+      WriteExifRotatedJpeg(cv::imread((images / image.name).string()), images / "view_001.jpg");
+      fs::remove(images / image.name);
+      mutable_image.name = "view_001.jpg";
+    } else if (image.name == "view_002.png") {
+      fs::rename(images / image.name, images / "vue_\u00e9t\u00e9_002.png");
+      mutable_image.name = "vue_\u00e9t\u00e9_002.png";
+    }
+  }
+  WriteColmapModel(known, dir / "scene" / "known", ModelFormat::kText);
+  ASSERT_EQ(cv::imread((images / "view_001.jpg").string()).cols, so.width);
+  fs::copy_file(images / "view_000.png", images / "copy.png");
+  WriteFileAtomically(images / "notes.txt", "not an image");
+  WriteFileAtomically(images / "broken.png", "\x89PNG garbage");
+
+  ReconstructOptions options;
+  options.image_dir = dir / "scene" / "images";
+  options.output_dir = dir / "out";
+  options.known_poses = dir / "scene" / "known";
+  options.version = "test";
+  PipelineConfig& c = options.config;
+  c.num_threads = 2;
+  c.seed = 5;
+  c.gaussians.num_iterations = 60;
+  c.gaussians.densify_from = 30;
+  c.gaussians.densify_interval = 30;
+  c.gaussians.densify_until = 60;
+  c.gaussians.position_lr_max_steps = 60;
+  const ReconstructResult result = RunReconstruct(options);
+
+  const fs::path out = options.output_dir;
+  for (const char* f : {"sparse/points3D.bin", "sparse-txt/points3D.txt", "points.ply",
+                        "gaussians.ply", "summary.json", "logs/reconstruct.log",
+                        "stages/refined-2/DONE"}) {
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  }
+  for (const auto& entry : fs::directory_iterator(out / "stages")) {
+    EXPECT_EQ(entry.path().string().find(".tmp"), std::string::npos) << entry.path();
+    EXPECT_EQ(entry.path().string().find(".work"), std::string::npos) << entry.path();
+  }
+  const Reconstruction model = ReadColmapModel(out / "sparse");
+  ASSERT_EQ(model.Images().size(), 5u);
+  for (const auto& [id, image] : model.Images()) {
+    const Image& gt = *known.FindImageWithName(image.name);
+    EXPECT_LT((image.cam_from_world.rotation.coeffs() - gt.cam_from_world.rotation.coeffs())
+                  .norm(), 1e-12);
+    EXPECT_LT((image.cam_from_world.translation - gt.cam_from_world.translation).norm(), 1e-12);
+  }
+  EXPECT_GT(model.Points3D().size(), 500u);
+  EXPECT_LT(model.ComputeMeanReprojectionError(), 1.0);
+
+  const nlohmann::json& s = result.summary;
+  ASSERT_EQ(s.at("stages").size(), 5u);
+  const char* names[] = {"matches", "initial", "extended", "refined-1", "refined-2"};
+  for (size_t i = 0; i < 5; ++i) {
+    EXPECT_EQ(s["stages"][i]["name"], names[i]);
+    EXPECT_FALSE(s["stages"][i]["resumed"].get<bool>());
+    EXPECT_GT(s["stages"][i]["peak_rss_mb"].get<double>(), 0.0);
+  }
+  const nlohmann::json& ext = s["stages"][2]["stats"];
+  EXPECT_GT(ext["observations_added"].get<size_t>(), 0u);
+  EXPECT_GT(ext["mean_track_length_after"].get<double>(),
+            ext["mean_track_length_before"].get<double>());
+  EXPECT_EQ(s["reprojection_error"].size(), 4u);
+  EXPECT_EQ(s["model"]["points"].get<size_t>(), model.Points3D().size());
+  EXPECT_EQ(s["options"]["gaussians"]["num_iterations"], 60);
+  EXPECT_EQ(s["input"]["images"], 5);
+  EXPECT_EQ(s["input"]["warnings"].size(), 3u);
+  for (const auto& [id, image] : model.Images()) EXPECT_GT(image.NumPoints3D(), 100u) << image.name;
+
+  // Resume after everything finished: nothing is recomputed.
+  const std::string bytes = ReadFileToString(out / "sparse" / "points3D.bin");
+  options.resume = true;
+  const ReconstructResult again = RunReconstruct(options);
+  for (const auto& stage : again.summary["stages"]) EXPECT_TRUE(stage["resumed"].get<bool>());
+  EXPECT_EQ(ReadFileToString(out / "sparse" / "points3D.bin"), bytes);
+  // A lost last stage is recomputed from the stored previous one, bit for bit.
+  fs::remove_all(out / "stages" / "refined-2");
+  const ReconstructResult redo = RunReconstruct(options);
+  EXPECT_FALSE(redo.summary["stages"][4]["resumed"].get<bool>());
+  EXPECT_EQ(ReadFileToString(out / "sparse" / "points3D.bin"), bytes);
+  // Resuming with other options is refused.
+  options.config.gaussians.num_iterations = 61;
+  EXPECT_TRUE(Contains(ErrorOf([&] { RunReconstruct(options); }),
+                       "cannot resume: '/config/gaussians/num_iterations' differs"));
+}
+
+}  // namespace
+}  // namespace densesfm

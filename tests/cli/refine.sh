@@ -1,0 +1,67 @@
+#!/usr/bin/env bash
+# `densesfm refine` end to end on a tiny synthetic scene (synth -> match ->
+# map --known-poses -> refine --known-poses), plus bad input that must fail
+# with a one-line message and exit code 1. Argument 1 is the densesfm program.
+set -euo pipefail
+prog="$1"
+tmp="$(mktemp -d)"
+trap 'rm -rf "$tmp"' EXIT
+fail() { echo "refine.sh: $*" >&2; exit 1; }
+
+expect_error() {
+  local pattern="$1"; shift
+  set +e
+  "$prog" "$@" >"$tmp/out" 2>"$tmp/err"
+  local code=$?
+  set -e
+  [ "$code" -eq 1 ] || fail "expected exit 1 from '$*', got $code: $(cat "$tmp/err")"
+  [ "$(wc -l <"$tmp/err")" -eq 1 ] || fail "expected one line from '$*': $(cat "$tmp/err")"
+  grep -q -- "$pattern" "$tmp/err" || fail "message for '$*' lacks '$pattern': $(cat "$tmp/err")"
+}
+
+"$prog" synth --output "$tmp/scene" --num-images 4 --width 320 --height 240 \
+  --orbit-arc 20 --supersampling 1 --num-gt-points 0 --seed 3 >/dev/null 2>&1
+"$prog" --log-level warn match --images "$tmp/scene/images" --output "$tmp/matches" \
+  --threads 2 >/dev/null
+"$prog" --log-level warn map --images "$tmp/scene/images" --matches "$tmp/matches" \
+  --output "$tmp/initial" --known-poses "$tmp/scene/sparse" --threads 2 >/dev/null
+
+"$prog" --log-level warn refine --images "$tmp/scene/images" --model "$tmp/initial" \
+  --output "$tmp/refined" --known-poses --iterations 2 --threads 2 >"$tmp/refine.log" 2>&1 ||
+  fail "refine failed: $(cat "$tmp/refine.log")"
+for f in cameras.bin images.bin points3D.bin refine_summary.json; do
+  [ -s "$tmp/refined/$f" ] || fail "missing $f"
+done
+grep -q "^before: " "$tmp/refine.log" || fail "no initial statistics: $(cat "$tmp/refine.log")"
+grep -q "^iteration 1: .*tracks/s.*mean reprojection error" "$tmp/refine.log" ||
+  fail "no iteration 1 statistics: $(cat "$tmp/refine.log")"
+grep -q "^iteration 2: " "$tmp/refine.log" || fail "no iteration 2 statistics"
+grep -q "refine 1" "$tmp/refine.log" || fail "no progress bar: $(cat "$tmp/refine.log")"
+ls "$tmp/refined"/*.tmp* >/dev/null 2>&1 && fail "temporary files left in the output"
+
+# Refinement lowers the reprojection error and keeps most points; the known
+# poses come back unchanged (AUC@1 of exact poses is 100 %).
+python3 - "$tmp/refined/refine_summary.json" <<'PY' || fail "$(cat "$tmp/refined/refine_summary.json")"
+import json, sys
+s = json.load(open(sys.argv[1]))
+before = s["before"]
+after = s["iterations"][-1]["model"]
+assert s["known_poses"] and len(s["iterations"]) == 2
+assert before["num_points"] > 50, before
+assert after["mean_reprojection_error"] < 0.8 * before["mean_reprojection_error"], (before, after)
+assert after["num_points"] > 0.8 * before["num_points"], (before, after)
+PY
+auc1="$("$prog" evaluate poses --gt "$tmp/scene/sparse" --model "$tmp/refined" --json |
+  python3 -c 'import json,sys; d=json.load(sys.stdin); print(d["auc"][0]["auc_percent"])')"
+python3 -c "import sys; sys.exit(0 if $auc1 > 99.9 else 1)" || fail "AUC@1 $auc1"
+
+# Bad input.
+expect_error "image directory does not exist" refine --images "$tmp/none" \
+  --model "$tmp/initial" --output "$tmp/x"
+expect_error "not a COLMAP model" refine --images "$tmp/scene/images" --model "$tmp/none" \
+  --output "$tmp/x"
+mkdir -p "$tmp/empty"
+expect_error "image of the model not found" refine --images "$tmp/empty" \
+  --model "$tmp/initial" --output "$tmp/x"
+[ -e "$tmp/x/points3D.bin" ] && fail "output written after a failure"
+echo "refine.sh: ok"

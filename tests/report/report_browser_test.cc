@@ -1,0 +1,137 @@
+// Opens a report in Debian's headless Chromium: the page must initialise
+// without any error or warning on the console, and its 3D canvas must show
+// the model (checked in the page itself and on a screenshot).
+
+#include <cstdlib>
+#include <regex>
+#include <set>
+#include <string>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "densesfm/report/report.h"
+#include "densesfm/testing/testing.h"
+#include "densesfm/util/atomic_file.h"
+#include "report_test_model.h"
+
+namespace densesfm {
+namespace {
+
+namespace fs = std::filesystem;
+
+// $DENSESFM_CHROMIUM or chromium on PATH; empty when absent.
+fs::path FindChromium() {
+  if (const char* env = std::getenv("DENSESFM_CHROMIUM"); env != nullptr && *env != '\0') return env;
+  const char* path = std::getenv("PATH");
+  std::string dirs = path ? path : "";
+  size_t start = 0;
+  while (start <= dirs.size()) {
+    const size_t end = std::min(dirs.find(':', start), dirs.size());
+    for (const char* name : {"chromium", "chromium-browser"}) {
+      const fs::path candidate = fs::path(dirs.substr(start, end - start)) / name;
+      if (!candidate.parent_path().empty() && fs::exists(candidate)) return candidate;
+    }
+    start = end + 1;
+  }
+  return {};
+}
+
+std::string Quote(const std::string& s) {
+  std::string out = "'";
+  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return out + "'";
+}
+
+// Runs headless Chromium on the page with `mode` (--dump-dom or --screenshot=...).
+int RunChromium(const fs::path& chromium, const fs::path& page, const std::string& mode,
+                const fs::path& out, const fs::path& log) {
+  const fs::path profile = testing::MakeScratchDir();
+  // SwiftShader gives WebGL without a GPU; recent Chromium only uses it when asked.
+  const std::string command =
+      "timeout 120 " + Quote(chromium.string()) +
+      " --headless --no-sandbox --disable-gpu --disable-quic --no-first-run"
+      " --disable-background-networking --disable-component-update --disable-sync"
+      " --use-angle=swiftshader --enable-unsafe-swiftshader"
+      " --user-data-dir=" + Quote(profile.string()) +
+      " --enable-logging=stderr --v=0 --window-size=1000,700 " + mode + " " +
+      Quote("file://" + fs::absolute(page).string()) + " > " + Quote(out.string()) + " 2> " +
+      Quote(log.string());
+  return std::system(command.c_str());
+}
+
+std::string Attribute(const std::string& dom, const std::string& name) {
+  std::smatch match;
+  if (std::regex_search(dom, match, std::regex(name + "=\"([^\"]*)\""))) return match[1];
+  return "";
+}
+
+TEST(ReportBrowser, LoadsWithoutErrorsAndDrawsTheModel) {
+  const fs::path chromium = FindChromium();
+  if (chromium.empty()) {
+    // CI installs chromium (scripts/install-deps.sh), so there it must not skip.
+    if (std::getenv("CI") != nullptr) FAIL() << "chromium not found on PATH";
+    GTEST_SKIP() << "chromium not found on PATH (scripts/install-deps.sh installs it)";
+  }
+  const fs::path dir = testing::MakeScratchDir();
+  const fs::path page = dir / "report.html";
+  WriteFileAtomically(dir / "summary.json", R"({
+    "version": "test", "registered_images": 8, "num_images": 8,
+    "stages": [{"name": "matching", "wall_seconds": 4.5, "peak_rss_mb": 512},
+               {"name": "refinement", "wall_seconds": 9.0, "peak_rss_mb": 700}],
+    "track_length_histogram_before_extension": {"2": 30, "3": 20, "4": 5},
+    "track_length_histogram_after_extension": {"2": 10, "3": 25, "4": 30, "5": 12},
+    "reprojection_error_per_iteration": [1.2, 0.8, 0.75],
+    "options": {"seed": 1}})");
+  WriteReport(dir / "summary.json", testing::MakeReportTestModel(), page);
+
+  // 1. The DOM after load: markers written by the page.
+  const fs::path dom_path = dir / "dom.html", dom_log = dir / "dom.log";
+  ASSERT_EQ(RunChromium(chromium, page, "--dump-dom", dom_path, dom_log), 0)
+      << ReadFileToString(dom_log);
+  const std::string dom = ReadFileToString(dom_path);
+  const std::string log = ReadFileToString(dom_log);
+  EXPECT_EQ(Attribute(dom, "data-report-status"), "ok") << log;
+  EXPECT_EQ(Attribute(dom, "data-report-errors"), "") << log;
+  EXPECT_EQ(log.find("Uncaught"), std::string::npos) << log;
+  const std::string drawn = Attribute(dom, "data-canvas-drawn-pixels");
+  ASSERT_FALSE(drawn.empty()) << log;
+  EXPECT_GT(std::stol(drawn), 2000) << "canvas nearly blank";
+  // Every plot rendered (four charts, the options block).
+  EXPECT_EQ(std::distance(std::sregex_iterator(dom.begin(), dom.end(), std::regex("<svg class=\"chart\"")),
+                          std::sregex_iterator()), 4);
+  EXPECT_NE(dom.find("Showing all"), std::string::npos);
+
+  // 2. The screenshot: the canvas area has many colours, not one.
+  const std::string rect = Attribute(dom, "data-canvas-rect");
+  std::smatch m;
+  ASSERT_TRUE(std::regex_match(rect, m, std::regex(R"((-?\d+),(-?\d+),(\d+),(\d+))"))) << rect;
+  const fs::path png = dir / "screenshot.png";
+  ASSERT_EQ(RunChromium(chromium, page, "--screenshot=" + Quote(png.string()), dir / "shot.out",
+                        dir / "shot.log"), 0)
+      << ReadFileToString(dir / "shot.log");
+  const cv::Mat image = cv::imread(png.string(), cv::IMREAD_COLOR);
+  ASSERT_FALSE(image.empty()) << "no screenshot";
+  const cv::Rect canvas = cv::Rect(std::stoi(m[1]), std::stoi(m[2]), std::stoi(m[3]), std::stoi(m[4])) &
+                          cv::Rect(0, 0, image.cols, image.rows);
+  ASSERT_GT(canvas.area(), 100000) << "canvas not on the screenshot";
+  std::set<int> colours;
+  const cv::Vec3b background = image.at<cv::Vec3b>(canvas.y + 2, canvas.x + 2);
+  int foreground = 0;
+  for (int y = canvas.y; y < canvas.y + canvas.height; ++y) {
+    for (int x = canvas.x; x < canvas.x + canvas.width; ++x) {
+      const cv::Vec3b p = image.at<cv::Vec3b>(y, x);
+      colours.insert(p[0] << 16 | p[1] << 8 | p[2]);
+      if (cv::norm(cv::Vec3i(p) - cv::Vec3i(background), cv::NORM_L1) > 30) ++foreground;
+    }
+  }
+  EXPECT_GT(colours.size(), 50u);
+  EXPECT_GT(foreground, 2000);
+  if (const char* keep = std::getenv("DENSESFM_KEEP_SCREENSHOT"); keep != nullptr && *keep) {
+    fs::copy_file(png, keep, fs::copy_options::overwrite_existing);
+    fs::copy_file(page, fs::path(keep).replace_extension(".html"), fs::copy_options::overwrite_existing);
+  }
+}
+
+}  // namespace
+}  // namespace densesfm
