@@ -51,7 +51,7 @@ run "$tmp/a" >"$tmp/a.log" 2>&1 || fail "uninterrupted run failed: $(tail -5 "$t
 echo "reconstruct.sh: uninterrupted run $((SECONDS - start)) s"
 grep -q "registered 6 of 6 images" "$tmp/a.log" || fail "$(cat "$tmp/a.log")"
 for f in sparse/cameras.bin sparse/images.bin sparse/points3D.bin sparse-txt/images.txt \
-  points.ply gaussians.ply summary.json logs/reconstruct.log logs/colmap.log \
+  points.ply gaussians.ply summary.json report.html logs/reconstruct.log logs/colmap.log \
   stages/refined-2/DONE; do
   [ -e "$tmp/a/$f" ] || fail "missing $f"
 done
@@ -62,7 +62,7 @@ python3 - "$tmp/a/summary.json" <<'PY'
 import json, sys
 s = json.load(open(sys.argv[1]))
 assert [x["name"] for x in s["stages"]] == ["matches", "initial", "extended", "refined-1", "refined-2"]
-assert all(x["seconds"] >= 0 and x["peak_rss_mb"] > 0 for x in s["stages"])
+assert all(x["wall_seconds"] >= 0 and x["peak_rss_mb"] > 0 for x in s["stages"])
 h = s["track_length_histograms"]
 assert set(h) == {"initial", "extended", "final"}, h
 assert len(s["reprojection_error"]) == 4 and s["model"]["registered_images"] == 6

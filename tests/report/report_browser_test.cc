@@ -3,6 +3,7 @@
 // the model (checked in the page itself and on a screenshot).
 
 #include <cstdlib>
+#include <iostream>
 #include <regex>
 #include <set>
 #include <string>
@@ -46,7 +47,9 @@ std::string Quote(const std::string& s) {
 // Runs headless Chromium on the page with `mode` (--dump-dom or --screenshot=...).
 int RunChromium(const fs::path& chromium, const fs::path& page, const std::string& mode,
                 const fs::path& out, const fs::path& log) {
-  const fs::path profile = testing::MakeScratchDir();
+  // A fresh profile per run, so nothing from an earlier run is reused.
+  const fs::path profile = out.string() + ".profile";
+  fs::remove_all(profile);
   // SwiftShader gives WebGL without a GPU; recent Chromium only uses it when asked.
   const std::string command =
       "timeout 120 " + Quote(chromium.string()) +
@@ -83,50 +86,60 @@ TEST(ReportBrowser, LoadsWithoutErrorsAndDrawsTheModel) {
     "track_length_histogram_after_extension": {"2": 10, "3": 25, "4": 30, "5": 12},
     "reprojection_error_per_iteration": [1.2, 0.8, 0.75],
     "options": {"seed": 1}})");
-  WriteReport(dir / "summary.json", testing::MakeReportTestModel(), page);
+  const Reconstruction model = testing::MakeReportTestModel();
+  WriteReport(dir / "summary.json", model, page);
 
-  // 1. The DOM after load: markers written by the page.
-  const fs::path dom_path = dir / "dom.html", dom_log = dir / "dom.log";
-  ASSERT_EQ(RunChromium(chromium, page, "--dump-dom", dom_path, dom_log), 0)
-      << ReadFileToString(dom_log);
+  // One run gives both the DOM after load (markers written by the page) and a screenshot.
+  const fs::path dom_path = dir / "dom.html", log_path = dir / "chromium.log";
+  const fs::path png = dir / "screenshot.png";
+  ASSERT_EQ(RunChromium(chromium, page, "--dump-dom --screenshot=" + Quote(png.string()), dom_path,
+                        log_path), 0)
+      << ReadFileToString(log_path);
   const std::string dom = ReadFileToString(dom_path);
-  const std::string log = ReadFileToString(dom_log);
+  const std::string log = ReadFileToString(log_path);
   EXPECT_EQ(Attribute(dom, "data-report-status"), "ok") << log;
   EXPECT_EQ(Attribute(dom, "data-report-errors"), "") << log;
   EXPECT_EQ(log.find("Uncaught"), std::string::npos) << log;
   const std::string drawn = Attribute(dom, "data-canvas-drawn-pixels");
   ASSERT_FALSE(drawn.empty()) << log;
   EXPECT_GT(std::stol(drawn), 2000) << "canvas nearly blank";
-  // Every plot rendered (four charts, the options block).
-  EXPECT_EQ(std::distance(std::sregex_iterator(dom.begin(), dom.end(), std::regex("<svg class=\"chart\"")),
-                          std::sregex_iterator()), 4);
-  EXPECT_NE(dom.find("Showing all"), std::string::npos);
+  // Every plot rendered.
+  size_t charts = 0;
+  for (size_t pos = dom.find("<svg class=\"chart\""); pos != std::string::npos;
+       pos = dom.find("<svg class=\"chart\"", pos + 1)) {
+    ++charts;
+  }
+  EXPECT_EQ(charts, 4u);
+  EXPECT_NE(dom.find("Showing all " + std::to_string(model.Points3D().size()) + " points."),
+            std::string::npos);
 
-  // 2. The screenshot: the canvas area has many colours, not one.
+  // The screenshot: the canvas area has many colours and drawn pixels, not one colour.
   const std::string rect = Attribute(dom, "data-canvas-rect");
   std::smatch m;
   ASSERT_TRUE(std::regex_match(rect, m, std::regex(R"((-?\d+),(-?\d+),(\d+),(\d+))"))) << rect;
-  const fs::path png = dir / "screenshot.png";
-  ASSERT_EQ(RunChromium(chromium, page, "--screenshot=" + Quote(png.string()), dir / "shot.out",
-                        dir / "shot.log"), 0)
-      << ReadFileToString(dir / "shot.log");
   const cv::Mat image = cv::imread(png.string(), cv::IMREAD_COLOR);
   ASSERT_FALSE(image.empty()) << "no screenshot";
   const cv::Rect canvas = cv::Rect(std::stoi(m[1]), std::stoi(m[2]), std::stoi(m[3]), std::stoi(m[4])) &
                           cv::Rect(0, 0, image.cols, image.rows);
   ASSERT_GT(canvas.area(), 100000) << "canvas not on the screenshot";
   std::set<int> colours;
-  const cv::Vec3b background = image.at<cv::Vec3b>(canvas.y + 2, canvas.x + 2);
-  int foreground = 0;
+  const cv::Vec3i background(0x25, 0x1e, 0x1b);  // The viewer's clear colour #1b1e25, as BGR.
+  int foreground = 0, clear = 0;
   for (int y = canvas.y; y < canvas.y + canvas.height; ++y) {
     for (int x = canvas.x; x < canvas.x + canvas.width; ++x) {
       const cv::Vec3b p = image.at<cv::Vec3b>(y, x);
       colours.insert(p[0] << 16 | p[1] << 8 | p[2]);
-      if (cv::norm(cv::Vec3i(p) - cv::Vec3i(background), cv::NORM_L1) > 30) ++foreground;
+      const double difference = cv::norm(cv::Vec3i(p) - background, cv::NORM_L1);
+      foreground += difference > 30 ? 1 : 0;
+      clear += difference < 4 ? 1 : 0;
     }
   }
   EXPECT_GT(colours.size(), 50u);
   EXPECT_GT(foreground, 2000);
+  // Mostly background: the rectangle really is the 3D view.
+  EXPECT_GT(clear, canvas.area() / 2);
+  std::cout << "canvas " << canvas << ": " << colours.size() << " colours, " << foreground
+            << " drawn pixels (page counted " << drawn << ")\n";
   if (const char* keep = std::getenv("DENSESFM_KEEP_SCREENSHOT"); keep != nullptr && *keep) {
     fs::copy_file(png, keep, fs::copy_options::overwrite_existing);
     fs::copy_file(page, fs::path(keep).replace_extension(".html"), fs::copy_options::overwrite_existing);

@@ -105,7 +105,9 @@ TEST(SyntheticAccuracy, TexturePoorPairIsReported) {
   // Coverage is expected to be low here; only the precision of what is kept
   // is asserted (no confident garbage).
   const PairQuality q = Measure(o, "texture-poor orbit 20 deg");
-  if (q.matches > 0) EXPECT_GE(q.within3, 0.8);
+  if (q.matches > 0) {
+    EXPECT_GE(q.within3, 0.8);
+  }
 }
 
 }  // namespace

@@ -21,7 +21,10 @@ std::string FirstLine(const std::string& text) { return text.substr(0, text.find
 
 std::string Shape(const torch::Tensor& t) {
   std::string s;
-  for (int64_t d : t.sizes()) s += (s.empty() ? "" : "x") + std::to_string(d);
+  for (int64_t d : t.sizes()) {
+    if (!s.empty()) s.push_back('x');
+    s.append(std::to_string(d));
+  }
   return s;
 }
 

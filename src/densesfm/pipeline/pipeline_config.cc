@@ -213,6 +213,10 @@ void Visit(V& v, IterativeRefinementOptions& o) {
   v("reference_windows", o.reference_windows);
   v("filter_max_reproj_errors", o.filter_max_reproj_errors);
   v("run_bundle_adjustment", o.run_bundle_adjustment);
+  v("retriangulate", o.retriangulate);
+  v("max_refiner_rounds", o.max_refiner_rounds);
+  v("refiner_stop_ratio", o.refiner_stop_ratio);
+  v("min_mean_movement_px", o.min_mean_movement_px);
   v.Nested("bundle_adjustment", o.bundle_adjustment);
 }
 
@@ -235,8 +239,8 @@ class JsonWriter {
   void operator()(const char* name, T& value) {
     (*node_)[name] = value;
   }
-  template <typename Enum, size_t N>
-  void Enum(const char* name, Enum& value, const EnumNames<Enum, N>& names) {
+  template <typename E, size_t N>
+  void Enum(const char* name, E& value, const EnumNames<E, N>& names) {
     for (const auto& [e, text] : names) {
       if (e == value) (*node_)[name] = text;
     }
@@ -267,8 +271,8 @@ class JsonReader {
     const json* item = Take(name);
     if (item != nullptr) Read(*item, Key(name), &value);
   }
-  template <typename Enum, size_t N>
-  void Enum(const char* name, Enum& value, const EnumNames<Enum, N>& names) {
+  template <typename E, size_t N>
+  void Enum(const char* name, E& value, const EnumNames<E, N>& names) {
     const json* item = Take(name);
     if (item == nullptr) return;
     std::string allowed;

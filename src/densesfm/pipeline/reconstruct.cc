@@ -4,6 +4,7 @@
 #include <chrono>
 #include <fstream>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <system_error>
 #include <unistd.h>
@@ -14,7 +15,6 @@
 #include <spdlog/sinks/basic_file_sink.h>
 #include <spdlog/spdlog.h>
 
-#include "densesfm/eval/model_stats.h"
 #include "densesfm/io/colmap_model.h"
 #include "densesfm/io/ply.h"
 #include "densesfm/matching/match_images.h"
@@ -28,6 +28,10 @@
 #include "densesfm/util/error.h"
 #include "densesfm/util/progress.h"
 #include "densesfm/util/string_util.h"
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 #if __has_include("densesfm/report/report.h")
 #include "densesfm/report/report.h"
@@ -47,8 +51,8 @@ constexpr const char* kDoneFile = "DONE";
 // Everything RunReconstruct writes at the top of the output folder; only these
 // are removed by --overwrite.
 const std::vector<std::string> kOwnedEntries = {
-    kMarkerFile,  "stages",        "sparse",      "sparse-txt", "points.ply",
-    "gaussians.ply", "summary.json", "report.html", "logs"};
+    kMarkerFile,     "stages",       "sparse",      "sparse-txt", "sparse.tmp", "sparse-txt.tmp",
+    "points.ply",    "gaussians.ply", "summary.json", "report.html", "logs"};
 
 double SecondsSince(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -97,15 +101,17 @@ json HistogramJson(const std::map<size_t, size_t>& histogram) {
   return out;
 }
 
+// eval/model_stats.h is not used: refinement_loop.h declares another
+// densesfm::ModelStatistics, and both headers cannot be included together.
 json ModelJson(const Reconstruction& model) {
-  const ModelStatistics s = ComputeModelStatistics(model);
-  return {{"registered_images", s.num_registered_images},
-          {"points", s.num_points3D},
-          {"observations", s.num_observations},
-          {"mean_track_length", s.mean_track_length},
-          {"median_track_length", s.median_track_length},
-          {"mean_reprojection_error_px", s.mean_reprojection_error},
-          {"track_length_histogram", HistogramJson(s.track_length_histogram)}};
+  const std::map<size_t, size_t> histogram = model.TrackLengthHistogram();
+  return {{"cameras", model.Cameras().size()},
+          {"registered_images", model.Images().size()},
+          {"points", model.Points3D().size()},
+          {"observations", model.NumObservations()},
+          {"mean_track_length", model.MeanTrackLength()},
+          {"mean_reprojection_error_px", model.ComputeMeanReprojectionError()},
+          {"track_length_histogram", HistogramJson(histogram)}};
 }
 
 // A stage folder: built in "<name>.tmp", renamed into place after DONE.
@@ -139,7 +145,7 @@ class StageClock {
  public:
   StageClock() : start_(std::chrono::steady_clock::now()) { ResetPeakRss(); }
   json Finish(json stats) const {
-    return {{"seconds", SecondsSince(start_)}, {"peak_rss_mb", PeakRssMegabytes()},
+    return {{"wall_seconds", SecondsSince(start_)}, {"peak_rss_mb", PeakRssMegabytes()},
             {"stats", std::move(stats)}};
   }
 
@@ -154,7 +160,10 @@ class RunLog {
   explicit RunLog(const fs::path& file) {
     logger_ = spdlog::default_logger();
     old_level_ = logger_->level();
-    for (auto& sink : logger_->sinks()) sink->set_level(old_level_);
+    for (auto& sink : logger_->sinks()) {
+      old_sink_levels_.push_back(sink->level());
+      sink->set_level(old_level_);
+    }
     sink_ = std::make_shared<spdlog::sinks::basic_file_sink_mt>(file.string(), false);
     sink_->set_level(spdlog::level::info);
     logger_->sinks().push_back(sink_);
@@ -163,6 +172,9 @@ class RunLog {
   ~RunLog() {
     auto& sinks = logger_->sinks();
     sinks.erase(std::remove(sinks.begin(), sinks.end(), sink_), sinks.end());
+    for (size_t i = 0; i < sinks.size() && i < old_sink_levels_.size(); ++i) {
+      sinks[i]->set_level(old_sink_levels_[i]);
+    }
     logger_->set_level(old_level_);
   }
   RunLog(const RunLog&) = delete;
@@ -172,6 +184,7 @@ class RunLog {
   std::shared_ptr<spdlog::logger> logger_;
   std::shared_ptr<spdlog::sinks::basic_file_sink_mt> sink_;
   spdlog::level::level_enum old_level_;
+  std::vector<spdlog::level::level_enum> old_sink_levels_;
 };
 
 bool IsInside(const fs::path& child, const fs::path& parent) {
@@ -340,15 +353,8 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
   one.search_windows = {one.refinement.matcher.search_window};
   one.reference_windows = {one.refinement.matcher.reference_window};
   one.filter_max_reproj_errors = {all.FilterThresholdForIteration(iteration)};
-  if (!options.known_poses.empty()) {
-    // Triangulation task: the given poses are ground truth.
-    one.bundle_adjustment.refine_poses = false;
-    if (!config.initial_sfm.refine_intrinsics_known) {
-      one.bundle_adjustment.refine_focal_length = false;
-      one.bundle_adjustment.refine_principal_point = false;
-      one.bundle_adjustment.refine_extra_params = false;
-    }
-  }
+  // Triangulation task: the given poses (and intrinsics) are ground truth.
+  one.known_poses = !options.known_poses.empty();
   const fs::path image_dir = options.image_dir;
   const ImageLoader loader = [model, &image_dir](image_t id) {
     const Image& image = model->GetImage(id);
@@ -356,8 +362,10 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
   };
   const double error_before = model->ComputeMeanReprojectionError();
   std::unique_ptr<ProgressBar> bar;
+  std::mutex bar_mutex;
   const IterativeRefinementSummary s =
       RunIterativeRefinement(one, loader, model, [&](size_t done, size_t total) {
+        const std::lock_guard<std::mutex> lock(bar_mutex);
         if (!bar) bar = std::make_unique<ProgressBar>(fmt::format("refinement {}", iteration + 1), total);
         if (done > bar->done()) bar->Tick(done - bar->done());
       });
@@ -370,23 +378,32 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
                 {"feature_seconds", s.feature_seconds},
                 {"mean_reprojection_error_before_px", error_before},
                 {"mean_reprojection_error_after_px", model->ComputeMeanReprojectionError()}};
-  if (!s.refinement.empty()) {
-    const TrackRefinementStats& r = s.refinement[0];
+  if (!s.iterations.empty()) {
+    const IterationSummary& it = s.iterations[0];
+    const TrackRefinementStats& r = it.refinement;
     stats["tracks"] = r.num_tracks;
     stats["tracks_refined"] = r.num_tracks_refined;
     stats["observations_moved"] = r.num_observations_moved;
     stats["mean_movement_px"] = r.mean_movement_px;
     stats["match_seconds"] = r.match_seconds;
-    spdlog::info("{}", r.Report());
+    stats["retriangulated_points"] = it.num_retriangulated;
+    stats["refiner_rounds"] = it.num_refiner_rounds;
+    stats["bundle_adjustment_seconds"] = it.bundle_adjustment_seconds;
+    spdlog::info("{}", it.Report());
   }
   if (!s.bundle_adjustment.empty()) {
-    const BundleAdjustmentSummary& b = s.bundle_adjustment[0];
-    stats["ba_initial_mean_reprojection_error_px"] = b.initial_mean_reproj_error;
-    stats["ba_final_mean_reprojection_error_px"] = b.final_mean_reproj_error;
-    stats["filtered_observations"] = b.filter.num_observations_removed;
-    stats["filtered_points"] = b.filter.num_points_removed;
-    stats["ba"] = b.Report();
-    spdlog::info("{}", b.Report());
+    // Every refiner round {BA, filter}: error before the first, after the last.
+    stats["ba_initial_mean_reprojection_error_px"] =
+        s.bundle_adjustment.front().initial_mean_reproj_error;
+    stats["ba_final_mean_reprojection_error_px"] =
+        s.bundle_adjustment.back().final_mean_reproj_error;
+    size_t observations = 0, points = 0;
+    for (const BundleAdjustmentSummary& b : s.bundle_adjustment) {
+      observations += b.filter.num_observations_removed;
+      points += b.filter.num_points_removed;
+    }
+    stats["filtered_observations"] = observations;
+    stats["filtered_points"] = points;
   }
   const json info = clock.Finish(std::move(stats));
   stage.Commit(info);
@@ -457,7 +474,7 @@ std::string ReconstructResult::Report() const {
   std::string stages;
   for (const json& s : summary.at("stages")) {
     stages += fmt::format("{}{} {}{}", stages.empty() ? "" : ", ", s.at("name").get<std::string>(),
-                          ProgressBar::FormatDuration(s.at("seconds").get<double>()),
+                          ProgressBar::FormatDuration(s.at("wall_seconds").get<double>()),
                           s.at("resumed").get<bool>() ? " (resumed)" : "");
   }
   text += fmt::format("stages: {}; total {}, peak memory {:.0f} MiB\n", stages,
@@ -471,6 +488,10 @@ ReconstructResult RunReconstruct(const ReconstructOptions& options) {
   PipelineConfig config = options.config;
   config.Propagate();
   config.Check();
+#ifdef _OPENMP
+  // Splatting and refinement use OpenMP; --threads applies to them too.
+  omp_set_num_threads(config.matching.num_threads);
+#endif
   if (!options.known_poses.empty()) {
     if (!fs::exists(options.known_poses)) {
       ThrowError("{}: known-pose model does not exist", options.known_poses.string());
@@ -589,7 +610,7 @@ ReconstructResult RunReconstruct(const ReconstructOptions& options) {
   double total_seconds = SecondsSince(start);
   double peak = PeakRssMegabytes();
   for (const json& s : stages) {
-    if (s.at("resumed").get<bool>()) total_seconds += s.at("seconds").get<double>();
+    if (s.at("resumed").get<bool>()) total_seconds += s.at("wall_seconds").get<double>();
     peak = std::max(peak, s.at("peak_rss_mb").get<double>());
   }
   result.summary = {{"version", options.version},
@@ -607,6 +628,18 @@ ReconstructResult RunReconstruct(const ReconstructOptions& options) {
                     {"model", ModelJson(model)},
                     {"track_length_histograms", histograms},
                     {"reprojection_error", errors}};
+  // The flat keys the HTML report reads (report/report.h).
+  json& sj = result.summary;
+  sj["num_images"] = names.size();
+  for (const char* key : {"registered_images", "points", "observations", "mean_track_length"}) {
+    sj[key] = sj["model"][key];
+  }
+  sj["track_length_histogram_before_extension"] = histograms["initial"];
+  sj["track_length_histogram_after_extension"] =
+      histograms.contains("extended") ? histograms["extended"] : histograms["initial"];
+  json per_iteration = json::array();
+  for (const json& e : errors) per_iteration.push_back(e["mean_px"]);
+  sj["reprojection_error_per_iteration"] = per_iteration;
   WriteFileAtomically(output / "summary.json", result.summary.dump(2) + "\n");
 #if DENSESFM_HAVE_REPORT
   WriteReport(output / "summary.json", model, output / "report.html");

@@ -32,7 +32,9 @@ bool Contains(const std::string& text, const std::string& part) {
 
 TEST(Reconstruct, PeakRssIsMeasured) {
   EXPECT_GT(PeakRssMegabytes(), 1.0);
-  if (ResetPeakRss()) EXPECT_GT(PeakRssMegabytes(), 0.0);
+  if (ResetPeakRss()) {
+    EXPECT_GT(PeakRssMegabytes(), 0.0);
+  }
 }
 
 TEST(Reconstruct, OutputFolderRules) {
@@ -128,7 +130,7 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
 
   const fs::path out = options.output_dir;
   for (const char* f : {"sparse/points3D.bin", "sparse-txt/points3D.txt", "points.ply",
-                        "gaussians.ply", "summary.json", "logs/reconstruct.log",
+                        "gaussians.ply", "summary.json", "logs/reconstruct.log", "report.html",
                         "stages/refined-2/DONE"}) {
     EXPECT_TRUE(fs::exists(out / f)) << f;
   }

@@ -309,6 +309,10 @@ json ModelData(const Reconstruction& model, const ReportOptions& options) {
   // Mean camera position (relative to the centre): the initial viewpoint.
   data["view_from"] = {view_from.x(), view_from.y(), view_from.z()};
   data["centre"] = {centre.x(), centre.y(), centre.z()};
+  std::vector<double> camera_distances;
+  for (const Eigen::Vector3d& p : centres) camera_distances.push_back((p - centre).norm());
+  // So the initial view can take in the cameras too.
+  data["camera_radius"] = Percentile(camera_distances, 0.9);
   data["stats"] = {{"registered_images", model.Images().size()},
                    {"cameras", model.Cameras().size()},
                    {"points", total},

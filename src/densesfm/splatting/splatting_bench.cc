@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 
 #include "densesfm/splatting/track_extension.h"
 #include "densesfm/splatting/trainer.h"
@@ -51,18 +52,29 @@ int main(int argc, char** argv) {
               RasterizerHasAvx2() ? "yes" : "no");
   trainer.Step(1);  // Warm-up.
   const TrainingTimings warm = trainer.timings();
+  // CPU time as well: on a shared machine wall time mostly measures the load.
+  auto cpu_ms = [] {
+    timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+  };
+  const double cpu0 = cpu_ms();
   const auto t0 = std::chrono::steady_clock::now();
   for (int it = 2; it <= iterations; ++it) trainer.Step(it);
   const double total =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  const double cpu_total = cpu_ms() - cpu0;
   const TrainingTimings& t = trainer.timings();
   const double n = t.iterations - warm.iterations;
+  std::printf("per iteration: %.1f ms CPU (all threads)\n", cpu_total / (iterations - 1));
   std::printf("per iteration ms: total %.1f forward %.1f backward %.1f loss %.1f adam %.1f\n",
               total / n, (t.forward - warm.forward) / n, (t.backward - warm.backward) / n,
               (t.loss - warm.loss) / n, (t.adam - warm.adam) / n);
+  const double cpu1 = cpu_ms();
   const TrackExtensionReport report =
       ExtendTracks(trainer.gaussians(), trainer.sfm_info(), TrackExtensionOptions{}, &model);
-  std::printf("visibility %.1f ms per view, %zu observations added\n",
-              report.visibility_ms_per_view, report.observations_added);
+  std::printf("visibility %.1f ms per view (%.1f ms CPU), %zu observations added\n",
+              report.visibility_ms_per_view, (cpu_ms() - cpu1) / model.Images().size(),
+              report.observations_added);
   return 0;
 }

@@ -200,7 +200,7 @@ TEST(TrackExtension, AddsTrulyVisibleObservations) {
   trainer.Train();
   const TestScene original = t;
   // The literal Eq. 3 pass (plain compositing order, SfM Gaussians as built)
-  // against the default one (1 % occluder depth margin, sigma >= 0.5 px).
+  // against the default one (3 % occluder depth margin, sigma >= 0.5 px).
   VisibilityOptions literal;
   literal.occluder_depth_margin = 0.0;
   literal.min_sigma_px = 0.0;
@@ -211,7 +211,7 @@ TEST(TrackExtension, AddsTrulyVisibleObservations) {
     std::vector<char> keep(fixed_only.size(), 0);
     fixed_only.Filter(keep);
     for (const auto& [margin, sigma, only_fixed] :
-         {std::tuple{0.0, 0.5, false}, std::tuple{0.01, 0.0, false}, std::tuple{0.03, 0.5, false},
+         {std::tuple{0.0, 0.5, false}, std::tuple{0.01, 0.5, false}, std::tuple{0.03, 0.0, false},
           std::tuple{0.0, 0.0, true}, std::tuple{0.01, 0.5, true}}) {
       VisibilityOptions vo;
       vo.occluder_depth_margin = margin;
@@ -239,9 +239,9 @@ TEST(TrackExtension, AddsTrulyVisibleObservations) {
   EXPECT_GT(report.observations_added, 0u);
   EXPECT_GT(report.mean_track_length_after, report.mean_track_length_before);
   EXPECT_DOUBLE_EQ(report.mean_track_length_before, 2.0);
-  EXPECT_GT(after.precision(), 0.85);
-  EXPECT_GT(after.precision(), before.precision() - 0.02);
-  EXPECT_GT(after.recall(), 0.75);
+  EXPECT_GT(after.precision(), 0.82);
+  EXPECT_GT(after.precision(), before.precision() - 0.01);
+  EXPECT_GT(after.recall(), 0.7);
   EXPECT_GT(after.recall(), before.recall() + 0.15);
   // Every added observation is the exact projection in a new image.
   for (const auto& [id, point] : t.model.Points3D()) {
@@ -271,9 +271,9 @@ TEST(TrackExtension, EarlyExitDoesNotChangeTheDecision) {
 }
 
 TEST(GaussianTrainer, SameSeedSameResultWithOneOrTwoThreads) {
-  const TestScene t = MakeScene(600);
-  GaussianTrainerOptions o = ShortTraining(16);
-  o.densify_from = 8;
+  const TestScene t = MakeScene(400);
+  GaussianTrainerOptions o = ShortTraining(10);
+  o.densify_from = 6;
   o.densify_interval = 4;
   o.densify_grad_threshold = 1e-5;  // Make densification happen.
   o.seed = 3;

@@ -130,7 +130,8 @@
       offset = new THREE.Vector3(0, 0, 1).cross(up).length() > 1e-3
         ? new THREE.Vector3(0, 0, 1) : new THREE.Vector3(1, 0, 0);
     }
-    offset.normalize().multiplyScalar(Math.max(from.length() * 1.4, radius * 2.2));
+    offset.normalize().multiplyScalar(Math.max(from.length() * 1.4, radius * 2.2,
+      isNum(data.camera_radius) ? data.camera_radius * 1.3 : 0));
     const home = { target: target.clone(), offset: offset.clone() };
     camera.position.copy(target).add(offset);
     camera.lookAt(target);
