@@ -19,6 +19,8 @@ if [ -z "${fuzzers// /}" ]; then
   exit 2
 fi
 
+# The targets write each input to a scratch file; RAM-backed is faster.
+if [ -z "${TMPDIR:-}" ] && [ -d /dev/shm ] && [ -w /dev/shm ]; then export TMPDIR=/dev/shm; fi
 export ASAN_OPTIONS="halt_on_error=1:detect_leaks=1:allocator_may_return_null=1"
 export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1"
 status=0

@@ -1,6 +1,7 @@
 #include "densesfm/report/report.h"
 
 #include <cstring>
+#include <functional>
 #include <regex>
 #include <string>
 #include <vector>

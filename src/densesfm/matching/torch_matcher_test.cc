@@ -127,8 +127,11 @@ TEST(TorchMatcher, SymmetricModuleWithAttenuationGivesExactMatches) {
       EXPECT_NEAR(pab[1], 12 * (0.9 * yn + 1), 1e-4);
       EXPECT_NEAR(w.cert_ab.at<float>(j, i), std::abs(fab) > 1 ? 0.f : Sigmoid(red_a + att),
                   1e-5);
-      EXPECT_NEAR(w.cert_ba.at<float>(j, i), std::abs(fba) > 1 ? 0.f : Sigmoid(red_b + att),
-                  1e-5);
+      const bool out_ba = std::abs(fba) > 1 || std::abs(yn / 0.9) > 1;
+      EXPECT_NEAR(w.cert_ba.at<float>(j, i), out_ba ? 0.f : Sigmoid(red_b + att), 1e-5);
+      const cv::Vec2f pba = w.warp_ba.at<cv::Vec2f>(j, i);
+      EXPECT_NEAR(pba[0], 20 * (std::clamp(fba, -1.0, 1.0) + 1), 1e-4);
+      EXPECT_NEAR(pba[1], 12 * (std::clamp(yn / 0.9, -1.0, 1.0) + 1), 1e-4);
     }
   }
   // Through our sampling: every verified match obeys the affine map exactly.

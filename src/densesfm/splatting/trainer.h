@@ -55,7 +55,7 @@ struct GaussianTrainerOptions {
   double opacity_reset_value = 0.05;
   size_t max_gaussians = 400000;          // Cap on all Gaussians (fixed included).
   bool white_background = false;
-  bool deterministic = false;
+  bool deterministic = false;  // Static tile schedule; results match for any thread count anyway.
   uint64_t seed = 0;
 
   void Check() const;
