@@ -10,9 +10,16 @@ build_dir="${1:-$root/build-asan}"
 jobs="${JOBS:-$(nproc)}"
 
 # -O1 keeps ASan reports precise and the build and tests reasonably fast; -g1 is
-# enough for symbolised stack traces and keeps the objects small.
+# enough for symbolised stack traces and keeps the objects small. GCC 12 with
+# -fsanitize=address gives false -Wmaybe-uninitialized errors inside libstdc++'s
+# <regex> (GCC documents that sanitizers can cause such warnings).
+extra_flags=""
+if "${CXX:-c++}" --version 2>/dev/null | grep -q "Free Software Foundation"; then
+  extra_flags="-Wno-maybe-uninitialized"
+fi
 cmake -S "$root" -B "$build_dir" -G Ninja \
   -DDENSESFM_SANITIZE=ON \
+  -DCMAKE_CXX_FLAGS="$extra_flags" \
   -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" \
   -DDENSESFM_BUILD_TESTS=ON >/dev/null

@@ -1,10 +1,8 @@
 #!/usr/bin/env bash
 # Runs every libFuzzer target for SECONDS each on a copy of its seed corpus.
 #   scripts/run-fuzzers.sh [SECONDS] [FUZZ_BUILD_DIR]     (defaults: 60, build-fuzz)
-# Build first (docs/RELIABILITY.md):
-#   cmake -S . -B build-fuzz -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DDENSESFM_FUZZ=ON \
-#     -DDENSESFM_BUILD_TESTS=OFF && ninja -C build-fuzz fuzzers-core fuzz_pipeline_config
-# Environment: FUZZERS (space-separated subset), FUZZ_OUT (work dir, default BUILD/fuzz-out).
+# Environment: FUZZ_BUILD=0 skips the configure + build step, FUZZERS picks a
+# space-separated subset, FUZZ_OUT is the work dir (default BUILD/fuzz-out).
 # Prints executions per target; exits 1 if any target found a crash, leak, timeout or
 # out-of-memory input (reproducer: FUZZ_OUT/<target>/crash-*; rerun it as
 # `BUILD/fuzz/<target> FILE`).
@@ -13,6 +11,19 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 seconds="${1:-60}"
 build_dir="${2:-$root/build-fuzz}"
 out="${FUZZ_OUT:-$build_dir/fuzz-out}"
+# Configures and builds the fuzzers first unless FUZZ_BUILD=0 (needs clang:
+# scripts/install-deps.sh --extra). JOBS sets the build parallelism.
+if [ "${FUZZ_BUILD:-1}" != 0 ]; then
+  cmake -S "$root" -B "$build_dir" -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DDENSESFM_FUZZ=ON \
+    -DDENSESFM_BUILD_TESTS=OFF -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" >/dev/null || exit 2
+  targets="fuzzers-core"
+  if ninja -C "$build_dir" -t targets all 2>/dev/null | grep -q '^fuzz_pipeline_config:'; then
+    targets="$targets fuzz_pipeline_config"
+  fi
+  # shellcheck disable=SC2086
+  cmake --build "$build_dir" -j "${JOBS:-$(nproc)}" --target $targets || exit 2
+fi
 fuzzers="${FUZZERS:-$(cd "$build_dir/fuzz" 2>/dev/null && ls fuzz_* 2>/dev/null | tr '\n' ' ')}"
 if [ -z "${fuzzers// /}" ]; then
   echo "run-fuzzers.sh: no fuzz_* programs in $build_dir/fuzz (build them first)" >&2

@@ -31,8 +31,9 @@ cat >"$tmp/config.json" <<'JSON'
 {"gaussians": {"num_iterations": 400, "densify_from": 100, "densify_interval": 100,
                "densify_until": 300, "position_lr_max_steps": 400}}
 JSON
-"$prog" reconstruct --print-config --config "$tmp/config.json" --refine-iterations 1 |
-  grep -q '"num_iterations": 400' || fail "--config not applied"
+"$prog" reconstruct --print-config --config "$tmp/config.json" --refine-iterations 1 >"$tmp/p.json"
+grep -q '"num_iterations": 400' "$tmp/p.json" || fail "--config not applied"
+grep -q '"num_iterations": 1' "$tmp/p.json" || fail "--refine-iterations not applied"
 echo '{"gaussians": {"iterations": 5}}' >"$tmp/bad.json"
 set +e
 "$prog" reconstruct --print-config --config "$tmp/bad.json" 2>"$tmp/err"; code=$?

@@ -10,13 +10,14 @@ add_executable(densesfm
   match_command.cc
   map_command.cc
   refine_command.cc
-  extend_command.cc)
+  extend_command.cc
+  reconstruct_command.cc)
 target_include_directories(densesfm PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/include)
 target_compile_options(densesfm PRIVATE ${DENSESFM_WARNING_FLAGS})
 target_link_libraries(densesfm PRIVATE
   densesfm_util densesfm_scene densesfm_io densesfm_gt densesfm_eval densesfm_synth
   densesfm_matching densesfm_pipeline densesfm_refinement
-  densesfm_splatting
+  densesfm_splatting densesfm_reconstruct
   CLI11::CLI11)
 # The README promises the program at build/densesfm.
 set_target_properties(densesfm PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

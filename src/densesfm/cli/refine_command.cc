@@ -31,7 +31,7 @@ struct RefineArgs {
   IterativeRefinementOptions options;
 };
 
-nlohmann::json StatsJson(const ModelStatistics& s) {
+nlohmann::json StatsJson(const LoopStatistics& s) {
   return {{"num_points", s.num_points},
           {"num_observations", s.num_observations},
           {"mean_reprojection_error", s.mean_reprojection_error}};
@@ -71,7 +71,7 @@ void RunRefine(RefineArgs& args) {
     fmt::print("iteration {}: {}\n", i + 1, summary.Report());
     iteration = i + 1;
   };
-  fmt::print("before: {} ({} tracks)\n", ComputeModelStatistics(model).Report(), num_tracks);
+  fmt::print("before: {} ({} tracks)\n", ComputeLoopStatistics(model).Report(), num_tracks);
   const IterativeRefinementSummary summary =
       RunIterativeRefinement(options, loader, &model, progress, on_iteration);
 

@@ -6,5 +6,5 @@ densesfm_add_library(NAME densesfm_gt
   PRIVATE_DEPS ZLIB::ZLIB nlohmann_json::nlohmann_json)
 
 densesfm_add_test(NAME gt_test
-  SRCS gt_import_test.cc formats_test.cc
+  SRCS gt_import_test.cc formats_test.cc npz_regression_test.cc
   DEPS densesfm_gt ZLIB::ZLIB)

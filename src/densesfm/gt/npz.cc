@@ -108,7 +108,8 @@ std::map<std::string, std::string> ReadZipArchive(const std::filesystem::path& p
     }
     pos += 46 + name_length + extra_length + comment_length;
 
-    if (local_offset + 30 > bytes.size() ||
+    // Written so that a zip64 offset near 2^64 cannot wrap around the check.
+    if (local_offset > bytes.size() || bytes.size() - local_offset < 30 ||
         ReadLE(bytes, local_offset, 4) != kLocalHeaderSignature) {
       ThrowError("{}: corrupt zip local header for '{}'", file, name);
     }
@@ -120,6 +121,12 @@ std::map<std::string, std::string> ReadZipArchive(const std::filesystem::path& p
     std::string data = bytes.substr(data_offset, compressed_size);
     const std::string source = file + ":" + name;
     if (method == 8) {
+      // Deflate expands at most ~1032:1; a larger declared size would make
+      // Inflate allocate (and zero) up to 2^64 bytes before failing.
+      if (size > (compressed_size + 1) * 1032) {
+        ThrowError("{}: declared size {} impossible for {} deflated bytes", source, size,
+                   compressed_size);
+      }
       data = Inflate(data, size, source);
     } else if (method != 0) {
       ThrowError("{}: unsupported zip compression method {} (only stored and deflate)", source,
@@ -169,24 +176,38 @@ NpyArray ParseNpy(const std::string& bytes, const std::string& source) {
   if (d_end == std::string::npos) ThrowError("{}: malformed .npy descr", source);
   const std::string descr = header.substr(d + 1, d_end - d - 1);
   const size_t f = value_after("fortran_order");
+  // value_after() is npos when only blanks follow the colon (found by fuzz_gt_npz).
+  if (f == std::string::npos) ThrowError("{}: malformed .npy header", source);
   if (header.compare(f, 4, "True") == 0) {
     ThrowError("{}: Fortran-order arrays are not supported", source);
   }
   const size_t s = value_after("shape");
   const size_t s_end = header.find(')', s);
-  if (header[s] != '(' || s_end == std::string::npos) {
+  if (s == std::string::npos || header[s] != '(' || s_end == std::string::npos) {
     ThrowError("{}: malformed .npy shape", source);
   }
   NpyArray array;
+  // The element count must not wrap: a wrapped count passes the size check
+  // below and then disagrees with the shape (or asks for an impossible vector).
+  constexpr size_t kMaxSize = std::numeric_limits<size_t>::max();
   size_t count = 1;
+  bool has_zero = false, too_large = false;
   for (const std::string& token : Split(header.substr(s + 1, s_end - s - 1), ',')) {
     const std::string_view trimmed = Trim(token);
     if (trimmed.empty()) continue;
     const auto dim = ParseUnsigned(trimmed);
     if (!dim) ThrowError("{}: malformed .npy shape", source);
     array.shape.push_back(*dim);
-    count *= *dim;
+    if (*dim == 0) {
+      has_zero = true;
+    } else if (count > kMaxSize / *dim) {
+      too_large = true;
+    } else {
+      count *= *dim;
+    }
   }
+  if (has_zero) count = 0;
+  if (too_large && !has_zero) ThrowError("{}: .npy shape too large", source);
 
   size_t item_size = 0;
   if (descr == "<f8" || descr == "<i8") {
@@ -198,6 +219,7 @@ NpyArray ParseNpy(const std::string& bytes, const std::string& source) {
                source, descr);
   }
   const size_t data_start = header_start + header_length;
+  if (count > kMaxSize / item_size) ThrowError("{}: .npy shape too large", source);
   if (bytes.size() - data_start < count * item_size) {
     ThrowError("{}: .npy data truncated ({} values expected)", source, count);
   }

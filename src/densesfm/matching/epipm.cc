@@ -18,6 +18,7 @@ namespace {
 
 constexpr int kHalfWindow = 3;  // 7x7 ZNCC window.
 constexpr int kMinSamples = 25;  // At least half the window must land inside B.
+constexpr int kWindowArea = (2 * kHalfWindow + 1) * (2 * kHalfWindow + 1);
 constexpr float kInvalidCost = 3.f;
 constexpr int kNumLevels = 3;
 constexpr float kHomographyResidualPx = 6.f;  // Residual search around H, dense px.
@@ -121,6 +122,8 @@ class DirectionSolver {
   // since a pixel last tried it cannot win now (costs only decrease), so the
   // skip is exact and saves most propagation work after the first pass.
   std::vector<int> changed_, evaluated_;
+  // Per level: sum and sum of squares of A over each pixel's window.
+  std::array<std::vector<float>, kNumLevels> window_sum_, window_sum_sq_;
 };
 
 float DirectionSolver::Cost(int level, int x, int y, const State& s) const {
@@ -140,31 +143,46 @@ float DirectionSolver::Cost(int level, int x, int y, const State& s) const {
   const float* bdata = B.ptr<float>(0);
   float sa = 0, saa = 0, sb = 0, sbb = 0, sab = 0;
   int n = 0;
-  for (int dy = -kHalfWindow; dy <= kHalfWindow; ++dy) {
-    const float* arow = A.ptr<float>(y + dy) + x;
-    float nx = c0x + dy * cyx - kHalfWindow * cxx;
-    float ny = c0y + dy * cyy - kHalfWindow * cxy;
-    float nz = c0z + dy * cyz - kHalfWindow * cxz;
-    for (int dx = -kHalfWindow; dx <= kHalfWindow; ++dx, nx += cxx, ny += cxy, nz += cxz) {
-      if (nz <= 1e-6f) continue;  // Behind camera B (cheirality sign is normalised to +).
-      const float inv = 1.f / nz;
-      const float u = nx * inv - 0.5f, v = ny * inv - 0.5f;
-      if (!(u >= 0.f && v >= 0.f && u < max_u && v < max_v)) continue;
-      const int iu = static_cast<int>(u), iv = static_cast<int>(v);
-      const float fu = u - iu, fv = v - iv;
-      const float* b0 = bdata + iv * step + iu;
-      const float* b1 = b0 + step;
-      const float top = b0[0] + fu * (b0[1] - b0[0]);
-      const float bottom = b1[0] + fu * (b1[1] - b1[0]);
-      const float bv = top + fv * (bottom - top);
-      const float av = arow[dx];
-      sa += av;
-      saa += av * av;
-      sb += bv;
-      sbb += bv * bv;
-      sab += av * bv;
-      ++n;
+  // kWithA: also sum A over the valid samples. Usually all 49 are valid and
+  // the precomputed window sums (same order, so bitwise the same) are used.
+  const auto accumulate = [&]<bool kWithA>() {
+    for (int dy = -kHalfWindow; dy <= kHalfWindow; ++dy) {
+      const float* arow = A.ptr<float>(y + dy) + x;
+      float nx = c0x + dy * cyx - kHalfWindow * cxx;
+      float ny = c0y + dy * cyy - kHalfWindow * cxy;
+      float nz = c0z + dy * cyz - kHalfWindow * cxz;
+      for (int dx = -kHalfWindow; dx <= kHalfWindow; ++dx, nx += cxx, ny += cxy, nz += cxz) {
+        if (nz <= 1e-6f) continue;  // Behind camera B (cheirality sign is normalised to +).
+        const float inv = 1.f / nz;
+        const float u = nx * inv - 0.5f, v = ny * inv - 0.5f;
+        if (!(u >= 0.f && v >= 0.f && u < max_u && v < max_v)) continue;
+        const float av = arow[dx];
+        if constexpr (kWithA) {
+          sa += av;
+          saa += av * av;
+          continue;
+        }
+        const int iu = static_cast<int>(u), iv = static_cast<int>(v);
+        const float fu = u - iu, fv = v - iv;
+        const float* b0 = bdata + iv * step + iu;
+        const float* b1 = b0 + step;
+        const float top = b0[0] + fu * (b0[1] - b0[0]);
+        const float bottom = b1[0] + fu * (b1[1] - b1[0]);
+        const float bv = top + fv * (bottom - top);
+        sb += bv;
+        sbb += bv * bv;
+        sab += av * bv;
+        ++n;
+      }
     }
+  };
+  accumulate.template operator()<false>();
+  if (n == kWindowArea) {
+    const size_t idx = static_cast<size_t>(y) * A.cols + x;
+    sa = window_sum_[level][idx];
+    saa = window_sum_sq_[level][idx];
+  } else if (n >= kMinSamples) {
+    accumulate.template operator()<true>();
   }
   if (n < kMinSamples) return kInvalidCost;
   const float inv_n = 1.f / n;
@@ -391,7 +409,26 @@ void DirectionSolver::Iterate(int level, int iterations, float radius0, float sl
 void DirectionSolver::Solve(const std::vector<Eigen::Vector2d>& inliers_a,
                             const std::vector<Eigen::Vector2d>& inliers_b) {
   const int levels = static_cast<int>(pyr_a_.size());
-  for (int l = 0; l < levels; ++l) geometry_[l] = ModelAtLevel(model_, l);
+  for (int l = 0; l < levels; ++l) {
+    geometry_[l] = ModelAtLevel(model_, l);
+    const cv::Mat& A = pyr_a_[l];
+    window_sum_[l].assign(A.total(), 0.f);
+    window_sum_sq_[l].assign(A.total(), 0.f);
+    for (int y = kHalfWindow; y < A.rows - kHalfWindow; ++y) {
+      for (int x = kHalfWindow; x < A.cols - kHalfWindow; ++x) {
+        float sa = 0, saa = 0;
+        for (int dy = -kHalfWindow; dy <= kHalfWindow; ++dy) {
+          const float* arow = A.ptr<float>(y + dy) + x;
+          for (int dx = -kHalfWindow; dx <= kHalfWindow; ++dx) {
+            sa += arow[dx];
+            saa += arow[dx] * arow[dx];
+          }
+        }
+        window_sum_[l][static_cast<size_t>(y) * A.cols + x] = sa;
+        window_sum_sq_[l][static_cast<size_t>(y) * A.cols + x] = saa;
+      }
+    }
+  }
   const int top = levels - 1;
   InitCoarsest(top, inliers_a, inliers_b);
   const bool hmode = model_.homography_mode;

@@ -46,7 +46,7 @@ struct NetworkDirection {
 
 // RoMa's match() post-processing, then conversion into our DenseWarp on the
 // network's output grid, warps in the other image's ORIGINAL pixels (corner
-// convention = COLMAP). match_size is the network input size.
+// convention = COLMAP). Pixel thresholds refer to config.width input pixels.
 DenseWarp PostprocessNetworkOutput(const NetworkDirection& ab, const NetworkDirection& ba,
                                    const LearnedMatcherConfig& config, cv::Size original_a,
                                    cv::Size original_b);

@@ -2,6 +2,7 @@
 // compile): loads a TorchScript dense matcher and turns its tensors into
 // NetworkDirection for the shared post-processing in learned_matcher.cc.
 
+#include <algorithm>
 #include <cstring>
 #include <filesystem>
 #include <memory>

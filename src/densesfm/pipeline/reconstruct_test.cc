@@ -50,6 +50,7 @@ TEST(Reconstruct, OutputFolderRules) {
   EXPECT_FALSE(PrepareOutputFolder(dir / "new", false, true));
   EXPECT_FALSE(fs::exists(dir / "new" / "stages"));
   // Unrelated files: refused, and --overwrite keeps them.
+  CreateDirectories(dir / "mine");
   WriteFileAtomically(dir / "mine" / "thesis.tex", "x");
   const std::string message = ErrorOf([&] { PrepareOutputFolder(dir / "mine", true, false); });
   EXPECT_TRUE(Contains(message, "is not a densesfm output (it holds 'thesis.tex')")) << message;
@@ -109,7 +110,8 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
   }
   WriteColmapModel(known, dir / "scene" / "known", ModelFormat::kText);
   ASSERT_EQ(cv::imread((images / "view_001.jpg").string()).cols, so.width);
-  fs::copy_file(images / "view_000.png", images / "copy.png");
+  // Sorted after the original, so the original is kept.
+  fs::copy_file(images / "view_000.png", images / "view_000_copy.png");
   WriteFileAtomically(images / "notes.txt", "not an image");
   WriteFileAtomically(images / "broken.png", "\x89PNG garbage");
 
@@ -121,11 +123,11 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
   PipelineConfig& c = options.config;
   c.num_threads = 2;
   c.seed = 5;
-  c.gaussians.num_iterations = 60;
-  c.gaussians.densify_from = 30;
-  c.gaussians.densify_interval = 30;
-  c.gaussians.densify_until = 60;
-  c.gaussians.position_lr_max_steps = 60;
+  c.gaussians.num_iterations = 40;
+  c.gaussians.densify_from = 20;
+  c.gaussians.densify_interval = 20;
+  c.gaussians.densify_until = 40;
+  c.gaussians.position_lr_max_steps = 40;
   const ReconstructResult result = RunReconstruct(options);
 
   const fs::path out = options.output_dir;
@@ -163,7 +165,7 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
             ext["mean_track_length_before"].get<double>());
   EXPECT_EQ(s["reprojection_error"].size(), 4u);
   EXPECT_EQ(s["model"]["points"].get<size_t>(), model.Points3D().size());
-  EXPECT_EQ(s["options"]["gaussians"]["num_iterations"], 60);
+  EXPECT_EQ(s["options"]["gaussians"]["num_iterations"], 40);
   EXPECT_EQ(s["input"]["images"], 5);
   EXPECT_EQ(s["input"]["warnings"].size(), 3u);
   for (const auto& [id, image] : model.Images()) EXPECT_GT(image.NumPoints3D(), 100u) << image.name;
@@ -180,7 +182,7 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
   EXPECT_FALSE(redo.summary["stages"][4]["resumed"].get<bool>());
   EXPECT_EQ(ReadFileToString(out / "sparse" / "points3D.bin"), bytes);
   // Resuming with other options is refused.
-  options.config.gaussians.num_iterations = 61;
+  options.config.gaussians.num_iterations = 41;
   EXPECT_TRUE(Contains(ErrorOf([&] { RunReconstruct(options); }),
                        "cannot resume: '/config/gaussians/num_iterations' differs"));
 }

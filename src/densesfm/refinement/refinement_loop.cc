@@ -87,15 +87,15 @@ void IterativeRefinementOptions::Check() const {
   if (run_bundle_adjustment) bundle_adjustment.Check();
 }
 
-ModelStatistics ComputeModelStatistics(const Reconstruction& reconstruction) {
-  ModelStatistics stats;
+LoopStatistics ComputeLoopStatistics(const Reconstruction& reconstruction) {
+  LoopStatistics stats;
   stats.num_points = reconstruction.Points3D().size();
   stats.num_observations = reconstruction.NumObservations();
   stats.mean_reprojection_error = reconstruction.ComputeMeanReprojectionError();
   return stats;
 }
 
-std::string ModelStatistics::Report() const {
+std::string LoopStatistics::Report() const {
   return fmt::format("{} points, {} observations, mean reprojection error {:.3f} px", num_points,
                      num_observations, mean_reprojection_error);
 }
@@ -141,7 +141,7 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
   options.Check();
   if (reconstruction == nullptr) ThrowError("refinement: no reconstruction given");
   IterativeRefinementSummary summary;
-  summary.before = ComputeModelStatistics(*reconstruction);
+  summary.before = ComputeLoopStatistics(*reconstruction);
   if (options.num_iterations == 0) return summary;
   const auto start = std::chrono::steady_clock::now();
   const FeatureMapSet maps = ComputeFeatureMaps(options.refinement.features, loader,
@@ -174,7 +174,7 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
     } else {
       reconstruction->UpdatePoint3DErrors();
     }
-    iteration.after = ComputeModelStatistics(*reconstruction);
+    iteration.after = ComputeLoopStatistics(*reconstruction);
     spdlog::info("refinement iteration {}: {}", i + 1, iteration.Report());
     if (on_iteration) on_iteration(i, iteration);
     summary.iterations.push_back(iteration);

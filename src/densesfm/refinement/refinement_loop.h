@@ -50,27 +50,27 @@ struct IterativeRefinementOptions {
 };
 
 // The model at one point of the loop.
-struct ModelStatistics {
+struct LoopStatistics {
   size_t num_points = 0;
   size_t num_observations = 0;
   double mean_reprojection_error = 0.0;  // Pixels.
   std::string Report() const;
 };
-ModelStatistics ComputeModelStatistics(const Reconstruction& reconstruction);
+LoopStatistics ComputeLoopStatistics(const Reconstruction& reconstruction);
 
 struct IterationSummary {
   TrackRefinementStats refinement;
   size_t num_retriangulated = 0;  // Points whose DLT position was kept.
   int num_refiner_rounds = 0;
   double bundle_adjustment_seconds = 0.0;  // All rounds.
-  ModelStatistics after;                  // After the refiner.
+  LoopStatistics after;                  // After the refiner.
   std::string Report() const;
 };
 
 struct IterativeRefinementSummary {
   double feature_seconds = 0.0;
   size_t feature_bytes = 0;  // Memory of all feature maps.
-  ModelStatistics before;
+  LoopStatistics before;
   std::vector<IterationSummary> iterations;
   std::vector<TrackRefinementStats> refinement;            // One per iteration.
   std::vector<BundleAdjustmentSummary> bundle_adjustment;  // Every refiner round.
