@@ -18,7 +18,7 @@ target_link_libraries(densesfm PRIVATE
   densesfm_util densesfm_scene densesfm_io densesfm_gt densesfm_eval densesfm_synth
   densesfm_matching densesfm_pipeline densesfm_refinement
   densesfm_splatting densesfm_reconstruct
-  CLI11::CLI11)
+  CLI11::CLI11 ${OpenCV_LIBS})
 # The README promises the program at build/densesfm.
 set_target_properties(densesfm PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 

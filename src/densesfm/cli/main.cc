@@ -5,6 +5,7 @@
 #include <string>
 
 #include <CLI/CLI.hpp>
+#include <opencv2/core/utils/logger.hpp>
 
 #include "densesfm/cli/commands.h"
 #include "densesfm/util/error.h"
@@ -12,6 +13,9 @@
 #include "densesfm/version.h"
 
 int main(int argc, char** argv) {
+  // Our own messages name the file and the problem; OpenCV's decoder warnings
+  // would add a second, differently formatted line for the same failure.
+  cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_ERROR);
   CLI::App app{"densesfm: dense Structure-from-Motion (Dense-SfM, CVPR 2025) on the CPU"};
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("densesfm ") + densesfm::kVersion);
