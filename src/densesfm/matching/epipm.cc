@@ -243,13 +243,24 @@ void DirectionSolver::InitCoarsest(int level, const std::vector<Eigen::Vector2d>
   cv::Mat flow;
   const double s = std::ldexp(1.0, -level);
   try {
+    // OpenCV's interpolator keys matches by their rounded pixel; two in one
+    // pixel leave one without a region, so fewer than K are reachable and it
+    // reads NNlabels = -1 (matches[-1]: garbage flow or a crash). Coarse
+    // levels merge many inliers, so keep one per pixel and K <= that count.
     std::vector<cv::Point2f> from, to;
+    std::vector<uint8_t> taken(static_cast<size_t>(A.cols) * A.rows, 0);
     for (size_t k = 0; k < inliers_a.size(); ++k) {
-      from.emplace_back(static_cast<float>(inliers_a[k].x() * s - 0.5),
-                        static_cast<float>(inliers_a[k].y() * s - 0.5));
+      const cv::Point2f pf(static_cast<float>(inliers_a[k].x() * s - 0.5),
+                           static_cast<float>(inliers_a[k].y() * s - 0.5));
+      const int px = std::min(static_cast<int>(pf.x + 0.5f), A.cols - 1);
+      const int py = std::min(static_cast<int>(pf.y + 0.5f), A.rows - 1);
+      if (px < 0 || py < 0 || taken[static_cast<size_t>(py) * A.cols + px]) continue;
+      taken[static_cast<size_t>(py) * A.cols + px] = 1;
+      from.push_back(pf);
       to.emplace_back(static_cast<float>(inliers_b[k].x() * s - 0.5),
                       static_cast<float>(inliers_b[k].y() * s - 0.5));
     }
+    if (from.size() < 8) throw cv::Exception(0, "too few distinct inlier pixels", "", "", 0);
     cv::Mat a8, b8, a3, b3;
     A.convertTo(a8, CV_8U, 255.0);
     pyr_b_[level].convertTo(b8, CV_8U, 255.0);
