@@ -6,22 +6,13 @@
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
+#include "densesfm/testing/testing.h"
 #include "densesfm/util/error.h"
 
 namespace densesfm {
 namespace {
 
-Rigid3d LookAt(const Eigen::Vector3d& centre, const Eigen::Vector3d& target) {
-  const Eigen::Vector3d z = (target - centre).normalized();
-  const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ()).normalized();
-  const Eigen::Vector3d y = z.cross(x);
-  Eigen::Matrix3d r;
-  r.row(0) = x;
-  r.row(1) = y;
-  r.row(2) = z;
-  const Eigen::Quaterniond q(r);
-  return Rigid3d(q, -(q * centre));
-}
+using testing::LookAt;
 
 // Cameras on an arc of `arc` radians at radius 6 around the origin.
 Reconstruction MakeCameras(int num_images, double arc, CameraModelId model, double k1) {

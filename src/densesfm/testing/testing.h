@@ -6,6 +6,8 @@
 #include <optional>
 #include <string>
 
+#include "densesfm/scene/rigid3.h"
+
 namespace densesfm::testing {
 
 // Repository root (from the DENSESFM_SOURCE_DIR environment set by CTest, or
@@ -20,6 +22,9 @@ std::optional<std::filesystem::path> SharedDataDir();
 std::optional<std::filesystem::path> SharedDataset(const std::string& name);
 // A fresh, empty directory unique to the running test.
 std::filesystem::path MakeScratchDir();
+// cam_from_world of a camera at `centre` looking at `target` (world z up,
+// image y pointing down), for hand-made test scenes.
+Rigid3d LookAt(const Eigen::Vector3d& centre, const Eigen::Vector3d& target);
 
 }  // namespace densesfm::testing
 
