@@ -115,6 +115,29 @@ void RegisterRefineCommand(CLI::App& app) {
   cmd->add_option("--features", args->features, "daisy, local_jet or intensity_gradient")
       ->capture_default_str();
   cmd->add_flag("--no-ba", args->no_bundle_adjustment, "Refine keypoints only");
+  cmd->add_flag("--no-track-refinement", [&o](int64_t) { o.refine_tracks = false; },
+                "Bundle adjustment and filter only (ablation)");
+  cmd->add_option("--search-windows", o.search_windows,
+                  "Query search window per iteration (px, odd; last one repeats)")
+      ->capture_default_str();
+  cmd->add_option("--reference-windows", o.reference_windows,
+                  "Reference candidate window per iteration (px, odd; last one repeats)")
+      ->capture_default_str();
+  cmd->add_option("--feature-sigma", o.refinement.features.base_sigma,
+                  "Base scale of the feature maps in pixels")
+      ->capture_default_str();
+  cmd->add_flag("--refine-principal-point", o.bundle_adjustment.refine_principal_point,
+                "Also refine the principal point in bundle adjustment");
+  cmd->add_option("--min-confidence", o.refinement.min_confidence,
+                  "Queries matched with a lower confidence keep their keypoint")
+      ->capture_default_str();
+  cmd->add_option("--max-projection-distance", o.refinement.max_distance_to_projection_px,
+                  "Refined keypoints farther (px) from the point's projection keep their xy "
+                  "(0: no limit)")
+      ->capture_default_str();
+  cmd->add_option("--max-movement", o.refinement.max_query_movement_px,
+                  "Queries that would move farther (px) keep their keypoint (0: no limit)")
+      ->capture_default_str();
   cmd->callback([args] { RunRefine(*args); });
 }
 

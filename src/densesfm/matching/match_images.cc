@@ -69,7 +69,8 @@ std::vector<std::string> ListImages(const std::filesystem::path& dir) {
   for (const auto& entry : std::filesystem::recursive_directory_iterator(dir, ec)) {
     if (!entry.is_regular_file()) continue;
     if (!kExtensions.count(ToLower(entry.path().extension().string()))) continue;
-    names.push_back(std::filesystem::relative(entry.path(), dir).generic_string());
+    // Lexical, so symlinked files keep the name they have in the folder.
+    names.push_back(entry.path().lexically_relative(dir).generic_string());
   }
   if (ec) ThrowError("{}: cannot list images ({})", dir.string(), ec.message());
   std::sort(names.begin(), names.end());

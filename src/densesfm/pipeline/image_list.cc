@@ -54,7 +54,8 @@ ImageListResult ListInputImages(const std::filesystem::path& dir, size_t min_ima
   ImageListResult result;
   std::map<uint64_t, std::string> seen;
   for (const auto& file : files) {
-    const std::string name = std::filesystem::relative(file, dir).generic_string();
+    // Lexical, so symlinked files keep the name they have in the folder.
+    const std::string name = file.lexically_relative(dir).generic_string();
     if (!HasImageExtension(file)) {
       result.warnings.push_back(fmt::format("{}: not an image file, skipped", name));
       continue;

@@ -39,6 +39,23 @@ TEST(ImageList, SkipsNonImagesCorruptFilesAndDuplicates) {
   EXPECT_EQ(result.warnings.size(), 3u);  // Copy, text file, corrupt PNG.
 }
 
+TEST(ImageList, SymlinkedFilesKeepTheirNamesInTheFolder) {
+  // A folder of links into another folder (as benchmark scripts make) must
+  // not name the images by their targets' paths.
+  const auto root = testing::MakeScratchDir();
+  WriteImage(root / "originals" / "x.png", 40, 30, 5);
+  WriteImage(root / "originals" / "y.png", 40, 30, 6);
+  std::filesystem::create_directories(root / "links");
+  std::filesystem::create_symlink(root / "originals" / "x.png", root / "links" / "first.png");
+  std::filesystem::create_symlink("../originals/y.png", root / "links" / "second.png");
+  const ImageListResult result = ListInputImages(root / "links");
+  ASSERT_EQ(result.images.size(), 2u);
+  EXPECT_EQ(result.images[0].name, "first.png");
+  EXPECT_EQ(result.images[1].name, "second.png");
+  EXPECT_EQ(result.images[0].folder, "");
+  EXPECT_TRUE(result.warnings.empty());
+}
+
 TEST(ImageList, ErrorsForMissingFolderAndTooFewImages) {
   EXPECT_THROW(ListInputImages("/nonexistent-densesfm-folder"), Error);
   const auto dir = testing::MakeScratchDir();

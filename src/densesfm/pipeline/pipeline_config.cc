@@ -203,6 +203,8 @@ void Visit(V& v, TrackRefinementOptions& o) {
   v.Nested("features", o.features);
   v("max_bag_size", o.max_bag_size);
   v("min_confidence", o.min_confidence);
+  v("max_query_movement_px", o.max_query_movement_px);
+  v("max_distance_to_projection_px", o.max_distance_to_projection_px);
 }
 
 template <typename V>
@@ -212,6 +214,7 @@ void Visit(V& v, IterativeRefinementOptions& o) {
   v("search_windows", o.search_windows);
   v("reference_windows", o.reference_windows);
   v("filter_max_reproj_errors", o.filter_max_reproj_errors);
+  v("refine_tracks", o.refine_tracks);
   v("run_bundle_adjustment", o.run_bundle_adjustment);
   v("retriangulate", o.retriangulate);
   v("max_refiner_rounds", o.max_refiner_rounds);

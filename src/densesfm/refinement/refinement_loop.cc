@@ -102,9 +102,11 @@ std::string LoopStatistics::Report() const {
 
 std::string IterationSummary::Report() const {
   return fmt::format(
-      "{} tracks at {:.0f} tracks/s, mean movement {:.3f} px, {} points re-triangulated, "
-      "{} BA round(s) in {:.2f} s -> {}",
-      refinement.num_tracks, refinement.TracksPerSecond(), refinement.mean_movement_px,
+      "{} tracks at {:.0f} tracks/s, {} observations moved by {:.3f} px on average ({} moves "
+      "kept back by the projection gate), {} points re-triangulated, {} BA round(s) in {:.2f} s "
+      "-> {}",
+      refinement.num_tracks, refinement.TracksPerSecond(), refinement.num_observations_moved,
+      refinement.mean_movement_px, refinement.num_rejected_far,
       num_retriangulated, num_refiner_rounds, bundle_adjustment_seconds, after.Report());
 }
 
@@ -144,18 +146,25 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
   summary.before = ComputeLoopStatistics(*reconstruction);
   if (options.num_iterations == 0) return summary;
   const auto start = std::chrono::steady_clock::now();
-  const FeatureMapSet maps = ComputeFeatureMaps(options.refinement.features, loader,
-                                                *reconstruction, options.refinement.num_threads);
-  summary.feature_seconds = SecondsSince(start);
-  for (const auto& [image_id, map] : maps) summary.feature_bytes += map.MemoryBytes();
-  spdlog::info("refinement: feature maps of {} images ({:.1f} MB) in {:.2f} s", maps.size(),
-               static_cast<double>(summary.feature_bytes) / 1e6, summary.feature_seconds);
+  FeatureMapSet maps;
+  if (options.refine_tracks) {
+    maps = ComputeFeatureMaps(options.refinement.features, loader, *reconstruction,
+                              options.refinement.num_threads);
+    summary.feature_seconds = SecondsSince(start);
+    for (const auto& [image_id, map] : maps) summary.feature_bytes += map.MemoryBytes();
+    spdlog::info("refinement: feature maps of {} images ({:.1f} MB) in {:.2f} s", maps.size(),
+                 static_cast<double>(summary.feature_bytes) / 1e6, summary.feature_seconds);
+  }
   for (int i = 0; i < options.num_iterations; ++i) {
     IterationSummary iteration;
-    iteration.refinement =
-        RefineTracks(options.RefinementForIteration(i), maps, reconstruction, progress);
+    if (options.refine_tracks) {
+      iteration.refinement =
+          RefineTracks(options.RefinementForIteration(i), maps, reconstruction, progress);
+      if (options.retriangulate) {
+        iteration.num_retriangulated = RetriangulatePoints(reconstruction);
+      }
+    }
     summary.refinement.push_back(iteration.refinement);
-    if (options.retriangulate) iteration.num_retriangulated = RetriangulatePoints(reconstruction);
     if (options.run_bundle_adjustment) {
       const BundleAdjustmentOptions ba = options.BundleAdjustmentForIteration(i);
       for (int round = 0; round < options.max_refiner_rounds; ++round) {
@@ -178,7 +187,8 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
     spdlog::info("refinement iteration {}: {}", i + 1, iteration.Report());
     if (on_iteration) on_iteration(i, iteration);
     summary.iterations.push_back(iteration);
-    if (iteration.refinement.mean_movement_px < options.min_mean_movement_px) {
+    if (options.refine_tracks &&
+        iteration.refinement.mean_movement_px < options.min_mean_movement_px) {
       summary.stopped_early = i + 1 < options.num_iterations;
       break;
     }

@@ -26,6 +26,9 @@ struct IterativeRefinementOptions {
   std::vector<int> search_windows = {15, 11};
   std::vector<int> reference_windows = {7, 3};
   std::vector<double> filter_max_reproj_errors = {4.0, 3.0};
+  // false skips the keypoint matching (BA + filter only: the "no refinement"
+  // ablation of paper Tab. 3).
+  bool refine_tracks = true;
   bool run_bundle_adjustment = true;
   // Triangulation task: poses and intrinsics stay fixed, only points move.
   bool known_poses = false;

@@ -39,6 +39,7 @@ std::vector<double> TrackScales(const Reconstruction& reconstruction, const Poin
 struct TrackResult {
   std::vector<ObservationRefinement> observations;
   bool refined = false;
+  size_t num_rejected_far = 0;
 };
 
 }  // namespace
@@ -48,15 +49,18 @@ void TrackRefinementOptions::Check() const {
   features.Check();
   DENSESFM_CHECK_OPTION("track refinement", max_bag_size >= 2);
   DENSESFM_CHECK_OPTION("track refinement", min_confidence >= 0.0 && min_confidence <= 1.0);
+  DENSESFM_CHECK_OPTION("track refinement", max_query_movement_px >= 0.0);
+  DENSESFM_CHECK_OPTION("track refinement", max_distance_to_projection_px >= 0.0);
   DENSESFM_CHECK_OPTION("track refinement", num_threads == -1 || num_threads >= 1);
 }
 
 std::string TrackRefinementStats::Report() const {
   return fmt::format(
-      "refined {}/{} tracks, moved {}/{} observations by {:.3f} px on average, mean confidence "
-      "{:.3f}, features {:.2f} s, matching {:.2f} s ({:.0f} tracks/s)",
+      "refined {}/{} tracks, moved {}/{} observations by {:.3f} px on average ({} moves kept "
+      "back by the projection gate), mean confidence {:.3f}, features {:.2f} s, matching {:.2f} s "
+      "({:.0f} tracks/s)",
       num_tracks_refined, num_tracks, num_observations_moved, num_observations, mean_movement_px,
-      mean_confidence, feature_seconds, match_seconds, TracksPerSecond());
+      num_rejected_far, mean_confidence, feature_seconds, match_seconds, TracksPerSecond());
 }
 
 FeatureMapSet ComputeFeatureMaps(const FeatureMapOptions& options, const ImageLoader& loader,
@@ -183,6 +187,18 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
         observation.old_xy = model.GetImage(element.image_id).points2D.at(element.point2D_idx).xy;
         observation.new_xy = observation.old_xy;
       }
+      // Projection gate (see max_distance_to_projection_px).
+      const auto near_projection = [&](size_t k, const Eigen::Vector2d& xy) {
+        if (options.max_distance_to_projection_px <= 0.0) return true;
+        const Image& image = model.GetImage(point.track[k].image_id);
+        Eigen::Vector2d projected;
+        if (!model.CameraOf(image).ProjectPoint(image.cam_from_world * point.xyz, &projected)) {
+          return false;
+        }
+        if ((projected - xy).norm() <= options.max_distance_to_projection_px) return true;
+        ++result.num_rejected_far;
+        return false;
+      };
       const size_t reference = SelectReferenceElement(model, point);
       result.observations[reference].is_reference = true;
       MatchView reference_view{find_map(point.track[reference].image_id),
@@ -196,11 +212,22 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
           query_views.push_back({find_map(point.track[k].image_id), result.observations[k].old_xy});
         }
         // Once a bag moved the reference, later bags match against that position.
-        const MultiViewMatch match = matcher->Match(reference_view, query_views, reference_moved);
+        MultiViewMatch match = matcher->Match(reference_view, query_views, reference_moved);
+        if (!reference_moved && match.reference_xy != reference_view.xy &&
+            !near_projection(reference, match.reference_xy)) {
+          // The queries were matched to a reference position the gate
+          // rejects: match them again to the reference as it is.
+          match = matcher->Match(reference_view, query_views, true);
+        }
         bool accepted = false;
         for (size_t i = 0; i < bag.size(); ++i) {
           if (match.confidence[i] <= 0.0 || match.confidence[i] < options.min_confidence) continue;
           ObservationRefinement& observation = result.observations[bag[i]];
+          if (options.max_query_movement_px > 0.0 &&
+              (match.query_xy[i] - observation.old_xy).norm() > options.max_query_movement_px) {
+            continue;
+          }
+          if (!near_projection(bag[i], match.query_xy[i])) continue;
           observation.new_xy = match.query_xy[i];
           observation.confidence = match.confidence[i];
           accepted = true;
@@ -231,6 +258,7 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
   size_t num_confident = 0;
   for (const TrackResult& result : results) {
     stats.num_tracks_refined += result.refined ? 1 : 0;
+    stats.num_rejected_far += result.num_rejected_far;
     for (const ObservationRefinement& observation : result.observations) {
       ++stats.num_observations;
       if (!observation.is_reference && observation.confidence > 0.0) {

@@ -25,6 +25,17 @@ struct TrackRefinementOptions {
   int max_bag_size = 16;  // Views per matching call, the reference included.
   // Query observations matched with a lower confidence keep their xy.
   double min_confidence = 0.0;
+  // A query whose refined position lies farther than this from its previous
+  // xy keeps the previous xy (0: any move inside the search window).
+  double max_query_movement_px = 0.0;
+  // A refined position (query or reference) farther than this from the
+  // projection of the track's current 3D point keeps its previous xy (0: no
+  // limit). After SfM the model already places each keypoint within about a
+  // pixel; the training-free features, on weak texture and across wide view
+  // changes, otherwise land anywhere in the search window (measured on
+  // templeSparseRing: median 2.2 px moves of correct matches), and those
+  // moves would then drive bundle adjustment.
+  double max_distance_to_projection_px = 1.5;
   int num_threads = -1;  // -1: all OpenMP threads.
 
   void Check() const;
@@ -32,6 +43,7 @@ struct TrackRefinementOptions {
 
 struct TrackRefinementStats {
   size_t num_tracks = 0;             // Tracks with >= 2 observations.
+  size_t num_rejected_far = 0;       // Refined positions kept back by the projection gate.
   size_t num_tracks_refined = 0;     // Tracks with at least one accepted query.
   size_t num_observations = 0;       // Observations of those tracks.
   size_t num_observations_moved = 0;
