@@ -17,7 +17,7 @@ endif()
 
 densesfm_add_test(NAME matching_test
   SRCS test_scenes.cc epipm_test.cc sampling_test.cc match_store_test.cc match_images_test.cc
-       learned_matcher_test.cc synthetic_accuracy_test.cc
+       learned_matcher_test.cc synthetic_accuracy_test.cc sparse_geometry_test.cc
   DEPS densesfm_matching densesfm_synth)
 
 # The test builds its own TorchScript module, so it needs LibTorch headers too.

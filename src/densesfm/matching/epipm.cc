@@ -9,6 +9,10 @@
 #include <vector>
 
 #include <Eigen/Dense>
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#define DENSESFM_EPIPM_X86 1
+#endif
 #include <opencv2/imgproc.hpp>
 #include <opencv2/ximgproc.hpp>
 #include <spdlog/spdlog.h>
@@ -62,6 +66,17 @@ LevelGeometry ModelAtLevel(const Model& model, int level) {
   return g;
 }
 
+// 1 - ZNCC from the window sums.
+inline float CostFromSums(float sa, float saa, float sb, float sbb, float sab, int n) {
+  if (n < kMinSamples) return kInvalidCost;
+  const float inv_n = 1.f / n;
+  const float va = saa - sa * sa * inv_n;
+  const float vb = sbb - sb * sb * inv_n;
+  if (va <= 1e-7f * n || vb <= 1e-7f * n) return 1.f;  // Flat: no evidence either way.
+  const float zncc = (sab - sa * sb * inv_n) / std::sqrt(va * vb);
+  return 1.f - zncc;
+}
+
 inline uint32_t Hash(uint32_t a, uint32_t b, uint32_t c) {
   uint32_t h = a * 0x9E3779B1u ^ (b + 0x7F4A7C15u) * 0x85EBCA77u ^ (c + 0x165667B1u) * 0xC2B2AE3Du;
   h ^= h >> 15;
@@ -76,17 +91,121 @@ inline float Uniform(uint32_t a, uint32_t b, uint32_t c) {
   return static_cast<float>(Hash(a, b, c) >> 8) * (2.f / 16777216.f) - 1.f;
 }
 
+// Sums over the valid samples of one slanted 7x7 window (see
+// DirectionSolver::Cost for the geometry).
+struct WindowSums {
+  float sa, saa, sb, sbb, sab;
+  int n;
+};
+
+// Window point q = p + (dx, dy) maps to n(q) = c0 + dx * cx + dy * cy.
+struct WindowMap {
+  float c0x, c0y, c0z, cxx, cxy, cxz, cyx, cyy, cyz;
+};
+
+#ifdef DENSESFM_EPIPM_X86
+// Four (B(v, u), B(v, u + 1)) pairs at row + i_k, as 8 floats.
+__attribute__((target("avx2,fma"))) inline __m256 LoadPairs(const float* row, const int* i) {
+  // _mm_loadl_epi64 reads through a may_alias type, so this is no aliasing violation.
+  const auto load = [row](int k) __attribute__((target("avx2,fma"))) {
+    return _mm_loadl_epi64(reinterpret_cast<const __m128i*>(row + k));
+  };
+  const __m128i p01 = _mm_unpacklo_epi64(load(i[0]), load(i[1]));
+  const __m128i p23 = _mm_unpacklo_epi64(load(i[2]), load(i[3]));
+  return _mm256_castsi256_ps(_mm256_inserti128_si256(_mm256_castsi128_si256(p01), p23, 1));
+}
+
+// One row of the window per 8-lane vector (lane 7 masked off): the 49
+// divisions and bilinear lookups are the hot spot of the whole stage. a points
+// at A(y, x); b is B's first row. Equal to the scalar path up to float
+// rounding (summation order). Bilinear taps are loaded as adjacent pairs with
+// plain loads: on the machines measured AVX2 gathers were 2x slower than that.
+__attribute__((target("avx2,fma"))) WindowSums SumWindowAvx2(const float* a, size_t a_step,
+                                                             const float* b, size_t b_step,
+                                                             float max_u, float max_v,
+                                                             const WindowMap& m) {
+  const __m256 lane = _mm256_setr_ps(-3, -2, -1, 0, 1, 2, 3, 4);
+  const __m256i row_mask = _mm256_setr_epi32(-1, -1, -1, -1, -1, -1, -1, 0);
+  const __m256 cxx = _mm256_set1_ps(m.cxx), cxy = _mm256_set1_ps(m.cxy);
+  const __m256 cxz = _mm256_set1_ps(m.cxz);
+  const __m256 half = _mm256_set1_ps(0.5f), zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.f);
+  const __m256 min_z = _mm256_set1_ps(1e-6f);
+  const __m256 vmax_u = _mm256_set1_ps(max_u), vmax_v = _mm256_set1_ps(max_v);
+  const __m256i vstep = _mm256_set1_epi32(static_cast<int>(b_step));
+  // Lane order that makes the pair de-interleave below come out in natural order.
+  const __m256i pair_order = _mm256_setr_epi32(0, 1, 4, 5, 2, 3, 6, 7);
+  alignas(32) int offsets[8];
+  __m256 sa = zero, saa = zero, sb = zero, sbb = zero, sab = zero;
+  int n = 0;
+  for (int dy = -kHalfWindow; dy <= kHalfWindow; ++dy) {
+    const __m256 nx = _mm256_fmadd_ps(lane, cxx, _mm256_set1_ps(m.c0x + dy * m.cyx));
+    const __m256 ny = _mm256_fmadd_ps(lane, cxy, _mm256_set1_ps(m.c0y + dy * m.cyy));
+    const __m256 nz = _mm256_fmadd_ps(lane, cxz, _mm256_set1_ps(m.c0z + dy * m.cyz));
+    __m256 valid =
+        _mm256_and_ps(_mm256_castsi256_ps(row_mask), _mm256_cmp_ps(nz, min_z, _CMP_GT_OQ));
+    // Invalid lanes divide by 1 so nothing below sees inf or NaN.
+    const __m256 inv = _mm256_div_ps(one, _mm256_blendv_ps(one, nz, valid));
+    __m256 u = _mm256_fmsub_ps(nx, inv, half), v = _mm256_fmsub_ps(ny, inv, half);
+    valid = _mm256_and_ps(valid, _mm256_cmp_ps(u, zero, _CMP_GE_OQ));
+    valid = _mm256_and_ps(valid, _mm256_cmp_ps(v, zero, _CMP_GE_OQ));
+    valid = _mm256_and_ps(valid, _mm256_cmp_ps(u, vmax_u, _CMP_LT_OQ));
+    valid = _mm256_and_ps(valid, _mm256_cmp_ps(v, vmax_v, _CMP_LT_OQ));
+    const int bits = _mm256_movemask_ps(valid);
+    if (bits == 0) continue;
+    n += __builtin_popcount(static_cast<unsigned>(bits));
+    // Invalid lanes read B(0, 0): in bounds, masked out below.
+    u = _mm256_and_ps(u, valid);
+    v = _mm256_and_ps(v, valid);
+    const __m256i iu = _mm256_cvttps_epi32(u), iv = _mm256_cvttps_epi32(v);
+    const __m256 fu = _mm256_sub_ps(u, _mm256_cvtepi32_ps(iu));
+    const __m256 fv = _mm256_sub_ps(v, _mm256_cvtepi32_ps(iv));
+    const __m256i idx = _mm256_add_epi32(_mm256_mullo_epi32(iv, vstep), iu);
+    _mm256_store_si256(reinterpret_cast<__m256i*>(offsets),
+                       _mm256_permutevar8x32_epi32(idx, pair_order));
+    const __m256 t_lo = LoadPairs(b, offsets), t_hi = LoadPairs(b, offsets + 4);
+    const float* b_next = b + b_step;
+    const __m256 d_lo = LoadPairs(b_next, offsets), d_hi = LoadPairs(b_next, offsets + 4);
+    const __m256 b00 = _mm256_shuffle_ps(t_lo, t_hi, _MM_SHUFFLE(2, 0, 2, 0));
+    const __m256 b01 = _mm256_shuffle_ps(t_lo, t_hi, _MM_SHUFFLE(3, 1, 3, 1));
+    const __m256 b10 = _mm256_shuffle_ps(d_lo, d_hi, _MM_SHUFFLE(2, 0, 2, 0));
+    const __m256 b11 = _mm256_shuffle_ps(d_lo, d_hi, _MM_SHUFFLE(3, 1, 3, 1));
+    const __m256 top = _mm256_fmadd_ps(fu, _mm256_sub_ps(b01, b00), b00);
+    const __m256 bottom = _mm256_fmadd_ps(fu, _mm256_sub_ps(b11, b10), b10);
+    const __m256 bv = _mm256_and_ps(_mm256_fmadd_ps(fv, _mm256_sub_ps(bottom, top), top), valid);
+    const float* a_row = a + static_cast<std::ptrdiff_t>(dy) * static_cast<std::ptrdiff_t>(a_step);
+    const __m256 av = _mm256_and_ps(_mm256_maskload_ps(a_row - kHalfWindow, row_mask), valid);
+    sa = _mm256_add_ps(sa, av);
+    saa = _mm256_fmadd_ps(av, av, saa);
+    sb = _mm256_add_ps(sb, bv);
+    sbb = _mm256_fmadd_ps(bv, bv, sbb);
+    sab = _mm256_fmadd_ps(av, bv, sab);
+  }
+  const auto hsum = [](__m256 x) __attribute__((target("avx2,fma"))) {
+    const __m128 s4 = _mm_add_ps(_mm256_castps256_ps128(x), _mm256_extractf128_ps(x, 1));
+    const __m128 s2 = _mm_add_ps(s4, _mm_movehl_ps(s4, s4));
+    return _mm_cvtss_f32(_mm_add_ss(s2, _mm_movehdup_ps(s2)));
+  };
+  return {hsum(sa), hsum(saa), hsum(sb), hsum(sbb), hsum(sab), n};
+}
+
+bool CpuHasAvx2Fma() { return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"); }
+#else
+bool CpuHasAvx2Fma() { return false; }
+#endif
+
 class DirectionSolver {
  public:
   DirectionSolver(const std::vector<cv::Mat>& pyr_a, const std::vector<cv::Mat>& pyr_b,
-                  const Model& model, int threads, uint32_t seed)
-      : pyr_a_(pyr_a), pyr_b_(pyr_b), model_(model), threads_(threads), seed_(seed) {}
+                  const Model& model, int threads, uint32_t seed, bool simd)
+      : pyr_a_(pyr_a), pyr_b_(pyr_b), model_(model), threads_(threads), seed_(seed),
+        simd_(simd) {}
 
   // Runs the coarse-to-fine optimisation; leaves the level-0 states and costs.
   void Solve(const std::vector<Eigen::Vector2d>& inliers_a,
              const std::vector<Eigen::Vector2d>& inliers_b);
-  // Warp (level-0 B px, COLMAP; NaN where invalid) and ZNCC.
-  void Outputs(cv::Mat* warp, cv::Mat* zncc) const;
+  // Warp (level-0 B px, COLMAP; NaN where invalid), ZNCC and the warp's
+  // Jacobian d x_B / d x_A under each pixel's plane (CV_32FC4, row-major 2x2).
+  void Outputs(cv::Mat* warp, cv::Mat* zncc, cv::Mat* jacobian) const;
   // Distinctiveness where gate (CV_8U) is set, 0 elsewhere: it costs 14-28
   // ZNCC evaluations per cell, so only cells that can still be kept pay.
   cv::Mat Distinctiveness(const cv::Mat& gate) const;
@@ -114,6 +233,7 @@ class DirectionSolver {
   std::array<LevelGeometry, kNumLevels> geometry_{};
   int threads_;
   uint32_t seed_;
+  bool simd_;  // AVX2/FMA cost kernel (checked by the caller).
   int width_ = 0, height_ = 0;
   std::vector<State> states_;
   std::vector<float> costs_;
@@ -143,6 +263,13 @@ float DirectionSolver::Cost(int level, int x, int y, const State& s) const {
   const float* bdata = B.ptr<float>(0);
   float sa = 0, saa = 0, sb = 0, sbb = 0, sab = 0;
   int n = 0;
+#ifdef DENSESFM_EPIPM_X86
+  if (simd_) {
+    const WindowSums w = SumWindowAvx2(A.ptr<float>(y) + x, A.step1(), bdata, step, max_u, max_v,
+                                       {c0x, c0y, c0z, cxx, cxy, cxz, cyx, cyy, cyz});
+    return CostFromSums(w.sa, w.saa, w.sb, w.sbb, w.sab, w.n);
+  }
+#endif
   // kWithA: also sum A over the valid samples. Usually all 49 are valid and
   // the precomputed window sums (same order, so bitwise the same) are used.
   const auto accumulate = [&]<bool kWithA>() {
@@ -184,13 +311,7 @@ float DirectionSolver::Cost(int level, int x, int y, const State& s) const {
   } else if (n >= kMinSamples) {
     accumulate.template operator()<true>();
   }
-  if (n < kMinSamples) return kInvalidCost;
-  const float inv_n = 1.f / n;
-  const float va = saa - sa * sa * inv_n;
-  const float vb = sbb - sb * sb * inv_n;
-  if (va <= 1e-7f * n || vb <= 1e-7f * n) return 1.f;  // Flat: no evidence either way.
-  const float zncc = (sab - sa * sb * inv_n) / std::sqrt(va * vb);
-  return 1.f - zncc;
+  return CostFromSums(sa, saa, sb, sbb, sab, n);
 }
 
 void DirectionSolver::Jacobians(int level, int x, int y, const State& s, float* j_rho,
@@ -335,6 +456,12 @@ void DirectionSolver::Upsample(int from_level) {
 }
 
 void DirectionSolver::Iterate(int level, int iterations, float radius0, float slope0) {
+  // The finest level starts from the upsampled solution and only polishes it:
+  // the far (+-5) neighbours and two of the three random kinds per iteration
+  // (the kinds cycle over iterations) cost 40 % of the stage there for about
+  // 1-2 % of the verified matches (measured on fountain, temple, Herz-Jesus).
+  const int num_offsets = level == 0 ? 4 : 8;
+  const int num_random = level == 0 ? 1 : 3;
   static constexpr int kOffsets[8][2] = {{-1, 0}, {1, 0}, {0, -1}, {0, 1},
                                          {-5, 0}, {5, 0}, {0, -5}, {0, 5}};
   const float rho_tol = 1e-5f * (model_.rho_hi - model_.rho_lo + 1e-6f);
@@ -359,7 +486,8 @@ void DirectionSolver::Iterate(int level, int iterations, float radius0, float sl
           const int last_evaluated = evaluated_[idx];
           evaluated_[idx] = pass;
           bool improved = false;
-          for (const auto& o : kOffsets) {
+          for (int oi = 0; oi < num_offsets; ++oi) {
+            const auto& o = kOffsets[oi];
             const int nx = x + o[0], ny = y + o[1];
             if (nx < 0 || ny < 0 || nx >= width_ || ny >= height_) continue;
             const size_t nidx = static_cast<size_t>(ny) * width_ + nx;
@@ -381,7 +509,8 @@ void DirectionSolver::Iterate(int level, int iterations, float radius0, float sl
           }
           float j_rho, j_tau;
           Jacobians(level, x, y, best, &j_rho, &j_tau);
-          for (int k = 0; k < 3; ++k) {
+          for (int kk = 0; kk < num_random; ++kk) {
+            const int k = (kk + it) % 3;
             const uint32_t key = salt + static_cast<uint32_t>(k) * 3u;
             const float u0 = Uniform(seed_ ^ key, static_cast<uint32_t>(idx), 11);
             const float u1 = Uniform(seed_ ^ key, static_cast<uint32_t>(idx), 12);
@@ -423,6 +552,7 @@ void DirectionSolver::Solve(const std::vector<Eigen::Vector2d>& inliers_a,
   for (int l = 0; l < levels; ++l) {
     geometry_[l] = ModelAtLevel(model_, l);
     const cv::Mat& A = pyr_a_[l];
+    if (simd_) continue;  // The SIMD kernel sums A itself.
     window_sum_[l].assign(A.total(), 0.f);
     window_sum_sq_[l].assign(A.total(), 0.f);
     for (int y = kHalfWindow; y < A.rows - kHalfWindow; ++y) {
@@ -452,9 +582,10 @@ void DirectionSolver::Solve(const std::vector<Eigen::Vector2d>& inliers_a,
   }
 }
 
-void DirectionSolver::Outputs(cv::Mat* warp, cv::Mat* zncc) const {
+void DirectionSolver::Outputs(cv::Mat* warp, cv::Mat* zncc, cv::Mat* jacobian) const {
   *warp = cv::Mat(height_, width_, CV_32FC2, cv::Scalar(kNaN, kNaN));
   *zncc = cv::Mat(height_, width_, CV_32F, cv::Scalar(0));
+  *jacobian = cv::Mat(height_, width_, CV_32FC4, cv::Scalar(0, 0, 0, 0));
   const LevelGeometry& g = geometry_[0];
   for (int y = 0; y < height_; ++y) {
     for (int x = 0; x < width_; ++x) {
@@ -468,8 +599,16 @@ void DirectionSolver::Outputs(cv::Mat* warp, cv::Mat* zncc) const {
       const float ny = h[3] * px + h[4] * py + h[5] + s.rho * g.e.y + s.tau * g.f.y;
       const float nz = h[6] * px + h[7] * py + h[8] + s.rho * g.e.z + s.tau * g.f.z;
       if (nz <= 1e-6f) continue;
-      warp->at<cv::Vec2f>(y, x) = cv::Vec2f(nx / nz, ny / nz);
+      const float u = nx / nz, v = ny / nz;
+      warp->at<cv::Vec2f>(y, x) = cv::Vec2f(u, v);
       zncc->at<float>(y, x) = 1.f - cost;
+      // Columns of the homography H0 + e' w^T (see Cost) give d n / d q.
+      const float cxx = h[0] + s.w1 * g.e.x, cxy = h[3] + s.w1 * g.e.y, cxz = h[6] + s.w1 * g.e.z;
+      const float cyx = h[1] + s.w2 * g.e.x, cyy = h[4] + s.w2 * g.e.y, cyz = h[7] + s.w2 * g.e.z;
+      const float inv = 1.f / nz;
+      jacobian->at<cv::Vec4f>(y, x) =
+          cv::Vec4f((cxx - u * cxz) * inv, (cyx - u * cyz) * inv, (cxy - v * cxz) * inv,
+                    (cyy - v * cyz) * inv);
     }
   }
 }
@@ -491,7 +630,10 @@ cv::Mat DirectionSolver::Distinctiveness(const cv::Mat& gate) const {
       float j_rho, j_tau;
       Jacobians(0, x, y, s, &j_rho, &j_tau);
       float alt = kInvalidCost;
+      // The result is clamped at -0.5 (Match), so stop once it is reached.
+      const float floor = cost - 0.5f;
       for (float d : kSlides) {
+        if (alt <= floor) break;
         for (float sign : {-1.f, 1.f}) {
           State c = s;
           c.rho += sign * d / j_rho;
@@ -535,9 +677,15 @@ float EstimateNoiseSigma(const cv::Mat& grey) {
   return static_cast<float>(std::clamp(sigma, 0.001, 0.03));
 }
 
-// Drops connected components (4-neighbours with warps agreeing within 1 px)
-// smaller than min_size: isolated blobs are usually wrong.
-void SpeckleFilter(const cv::Mat& warp, cv::Mat* cert, float min_cert, int min_size) {
+// Drops connected components smaller than min_size: isolated blobs are
+// usually wrong. 4-neighbours connect when the neighbour's warp is within
+// kSpeckleTolerancePx of where this pixel's plane (jacobian, from Outputs)
+// puts it; 1 px let more wrong blobs join on the synthetic orbit pair. A plain
+// 1 px bound on the warp difference (as before) split every surface magnified
+// more than 1x (the closer view under forward motion) into single cells.
+constexpr float kSpeckleTolerancePx = 0.5f;
+void SpeckleFilter(const cv::Mat& warp, const cv::Mat& jacobian, cv::Mat* cert, float min_cert,
+                   int min_size) {
   const int w = cert->cols, h = cert->rows;
   std::vector<int> label(static_cast<size_t>(w) * h, -1);
   std::vector<int> stack, members;
@@ -553,13 +701,17 @@ void SpeckleFilter(const cv::Mat& warp, cv::Mat* cert, float min_cert, int min_s
       members.push_back(p);
       const int px = p % w, py = p / w;
       const cv::Vec2f wp = warp.at<cv::Vec2f>(py, px);
-      const int nbrs[4][2] = {{px - 1, py}, {px + 1, py}, {px, py - 1}, {px, py + 1}};
-      for (const auto& n : nbrs) {
-        if (n[0] < 0 || n[1] < 0 || n[0] >= w || n[1] >= h) continue;
-        const int q = n[1] * w + n[0];
-        if (label[q] >= 0 || cert->at<float>(n[1], n[0]) <= min_cert) continue;
-        const cv::Vec2f wq = warp.at<cv::Vec2f>(n[1], n[0]);
-        if (std::abs(wq[0] - wp[0]) > 1.f || std::abs(wq[1] - wp[1]) > 1.f) continue;
+      const cv::Vec4f jp = jacobian.at<cv::Vec4f>(py, px);
+      const int nbrs[4][2] = {{-1, 0}, {1, 0}, {0, -1}, {0, 1}};
+      for (const auto& o : nbrs) {
+        const int nx = px + o[0], ny = py + o[1];
+        if (nx < 0 || ny < 0 || nx >= w || ny >= h) continue;
+        const int q = ny * w + nx;
+        if (label[q] >= 0 || cert->at<float>(ny, nx) <= min_cert) continue;
+        const cv::Vec2f wq = warp.at<cv::Vec2f>(ny, nx);
+        const float ex = wq[0] - wp[0] - (jp[0] * o[0] + jp[1] * o[1]);
+        const float ey = wq[1] - wp[1] - (jp[2] * o[0] + jp[3] * o[1]);
+        if (std::abs(ex) > kSpeckleTolerancePx || std::abs(ey) > kSpeckleTolerancePx) continue;
         label[q] = next;
         stack.push_back(q);
       }
@@ -774,13 +926,14 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
   pa.resize(levels);
   pb.resize(levels);
 
-  cv::Mat warp[2], zncc[2];
-  DirectionSolver ab(pa, pb, model_ab, num_threads_, 0x1234u);
+  cv::Mat warp[2], zncc[2], jacobian[2];
+  const bool simd = simd_ && CpuHasAvx2Fma();
+  DirectionSolver ab(pa, pb, model_ab, num_threads_, 0x1234u, simd);
   ab.Solve(ia, ib);
-  ab.Outputs(&warp[0], &zncc[0]);
-  DirectionSolver ba(pb, pa, model_ba, num_threads_, 0x5678u);
+  ab.Outputs(&warp[0], &zncc[0], &jacobian[0]);
+  DirectionSolver ba(pb, pa, model_ba, num_threads_, 0x5678u, simd);
   ba.Solve(ib, ia);
-  ba.Outputs(&warp[1], &zncc[1]);
+  ba.Outputs(&warp[1], &zncc[1], &jacobian[1]);
   const DirectionSolver* solver[2] = {&ab, &ba};
 
   spdlog::debug("EpiPM {} - {}: dense stage done ({:.2f} s)", a.name, b.name, since());
@@ -824,7 +977,7 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
         cert.at<float>(y, x) = 1.f / (1.f + std::exp(-z));
       }
     }
-    SpeckleFilter(fwd, &cert, 0.1f, 30);
+    SpeckleFilter(fwd, jacobian[d], &cert, 0.1f, 30);
     // Dense B px -> original B px.
     const double sx = static_cast<double>(original[d].width) / grid_target[d].width;
     const double sy = static_cast<double>(original[d].height) / grid_target[d].height;

@@ -26,11 +26,15 @@ class EpiPMMatcher : public DenseMatcher {
   float SampleThreshold() const override { return 0.5f; }
   // OpenMP threads inside one pair.
   void set_num_threads(int num_threads) { num_threads_ = num_threads; }
+  // false forces the scalar cost kernel (tests, benchmarks); the AVX2/FMA one
+  // is used only where the CPU has it.
+  void set_simd(bool simd) { simd_ = simd; }
 
  private:
   MatchingOptions options_;
   std::shared_ptr<FeatureCache> cache_;
   int num_threads_;
+  bool simd_ = true;
 };
 
 }  // namespace densesfm

@@ -1,6 +1,7 @@
 #include "densesfm/matching/epipm.h"
 
 #include <chrono>
+#include <cmath>
 
 #include <gtest/gtest.h>
 #include <spdlog/spdlog.h>
@@ -84,6 +85,38 @@ TEST(EpiPM, WarpIsInOriginalPixelsWhenImagesAreDownscaled) {
     good += (gt - Eigen::Vector2d(m.xb, m.yb)).norm() <= 6.0;
   }
   EXPECT_GE(static_cast<double>(good) / matches.size(), 0.95);
+}
+
+TEST(EpiPM, SimdCostKernelAgreesWithScalar) {
+  // The AVX2 kernel only changes float rounding, so PatchMatch may take a
+  // different path in some cells but must land on the same warp.
+  const auto pair = test::MakeCornerPair(cv::Size(320, 240), 3);
+  DenseWarp warp[2];
+  for (int simd = 0; simd < 2; ++simd) {
+    EpiPMMatcher matcher(MatchingOptions{});
+    matcher.set_simd(simd == 1);
+    warp[simd] = matcher.Match({"a", pair.a, {}}, {"b", pair.b, {}});
+    ASSERT_TRUE(warp[simd].ok()) << warp[simd].failure;
+  }
+  size_t both = 0, agree = 0, certain[2] = {0, 0};
+  for (int j = 0; j < warp[0].grid_a.height; ++j) {
+    for (int i = 0; i < warp[0].grid_a.width; ++i) {
+      bool c[2];
+      for (int k = 0; k < 2; ++k) {
+        c[k] = warp[k].cert_ab.at<float>(j, i) >= 0.5f;
+        certain[k] += c[k];
+      }
+      if (!c[0] || !c[1]) continue;
+      ++both;
+      const cv::Vec2f d = warp[0].warp_ab.at<cv::Vec2f>(j, i) - warp[1].warp_ab.at<cv::Vec2f>(j, i);
+      agree += std::hypot(d[0], d[1]) <= 0.5;
+    }
+  }
+  ASSERT_GT(certain[0], 10000u);
+  EXPECT_NEAR(static_cast<double>(certain[1]) / certain[0], 1.0, 0.01);
+  // Measured: the same 10013 certain cells, all but one within 0.5 px (3/4
+  // within 0.05 px: the random refinement explores sub-pixel differently).
+  EXPECT_GE(static_cast<double>(agree) / both, 0.99);
 }
 
 TEST(EpiPM, AllBlackImageFailsCleanly) {

@@ -33,10 +33,13 @@ void MatchingOptions::Check() const {
   DENSESFM_CHECK_OPTION("matching", num_threads >= 1);
   DENSESFM_CHECK_OPTION("matching", sift_max_features >= 100);
   DENSESFM_CHECK_OPTION("matching", sift_contrast_threshold > 0.0);
+  DENSESFM_CHECK_OPTION("matching", sift_min_keypoints >= 0);
+  DENSESFM_CHECK_OPTION("matching", sift_fallback_contrast_threshold > 0.0);
   DENSESFM_CHECK_OPTION("matching", sift_ratio > 0.0 && sift_ratio <= 1.0);
   DENSESFM_CHECK_OPTION("matching", ransac_threshold_px > 0.0);
   DENSESFM_CHECK_OPTION("matching", min_inliers >= 8);
   DENSESFM_CHECK_OPTION("matching", min_inlier_ratio >= 0.0 && min_inlier_ratio < 1.0);
+  DENSESFM_CHECK_OPTION("matching", min_inlier_hull_share >= 0.0 && min_inlier_hull_share < 1.0);
   DENSESFM_CHECK_OPTION("matching", homography_inlier_share > 0.0);
   DENSESFM_CHECK_OPTION("matching", exhaustive_max_images >= 2);
   DENSESFM_CHECK_OPTION("matching", pair_top_k >= 1);

@@ -36,10 +36,17 @@ struct MatchingOptions {
   // Sparse geometry (SIFT + MAGSAC) and its failure gates.
   int sift_max_features = 8000;
   double sift_contrast_threshold = 0.02;
+  // Weak texture: an image with fewer keypoints than this (or than half the
+  // feature cap, if lower) is re-extracted once at the fallback threshold.
+  int sift_min_keypoints = 1000;
+  double sift_fallback_contrast_threshold = 0.0025;
   double sift_ratio = 0.85;
   double ransac_threshold_px = 1.0;
   int min_inliers = 30;
   double min_inlier_ratio = 0.15;
+  // Degeneracy gate: the F inliers' convex hull must cover at least this
+  // share of each image (a tight cluster does not constrain F away from it).
+  double min_inlier_hull_share = 0.01;
   // Homography mode when H explains more than this share of the F inliers.
   double homography_inlier_share = 0.8;
 

@@ -77,10 +77,25 @@ SiftFeatures ExtractSiftFeatures(const cv::Mat& image, const MatchingOptions& op
   features.image_size = image.size();
   if (image.empty()) return features;
   const int n = max_features > 0 ? max_features : options.sift_max_features;
-  auto sift = cv::SIFT::create(n, 3, options.sift_contrast_threshold);
+  const cv::Mat grey = ToGrey(image);
   std::vector<cv::KeyPoint> keypoints;
   cv::Mat descriptors;
-  sift->detectAndCompute(ToGrey(image), cv::noArray(), keypoints, descriptors);
+  double threshold = options.sift_contrast_threshold;
+  cv::SIFT::create(n, 3, threshold)->detectAndCompute(grey, cv::noArray(), keypoints, descriptors);
+  // Weak texture (plaster, matte ceramic): the default threshold leaves a few
+  // hundred keypoints; one retry at a much lower threshold recovers the
+  // low-contrast ones. OpenCV keeps the strongest n, so a rich image that
+  // reaches the cap is never affected.
+  const int wanted = std::min(options.sift_min_keypoints, n / 2);
+  if (static_cast<int>(keypoints.size()) < wanted &&
+      options.sift_fallback_contrast_threshold < threshold) {
+    threshold = options.sift_fallback_contrast_threshold;
+    keypoints.clear();
+    descriptors.release();
+    cv::SIFT::create(n, 3, threshold)->detectAndCompute(grey, cv::noArray(), keypoints,
+                                                        descriptors);
+  }
+  features.contrast_threshold = threshold;
   // OpenCV may return slightly more than requested on response ties.
   features.xy.reserve(keypoints.size());
   for (const cv::KeyPoint& kp : keypoints) {
@@ -161,6 +176,54 @@ std::vector<std::pair<int, int>> MatchSiftFeatures(const SiftFeatures& a, const 
   return matches;
 }
 
+namespace {
+
+struct FitResult {
+  Eigen::Matrix3d F = Eigen::Matrix3d::Zero();
+  std::vector<cv::Point2f> ia, ib;
+  std::string failure;
+};
+
+FitResult FitFundamental(const SiftFeatures& a, const SiftFeatures& b,
+                         const std::vector<std::pair<int, int>>& matches, double threshold) {
+  FitResult fit;
+  std::vector<cv::Point2f> pa, pb;
+  for (const auto& [i, j] : matches) {
+    pa.emplace_back(a.xy[i].x(), a.xy[i].y());
+    pb.emplace_back(b.xy[j].x(), b.xy[j].y());
+  }
+  cv::Mat mask, F;
+  try {
+    F = cv::findFundamentalMat(pa, pb, cv::USAC_MAGSAC, threshold, 0.9999, 10000, mask);
+  } catch (const cv::Exception& e) {
+    fit.failure = fmt::format("pair failed: fundamental matrix estimation error ({})", e.what());
+    return fit;
+  }
+  if (F.rows != 3 || F.cols != 3 || mask.empty()) {
+    fit.failure = "pair failed: no fundamental matrix found";
+    return fit;
+  }
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) fit.F(r, c) = F.at<double>(r, c);
+  }
+  for (int k = 0; k < mask.rows * mask.cols; ++k) {
+    if (mask.at<uchar>(k)) {
+      fit.ia.push_back(pa[k]);
+      fit.ib.push_back(pb[k]);
+    }
+  }
+  return fit;
+}
+
+double HullShare(const std::vector<cv::Point2f>& points, cv::Size size) {
+  if (points.size() < 3 || size.area() == 0) return 0;
+  std::vector<cv::Point2f> hull;
+  cv::convexHull(points, hull);
+  return cv::contourArea(hull) / size.area();
+}
+
+}  // namespace
+
 TwoViewGeometry EstimateTwoViewGeometry(const SiftFeatures& a, const SiftFeatures& b,
                                         const MatchingOptions& options) {
   TwoViewGeometry geometry;
@@ -171,33 +234,17 @@ TwoViewGeometry EstimateTwoViewGeometry(const SiftFeatures& a, const SiftFeature
                                    geometry.num_matches, options.min_inliers);
     return geometry;
   }
-  std::vector<cv::Point2f> pa, pb;
-  for (const auto& [i, j] : matches) {
-    pa.emplace_back(a.xy[i].x(), a.xy[i].y());
-    pb.emplace_back(b.xy[j].x(), b.xy[j].y());
-  }
-  cv::Mat mask;
-  cv::Mat F;
-  try {
-    F = cv::findFundamentalMat(pa, pb, cv::USAC_MAGSAC, options.ransac_threshold_px, 0.9999,
-                               10000, mask);
-  } catch (const cv::Exception& e) {
-    geometry.failure = fmt::format("pair failed: fundamental matrix estimation error ({})", e.what());
+  const FitResult fit = FitFundamental(a, b, matches, options.ransac_threshold_px);
+  if (!fit.failure.empty()) {
+    geometry.failure = fit.failure;
     return geometry;
   }
-  if (F.rows != 3 || F.cols != 3 || mask.empty()) {
-    geometry.failure = "pair failed: no fundamental matrix found";
-    return geometry;
-  }
-  std::vector<cv::Point2f> ia, ib;
-  for (int k = 0; k < mask.rows * mask.cols; ++k) {
-    if (mask.at<uchar>(k)) {
-      ia.push_back(pa[k]);
-      ib.push_back(pb[k]);
-    }
-  }
-  const int inliers = static_cast<int>(ia.size());
+  const int inliers = static_cast<int>(fit.ia.size());
+  geometry.num_inliers = inliers;
   const double ratio = static_cast<double>(inliers) / geometry.num_matches;
+  // Measured on every pair of the texture-poor Middlebury rings: below ~30
+  // inliers most F are wrong (consistent but wrong matches on repeated or
+  // featureless structure), so a bare count is kept as the first gate.
   if (inliers < options.min_inliers) {
     geometry.failure = fmt::format("pair failed: only {} F inliers (need {})", inliers,
                                    options.min_inliers);
@@ -208,24 +255,30 @@ TwoViewGeometry EstimateTwoViewGeometry(const SiftFeatures& a, const SiftFeature
                                    options.min_inlier_ratio);
     return geometry;
   }
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) geometry.F(r, c) = F.at<double>(r, c);
+  geometry.hull_share = std::min(HullShare(fit.ia, a.image_size), HullShare(fit.ib, b.image_size));
+  if (geometry.hull_share < options.min_inlier_hull_share) {
+    geometry.failure =
+        fmt::format("pair failed: {} F inliers cover only {:.2f} % of the image (degenerate)",
+                    inliers, 100 * geometry.hull_share);
+    return geometry;
   }
-  for (int k = 0; k < inliers; ++k) {
-    geometry.inliers_a.emplace_back(ia[k].x, ia[k].y);
-    geometry.inliers_b.emplace_back(ib[k].x, ib[k].y);
+  geometry.F = fit.F;
+  for (size_t k = 0; k < fit.ia.size(); ++k) {
+    geometry.inliers_a.emplace_back(fit.ia[k].x, fit.ia[k].y);
+    geometry.inliers_b.emplace_back(fit.ib[k].x, fit.ib[k].y);
   }
   // A plane (or pure rotation) makes F ill-posed; then H plus a small 2-D
   // residual search is the better model.
   cv::Mat hmask;
-  cv::Mat H = cv::findHomography(ia, ib, cv::USAC_MAGSAC, options.ransac_threshold_px, hmask,
-                                 10000, 0.9999);
+  cv::Mat H = cv::findHomography(fit.ia, fit.ib, cv::USAC_MAGSAC, options.ransac_threshold_px,
+                                 hmask, 10000, 0.9999);
   if (H.rows == 3 && H.cols == 3 && !hmask.empty()) {
     const int h_inliers = cv::countNonZero(hmask);
     for (int r = 0; r < 3; ++r) {
       for (int c = 0; c < 3; ++c) geometry.H(r, c) = H.at<double>(r, c);
     }
-    geometry.homography_mode = h_inliers > options.homography_inlier_share * inliers;
+    geometry.homography_mode =
+        h_inliers > options.homography_inlier_share * static_cast<double>(fit.ia.size());
   }
   return geometry;
 }

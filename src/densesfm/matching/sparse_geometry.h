@@ -1,7 +1,10 @@
 #pragma once
 // Sparse two-view geometry that seeds the dense stage: SIFT (RootSIFT), mutual
 // nearest neighbours with a ratio test, and MAGSAC++ fundamental matrix with
-// the failure gates of dense-matching.md §3.1.
+// the failure gates of dense-matching.md §3.1. Weakly textured images get a
+// second, much lower SIFT contrast threshold when the first leaves few
+// keypoints; F is trusted only with enough inliers that are spread out (not a
+// degenerate cluster).
 
 #include <memory>
 #include <mutex>
@@ -20,9 +23,11 @@ struct SiftFeatures {
   std::vector<Eigen::Vector2f> xy;  // COLMAP convention, in the image SIFT ran on.
   cv::Mat descriptors;              // CV_32F, RootSIFT rows.
   cv::Size image_size;
+  double contrast_threshold = 0;  // The one used (after the weak-texture fallback).
 };
 
-// image: 8-bit grey or BGR.
+// image: 8-bit grey or BGR. Re-extracts at options.sift_fallback_contrast_threshold
+// when fewer than min(options.sift_min_keypoints, max_features / 2) are found.
 SiftFeatures ExtractSiftFeatures(const cv::Mat& image, const MatchingOptions& options,
                                  int max_features = -1);
 
@@ -35,7 +40,10 @@ struct TwoViewGeometry {
   Eigen::Matrix3d F = Eigen::Matrix3d::Zero();  // x_b^T F x_a = 0 (COLMAP px).
   Eigen::Matrix3d H = Eigen::Matrix3d::Identity();
   bool homography_mode = false;
-  int num_matches = 0;
+  int num_matches = 0;   // Mutual NN + ratio matches.
+  int num_inliers = 0;   // MAGSAC F inliers among them (also set on failure).
+  // Smaller of the two images' inlier convex-hull areas over the image area.
+  double hull_share = 0;
   std::vector<Eigen::Vector2d> inliers_a, inliers_b;
 
   bool ok() const { return failure.empty(); }

@@ -205,6 +205,7 @@ void Visit(V& v, TrackRefinementOptions& o) {
   v("min_confidence", o.min_confidence);
   v("max_query_movement_px", o.max_query_movement_px);
   v("max_distance_to_projection_px", o.max_distance_to_projection_px);
+  v("max_track_inconsistency_px", o.max_track_inconsistency_px);
 }
 
 template <typename V>

@@ -102,11 +102,12 @@ std::string LoopStatistics::Report() const {
 
 std::string IterationSummary::Report() const {
   return fmt::format(
-      "{} tracks at {:.0f} tracks/s, {} observations moved by {:.3f} px on average ({} moves "
-      "kept back by the projection gate), {} points re-triangulated, {} BA round(s) in {:.2f} s "
-      "-> {}",
+      "{} tracks at {:.0f} tracks/s, {} observations moved by {:.3f} px on average (kept back: "
+      "{} by the projection gate, {} by the consistency gate), {} points re-triangulated, {} BA "
+      "round(s) in {:.2f} s -> {}",
       refinement.num_tracks, refinement.TracksPerSecond(), refinement.num_observations_moved,
       refinement.mean_movement_px, refinement.num_rejected_far,
+      refinement.num_rejected_inconsistent,
       num_retriangulated, num_refiner_rounds, bundle_adjustment_seconds, after.Report());
 }
 

@@ -12,6 +12,7 @@
 
 #include <fmt/format.h>
 
+#include "densesfm/sfm/triangulation.h"
 #include "densesfm/util/error.h"
 
 namespace densesfm {
@@ -40,7 +41,45 @@ struct TrackResult {
   std::vector<ObservationRefinement> observations;
   bool refined = false;
   size_t num_rejected_far = 0;
+  size_t num_rejected_inconsistent = 0;
 };
+
+// See TrackRefinementOptions::max_track_inconsistency_px.
+void ApplyConsistencyGate(const Reconstruction& model, const Point3D& point, double max_error_px,
+                          TrackResult* result) {
+  std::vector<ObservationRefinement>& observations = result->observations;
+  std::vector<Rigid3d> poses;
+  std::vector<Eigen::Vector2d> normalized;
+  for (size_t k = 0; k < point.track.size(); ++k) {
+    const Image& image = model.GetImage(point.track[k].image_id);
+    poses.push_back(image.cam_from_world);
+    normalized.push_back(model.CameraOf(image).CamFromImg(observations[k].new_xy));
+  }
+  Eigen::Vector3d xyz;
+  const bool triangulated = TriangulateDlt(poses, normalized, &xyz);
+  std::vector<bool> revert(observations.size(), false);
+  bool revert_all = !triangulated;
+  for (size_t k = 0; k < observations.size() && !revert_all; ++k) {
+    if (observations[k].new_xy == observations[k].old_xy) continue;
+    const Image& image = model.GetImage(point.track[k].image_id);
+    Eigen::Vector2d projected;
+    revert[k] = !model.CameraOf(image).ProjectPoint(image.cam_from_world * xyz, &projected) ||
+                (projected - observations[k].new_xy).norm() > max_error_px;
+    revert_all = revert[k] && observations[k].is_reference;
+  }
+  result->refined = false;
+  for (size_t k = 0; k < observations.size(); ++k) {
+    ObservationRefinement& observation = observations[k];
+    if (observation.new_xy == observation.old_xy) continue;
+    if (revert_all || revert[k]) {
+      observation.new_xy = observation.old_xy;
+      observation.confidence = 0.0;
+      ++result->num_rejected_inconsistent;
+    } else {
+      result->refined = true;
+    }
+  }
+}
 
 }  // namespace
 
@@ -51,16 +90,17 @@ void TrackRefinementOptions::Check() const {
   DENSESFM_CHECK_OPTION("track refinement", min_confidence >= 0.0 && min_confidence <= 1.0);
   DENSESFM_CHECK_OPTION("track refinement", max_query_movement_px >= 0.0);
   DENSESFM_CHECK_OPTION("track refinement", max_distance_to_projection_px >= 0.0);
+  DENSESFM_CHECK_OPTION("track refinement", max_track_inconsistency_px >= 0.0);
   DENSESFM_CHECK_OPTION("track refinement", num_threads == -1 || num_threads >= 1);
 }
 
 std::string TrackRefinementStats::Report() const {
   return fmt::format(
-      "refined {}/{} tracks, moved {}/{} observations by {:.3f} px on average ({} moves kept "
-      "back by the projection gate), mean confidence {:.3f}, features {:.2f} s, matching {:.2f} s "
-      "({:.0f} tracks/s)",
+      "refined {}/{} tracks, moved {}/{} observations by {:.3f} px on average (moves kept back: "
+      "{} by the projection gate, {} by the consistency gate), mean confidence {:.3f}, features "
+      "{:.2f} s, matching {:.2f} s ({:.0f} tracks/s)",
       num_tracks_refined, num_tracks, num_observations_moved, num_observations, mean_movement_px,
-      num_rejected_far, mean_confidence, feature_seconds, match_seconds, TracksPerSecond());
+      num_rejected_far, num_rejected_inconsistent, mean_confidence, feature_seconds, match_seconds, TracksPerSecond());
 }
 
 FeatureMapSet ComputeFeatureMaps(const FeatureMapOptions& options, const ImageLoader& loader,
@@ -240,6 +280,9 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
         }
         result.refined = result.refined || accepted;
       }
+      if (result.refined && options.max_track_inconsistency_px > 0.0) {
+        ApplyConsistencyGate(model, point, options.max_track_inconsistency_px, &result);
+      }
       const size_t count = done.fetch_add(1) + 1;
       if (progress && (count % 1024 == 0 || count == point_ids.size())) {
         const std::lock_guard<std::mutex> lock(progress_mutex);
@@ -259,6 +302,7 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
   for (const TrackResult& result : results) {
     stats.num_tracks_refined += result.refined ? 1 : 0;
     stats.num_rejected_far += result.num_rejected_far;
+    stats.num_rejected_inconsistent += result.num_rejected_inconsistent;
     for (const ObservationRefinement& observation : result.observations) {
       ++stats.num_observations;
       if (!observation.is_reference && observation.confidence > 0.0) {

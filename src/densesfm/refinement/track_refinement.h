@@ -32,10 +32,16 @@ struct TrackRefinementOptions {
   // projection of the track's current 3D point keeps its previous xy (0: no
   // limit). After SfM the model already places each keypoint within about a
   // pixel; the training-free features, on weak texture and across wide view
-  // changes, otherwise land anywhere in the search window (measured on
+  // changes, can land anywhere in the search window (measured on
   // templeSparseRing: median 2.2 px moves of correct matches), and those
-  // moves would then drive bundle adjustment.
-  double max_distance_to_projection_px = 1.5;
+  // moves would then drive bundle adjustment. Loose, because a moved
+  // reference shifts the queries' targets too.
+  double max_distance_to_projection_px = 4.0;
+  // Consistency gate: the track is re-triangulated from its refined
+  // keypoints; a moved keypoint that reprojects farther than this keeps its
+  // previous xy, and all do when the reference is among them (0: off).
+  // Correct refinements agree on one 3D point; feature mismatches do not.
+  double max_track_inconsistency_px = 1.5;
   int num_threads = -1;  // -1: all OpenMP threads.
 
   void Check() const;
@@ -44,6 +50,7 @@ struct TrackRefinementOptions {
 struct TrackRefinementStats {
   size_t num_tracks = 0;             // Tracks with >= 2 observations.
   size_t num_rejected_far = 0;       // Refined positions kept back by the projection gate.
+  size_t num_rejected_inconsistent = 0;  // Moves undone by the consistency gate.
   size_t num_tracks_refined = 0;     // Tracks with at least one accepted query.
   size_t num_observations = 0;       // Observations of those tracks.
   size_t num_observations_moved = 0;

@@ -166,6 +166,47 @@ TEST(TrackRefinement, WritesModelAndReportsProgress) {
   EXPECT_EQ(model.NumObservations(), before.NumObservations());
 }
 
+TEST(TrackRefinement, GatesKeepKeypointsWhenFeaturesDisagree) {
+  // Exact tracks, but every view is described by another view's image, so
+  // the features cannot agree: ungated moves land anywhere in the window;
+  // the projection gate keeps every keypoint within its radius of the exact
+  // projection, and the consistency gate undoes most moves.
+  const Reconstruction gt = refinement_test::MakeGtTracks(Scene(), 60, 3, 5, 11);
+  std::vector<cv::Mat> images = refinement_test::ImagesById(Scene());
+  std::vector<cv::Mat> shuffled = images;
+  std::vector<image_t> ids;
+  for (image_t id = 0; id < images.size(); ++id) {
+    if (!images[id].empty()) ids.push_back(id);
+  }
+  for (size_t i = 0; i < ids.size(); ++i) shuffled[ids[i]] = images[ids[(i + 1) % ids.size()]];
+  const auto max_move = [&](double projection_gate, double consistency_gate,
+                            TrackRefinementStats* stats) {
+    TrackRefinementOptions options;
+    options.max_distance_to_projection_px = projection_gate;
+    options.max_track_inconsistency_px = consistency_gate;
+    Reconstruction model = gt;
+    *stats = RefineTracks(options, shuffled, &model);
+    double worst = 0.0;
+    for (const auto& [point_id, point] : model.Points3D()) {
+      for (const TrackElement& e : point.track) {
+        worst = std::max(worst, (model.GetImage(e.image_id).points2D[e.point2D_idx].xy -
+                                 gt.GetImage(e.image_id).points2D[e.point2D_idx].xy)
+                                    .norm());
+      }
+    }
+    return worst;
+  };
+  TrackRefinementStats ungated, projection, consistency;
+  EXPECT_GT(max_move(0.0, 0.0, &ungated), 3.0);
+  EXPECT_EQ(ungated.num_rejected_far + ungated.num_rejected_inconsistent, 0u);
+  EXPECT_LE(max_move(1.5, 0.0, &projection), 1.5 + 1e-9);
+  EXPECT_GT(projection.num_rejected_far, projection.num_observations / 4);
+  EXPECT_LT(projection.num_observations_moved, ungated.num_observations_moved);
+  max_move(0.0, 1.5, &consistency);
+  EXPECT_GT(consistency.num_rejected_inconsistent, ungated.num_observations_moved / 2);
+  EXPECT_LT(consistency.num_observations_moved, ungated.num_observations_moved / 2);
+}
+
 TEST(TrackRefinement, Throughput) {
   // Tracks of length 5 on 2 threads with precomputed features. The CPU time
   // is printed too: on a shared machine the wall clock mostly measures load.
