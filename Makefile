@@ -4,7 +4,7 @@ BUILD_DIR ?= build
 JOBS ?= $(shell nproc)
 CMAKE_FLAGS ?=
 
-.PHONY: all deps build test demo clean
+.PHONY: all deps build test sanitize fuzz demo clean
 
 all: build
 
@@ -22,6 +22,22 @@ test: DEPS_FLAGS += --torch
 test: CMAKE_FLAGS += -DDENSESFM_WITH_TORCH=ON
 test: build
 	cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS)
+
+# ASan + UBSan build of everything in build-asan, then all unit and CLI tests
+# (scripts/ci-sanitize.sh; docs/RELIABILITY.md lists what it excludes and why).
+SANITIZE_DIR ?= build-asan
+sanitize: deps
+	JOBS=$(JOBS) bash scripts/ci-sanitize.sh $(SANITIZE_DIR)
+
+# libFuzzer targets (clang from Debian via --extra) built in build-fuzz, each run
+# for FUZZ_SECONDS on a copy of its seed corpus; fails on any crash/leak/timeout.
+FUZZ_DIR ?= build-fuzz
+FUZZ_SECONDS ?= 60
+# (install-deps.sh is called here, not through `deps`, so that `make sanitize fuzz`
+# in one make run still gets clang.)
+fuzz:
+	bash scripts/install-deps.sh --extra
+	JOBS=$(JOBS) bash scripts/run-fuzzers.sh $(FUZZ_SECONDS) $(FUZZ_DIR)
 
 demo: build
 	bash scripts/demo.sh $(BUILD_DIR)/densesfm

@@ -4,9 +4,11 @@
 # 1. `densesfm synth` twice with one seed (and with 1 vs 2 OpenMP threads): every
 #    output file must be byte-identical.
 # 2. With --reconstruct: `densesfm reconstruct` on a small synthetic scene, twice with
-#    --threads 1 and once with --threads 2; the binary model (sparse/*.bin) and
-#    points.ply must be byte-identical. summary.json, logs/ and report.html hold
-#    timings and are not compared.
+#    --threads 1 and once with --threads 2; every output file (sparse/*.bin,
+#    sparse-txt/, points.ply, gaussians.ply, stages/) must be byte-identical; the
+#    differing ones are listed. summary.json, stages/*/stage.json, logs and
+#    report.html hold timings and are not compared. README.md ("Determinism") says
+#    what differs with 2 threads and why.
 set -euo pipefail
 prog="$(realpath "$1")"
 tmp="$(mktemp -d)"
@@ -25,19 +27,41 @@ diff -r "$tmp/s1" "$tmp/s3" >/dev/null || fail "synth: 1 and 2 threads differ"
 echo "synth: identical ($(find "$tmp/s1" -type f | wc -l) files)"
 
 if [ "${2:-}" = "--reconstruct" ]; then
-  OMP_NUM_THREADS=2 "$prog" synth --output "$tmp/scene" --num-images 5 --width 160 --height 120 \
-    --focal-length 150 --num-gt-points 500 --seed 3 >/dev/null
+  # 320x240 so that every pair passes the matcher's geometry gate (160x120 views
+  # keep too few SIFT matches); 500 instead of 6000 Gaussian-splatting iterations
+  # keep the three runs short without changing which code runs.
+  OMP_NUM_THREADS=2 "$prog" synth --output "$tmp/scene" --num-images 5 --width 320 --height 240 \
+    --orbit-arc 40 --supersampling 1 --num-gt-points 0 --seed 3 >/dev/null 2>&1
+  cat >"$tmp/config.json" <<'JSON'
+{"gaussians": {"num_iterations": 500, "densify_from": 100, "densify_interval": 100,
+               "densify_until": 400, "position_lr_max_steps": 500}}
+JSON
   run() {  # run OUTPUT THREADS
+    local start=$SECONDS
     "$prog" reconstruct --images "$tmp/scene/images" --output "$1" --threads "$2" --seed 1 \
-      >"$1.log" 2>&1 || { cat "$1.log" >&2; fail "reconstruct --threads $2 failed"; }
+      --config "$tmp/config.json" >"$1.log" 2>&1 ||
+      { cat "$1.log" >&2; fail "reconstruct --threads $2 failed"; }
+    echo "reconstruct --threads $2: $((SECONDS - start)) s, $(grep -o 'registered [0-9]* of [0-9]* images' "$1.log")"
   }
   run "$tmp/r1" 1
   run "$tmp/r2" 1
   run "$tmp/r3" 2
-  for f in sparse/cameras.bin sparse/images.bin sparse/points3D.bin points.ply; do
+  # Every output but the files that hold timings, peak memory or paths.
+  status=0
+  while IFS= read -r f; do
+    case "$f" in summary.json | report.html | logs/* | *.log | */stage.json) continue ;; esac
+    for other in r2 r3; do
+      [ -e "$tmp/$other/$f" ] || { echo "reconstruct: $f missing in $other"; status=1; continue; }
+      cmp -s "$tmp/r1/$f" "$tmp/$other/$f" ||
+        { echo "reconstruct: $f differs (r1 = 1 thread vs $other = $([ "$other" = r2 ] && echo 1 || echo 2) threads)"; status=1; }
+    done
+  done < <(cd "$tmp/r1" && find . -type f | sed 's|^\./||' | sort)
+  for f in sparse/cameras.bin sparse/images.bin sparse/points3D.bin points.ply gaussians.ply; do
     [ -s "$tmp/r1/$f" ] || fail "reconstruct: missing $f"
-    cmp -s "$tmp/r1/$f" "$tmp/r2/$f" || fail "reconstruct: $f differs between two 1-thread runs"
-    cmp -s "$tmp/r1/$f" "$tmp/r3/$f" || fail "reconstruct: $f differs between 1 and 2 threads"
   done
-  echo "reconstruct: identical binary model and points.ply with 1 and 2 threads"
+  if [ "$status" -ne 0 ]; then
+    trap - EXIT  # Keep the runs for inspection.
+    fail "reconstruct: outputs differ (listed above; runs kept in $tmp)"
+  fi
+  echo "reconstruct: every output file identical with 1 and 2 threads (timing files excepted)"
 fi

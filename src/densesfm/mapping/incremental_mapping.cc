@@ -1,6 +1,7 @@
 #include "densesfm/mapping/incremental_mapping.h"
 
 #include <algorithm>
+#include <cctype>
 #include <fstream>
 #include <map>
 #include <set>
@@ -41,6 +42,18 @@ Reconstruction ReadLargestModel(const std::filesystem::path& sparse_dir, size_t*
     if (model.Images().size() > best.Images().size()) best = std::move(model);
   }
   return best;
+}
+
+// COLMAP's pair list (matches_importer) splits lines at whitespace, so an image
+// name holding a space would be read as another, unknown image and silently
+// never register. Such images go into the database as "densesfm-image-<id>"
+// (COLMAP never opens the files: colours are not extracted) and get their real
+// names back when the model is read.
+std::string DatabaseName(const MappingImage& image) {
+  const bool has_space = std::any_of(image.name.begin(), image.name.end(), [](char c) {
+    return std::isspace(static_cast<unsigned char>(c)) != 0;
+  });
+  return has_space ? fmt::format("densesfm-image-{}", image.image_id) : image.name;
 }
 
 }  // namespace
@@ -90,7 +103,7 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
     db.BeginTransaction();
     for (const Camera& camera : cameras) db.WriteCamera(camera, prior_focal_length);
     for (const MappingImage& image : images) {
-      db.WriteImage(image.image_id, image.name, image.camera_id);
+      db.WriteImage(image.image_id, DatabaseName(image), image.camera_id);
       const auto it = quantized.keypoints.find(image.image_id);
       const std::vector<Eigen::Vector2f> empty;
       const auto& keypoints = it == quantized.keypoints.end() ? empty : it->second;
@@ -114,7 +127,8 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
     std::string text;
     for (size_t p = 0; p < pairs.size(); ++p) {
       if (static_cast<int>(quantized.matches[p].size()) < options.min_num_matches) continue;
-      text += by_id.at(pairs[p].image_id1)->name + " " + by_id.at(pairs[p].image_id2)->name + "\n";
+      text += DatabaseName(*by_id.at(pairs[p].image_id1)) + " " +
+              DatabaseName(*by_id.at(pairs[p].image_id2)) + "\n";
     }
     WriteFileAtomically(pairs_file, text);
     spdlog::info("COLMAP two-view verification of {} pairs", std::count(text.begin(), text.end(), '\n'));
@@ -150,6 +164,13 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
             log_file);
 
   result.model = ReadLargestModel(sparse_dir, &result.num_models);
+  for (const auto& [image_id, image] : result.model.Images()) {
+    const auto it = by_id.find(image_id);
+    if (it == by_id.end()) {
+      ThrowError("{}: COLMAP returned unknown image id {}", sparse_dir.string(), image_id);
+    }
+    result.model.GetImage(image_id).name = it->second->name;
+  }
   if (result.model.Images().empty()) {
     ThrowError("COLMAP registered no images ({} images, {} matched pairs); see {}", images.size(),
                pairs.size(), log_file.string());

@@ -100,6 +100,27 @@ TEST(IncrementalMapping, RegistersSyntheticSceneWithUnknownFocalLength) {
   EXPECT_TRUE(std::filesystem::exists(dir / "work" / "colmap.log"));
 }
 
+// COLMAP's pair list splits at whitespace; such names used to never register.
+TEST(IncrementalMapping, RegistersImagesWithSpacesInTheirNames) {
+  if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
+  const SyntheticProblem problem = MakeProblem(4, 800, 0.3);
+  const Camera guess = Camera::Create(1, CameraModelId::kSimpleRadial, 768, 640, 480);
+  std::vector<MappingImage> images;
+  for (const auto& [id, image] : problem.gt.Images()) {
+    images.push_back({id, (id % 2 ? "my photo " : "") + image.name, 1, 1.0});
+  }
+  const auto dir = testing::MakeScratchDir();
+  IncrementalMappingOptions options;
+  options.num_threads = 2;
+  const IncrementalMappingResult result = RunIncrementalMapping(
+      options, {guess}, /*prior_focal_length=*/false, images, problem.pairs, dir, dir / "work");
+  EXPECT_TRUE(result.unregistered_images.empty());
+  ASSERT_EQ(result.model.Images().size(), 4u);
+  for (const MappingImage& image : images) {
+    EXPECT_EQ(result.model.GetImage(image.image_id).name, image.name);
+  }
+}
+
 TEST(IncrementalMapping, FailsClearlyWhenNothingMatches) {
   if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
   const Camera guess = Camera::Create(1, CameraModelId::kSimpleRadial, 768, 640, 480);

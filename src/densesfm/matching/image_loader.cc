@@ -38,7 +38,9 @@ std::optional<MatchImage> LoadMatchImage(const std::filesystem::path& image_dir,
   const std::filesystem::path path = image_dir / name;
   cv::Mat raw;
   try {
-    raw = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+    // Not IMREAD_UNCHANGED: that ignores the EXIF orientation, which every
+    // other reader of the image (listing, colours, splatting) applies.
+    raw = cv::imread(path.string(), cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
   } catch (const cv::Exception& e) {
     spdlog::warn("{}: cannot decode image ({})", path.string(), e.what());
     return std::nullopt;

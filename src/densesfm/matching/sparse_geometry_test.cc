@@ -34,13 +34,7 @@ double Median(std::vector<double> v) {
 // The texture-poor orbit pair of synthetic_accuracy_test (4 % contrast):
 // with the old features it failed with 14 SIFT matches.
 SyntheticScene TexturePoorScene() {
-  SyntheticSceneOptions o;
-  o.num_images = 2;
-  o.width = 480;
-  o.height = 360;
-  o.focal_length = 450;
-  o.noise_sigma = 1.0;
-  o.seed = 11;
+  SyntheticSceneOptions o = test::TwoSyntheticViews();
   o.orbit_arc_degrees = 20;
   o.texture_contrast = 0.04;
   return GenerateSyntheticScene(o);

@@ -7,6 +7,7 @@
 
 #include "densesfm/matching/epipm.h"
 #include "densesfm/matching/sampling.h"
+#include "densesfm/matching/test_scenes.h"
 #include "densesfm/synth/synthetic_scene.h"
 
 namespace densesfm {
@@ -80,19 +81,9 @@ PairQuality Measure(const SyntheticSceneOptions& scene_options, const char* labe
   return q;
 }
 
-SyntheticSceneOptions TwoViews() {
-  SyntheticSceneOptions o;
-  o.num_images = 2;
-  o.width = 480;
-  o.height = 360;
-  o.focal_length = 450;
-  o.noise_sigma = 1.0;
-  o.seed = 11;
-  return o;
-}
 
 TEST(SyntheticAccuracy, TexturedOrbitPair) {
-  SyntheticSceneOptions o = TwoViews();
+  SyntheticSceneOptions o = test::TwoSyntheticViews();
   o.orbit_arc_degrees = 20;
   const PairQuality q = Measure(o, "orbit 20 deg");
   ASSERT_TRUE(q.ok);
@@ -106,7 +97,7 @@ TEST(SyntheticAccuracy, TexturedOrbitPair) {
 }
 
 TEST(SyntheticAccuracy, TexturedForwardPair) {
-  SyntheticSceneOptions o = TwoViews();
+  SyntheticSceneOptions o = test::TwoSyntheticViews();
   o.camera_path = SyntheticSceneOptions::CameraPath::kForward;
   o.forward_distance = 1.0;
   const PairQuality q = Measure(o, "forward 1.0");
@@ -124,7 +115,7 @@ TEST(SyntheticAccuracy, TexturedForwardPair) {
 }
 
 TEST(SyntheticAccuracy, TexturePoorPairIsReported) {
-  SyntheticSceneOptions o = TwoViews();
+  SyntheticSceneOptions o = test::TwoSyntheticViews();
   o.orbit_arc_degrees = 20;
   o.texture_contrast = 0.04;
   // SIFT may not find a geometry (then the pair fails cleanly). With the weak-

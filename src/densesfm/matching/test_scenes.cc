@@ -96,4 +96,15 @@ TestPair MakeCornerPair(cv::Size size, uint64_t seed) {
   return pair;
 }
 
+SyntheticSceneOptions TwoSyntheticViews() {
+  SyntheticSceneOptions o;
+  o.num_images = 2;
+  o.width = 480;
+  o.height = 360;
+  o.focal_length = 450;
+  o.noise_sigma = 1.0;
+  o.seed = 11;
+  return o;
+}
+
 }  // namespace densesfm::test

@@ -8,6 +8,8 @@
 #include <Eigen/Geometry>
 #include <opencv2/core.hpp>
 
+#include "densesfm/synth/synthetic_scene.h"
+
 namespace densesfm::test {
 
 struct TestPair {
@@ -28,5 +30,8 @@ cv::Mat ProceduralTexture(cv::Size size, uint64_t seed, double contrast = 1.0);
 TestPair MakeHomographyPair(cv::Size size, uint64_t seed);
 // Camera looking into a room corner, B rotated 8 deg and translated.
 TestPair MakeCornerPair(cv::Size size, uint64_t seed);
+// Two 480x360 views (f = 450, noise sigma 1) of the synthetic scene, for the
+// accuracy and geometry tests; callers set the arc and texture.
+SyntheticSceneOptions TwoSyntheticViews();
 
 }  // namespace densesfm::test

@@ -1,6 +1,7 @@
 #include "densesfm/pipeline/reconstruct.h"
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <fstream>
 #include <memory>
@@ -595,7 +596,23 @@ ReconstructResult RunReconstruct(const ReconstructOptions& options) {
 
   // Final products, each replaced atomically.
   WriteModelDir(model, output / "sparse", ModelFormat::kBinary);
-  WriteModelDir(model, output / "sparse-txt", ModelFormat::kText);
+  // COLMAP's text format splits images.txt at blanks, so a model with an image
+  // name holding whitespace exists only in binary (the run must not fail here).
+  std::string spaced_name;
+  for (const auto& [id, image] : model.Images()) {
+    if (std::any_of(image.name.begin(), image.name.end(),
+                    [](unsigned char c) { return std::isspace(c) != 0; })) {
+      spaced_name = image.name;
+    }
+  }
+  if (spaced_name.empty()) {
+    WriteModelDir(model, output / "sparse-txt", ModelFormat::kText);
+  } else {
+    spdlog::warn("sparse-txt not written: the COLMAP text format cannot hold image names "
+                 "with whitespace such as '{}'; sparse/ has the model",
+                 spaced_name);
+    RemoveAll(output / "sparse-txt");
+  }
   WritePly(output / "points.ply", PointCloudFromReconstruction(model));
   if (!config.skip_extension) {
     CopyFileAtomically(extended_stage.dir() / "gaussians.ply", output / "gaussians.ply");
