@@ -41,7 +41,12 @@ export LSAN_OPTIONS="suppressions=$supp/lsan.supp:print_suppressions=0"
 export OMP_WAIT_POLICY=passive
 
 # Tests excluded under ASan, with the reason (keep this list short):
-exclude="${CTEST_EXCLUDE:-}"
+# - GeneratesDefaultSceneQuickly asserts a CPU-time budget (2 s); ASan's
+#   instrumentation makes it ~4x slower (9 s measured), which says nothing
+#   about memory safety. It still runs in the Release suite.
+exclude="${CTEST_EXCLUDE-SyntheticScene\.GeneratesDefaultSceneQuickly}"
 cd "$build_dir"
+# reconstruct_test takes ~440 s under ASan on 2 cores, so the per-test limit is
+# well above the Release suite's.
 # shellcheck disable=SC2086
-ctest --output-on-failure -j "$jobs" --timeout 600 ${exclude:+-E "$exclude"} ${CTEST_ARGS:-}
+ctest --output-on-failure -j "$jobs" --timeout 1500 ${exclude:+-E "$exclude"} ${CTEST_ARGS:-}
