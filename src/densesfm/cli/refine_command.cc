@@ -139,9 +139,6 @@ void RegisterRefineCommand(CLI::App& app) {
                   "Refined keypoints reprojecting farther (px) from the re-triangulated track "
                   "keep their xy (0: off)")
       ->capture_default_str();
-  cmd->add_option("--max-movement", o.refinement.max_query_movement_px,
-                  "Queries that would move farther (px) keep their keypoint (0: no limit)")
-      ->capture_default_str();
   cmd->callback([args] { RunRefine(*args); });
 }
 

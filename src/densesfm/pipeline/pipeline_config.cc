@@ -203,7 +203,6 @@ void Visit(V& v, TrackRefinementOptions& o) {
   v.Nested("features", o.features);
   v("max_bag_size", o.max_bag_size);
   v("min_confidence", o.min_confidence);
-  v("max_query_movement_px", o.max_query_movement_px);
   v("max_distance_to_projection_px", o.max_distance_to_projection_px);
   v("max_track_inconsistency_px", o.max_track_inconsistency_px);
 }

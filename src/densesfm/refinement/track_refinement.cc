@@ -44,6 +44,13 @@ struct TrackResult {
   size_t num_rejected_inconsistent = 0;
 };
 
+// Pixel position of xyz in the image of a track element; false if behind it.
+bool ProjectInto(const Reconstruction& model, const TrackElement& element,
+                 const Eigen::Vector3d& xyz, Eigen::Vector2d* xy) {
+  const Image& image = model.GetImage(element.image_id);
+  return model.CameraOf(image).ProjectPoint(image.cam_from_world * xyz, xy);
+}
+
 // See TrackRefinementOptions::max_track_inconsistency_px.
 void ApplyConsistencyGate(const Reconstruction& model, const Point3D& point, double max_error_px,
                           TrackResult* result) {
@@ -61,9 +68,8 @@ void ApplyConsistencyGate(const Reconstruction& model, const Point3D& point, dou
   bool revert_all = !triangulated;
   for (size_t k = 0; k < observations.size() && !revert_all; ++k) {
     if (observations[k].new_xy == observations[k].old_xy) continue;
-    const Image& image = model.GetImage(point.track[k].image_id);
     Eigen::Vector2d projected;
-    revert[k] = !model.CameraOf(image).ProjectPoint(image.cam_from_world * xyz, &projected) ||
+    revert[k] = !ProjectInto(model, point.track[k], xyz, &projected) ||
                 (projected - observations[k].new_xy).norm() > max_error_px;
     revert_all = revert[k] && observations[k].is_reference;
   }
@@ -88,7 +94,6 @@ void TrackRefinementOptions::Check() const {
   features.Check();
   DENSESFM_CHECK_OPTION("track refinement", max_bag_size >= 2);
   DENSESFM_CHECK_OPTION("track refinement", min_confidence >= 0.0 && min_confidence <= 1.0);
-  DENSESFM_CHECK_OPTION("track refinement", max_query_movement_px >= 0.0);
   DENSESFM_CHECK_OPTION("track refinement", max_distance_to_projection_px >= 0.0);
   DENSESFM_CHECK_OPTION("track refinement", max_track_inconsistency_px >= 0.0);
   DENSESFM_CHECK_OPTION("track refinement", num_threads == -1 || num_threads >= 1);
@@ -100,7 +105,8 @@ std::string TrackRefinementStats::Report() const {
       "{} by the projection gate, {} by the consistency gate), mean confidence {:.3f}, features "
       "{:.2f} s, matching {:.2f} s ({:.0f} tracks/s)",
       num_tracks_refined, num_tracks, num_observations_moved, num_observations, mean_movement_px,
-      num_rejected_far, num_rejected_inconsistent, mean_confidence, feature_seconds, match_seconds, TracksPerSecond());
+      num_rejected_far, num_rejected_inconsistent, mean_confidence, feature_seconds,
+      match_seconds, TracksPerSecond());
 }
 
 FeatureMapSet ComputeFeatureMaps(const FeatureMapOptions& options, const ImageLoader& loader,
@@ -230,11 +236,8 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
       // Projection gate (see max_distance_to_projection_px).
       const auto near_projection = [&](size_t k, const Eigen::Vector2d& xy) {
         if (options.max_distance_to_projection_px <= 0.0) return true;
-        const Image& image = model.GetImage(point.track[k].image_id);
         Eigen::Vector2d projected;
-        if (!model.CameraOf(image).ProjectPoint(image.cam_from_world * point.xyz, &projected)) {
-          return false;
-        }
+        if (!ProjectInto(model, point.track[k], point.xyz, &projected)) return false;
         if ((projected - xy).norm() <= options.max_distance_to_projection_px) return true;
         ++result.num_rejected_far;
         return false;
@@ -263,10 +266,6 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
         for (size_t i = 0; i < bag.size(); ++i) {
           if (match.confidence[i] <= 0.0 || match.confidence[i] < options.min_confidence) continue;
           ObservationRefinement& observation = result.observations[bag[i]];
-          if (options.max_query_movement_px > 0.0 &&
-              (match.query_xy[i] - observation.old_xy).norm() > options.max_query_movement_px) {
-            continue;
-          }
           if (!near_projection(bag[i], match.query_xy[i])) continue;
           observation.new_xy = match.query_xy[i];
           observation.confidence = match.confidence[i];

@@ -25,9 +25,6 @@ struct TrackRefinementOptions {
   int max_bag_size = 16;  // Views per matching call, the reference included.
   // Query observations matched with a lower confidence keep their xy.
   double min_confidence = 0.0;
-  // A query whose refined position lies farther than this from its previous
-  // xy keeps the previous xy (0: any move inside the search window).
-  double max_query_movement_px = 0.0;
   // A refined position (query or reference) farther than this from the
   // projection of the track's current 3D point keeps its previous xy (0: no
   // limit). After SfM the model already places each keypoint within about a
