@@ -75,18 +75,26 @@ double RelativeRotationErrorDeg(const Reconstruction& gt, const Reconstruction& 
   return rel(gt, a, b).angularDistance(rel(est, a, b)) * 180.0 / M_PI;
 }
 
+// Maps the problem's pairs from COLMAP's default focal guess (1.2 x width),
+// logs and work files in dir.
+IncrementalMappingResult MapFromDefaultGuess(const SyntheticProblem& problem,
+                                             const std::vector<MappingImage>& images,
+                                             const std::filesystem::path& dir) {
+  const Camera guess = Camera::Create(1, CameraModelId::kSimpleRadial, 768, 640, 480);
+  IncrementalMappingOptions options;
+  options.num_threads = 2;
+  return RunIncrementalMapping(options, {guess}, /*prior_focal_length=*/false, images,
+                               problem.pairs, dir, dir / "work");
+}
+
 TEST(IncrementalMapping, RegistersSyntheticSceneWithUnknownFocalLength) {
   if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
   const SyntheticProblem problem = MakeProblem(6, 1500, 0.3);
   // Start from a wrong focal length (1.2 x width, COLMAP's default guess).
-  const Camera guess = Camera::Create(1, CameraModelId::kSimpleRadial, 768, 640, 480);
   std::vector<MappingImage> images;
   for (const auto& [id, image] : problem.gt.Images()) images.push_back({id, image.name, 1, 1.0});
   const auto dir = testing::MakeScratchDir();
-  IncrementalMappingOptions options;
-  options.num_threads = 2;
-  const IncrementalMappingResult result = RunIncrementalMapping(
-      options, {guess}, /*prior_focal_length=*/false, images, problem.pairs, dir, dir / "work");
+  const IncrementalMappingResult result = MapFromDefaultGuess(problem, images, dir);
   EXPECT_TRUE(result.unregistered_images.empty());
   ASSERT_EQ(result.model.Images().size(), 6u);
   EXPECT_GT(result.num_verified_pairs, 10u);
@@ -104,16 +112,12 @@ TEST(IncrementalMapping, RegistersSyntheticSceneWithUnknownFocalLength) {
 TEST(IncrementalMapping, RegistersImagesWithSpacesInTheirNames) {
   if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
   const SyntheticProblem problem = MakeProblem(4, 800, 0.3);
-  const Camera guess = Camera::Create(1, CameraModelId::kSimpleRadial, 768, 640, 480);
   std::vector<MappingImage> images;
   for (const auto& [id, image] : problem.gt.Images()) {
     images.push_back({id, (id % 2 ? "my photo " : "") + image.name, 1, 1.0});
   }
   const auto dir = testing::MakeScratchDir();
-  IncrementalMappingOptions options;
-  options.num_threads = 2;
-  const IncrementalMappingResult result = RunIncrementalMapping(
-      options, {guess}, /*prior_focal_length=*/false, images, problem.pairs, dir, dir / "work");
+  const IncrementalMappingResult result = MapFromDefaultGuess(problem, images, dir);
   EXPECT_TRUE(result.unregistered_images.empty());
   ASSERT_EQ(result.model.Images().size(), 4u);
   for (const MappingImage& image : images) {
