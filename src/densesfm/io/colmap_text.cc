@@ -167,10 +167,6 @@ void ReadPoints3D(const std::filesystem::path& path, Reconstruction* rec) {
   }
 }
 
-bool HasWhitespace(const std::string& text) {
-  return text.empty() || text.find_first_of(" \t\r\n\v\f") != std::string::npos;
-}
-
 std::string SerializeCameras(const Reconstruction& rec, const std::filesystem::path& path) {
   fmt::memory_buffer out;
   fmt::format_to(std::back_inserter(out),
@@ -210,7 +206,7 @@ std::string SerializeImages(const Reconstruction& rec, const std::filesystem::pa
   for (const image_t id : rec.Images().InsertionOrder()) {
     const Image& image = rec.Images().at(id);
     // COLMAP splits the pose line on blanks, so such a name could not be read back.
-    if (HasWhitespace(image.name)) {
+    if (image.name.empty() || ContainsWhitespace(image.name)) {
       ThrowError("{}: image {} name '{}' is empty or contains whitespace", path.string(), id,
                  image.name);
     }

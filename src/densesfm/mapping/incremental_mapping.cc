@@ -1,7 +1,6 @@
 #include "densesfm/mapping/incremental_mapping.h"
 
 #include <algorithm>
-#include <cctype>
 #include <fstream>
 #include <map>
 #include <set>
@@ -14,6 +13,7 @@
 #include "densesfm/mapping/colmap_process.h"
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
+#include "densesfm/util/string_util.h"
 
 namespace densesfm {
 namespace {
@@ -50,10 +50,7 @@ Reconstruction ReadLargestModel(const std::filesystem::path& sparse_dir, size_t*
 // (COLMAP never opens the files: colours are not extracted) and get their real
 // names back when the model is read.
 std::string DatabaseName(const MappingImage& image) {
-  const bool has_space = std::any_of(image.name.begin(), image.name.end(), [](char c) {
-    return std::isspace(static_cast<unsigned char>(c)) != 0;
-  });
-  return has_space ? fmt::format("densesfm-image-{}", image.image_id) : image.name;
+  return ContainsWhitespace(image.name) ? fmt::format("densesfm-image-{}", image.image_id) : image.name;
 }
 
 }  // namespace

@@ -1,7 +1,6 @@
 #include "densesfm/pipeline/reconstruct.h"
 
 #include <algorithm>
-#include <cctype>
 #include <chrono>
 #include <fstream>
 #include <memory>
@@ -600,10 +599,7 @@ ReconstructResult RunReconstruct(const ReconstructOptions& options) {
   // name holding whitespace exists only in binary (the run must not fail here).
   std::string spaced_name;
   for (const auto& [id, image] : model.Images()) {
-    if (std::any_of(image.name.begin(), image.name.end(),
-                    [](unsigned char c) { return std::isspace(c) != 0; })) {
-      spaced_name = image.name;
-    }
+    if (ContainsWhitespace(image.name)) spaced_name = image.name;
   }
   if (spaced_name.empty()) {
     WriteModelDir(model, output / "sparse-txt", ModelFormat::kText);

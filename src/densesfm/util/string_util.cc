@@ -40,6 +40,11 @@ std::vector<std::string> Split(std::string_view text, char separator) {
   return parts;
 }
 
+bool ContainsWhitespace(std::string_view text) {
+  return std::any_of(text.begin(), text.end(),
+                     [](char c) { return std::isspace(static_cast<unsigned char>(c)) != 0; });
+}
+
 bool StartsWith(std::string_view text, std::string_view prefix) {
   return text.substr(0, prefix.size()) == prefix;
 }

@@ -11,6 +11,8 @@ std::string_view Trim(std::string_view text);
 // Splits on runs of blanks (spaces/tabs); never returns empty tokens.
 std::vector<std::string> SplitWhitespace(std::string_view text);
 std::vector<std::string> Split(std::string_view text, char separator);
+// True if any character is a blank (space, tab, newline, ...).
+bool ContainsWhitespace(std::string_view text);
 bool StartsWith(std::string_view text, std::string_view prefix);
 bool EndsWith(std::string_view text, std::string_view suffix);
 std::string ToLower(std::string_view text);
