@@ -1,10 +1,10 @@
 densesfm_add_library(NAME densesfm_splatting
-  SRCS gaussians.cc rasterizer.cc raster_avx2.cc loss.cc trainer.cc visibility.cc track_extension.cc
+  SRCS gaussians.cc rasterizer.cc raster_avx2.cc loss.cc loss_avx2.cc trainer.cc visibility.cc track_extension.cc
   PUBLIC_DEPS densesfm_scene ${OpenCV_LIBS} OpenMP::OpenMP_CXX
   PRIVATE_DEPS nanoflann::nanoflann)
 # Only the kernels get AVX2/FMA; the rest stays portable and dispatches at run time.
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|i.86")
-  set_source_files_properties(raster_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+  set_source_files_properties(raster_avx2.cc loss_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
 endif()
 
 densesfm_add_test(NAME splatting_test

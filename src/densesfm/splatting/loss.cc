@@ -3,126 +3,183 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <type_traits>
 
+#include "densesfm/splatting/loss_kernels.h"
 #include "densesfm/splatting/raster_kernels.h"
+#include "densesfm/splatting/rasterizer.h"
 
 namespace densesfm {
 namespace {
 
-constexpr int kRadius = 5;  // 11 taps.
+using namespace loss_internal;
 
 template <typename T>
-std::array<T, 2 * kRadius + 1> Window() {
-  std::array<T, 2 * kRadius + 1> w{};
-  double sum = 0.0;
-  for (int i = -kRadius; i <= kRadius; ++i) sum += std::exp(-(i * i) / (2.0 * 1.5 * 1.5));
-  for (int i = -kRadius; i <= kRadius; ++i) {
-    w[i + kRadius] = static_cast<T>(std::exp(-(i * i) / (2.0 * 1.5 * 1.5)) / sum);
-  }
+const std::array<T, kTaps>& Window() {
+  static const std::array<T, kTaps> w = [] {
+    std::array<T, kTaps> k{};
+    double sum = 0.0;
+    for (int i = -kRadius; i <= kRadius; ++i) sum += std::exp(-(i * i) / (2.0 * 1.5 * 1.5));
+    for (int i = -kRadius; i <= kRadius; ++i) {
+      k[i + kRadius] = static_cast<T>(std::exp(-(i * i) / (2.0 * 1.5 * 1.5)) / sum);
+    }
+    return k;
+  }();
   return w;
 }
 
-// Separable blur with zero padding. The window is symmetric, so this is also
-// its own adjoint (used by the backward). Both passes run the taps in the
-// outer loop over a zero-padded row so the inner loop is a plain vectorisable
-// multiply-add; rows are split statically over threads (per-pixel results do
-// not depend on the thread count).
 template <typename T>
-void Blur(const std::vector<T>& in, int w, int h, std::vector<T>* tmp, std::vector<T>* out) {
-  static const auto k = Window<T>();
-  tmp->resize(in.size());
-  out->resize(in.size());
-#pragma omp parallel if (raster_internal::WorthParallel(in.size()))
-  {
-    std::vector<T> padded(static_cast<size_t>(w) + 2 * kRadius, T(0));
-#pragma omp for schedule(static)
-    for (int y = 0; y < h; ++y) {
-      const T* row = &in[static_cast<size_t>(y) * w];
-      std::copy(row, row + w, padded.begin() + kRadius);
-      T* dst = &(*tmp)[static_cast<size_t>(y) * w];
-      const T* src = padded.data();
-      for (int x = 0; x < w; ++x) dst[x] = k[0] * src[x];
-      for (int i = 1; i <= 2 * kRadius; ++i) {
-        const T kv = k[i];
-        const T* s = src + i;
-        for (int x = 0; x < w; ++x) dst[x] += kv * s[x];
+struct Kernels {
+  void (*blur_row_horizontal)(const T*, int, const T*, T*) = &BlurRowHorizontal<T, kGeneric>;
+  void (*accumulate_row)(const T*, T, int, T*) = &AccumulateRow<T, kGeneric>;
+  void (*ssim_row)(const T*, const T*, const T*, const T*, const T*, int, T*, T*, T*,
+                   T*) = &SsimRow<T, kGeneric>;
+  void (*gradient_row)(const T*, const T*, const T*, const T*, const T*, int, T, T,
+                       T*) = &GradientRow<T, kGeneric>;
+};
+
+template <typename T>
+const Kernels<T>& SelectKernels() {
+  static const Kernels<T> kernels = [] {
+    Kernels<T> k;
+    if constexpr (std::is_same_v<T, float>) {
+      const FloatKernels avx2 = Avx2FloatKernels();
+      if (avx2.blur_row_horizontal != nullptr && RasterizerHasAvx2()) {
+        k.blur_row_horizontal = avx2.blur_row_horizontal;
+        k.accumulate_row = avx2.accumulate_row;
+        k.ssim_row = avx2.ssim_row;
+        k.gradient_row = avx2.gradient_row;
       }
     }
-#pragma omp for schedule(static)
-    for (int y = 0; y < h; ++y) {
-      T* dst = &(*out)[static_cast<size_t>(y) * w];
-      for (int x = 0; x < w; ++x) dst[x] = T(0);
-      const int lo = std::max(-kRadius, -y), hi = std::min(kRadius, h - 1 - y);
-      for (int i = lo; i <= hi; ++i) {
-        const T kv = k[i + kRadius];
-        const T* src = &(*tmp)[static_cast<size_t>(y + i) * w];
-        for (int x = 0; x < w; ++x) dst[x] += kv * src[x];
-      }
-    }
-  }
+    return k;
+  }();
+  return kernels;
 }
 
-// SSIM sum over one channel plane; when grad is set, writes d(sum S)/dx.
+// Buffers reused across calls (one trainer calls this thousands of times).
 template <typename T>
-T SsimPlane(const std::vector<T>& x, const std::vector<T>& y, int w, int h, std::vector<T>* grad) {
+struct Workspace {
+  std::array<std::vector<T>, 5> horizontal;  // Row-blurred x, y, x², y², xy.
+  std::array<std::vector<T>, 3> d_ssim;      // dS/d(mu_x), dS/d(E[x²]), dS/d(E[xy]).
+  std::vector<double> row_ssim, row_l1;
+};
+
+// The whole loss on interleaved images in one parallel region. A separable
+// blur with zero padding is its own adjoint (the window is symmetric), so the
+// backward blurs the three per-pixel derivative maps the same way. Rows are
+// split statically and every per-pixel value is computed the same way for any
+// thread count; row sums are added in row order.
+template <typename T>
+double LossAndGradient(const std::vector<T>& x, const std::vector<T>& y, int width, int height,
+                       double lambda_dssim, std::vector<T>* d_x, double* ssim_sum) {
+  // thread_local so concurrent trainers do not share it; bound to a
+  // reference because inside the parallel region the name would denote each
+  // worker thread's own (empty) instance.
+  static thread_local Workspace<T> workspace;
+  Workspace<T>& ws = workspace;
+  const Kernels<T>& kern = SelectKernels<T>();
+  const auto& k = Window<T>();
+  const int row_len = kChannels * width;
   const size_t n = x.size();
-  std::vector<T> tmp, mx, my, sxx, syy, sxy, prod(n);
-  Blur(x, w, h, &tmp, &mx);
-  Blur(y, w, h, &tmp, &my);
-  for (size_t i = 0; i < n; ++i) prod[i] = x[i] * x[i];
-  Blur(prod, w, h, &tmp, &sxx);
-  for (size_t i = 0; i < n; ++i) prod[i] = y[i] * y[i];
-  Blur(prod, w, h, &tmp, &syy);
-  for (size_t i = 0; i < n; ++i) prod[i] = x[i] * y[i];
-  Blur(prod, w, h, &tmp, &sxy);
-  const T C1 = T(0.01 * 0.01), C2 = T(0.03 * 0.03);
-  std::vector<T> d_mu, d_xx, d_xy;
-  if (grad != nullptr) {
-    d_mu.resize(n);
-    d_xx.resize(n);
-    d_xy.resize(n);
+  for (auto& buf : ws.horizontal) buf.resize(n);
+  if (d_x != nullptr) {
+    for (auto& buf : ws.d_ssim) buf.resize(n);
+    d_x->resize(n);
   }
-  // Per-row sums added in row order: the total is independent of threads.
-  std::vector<double> row_sum(static_cast<size_t>(h), 0.0);
-#pragma omp parallel for schedule(static) if (raster_internal::WorthParallel(n))
-  for (int row = 0; row < h; ++row) {
-    double sum = 0.0;
-    for (size_t i = static_cast<size_t>(row) * w; i < static_cast<size_t>(row + 1) * w; ++i) {
-      const T mux = mx[i], muy = my[i];
-      const T A1 = T(2) * mux * muy + C1;
-      const T A2 = T(2) * (sxy[i] - mux * muy) + C2;
-      const T B1 = mux * mux + muy * muy + C1;
-      const T B2 = (sxx[i] - mux * mux) + (syy[i] - muy * muy) + C2;
-      const T S = A1 * A2 / (B1 * B2);
-      sum += S;
-      if (grad != nullptr) {
-        const T inv = T(1) / (B1 * B2);
-        d_mu[i] = T(2) * (muy * (A2 - A1) + mux * S * (B1 - B2)) * inv;
-        d_xx[i] = -S / B2;
-        d_xy[i] = T(2) * A1 * inv;
+  ws.row_ssim.assign(static_cast<size_t>(height), 0.0);
+  ws.row_l1.assign(static_cast<size_t>(height), 0.0);
+  const T l1_scale = static_cast<T>((1.0 - lambda_dssim) / static_cast<double>(n));
+  const T ssim_scale = static_cast<T>(-lambda_dssim / static_cast<double>(n));
+  auto row_of = [row_len](const std::vector<T>& v, int r) {
+    return v.data() + static_cast<size_t>(r) * row_len;
+  };
+  auto row_of_mut = [row_len](std::vector<T>& v, int r) {
+    return v.data() + static_cast<size_t>(r) * row_len;
+  };
+
+#pragma omp parallel if (raster_internal::WorthParallel(n / kChannels))
+  {
+    // Zero-padded input rows and vertical accumulators, per thread.
+    std::array<std::vector<T>, 5> padded, acc;
+    for (auto& p : padded) p.assign(static_cast<size_t>(row_len) + 2 * kRowPad, T(0));
+    for (auto& a : acc) a.resize(static_cast<size_t>(row_len));
+    std::vector<T> s_row(static_cast<size_t>(row_len));
+
+    auto blur_vertical = [&](int r, int num_maps) {
+      const int lo = std::max(-kRadius, -r), hi = std::min(kRadius, height - 1 - r);
+      for (int m = 0; m < num_maps; ++m) {
+        std::fill(acc[m].begin(), acc[m].end(), T(0));
+        for (int i = lo; i <= hi; ++i) {
+          kern.accumulate_row(row_of(ws.horizontal[m], r + i), k[i + kRadius], row_len,
+                              acc[m].data());
+        }
+      }
+    };
+
+#pragma omp for schedule(static)
+    for (int r = 0; r < height; ++r) {
+      const T* xr = row_of(x, r);
+      const T* yr = row_of(y, r);
+      T* p[5];
+      for (int m = 0; m < 5; ++m) p[m] = padded[m].data() + kRowPad;
+      for (int j = 0; j < row_len; ++j) {
+        p[0][j] = xr[j];
+        p[1][j] = yr[j];
+        p[2][j] = xr[j] * xr[j];
+        p[3][j] = yr[j] * yr[j];
+        p[4][j] = xr[j] * yr[j];
+      }
+      for (int m = 0; m < 5; ++m) {
+        kern.blur_row_horizontal(padded[m].data(), row_len, k.data(),
+                                 row_of_mut(ws.horizontal[m], r));
       }
     }
-    row_sum[static_cast<size_t>(row)] = sum;
-  }
-  double total = 0.0;
-  for (double v : row_sum) total += v;
-  if (grad != nullptr) {
-    std::vector<T> b_mu, b_xx, b_xy;
-    Blur(d_mu, w, h, &tmp, &b_mu);
-    Blur(d_xx, w, h, &tmp, &b_xx);
-    Blur(d_xy, w, h, &tmp, &b_xy);
-    grad->resize(n);
-    for (size_t i = 0; i < n; ++i) {
-      (*grad)[i] = b_mu[i] + T(2) * x[i] * b_xx[i] + y[i] * b_xy[i];
+
+#pragma omp for schedule(static)
+    for (int r = 0; r < height; ++r) {
+      blur_vertical(r, 5);
+      const bool grad = d_x != nullptr;
+      kern.ssim_row(acc[0].data(), acc[1].data(), acc[2].data(), acc[3].data(), acc[4].data(),
+                    row_len, s_row.data(), grad ? row_of_mut(ws.d_ssim[0], r) : nullptr,
+                    grad ? row_of_mut(ws.d_ssim[1], r) : nullptr,
+                    grad ? row_of_mut(ws.d_ssim[2], r) : nullptr);
+      double s = 0.0, l1 = 0.0;
+      const T* xr = row_of(x, r);
+      const T* yr = row_of(y, r);
+      for (int j = 0; j < row_len; ++j) {
+        s += s_row[j];
+        l1 += std::abs(xr[j] - yr[j]);
+      }
+      ws.row_ssim[r] = s;
+      ws.row_l1[r] = l1;
+    }
+
+    if (d_x != nullptr) {
+      // The forward's row blurs are no longer needed: reuse them.
+#pragma omp for schedule(static)
+      for (int r = 0; r < height; ++r) {
+        for (int m = 0; m < 3; ++m) {
+          std::copy_n(row_of(ws.d_ssim[m], r), row_len, padded[m].data() + kRowPad);
+          kern.blur_row_horizontal(padded[m].data(), row_len, k.data(),
+                                   row_of_mut(ws.horizontal[m], r));
+        }
+      }
+#pragma omp for schedule(static)
+      for (int r = 0; r < height; ++r) {
+        blur_vertical(r, 3);
+        kern.gradient_row(row_of(x, r), row_of(y, r), acc[0].data(), acc[1].data(),
+                          acc[2].data(), row_len, l1_scale, ssim_scale, row_of_mut(*d_x, r));
+      }
     }
   }
-  return static_cast<T>(total);
-}
-
-template <typename T>
-void SplitChannel(const std::vector<T>& img, int c, std::vector<T>* plane) {
-  plane->resize(img.size() / 3);
-  for (size_t i = 0; i < plane->size(); ++i) (*plane)[i] = img[3 * i + c];
+  double ssim = 0.0, l1 = 0.0;
+  for (int r = 0; r < height; ++r) {
+    ssim += ws.row_ssim[r];
+    l1 += ws.row_l1[r];
+  }
+  if (ssim_sum != nullptr) *ssim_sum = ssim;
+  const double dn = static_cast<double>(n);
+  return (1 - lambda_dssim) * l1 / dn + lambda_dssim * (1.0 - ssim / dn);
 }
 
 }  // namespace
@@ -130,42 +187,15 @@ void SplitChannel(const std::vector<T>& img, int c, std::vector<T>* plane) {
 template <typename T>
 T PhotometricLoss(const std::vector<T>& rendered, const std::vector<T>& target, int width,
                   int height, double lambda_dssim, std::vector<T>* d_rendered) {
-  const size_t n = rendered.size();
-  const T inv_n = T(1) / static_cast<T>(n);
-  const T l1_weight = T(1 - lambda_dssim);
-  double l1 = 0.0;
-  if (d_rendered != nullptr) d_rendered->resize(n);
-  for (size_t i = 0; i < n; ++i) {
-    const T d = rendered[i] - target[i];
-    l1 += std::abs(d);
-    if (d_rendered != nullptr) {
-      (*d_rendered)[i] = d > T(0) ? l1_weight * inv_n : (d < T(0) ? -l1_weight * inv_n : T(0));
-    }
-  }
-  double ssim = 0.0;
-  std::vector<T> px, py, g;
-  for (int c = 0; c < 3; ++c) {
-    SplitChannel(rendered, c, &px);
-    SplitChannel(target, c, &py);
-    ssim += SsimPlane(px, py, width, height, d_rendered != nullptr ? &g : nullptr);
-    if (d_rendered != nullptr) {
-      const T scale = -T(lambda_dssim) * inv_n;
-      for (size_t i = 0; i < g.size(); ++i) (*d_rendered)[3 * i + c] += scale * g[i];
-    }
-  }
-  return static_cast<T>((1 - lambda_dssim) * l1 / n + lambda_dssim * (1.0 - ssim / n));
+  return static_cast<T>(
+      LossAndGradient(rendered, target, width, height, lambda_dssim, d_rendered, nullptr));
 }
 
 template <typename T>
 T MeanSsim(const std::vector<T>& a, const std::vector<T>& b, int width, int height) {
   double ssim = 0.0;
-  std::vector<T> px, py;
-  for (int c = 0; c < 3; ++c) {
-    SplitChannel(a, c, &px);
-    SplitChannel(b, c, &py);
-    ssim += SsimPlane(px, py, width, height, static_cast<std::vector<T>*>(nullptr));
-  }
-  return static_cast<T>(ssim / a.size());
+  LossAndGradient(a, b, width, height, 1.0, static_cast<std::vector<T>*>(nullptr), &ssim);
+  return static_cast<T>(ssim / static_cast<double>(a.size()));
 }
 
 template float PhotometricLoss(const std::vector<float>&, const std::vector<float>&, int, int,

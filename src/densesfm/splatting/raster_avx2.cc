@@ -16,6 +16,14 @@ bool Avx2Compiled() { return true; }
 
 namespace {
 
+constexpr int kPrefetchDistance = 4;  // Tile entries ahead.
+
+// A 52-byte splat often straddles two cache lines.
+inline void Prefetch(const Splat<float>* s) {
+  __builtin_prefetch(s);
+  __builtin_prefetch(reinterpret_cast<const char*>(s) + sizeof(Splat<float>) - 1);
+}
+
 // exp for x in [-30, 0] (Cephes polynomial, ~1 ulp); inputs are clamped.
 inline __m256 Exp(__m256 x) {
   x = _mm256_max_ps(x, _mm256_set1_ps(-30.0f));
@@ -55,17 +63,27 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
   const __m256 min_alpha = _mm256_set1_ps(static_cast<float>(kMinAlpha));
   const __m256 min_T = _mm256_set1_ps(static_cast<float>(kMinTransmittance));
   for (int k = 0; k < count && active > 0; ++k) {
+    // Splats are visited in depth order, i.e. scattered in memory: without
+    // the prefetch a fifth of the time went to this load.
+    if (k + kPrefetchDistance < count) Prefetch(splats + ids[k + kPrefetchDistance]);
     const Splat<float>& s = splats[ids[k]];
-    const int ya = std::max(s.y0, tile.y0), yb = std::min(s.y1, tile.y0 + tile.h - 1);
-    const int xa = std::max(s.x0, tile.x0) - tile.x0, xb = std::min(s.x1, tile.x0 + tile.w - 1) - tile.x0;
-    if (ya > yb || xa > xb) continue;
+    int ya = std::max(s.y0, tile.y0), yb = std::min(s.y1, tile.y0 + tile.h - 1);
+    const int box_xa = std::max(s.x0, tile.x0), box_xb = std::min(s.x1, tile.x0 + tile.w - 1);
+    if (ya > yb || box_xa > box_xb) continue;
+    const AlphaSupport<float> support(s);
+    if (!support.Visible() || !support.Rows(s, &ya, &yb)) continue;
+    // Per-row spans only pay when the box covers both 8-lane halves.
+    const bool wide = (box_xa - tile.x0) / 8 != (box_xb - tile.x0) / 8;
     const __m256 u = _mm256_set1_ps(s.u), qa = _mm256_set1_ps(s.conic[0]);
     const __m256 qb = _mm256_set1_ps(s.conic[1]);
     const __m256 op = _mm256_set1_ps(s.opacity);
     const __m256 r = _mm256_set1_ps(s.rgb[0]), g = _mm256_set1_ps(s.rgb[1]), b = _mm256_set1_ps(s.rgb[2]);
     const __m256i kk = _mm256_set1_epi32(k + 1);
-    const int h0 = xa / 8, h1 = xb / 8;
     for (int y = ya; y <= yb; ++y) {
+      int row_xa = box_xa, row_xb = box_xb;
+      if (wide && !support.Columns(s, y, &row_xa, &row_xb)) continue;
+      const int xa = row_xa - tile.x0, xb = row_xb - tile.x0;
+      const int h0 = xa / 8, h1 = xb / 8;
       const float dyf = s.v - (static_cast<float>(y) + 0.5f);
       const __m256 dy = _mm256_set1_ps(dyf);
       const __m256 cdy2 = _mm256_set1_ps(-0.5f * s.conic[2] * dyf * dyf);
@@ -117,8 +135,9 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
 }
 
 void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
-                      const TileRect& tile, const float* final_T, const int32_t* last,
-                      const float* g_C, const float* bg, float* entry_grads) {
+                      uint32_t first_trainable, const TileRect& tile, const float* final_T,
+                      const int32_t* last, const float* g_C, const float* bg,
+                      float* entry_grads) {
   alignas(32) float T_cur[kTilePixels];
   alignas(32) float S[3][kTilePixels];
   alignas(32) float bg_term[kTilePixels];
@@ -139,20 +158,27 @@ void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count
   const __m256 max_alpha = _mm256_set1_ps(static_cast<float>(kMaxAlpha));
   const __m256 min_alpha = _mm256_set1_ps(static_cast<float>(kMinAlpha));
   for (int k = max_last - 1; k >= 0; --k) {
+    if (k >= kPrefetchDistance) Prefetch(splats + ids[k - kPrefetchDistance]);
     const Splat<float>& s = splats[ids[k]];
     __m256 acc[kSplatGradSize];
     for (__m256& a : acc) a = zero;
-    const int ya = std::max(s.y0, tile.y0), yb = std::min(s.y1, tile.y0 + tile.h - 1);
-    const int xa = std::max(s.x0, tile.x0) - tile.x0, xb = std::min(s.x1, tile.x0 + tile.w - 1) - tile.x0;
-    if (ya <= yb && xa <= xb) {
+    int ya = std::max(s.y0, tile.y0), yb = std::min(s.y1, tile.y0 + tile.h - 1);
+    const int box_xa = std::max(s.x0, tile.x0), box_xb = std::min(s.x1, tile.x0 + tile.w - 1);
+    const AlphaSupport<float> support(s);
+    const bool trainable = ids[k] >= first_trainable;
+    if (ya <= yb && box_xa <= box_xb && support.Visible() && support.Rows(s, &ya, &yb)) {
+      const bool wide = (box_xa - tile.x0) / 8 != (box_xb - tile.x0) / 8;
       const __m256 u = _mm256_set1_ps(s.u), qa = _mm256_set1_ps(s.conic[0]);
       const __m256 qb = _mm256_set1_ps(s.conic[1]), qc = _mm256_set1_ps(s.conic[2]);
       const __m256 op = _mm256_set1_ps(s.opacity);
       const __m256 r = _mm256_set1_ps(s.rgb[0]), g = _mm256_set1_ps(s.rgb[1]), b = _mm256_set1_ps(s.rgb[2]);
       const __m256i kk = _mm256_set1_epi32(k);
-      const __m256i xa_v = _mm256_set1_epi32(xa), xb_v = _mm256_set1_epi32(xb);
-      const int h0 = xa / 8, h1 = xb / 8;
       for (int y = ya; y <= yb; ++y) {
+        int row_xa = box_xa, row_xb = box_xb;
+        if (wide && !support.Columns(s, y, &row_xa, &row_xb)) continue;
+        const int xa = row_xa - tile.x0, xb = row_xb - tile.x0;
+        const __m256i xa_v = _mm256_set1_epi32(xa), xb_v = _mm256_set1_epi32(xb);
+        const int h0 = xa / 8, h1 = xb / 8;
         // Same arithmetic as ForwardTileAvx2, so alpha (and T) match it exactly.
         const float dyf = s.v - (static_cast<float>(y) + 0.5f);
         const __m256 dy = _mm256_set1_ps(dyf);
@@ -181,9 +207,16 @@ void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count
           const __m256 one_minus = _mm256_sub_ps(one, alpha);
           const __m256 inv = _mm256_div_ps(one, one_minus);
           const __m256 T_old = _mm256_load_ps(T_cur + base);
-          const __m256 T_new = _mm256_div_ps(T_old, one_minus);
+          const __m256 T_new = _mm256_mul_ps(T_old, inv);
           _mm256_store_ps(T_cur + base, _mm256_blendv_ps(T_old, T_new, mask));
           const __m256 w = _mm256_and_ps(mask, _mm256_mul_ps(alpha, T_new));
+          if (!trainable) {
+            // Fixed Gaussians only restore T and the colour behind them.
+            _mm256_store_ps(S[0] + base, _mm256_fmadd_ps(w, r, _mm256_load_ps(S[0] + base)));
+            _mm256_store_ps(S[1] + base, _mm256_fmadd_ps(w, g, _mm256_load_ps(S[1] + base)));
+            _mm256_store_ps(S[2] + base, _mm256_fmadd_ps(w, b, _mm256_load_ps(S[2] + base)));
+            continue;
+          }
           const __m256 gc0 = _mm256_load_ps(g_C + base);
           const __m256 gc1 = _mm256_load_ps(g_C + kTilePixels + base);
           const __m256 gc2 = _mm256_load_ps(g_C + 2 * kTilePixels + base);
@@ -233,9 +266,11 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
 }
 
 void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
-                      const TileRect& tile, const float* final_T, const int32_t* last,
-                      const float* g_C, const float* bg, float* entry_grads) {
-  BackwardTileScalar(splats, ids, count, tile, final_T, last, g_C, bg, entry_grads);
+                      uint32_t first_trainable, const TileRect& tile, const float* final_T,
+                      const int32_t* last, const float* g_C, const float* bg,
+                      float* entry_grads) {
+  BackwardTileScalar(splats, ids, count, first_trainable, tile, final_T, last, g_C, bg,
+                     entry_grads);
 }
 
 #endif

@@ -42,6 +42,45 @@ inline T Power(const Splat<T>& s, int x, int y, T* dx_out, T* dy_out) {
   return T(-0.5) * (s.conic[0] * dx * dx + s.conic[2] * dy * dy) - s.conic[1] * dx * dy;
 }
 
+// Tight culling: the pixels where a splat's alpha can reach kMinAlpha form
+// the ellipse 0.5 (a dx² + c dy²) + b dx dy <= log(255 opacity), usually much
+// smaller than its 3-sigma box. The kernels still test every pixel exactly;
+// these bounds only skip rows and 8-lane halves that would fail the test, so
+// they are padded (threshold and one pixel) to stay conservative under
+// rounding and never change a result.
+template <typename T>
+struct AlphaSupport {
+  T threshold = T(0);  // Padded log(255 opacity); < 0: the splat is invisible.
+  explicit AlphaSupport(const Splat<T>& s)
+      : threshold(std::log(T(1) / T(kMinAlpha) * s.opacity) + T(1e-3)) {}
+  bool Visible() const { return threshold >= T(0); }
+  // Narrows the row range [*y_lo, *y_hi] (pixel rows); false when empty.
+  bool Rows(const Splat<T>& s, int* y_lo, int* y_hi) const {
+    const T a = s.conic[0], b = s.conic[1], c = s.conic[2];
+    const T det = a * c - b * b;
+    if (!(a > T(0) && det > T(0))) return *y_lo <= *y_hi;  // Degenerate: no narrowing.
+    const T ext = std::sqrt(T(2) * a * threshold / det);
+    const T lo = std::floor(s.v - T(0.5) - ext) - T(1), hi = std::ceil(s.v - T(0.5) + ext) + T(1);
+    if (lo > T(*y_lo)) *y_lo = static_cast<int>(std::min(lo, T(*y_hi + 1)));
+    if (hi < T(*y_hi)) *y_hi = static_cast<int>(std::max(hi, T(*y_lo - 1)));
+    return *y_lo <= *y_hi;
+  }
+  // Narrows the column range [*x_lo, *x_hi] of pixel row y; false when empty.
+  bool Columns(const Splat<T>& s, int y, int* x_lo, int* x_hi) const {
+    const T a = s.conic[0], b = s.conic[1], c = s.conic[2];
+    if (!(a > T(0))) return *x_lo <= *x_hi;
+    const T dy = s.v - (T(y) + T(0.5));
+    const T disc = T(2) * a * threshold - dy * dy * (a * c - b * b);
+    if (!(disc >= T(0))) return false;
+    const T half = std::sqrt(disc) / a, centre = s.u + b * dy / a;
+    const T lo = std::floor(centre - half - T(0.5)) - T(1);
+    const T hi = std::ceil(centre + half - T(0.5)) + T(1);
+    if (lo > T(*x_lo)) *x_lo = static_cast<int>(std::min(lo, T(*x_hi + 1)));
+    if (hi < T(*x_hi)) *x_hi = static_cast<int>(std::max(hi, T(*x_lo - 1)));
+    return *x_lo <= *x_hi;
+  }
+};
+
 // Front-to-back compositing of one tile. T_buf/last are kTilePixels long,
 // C_buf 3 * kTilePixels (planar). Writes transmittance, colour, walk length.
 template <typename T>
@@ -57,9 +96,12 @@ void ForwardTileScalar(const Splat<T>* splats, const uint32_t* ids, int count,
   }
   for (int k = 0; k < count && active > 0; ++k) {
     const Splat<T>& s = splats[ids[k]];
-    const int ya = std::max(s.y0, tile.y0), yb = std::min(s.y1, tile.y0 + tile.h - 1);
-    const int xa = std::max(s.x0, tile.x0), xb = std::min(s.x1, tile.x0 + tile.w - 1);
+    int ya = std::max(s.y0, tile.y0), yb = std::min(s.y1, tile.y0 + tile.h - 1);
+    const AlphaSupport<T> support(s);
+    if (!support.Visible() || !support.Rows(s, &ya, &yb)) continue;
     for (int y = ya; y <= yb; ++y) {
+      int xa = std::max(s.x0, tile.x0), xb = std::min(s.x1, tile.x0 + tile.w - 1);
+      if (!support.Columns(s, y, &xa, &xb)) continue;
       for (int x = xa; x <= xb; ++x) {
         const int p = (y - tile.y0) * kTileSize + (x - tile.x0);
         if (done[p]) continue;
@@ -93,11 +135,12 @@ constexpr int kSplatGradSize = 9;
 // g_C the planar colour gradient. Writes the gradient of tile entry k (the
 // Gaussian ids[k]) to entry_grads[k * 9 + ...] for every k < count, so that
 // the caller can sum them per Gaussian in a fixed order (bit-exact results
-// for any thread count).
+// for any thread count). Entries of fixed Gaussians (id < first_trainable) get
+// zero gradients: nothing reads them.
 template <typename T>
 void BackwardTileScalar(const Splat<T>* splats, const uint32_t* ids, int count,
-                        const TileRect& tile, const T* final_T, const int32_t* last,
-                        const T* g_C, const T* bg, T* entry_grads) {
+                        uint32_t first_trainable, const TileRect& tile, const T* final_T,
+                        const int32_t* last, const T* g_C, const T* bg, T* entry_grads) {
   T T_cur[kTilePixels], S[3][kTilePixels], bg_term[kTilePixels];
   int max_last = 0;
   for (int p = 0; p < kTilePixels; ++p) {
@@ -112,9 +155,13 @@ void BackwardTileScalar(const Splat<T>* splats, const uint32_t* ids, int count,
   for (int k = max_last - 1; k >= 0; --k) {
     const Splat<T>& s = splats[ids[k]];
     T acc[kSplatGradSize] = {};
-    const int ya = std::max(s.y0, tile.y0), yb = std::min(s.y1, tile.y0 + tile.h - 1);
-    const int xa = std::max(s.x0, tile.x0), xb = std::min(s.x1, tile.x0 + tile.w - 1);
+    int ya = std::max(s.y0, tile.y0), yb = std::min(s.y1, tile.y0 + tile.h - 1);
+    const AlphaSupport<T> support(s);
+    const bool trainable = ids[k] >= first_trainable;
+    if (!support.Visible() || !support.Rows(s, &ya, &yb)) ya = yb + 1;
     for (int y = ya; y <= yb; ++y) {
+      int xa = std::max(s.x0, tile.x0), xb = std::min(s.x1, tile.x0 + tile.w - 1);
+      if (!support.Columns(s, y, &xa, &xb)) continue;
       for (int x = xa; x <= xb; ++x) {
         const int p = (y - tile.y0) * kTileSize + (x - tile.x0);
         if (k >= last[p]) continue;
@@ -128,6 +175,10 @@ void BackwardTileScalar(const Splat<T>* splats, const uint32_t* ids, int count,
         const T one_minus = T(1) - alpha;
         T_cur[p] /= one_minus;
         const T w = alpha * T_cur[p];
+        if (!trainable) {  // Fixed Gaussians only restore T and the colour behind them.
+          for (int c = 0; c < 3; ++c) S[c][p] += w * s.rgb[c];
+          continue;
+        }
         const T gc0 = g_C[p], gc1 = g_C[kTilePixels + p], gc2 = g_C[2 * kTilePixels + p];
         acc[6] += w * gc0;
         acc[7] += w * gc1;
@@ -159,8 +210,9 @@ void BackwardTileScalar(const Splat<T>* splats, const uint32_t* ids, int count,
 void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
                      const TileRect& tile, float* T_buf, float* C_buf, int32_t* last);
 void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
-                      const TileRect& tile, const float* final_T, const int32_t* last,
-                      const float* g_C, const float* bg, float* entry_grads);
+                      uint32_t first_trainable, const TileRect& tile, const float* final_T,
+                      const int32_t* last, const float* g_C, const float* bg,
+                      float* entry_grads);
 bool Avx2Compiled();
 
 }  // namespace densesfm::raster_internal

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <numeric>
 
 #include <omp.h>
@@ -80,6 +81,93 @@ TileRect TileOf(const RenderResult<T>& r, int tile) {
   return rect;
 }
 
+// Sorts Gaussian indices (ascending on input) by depth, ties by index.
+void SortByDepth(const std::vector<double>& depth, std::vector<uint32_t>* order) {
+  std::stable_sort(order->begin(), order->end(),
+                   [&](uint32_t a, uint32_t b) { return depth[a] < depth[b]; });
+}
+
+// float: LSD radix sort on the order-preserving bit pattern, 4 stable passes
+// of 8 bits (the comparison sort was 3 % of a training step). Stable, so
+// equal depths keep index order exactly like the comparison sort.
+void SortByDepth(const std::vector<float>& depth, std::vector<uint32_t>* order) {
+  const size_t n = order->size();
+  static thread_local std::vector<uint32_t> keys, keys_tmp, ids_tmp;
+  keys.resize(n);
+  keys_tmp.resize(n);
+  ids_tmp.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    uint32_t bits;
+    std::memcpy(&bits, &depth[(*order)[i]], sizeof bits);
+    keys[i] = bits ^ ((bits >> 31) != 0 ? 0xFFFFFFFFu : 0x80000000u);
+  }
+  uint32_t* key_in = keys.data();
+  uint32_t* key_out = keys_tmp.data();
+  uint32_t* id_in = order->data();
+  uint32_t* id_out = ids_tmp.data();
+  for (int shift = 0; shift < 32; shift += 8) {
+    size_t count[257] = {};
+    for (size_t i = 0; i < n; ++i) ++count[((key_in[i] >> shift) & 0xFF) + 1];
+    for (int b = 0; b < 256; ++b) count[b + 1] += count[b];
+    for (size_t i = 0; i < n; ++i) {
+      const size_t dst = count[(key_in[i] >> shift) & 0xFF]++;
+      key_out[dst] = key_in[i];
+      id_out[dst] = id_in[i];
+    }
+    std::swap(key_in, key_out);
+    std::swap(id_in, id_out);
+  }
+  // Four passes: the result is back in *order.
+}
+
+// Counting sort of the depth-ordered splats into per-tile lists. Each thread
+// takes a contiguous slice of the depth order and writes its entries after
+// those of lower threads in every tile, so the lists are in depth order and
+// identical for any thread count.
+template <typename T>
+void BinByTile(RenderResult<T>* r) {
+  const int num_tiles = r->tiles_x * r->tiles_y;
+  const std::vector<uint32_t>& order = r->depth_order;
+  const size_t n = order.size();
+  const int max_threads = WorthParallel(n) ? omp_get_max_threads() : 1;
+  static thread_local std::vector<uint32_t> counts_buffer;
+  std::vector<uint32_t>& counts = counts_buffer;  // [thread][tile], then write cursors.
+  counts.assign(static_cast<size_t>(max_threads) * num_tiles, 0);
+  r->tile_offsets.assign(static_cast<size_t>(num_tiles) + 1, 0);
+  auto for_each_tile = [r](const Splat<T>& s, auto&& f) {
+    for (int ty = s.y0 / kTileSize; ty <= s.y1 / kTileSize; ++ty) {
+      for (int tx = s.x0 / kTileSize; tx <= s.x1 / kTileSize; ++tx) f(ty * r->tiles_x + tx);
+    }
+  };
+#pragma omp parallel num_threads(max_threads) if (max_threads > 1)
+  {
+    const size_t nt = static_cast<size_t>(omp_get_num_threads());
+    const size_t t = static_cast<size_t>(omp_get_thread_num());
+    const size_t lo = n * t / nt, hi = n * (t + 1) / nt;
+    uint32_t* mine = counts.data() + t * num_tiles;
+    for (size_t k = lo; k < hi; ++k) for_each_tile(r->splats[order[k]], [&](int tile) { ++mine[tile]; });
+#pragma omp barrier
+#pragma omp single
+    {
+      uint32_t total = 0;
+      for (int tile = 0; tile < num_tiles; ++tile) {
+        r->tile_offsets[tile] = total;
+        for (size_t u = 0; u < nt; ++u) {
+          const uint32_t c = counts[u * num_tiles + tile];
+          counts[u * num_tiles + tile] = total;
+          total += c;
+        }
+      }
+      r->tile_offsets[num_tiles] = total;
+      r->tile_ids.resize(total);
+    }
+    for (size_t k = lo; k < hi; ++k) {
+      const uint32_t i = order[k];
+      for_each_tile(r->splats[i], [&](int tile) { r->tile_ids[mine[tile]++] = i; });
+    }
+  }
+}
+
 }  // namespace
 
 template <typename T>
@@ -99,36 +187,14 @@ void ProjectAndBin(const GaussiansT<T>& g, const RenderCamera<T>& cam,
                     static_cast<ProjectionState<T>*>(nullptr));
   }
   // Depth order (ties by index) once; the counting sort keeps it per tile.
-  std::vector<uint32_t> order;
-  order.reserve(n);
+  std::vector<uint32_t>& order = r->depth_order;
+  order.clear();
   for (size_t i = 0; i < n; ++i) {
     if (r->splats[i].x0 <= r->splats[i].x1) order.push_back(static_cast<uint32_t>(i));
   }
   r->num_visible = order.size();
-  std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) {
-    return r->depth[a] < r->depth[b] || (r->depth[a] == r->depth[b] && a < b);
-  });
-  const int num_tiles = r->tiles_x * r->tiles_y;
-  r->tile_offsets.assign(static_cast<size_t>(num_tiles) + 1, 0);
-  for (uint32_t i : order) {
-    const Splat<T>& s = r->splats[i];
-    for (int ty = s.y0 / kTileSize; ty <= s.y1 / kTileSize; ++ty) {
-      for (int tx = s.x0 / kTileSize; tx <= s.x1 / kTileSize; ++tx) {
-        ++r->tile_offsets[ty * r->tiles_x + tx + 1];
-      }
-    }
-  }
-  std::partial_sum(r->tile_offsets.begin(), r->tile_offsets.end(), r->tile_offsets.begin());
-  r->tile_ids.resize(r->tile_offsets.back());
-  std::vector<uint32_t> cursor(r->tile_offsets.begin(), r->tile_offsets.end() - 1);
-  for (uint32_t i : order) {
-    const Splat<T>& s = r->splats[i];
-    for (int ty = s.y0 / kTileSize; ty <= s.y1 / kTileSize; ++ty) {
-      for (int tx = s.x0 / kTileSize; tx <= s.x1 / kTileSize; ++tx) {
-        r->tile_ids[cursor[ty * r->tiles_x + tx]++] = i;
-      }
-    }
-  }
+  SortByDepth(r->depth, &order);
+  BinByTile(r);
 }
 
 template <typename T>
@@ -193,7 +259,12 @@ void RenderBackward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
   // result is bit-identical for any schedule and thread count.
   const size_t num_entries = r.tile_ids.size();
   const bool parallel = WorthParallel(num_entries);
-  std::vector<T> entry_grads(num_entries * kSplatGradSize);
+  const uint32_t first_trainable = static_cast<uint32_t>(g.num_fixed);
+  // Scratch kept between calls (thread_local: trainers may run concurrently).
+  // The tile kernels write every entry, so no zero-fill is needed.
+  static thread_local std::vector<T> entry_grads_buffer, splat_grads_buffer;
+  std::vector<T>& entry_grads = entry_grads_buffer;
+  entry_grads.resize(num_entries * kSplatGradSize);
   auto do_tile = [&](int tile) {
     const int count = static_cast<int>(r.tile_offsets[tile + 1] - r.tile_offsets[tile]);
     if (count == 0) return;
@@ -219,11 +290,13 @@ void RenderBackward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
     T* out = entry_grads.data() + static_cast<size_t>(r.tile_offsets[tile]) * kSplatGradSize;
     if constexpr (std::is_same_v<T, float>) {
       if (simd) {
-        BackwardTileAvx2(r.splats.data(), ids, count, rect, final_T, last, g_C, bg, out);
+        BackwardTileAvx2(r.splats.data(), ids, count, first_trainable, rect, final_T, last, g_C,
+                         bg, out);
         return;
       }
     }
-    BackwardTileScalar(r.splats.data(), ids, count, rect, final_T, last, g_C, bg, out);
+    BackwardTileScalar(r.splats.data(), ids, count, first_trainable, rect, final_T, last, g_C,
+                       bg, out);
   };
   if (settings.deterministic) {
 #pragma omp parallel for schedule(static) if (parallel)
@@ -234,7 +307,8 @@ void RenderBackward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
   }
   // Each thread owns a contiguous range of Gaussians and adds their entries
   // in tile order.
-  std::vector<T> splat_grads(n * kSplatGradSize, T(0));
+  std::vector<T>& splat_grads = splat_grads_buffer;
+  splat_grads.assign(n * kSplatGradSize, T(0));
 #pragma omp parallel if (parallel)
   {
     const size_t nt = static_cast<size_t>(omp_get_num_threads());

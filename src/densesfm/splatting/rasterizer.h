@@ -69,6 +69,7 @@ struct RenderResult {
   std::vector<T> depth;                 // Camera z per Gaussian.
   std::vector<uint32_t> tile_offsets;   // Per tile, into tile_ids; size num_tiles + 1.
   std::vector<uint32_t> tile_ids;       // Gaussian indices, depth-ordered per tile.
+  std::vector<uint32_t> depth_order;    // Visible Gaussians, nearest first.
   size_t num_visible = 0;               // Gaussians that survived culling.
   int tiles_x = 0, tiles_y = 0;
 };

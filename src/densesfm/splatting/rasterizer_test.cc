@@ -1,6 +1,7 @@
 #include "densesfm/splatting/rasterizer.h"
 
 #include <algorithm>
+#include <cmath>
 #include <numeric>
 #include <random>
 
@@ -263,6 +264,50 @@ TEST(Rasterizer, FixedGaussiansAreOpaqueAndGetNoGradients) {
   RenderBackward(g, cam, RenderSettings{}, r, std::vector<double>(r.color.size(), 1.0), &grads);
 }
 
+
+// The tight-culling bounds never drop a pixel whose alpha reaches 1/255:
+// random anisotropic splats of every opacity, every pixel of a large box.
+TEST(Rasterizer, AlphaSupportContainsEveryContributingPixel) {
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  int contributing = 0, skipped_by_bounds = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    Splat<float> s{};
+    s.u = 20.0f + 10.0f * u(rng);
+    s.v = 20.0f + 10.0f * u(rng);
+    // Covariance from random axes (0.3 to 8 px) and angle; conic = inverse.
+    const float sa = 0.3f + 7.7f * u(rng), sb = 0.3f + 7.7f * u(rng), th = 3.2f * u(rng);
+    const float c = std::cos(th), sn = std::sin(th);
+    const float xx = c * c * sa * sa + sn * sn * sb * sb, yy = sn * sn * sa * sa + c * c * sb * sb;
+    const float xy = c * sn * (sa * sa - sb * sb);
+    const float det = xx * yy - xy * xy;
+    s.conic[0] = yy / det;
+    s.conic[1] = -xy / det;
+    s.conic[2] = xx / det;
+    s.opacity = trial % 10 == 0 ? 0.003f : u(rng);
+    const raster_internal::AlphaSupport<float> support(s);
+    int y_lo = 0, y_hi = 60;
+    const bool rows = support.Visible() && support.Rows(s, &y_lo, &y_hi);
+    for (int y = 0; y <= 60; ++y) {
+      int x_lo = 0, x_hi = 60;
+      const bool row_ok = rows && y >= y_lo && y <= y_hi && support.Columns(s, y, &x_lo, &x_hi);
+      for (int x = 0; x <= 60; ++x) {
+        float dx, dy;
+        const float power = raster_internal::Power(s, x, y, &dx, &dy);
+        const float alpha = std::min(0.99f, s.opacity * std::exp(power));
+        const bool inside = row_ok && x >= x_lo && x <= x_hi;
+        if (power <= 0 && alpha >= static_cast<float>(raster_internal::kMinAlpha)) {
+          ++contributing;
+          EXPECT_TRUE(inside) << "trial " << trial << " pixel " << x << "," << y;
+        } else if (!inside) {
+          ++skipped_by_bounds;
+        }
+      }
+    }
+  }
+  EXPECT_GT(contributing, 10000);
+  EXPECT_GT(skipped_by_bounds, 100000);  // The bounds do cull.
+}
 
 // Float backward: the AVX2 kernel against the scalar one, and bit-identical
 // gradients for 1 and 2 threads.

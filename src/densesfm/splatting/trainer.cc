@@ -170,18 +170,17 @@ double GaussianTrainer::Step(int iteration) {
   settings.deterministic = options_.deterministic;
 
   auto t0 = std::chrono::steady_clock::now();
-  RenderResult<float> result;
+  RenderResult<float>& result = render_;
   RenderForward(gaussians_, view.camera, settings, &result);
   timings_.forward += Ms(t0);
   t0 = std::chrono::steady_clock::now();
-  std::vector<float> d_color;
   const double loss = PhotometricLoss(result.color, view.target, view.camera.width,
-                                      view.camera.height, options_.lambda_dssim, &d_color);
+                                      view.camera.height, options_.lambda_dssim, &d_color_);
   timings_.loss += Ms(t0);
   t0 = std::chrono::steady_clock::now();
   grads_.Zero();
-  std::vector<float> mean2d;
-  RenderBackward(gaussians_, view.camera, settings, result, d_color, &grads_, &mean2d);
+  std::vector<float>& mean2d = mean2d_;
+  RenderBackward(gaussians_, view.camera, settings, result, d_color_, &grads_, &mean2d);
   const size_t nf = gaussians_.num_fixed;
   for (size_t k = 0; k < mean2d.size(); ++k) {
     const Splat<float>& s = result.splats[nf + k];

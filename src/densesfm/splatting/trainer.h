@@ -107,6 +107,10 @@ class GaussianTrainer {
   std::vector<View> views_;
   double extent_ = 1.0;
   GaussianGradients<float> grads_, adam_m_, adam_v_;
+  // Per-step buffers kept between steps: reallocating them every iteration
+  // cost page faults and zero-fills worth ~20 % of a step.
+  RenderResult<float> render_;
+  std::vector<float> d_color_, mean2d_;
   std::vector<float> grad_accum_;   // Sum of per-view NDC mean-gradient norms.
   std::vector<int> grad_count_;
   std::vector<size_t> view_order_;

@@ -1,0 +1,16 @@
+// The loss row kernels compiled with -mavx2 -mfma (loss.cc dispatches only
+// when the CPU has both).
+#include "densesfm/splatting/loss_kernels.h"
+
+namespace densesfm::loss_internal {
+
+FloatKernels Avx2FloatKernels() {
+#if defined(__AVX2__) && defined(__FMA__)
+  return {&BlurRowHorizontal<float, kAvx2>, &AccumulateRow<float, kAvx2>, &SsimRow<float, kAvx2>,
+          &GradientRow<float, kAvx2>};
+#else
+  return {nullptr, nullptr, nullptr, nullptr};
+#endif
+}
+
+}  // namespace densesfm::loss_internal
