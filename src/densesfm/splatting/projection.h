@@ -136,16 +136,36 @@ void ProjectGaussian(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& ca
   const T mid = T(0.5) * (a + c);
   const T lambda = mid + std::sqrt(std::max(T(0.1), mid * mid - st->det));
   const T r = std::ceil(T(3) * std::sqrt(lambda));
-  // Pixel j's centre is j + 0.5; keep centres within [u - r, u + r].
+  // Pixel j's centre is j + 0.5; a Gaussian is in view when some centre lies
+  // within [u - r, u + r]² (the 3-sigma square, as in 3DGS).
   const T fx0 = std::ceil(s->u - r - T(0.5)), fx1 = std::floor(s->u + r - T(0.5));
   const T fy0 = std::ceil(s->v - r - T(0.5)), fy1 = std::floor(s->v + r - T(0.5));
   if (!(fx1 >= T(0) && fy1 >= T(0) && fx0 <= T(cam.width - 1) && fy0 <= T(cam.height - 1))) {
     return;
   }
-  s->x0 = static_cast<int32_t>(std::max(fx0, T(0)));
-  s->x1 = static_cast<int32_t>(std::min(fx1, T(cam.width - 1)));
-  s->y0 = static_cast<int32_t>(std::max(fy0, T(0)));
-  s->y1 = static_cast<int32_t>(std::min(fy1, T(cam.height - 1)));
+  // The pixels it is drawn on: that square cut to the bounding box of the
+  // ellipse where alpha can reach 1/255 (Mahalanobis² 2 t, t = log(255
+  // opacity); per-axis extents sqrt(2 t Sigma_xx), sqrt(2 t Sigma_yy)).
+  // Everything cut off fails the kernels' alpha test anyway, so results are
+  // unchanged; low-opacity and elongated Gaussians touch far fewer tiles.
+  const T t = std::max(std::log(T(255) * s->opacity) + T(1e-3), T(0));
+  const T ex = std::min(r, std::sqrt(T(2) * t * a) * T(1.001) + T(1e-3));
+  const T ey = std::min(r, std::sqrt(T(2) * t * c) * T(1.001) + T(1e-3));
+  const T W1 = T(cam.width - 1), H1 = T(cam.height - 1);
+  T tx0 = std::max(std::ceil(s->u - ex - T(0.5)), T(0));
+  T tx1 = std::min(std::floor(s->u + ex - T(0.5)), W1);
+  T ty0 = std::max(std::ceil(s->v - ey - T(0.5)), T(0));
+  T ty1 = std::min(std::floor(s->v + ey - T(0.5)), H1);
+  if (!(tx0 <= tx1 && ty0 <= ty1)) {
+    // Nothing visible on any pixel, but still in view (densification counts
+    // it): one pixel, which the alpha test then skips.
+    tx0 = tx1 = std::clamp(std::floor(s->u), T(0), W1);
+    ty0 = ty1 = std::clamp(std::floor(s->v), T(0), H1);
+  }
+  s->x0 = static_cast<int32_t>(tx0);
+  s->x1 = static_cast<int32_t>(tx1);
+  s->y0 = static_cast<int32_t>(ty0);
+  s->y1 = static_cast<int32_t>(ty1);
 }
 
 // Chains the splat gradients sg (du, dv, dQ00, dQ01, dQ11, d_opacity,
