@@ -209,6 +209,7 @@ TEST(Report, RejectsBadSummaryNamingFileAndKey) {
     ExpectErrorContaining([&] { WriteReport(path, model, out); }, path.string());
   };
   bad("{\"points\": ", "not valid JSON");
+  bad("{\"points\": 1e999}", "not valid JSON");  // Overflow: out_of_range, not parse_error.
   bad("[1, 2]", "JSON object");
   bad(R"({"stages": 3})", "'stages'");
   bad(R"({"stages": [{"name": "a", "wall_seconds": "long"}]})", "'stages[0].wall_seconds'");

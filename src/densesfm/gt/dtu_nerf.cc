@@ -126,7 +126,7 @@ void AppendNerfViews(const std::filesystem::path& file, const GtImportOptions& o
   nlohmann::json root;
   try {
     root = nlohmann::json::parse(ReadFileToString(file));
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // parse_error, out_of_range (overflow)
     ThrowError("{}: invalid JSON: {}", path, e.what());
   }
   if (!root.is_object() || !root.contains("frames") || !root["frames"].is_array()) {

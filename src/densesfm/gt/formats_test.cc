@@ -366,6 +366,9 @@ TEST(GtNerf, ExplicitIntrinsicsAndErrors) {
 
   WriteText(dir / "bad.json", "{\"frames\": [ {\"file_path\": ");
   ExpectError([&] { ImportNerf(dir / "bad.json", GtImportOptions()); }, "bad.json: invalid JSON");
+  WriteText(dir / "overflow.json", "{\"w\": 1e999, \"frames\": []}");  // out_of_range, not parse_error
+  ExpectError([&] { ImportNerf(dir / "overflow.json", GtImportOptions()); },
+              "overflow.json: invalid JSON");
   WriteText(dir / "nofocal.json", R"({"w": 2, "h": 2, "frames": [{"file_path": "a.png",
     "transform_matrix": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]})");
   ExpectError([&] { ImportNerf(dir / "nofocal.json", GtImportOptions()); },

@@ -403,8 +403,9 @@ void ApplyPipelineConfigFile(const std::filesystem::path& path, PipelineConfig* 
   json parsed;
   try {
     parsed = json::parse(text);
-  } catch (const json::parse_error& e) {
-    // nlohmann reports "[json.exception.parse_error.101] parse error at line L, column C: ...".
+  } catch (const json::exception& e) {
+    // parse_error, or out_of_range for a number that overflows a double (found
+    // by fuzz_pipeline_config). nlohmann reports "[json.exception.parse_error.101] parse error at line L, column C: ...".
     std::string what = e.what();
     const size_t pos = what.find("] ");
     ThrowError("{}: invalid JSON: {}", path.string(),

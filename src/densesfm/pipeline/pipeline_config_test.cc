@@ -98,6 +98,17 @@ TEST(PipelineConfig, FileErrorsNameTheFile) {
     EXPECT_NE(std::string(e.what()).find("line 2"), std::string::npos) << e.what();
   }
   EXPECT_THROW(ApplyPipelineConfigFile(dir / "missing.json", &config), Error);
+  // Regression (fuzz_pipeline_config): a number too large for a double made
+  // nlohmann throw out_of_range, which escaped as an uncaught exception.
+  WriteFileAtomically(dir / "overflow.json", "{\"gaussians\": {\"num_iterations\": 3e3233}}");
+  try {
+    ApplyPipelineConfigFile(dir / "overflow.json", &config);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("overflow.json: invalid JSON: number overflow"),
+              std::string::npos)
+        << e.what();
+  }
   WriteFileAtomically(dir / "ok.json", R"({"gaussians": {"num_iterations": 10}})");
   ApplyPipelineConfigFile(dir / "ok.json", &config);
   EXPECT_EQ(config.gaussians.num_iterations, 10);

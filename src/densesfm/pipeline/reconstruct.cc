@@ -61,7 +61,7 @@ double SecondsSince(std::chrono::steady_clock::time_point start) {
 json ReadJsonFile(const fs::path& path) {
   try {
     return json::parse(ReadFileToString(path));
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, out_of_range (overflow)
     ThrowError("{}: invalid JSON ({})", path.string(), e.what());
   }
 }

@@ -53,7 +53,7 @@ class SummaryReader {
     const std::string text = ReadFileToString(path);
     try {
       raw_ = json::parse(text);
-    } catch (const json::parse_error& e) {
+    } catch (const json::exception& e) {  // parse_error, out_of_range (overflow)
       ThrowError("{}: not valid JSON ({})", name_, e.what());
     }
     if (!raw_.is_object()) ThrowError("{}: expected a JSON object at the top level", name_);

@@ -130,22 +130,35 @@ void BinByTile(RenderResult<T>* r) {
   const std::vector<uint32_t>& order = r->depth_order;
   const size_t n = order.size();
   const int max_threads = WorthParallel(n) ? omp_get_max_threads() : 1;
+  // Tile rectangles in depth order, gathered once: reading the splats in depth
+  // order is a cache miss per splat (prefetched here), twice without this.
+  struct TileSpan {
+    uint16_t tx0, ty0, tx1, ty1;
+  };
+  static thread_local std::vector<TileSpan> spans_buffer;
   static thread_local std::vector<uint32_t> counts_buffer;
+  std::vector<TileSpan>& spans = spans_buffer;
   std::vector<uint32_t>& counts = counts_buffer;  // [thread][tile], then write cursors.
+  spans.resize(n);
   counts.assign(static_cast<size_t>(max_threads) * num_tiles, 0);
   r->tile_offsets.assign(static_cast<size_t>(num_tiles) + 1, 0);
-  auto for_each_tile = [r](const Splat<T>& s, auto&& f) {
-    for (int ty = s.y0 / kTileSize; ty <= s.y1 / kTileSize; ++ty) {
-      for (int tx = s.x0 / kTileSize; tx <= s.x1 / kTileSize; ++tx) f(ty * r->tiles_x + tx);
-    }
-  };
 #pragma omp parallel num_threads(max_threads) if (max_threads > 1)
   {
     const size_t nt = static_cast<size_t>(omp_get_num_threads());
     const size_t t = static_cast<size_t>(omp_get_thread_num());
     const size_t lo = n * t / nt, hi = n * (t + 1) / nt;
     uint32_t* mine = counts.data() + t * num_tiles;
-    for (size_t k = lo; k < hi; ++k) for_each_tile(r->splats[order[k]], [&](int tile) { ++mine[tile]; });
+    constexpr size_t kAhead = 8;
+    for (size_t k = lo; k < hi; ++k) {
+      if (k + kAhead < hi) __builtin_prefetch(&r->splats[order[k + kAhead]].x0);
+      const Splat<T>& s = r->splats[order[k]];
+      TileSpan& span = spans[k];
+      span = {static_cast<uint16_t>(s.x0 / kTileSize), static_cast<uint16_t>(s.y0 / kTileSize),
+              static_cast<uint16_t>(s.x1 / kTileSize), static_cast<uint16_t>(s.y1 / kTileSize)};
+      for (int ty = span.ty0; ty <= span.ty1; ++ty) {
+        for (int tx = span.tx0; tx <= span.tx1; ++tx) ++mine[ty * r->tiles_x + tx];
+      }
+    }
 #pragma omp barrier
 #pragma omp single
     {
@@ -162,8 +175,12 @@ void BinByTile(RenderResult<T>* r) {
       r->tile_ids.resize(total);
     }
     for (size_t k = lo; k < hi; ++k) {
-      const uint32_t i = order[k];
-      for_each_tile(r->splats[i], [&](int tile) { r->tile_ids[mine[tile]++] = i; });
+      const TileSpan span = spans[k];
+      for (int ty = span.ty0; ty <= span.ty1; ++ty) {
+        for (int tx = span.tx0; tx <= span.tx1; ++tx) {
+          r->tile_ids[mine[ty * r->tiles_x + tx]++] = order[k];
+        }
+      }
     }
   }
 }
