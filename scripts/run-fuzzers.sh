@@ -47,7 +47,8 @@ for name in $fuzzers; do
   cp "$root/fuzz/corpus/$name"/* "$work/corpus/" 2>/dev/null || true
   # Seeds are < 1 KB; 64 KB leaves room for growth without slow huge inputs.
   # -close_fd_mask=1 silences the readers' log lines on stdout.
-  "$bin" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len=65536 \
+  # A fixed seed (FUZZ_SEED) makes CI runs repeatable up to the time limit.
+  "$bin" -seed="${FUZZ_SEED:-1}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len=65536 \
     -close_fd_mask=1 -print_final_stats=1 -artifact_prefix="$work/" "$work/corpus" \
     >"$work/log" 2>&1
   rc=$?

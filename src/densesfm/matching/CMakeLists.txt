@@ -31,3 +31,8 @@ if(DENSESFM_BUILD_BENCHMARKS)
   target_compile_options(match_pair PRIVATE ${DENSESFM_WARNING_FLAGS})
   target_link_libraries(match_pair PRIVATE densesfm_matching)
 endif()
+
+# Test-set builder for bench/memory.sh (small; always built, like splatting_bench).
+add_executable(make_large_scene ${PROJECT_SOURCE_DIR}/bench/make_large_scene.cc)
+target_compile_options(make_large_scene PRIVATE ${DENSESFM_WARNING_FLAGS})
+target_link_libraries(make_large_scene PRIVATE ${OpenCV_LIBS})
