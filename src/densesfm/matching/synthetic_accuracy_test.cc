@@ -2,6 +2,10 @@
 // precision of verified matches (within 1 / 3 px) and coverage of covisible
 // pixels, on orbit, forward-motion and texture-poor pairs.
 
+#include <algorithm>
+#include <array>
+#include <string>
+
 #include <gtest/gtest.h>
 #include <spdlog/spdlog.h>
 
@@ -20,6 +24,10 @@ struct PairQuality {
   // share of those within 3 px.
   double coverage = 0, coverage_ba = 0;
   double coverage_precision3 = 0, coverage_ba_precision3 = 0;
+  // Calibration: cells with certainty in [k/10, (k+1)/10), both directions,
+  // and how many of them are within 3 px (a cell warped onto a hidden surface
+  // or outside the other image counts as wrong).
+  std::array<size_t, 10> cert_cells{}, cert_within3{};
   bool ok = false;
 };
 
@@ -62,6 +70,13 @@ PairQuality Measure(const SyntheticSceneOptions& scene_options, const char* labe
       for (int i = 0; i < grid.width; ++i) {
         const cv::Point2d p = ab ? warp.GridToOriginalA(i, j) : warp.GridToOriginalB(i, j);
         const auto gt = scene.Correspondence(from, to, Eigen::Vector2d(p.x, p.y));
+        const float c = cert.at<float>(j, i);
+        if (c > 0.f) {
+          const int bin = std::min(9, static_cast<int>(c * 10.f));
+          const cv::Vec2f x = w.at<cv::Vec2f>(j, i);
+          ++q.cert_cells[bin];
+          q.cert_within3[bin] += gt && (Eigen::Vector2d(x[0], x[1]) - *gt).norm() <= 3.0;
+        }
         if (!gt) continue;
         ++covisible;
         if (cert.at<float>(j, i) < matcher.SampleThreshold()) continue;
@@ -130,6 +145,52 @@ TEST(SyntheticAccuracy, TexturePoorPairIsReported) {
     EXPECT_GE(q.coverage_precision3, 0.6);
     EXPECT_GE(q.coverage_ba_precision3, 0.65);
   }
+}
+
+// Certainty should mean "probability of being within 3 px" (issue 3). Pooled
+// over a textured orbit pair, a forward-motion pair and a texture-poor pair,
+// measured (table in docs/BENCHMARKS.md): the top decile holds 87 % of the
+// cells and 94 % of them are within 3 px, the lowest decile 5 %; the middle
+// deciles are over-confident (0.5-0.9 holds 33-60 % correct cells, mostly
+// smooth wrong warps on the texture-poor pair). So certainty ranks
+// correctness and the top is calibrated, the middle is not yet; these
+// assertions pin what holds.
+TEST(SyntheticAccuracy, CertaintyRanksCorrectness) {
+  std::array<size_t, 10> cells{}, within3{};
+  auto add = [&](const PairQuality& q) {
+    for (int k = 0; k < 10; ++k) {
+      cells[k] += q.cert_cells[k];
+      within3[k] += q.cert_within3[k];
+    }
+  };
+  add(Measure(test::TwoSyntheticViews(), "calibration: textured orbit"));
+  SyntheticSceneOptions forward = test::TwoSyntheticViews();
+  forward.camera_path = SyntheticSceneOptions::CameraPath::kForward;
+  forward.forward_distance = 1.0;
+  add(Measure(forward, "calibration: forward"));
+  SyntheticSceneOptions poor = test::TwoSyntheticViews();
+  poor.orbit_arc_degrees = 20;
+  poor.texture_contrast = 0.04;
+  add(Measure(poor, "calibration: texture-poor"));
+  std::string table = "certainty bin | cells | within 3 px\n";
+  auto share = [&](int lo, int hi) {  // Bins [lo, hi).
+    size_t n = 0, good = 0;
+    for (int k = lo; k < hi; ++k) {
+      n += cells[k];
+      good += within3[k];
+    }
+    return n ? static_cast<double>(good) / n : 0.0;
+  };
+  for (int k = 0; k < 10; ++k) {
+    table += fmt::format("[{:.1f}, {:.1f}) | {} | {:.3f}\n", k / 10.0, (k + 1) / 10.0, cells[k],
+                         share(k, k + 1));
+  }
+  spdlog::info("certainty calibration (synthetic, pooled):\n{}", table);
+  ASSERT_GT(cells[9], 10000u);
+  EXPECT_GE(share(9, 10), 0.9);
+  EXPECT_LE(share(0, 1), 0.15);
+  EXPECT_GT(share(5, 9), share(0, 5));
+  EXPECT_GT(share(9, 10), share(5, 9) + 0.2);
 }
 
 }  // namespace
