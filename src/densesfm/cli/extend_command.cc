@@ -178,6 +178,9 @@ void RegisterExtendCommand(CLI::App& app) {
   cmd->add_option("--output", args->output, "Output COLMAP binary model directory")->required();
   GaussianTrainerOptions& o = args->trainer;
   cmd->add_option("--iterations", o.num_iterations, "Training iterations")->capture_default_str();
+  cmd->add_option("--train-max-size", o.max_image_size,
+                  "Cap on the longest training side in pixels (0: none)")
+      ->capture_default_str();
   cmd->add_option("--train-scale", o.resolution_scale, "Training resolution factor in (0, 1]")
       ->capture_default_str();
   cmd->add_option("--gaussians-ply", args->gaussians_ply, "Also write the trained 3DGS .ply");

@@ -125,6 +125,7 @@ template <typename V>
 void Visit(V& v, GaussianTrainerOptions& o) {
   v("num_iterations", o.num_iterations);
   v("resolution_scale", o.resolution_scale);
+  v("max_image_size", o.max_image_size);
   v("max_sh_degree", o.max_sh_degree);
   v("sh_degree_interval", o.sh_degree_interval);
   v("lambda_dssim", o.lambda_dssim);

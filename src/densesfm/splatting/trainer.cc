@@ -18,6 +18,7 @@ void GaussianTrainerOptions::Check() const {
   const char* name = "gaussian trainer";
   DENSESFM_CHECK_OPTION(name, num_iterations >= 0);
   DENSESFM_CHECK_OPTION(name, resolution_scale > 0 && resolution_scale <= 1);
+  DENSESFM_CHECK_OPTION(name, max_image_size >= 0);
   DENSESFM_CHECK_OPTION(name, max_sh_degree >= 0 && max_sh_degree <= 1);
   DENSESFM_CHECK_OPTION(name, sh_degree_interval > 0);
   DENSESFM_CHECK_OPTION(name, lambda_dssim >= 0 && lambda_dssim <= 1);
@@ -120,7 +121,10 @@ GaussianTrainer::GaussianTrainer(const Reconstruction& reconstruction,
     }
     View view;
     view.image_id = ti.image_id;
-    view.camera = RenderCamera<float>::FromImage(camera, image, options_.resolution_scale);
+    double scale = options_.resolution_scale;
+    const double longest = static_cast<double>(std::max(camera.width, camera.height));
+    if (options_.max_image_size > 0) scale = std::min(scale, options_.max_image_size / longest);
+    view.camera = RenderCamera<float>::FromImage(camera, image, scale);
     cv::Mat resized;
     if (view.camera.width != ti.image.cols || view.camera.height != ti.image.rows) {
       cv::resize(ti.image, resized, cv::Size(view.camera.width, view.camera.height), 0, 0,
