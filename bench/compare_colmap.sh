@@ -158,7 +158,10 @@ EOF
       r="${r%/}"
       labels+=("densesfm + refinement ${r##*-}") dirs+=("$r/model")
     done
-    last=$((${#dirs[@]} - 1))
+    # Skipped stages (--skip-extension, --refine-iterations 0) have no folder;
+    # the run's totals go on the last stage that ran.
+    last=-1
+    for i in "${!dirs[@]}"; do [ -d "${dirs[$i]}" ] && last=$i; done
     for i in "${!dirs[@]}"; do
       wall="" peak=""
       [ "$i" = "$last" ] && { wall="$dense_wall"; peak="$dense_peak"; }

@@ -1,6 +1,7 @@
 #include "densesfm/splatting/track_extension.h"
 
 #include <chrono>
+#include <cmath>
 #include <fstream>
 #include <tuple>
 
@@ -123,6 +124,38 @@ TEST(GaussianTrainer, LossDecreasesAndFixedBlockIsUntouched) {
   const auto body_start = in.tellg();
   in.seekg(0, std::ios::end);
   EXPECT_EQ(static_cast<size_t>(in.tellg() - body_start), g.size() * 26 * sizeof(float));
+}
+
+// Dense SfM models can have more points than the Gaussian budget: the
+// trainable set then starts from an even subset (at least a quarter of the
+// points), and the training images respect the longest-side cap.
+TEST(GaussianTrainer, InitialSetAndTrainingSizeRespectTheBudget) {
+  const TestScene t = MakeScene(800);
+  const size_t n = t.model.Points3D().size();
+  GaussianTrainerOptions o;
+  o.num_iterations = 2;
+  {
+    GaussianTrainer trainer(t.model, t.images, o);  // Default cap: one per point.
+    EXPECT_EQ(trainer.gaussians().num_fixed, n);
+    EXPECT_EQ(trainer.gaussians().num_trainable(), n);
+  }
+  o.max_gaussians = n + n / 2;
+  {
+    GaussianTrainer trainer(t.model, t.images, o);
+    EXPECT_EQ(trainer.gaussians().num_trainable(), n / 2);
+  }
+  o.max_gaussians = n / 2;  // Below the fixed set: a quarter of the points.
+  {
+    GaussianTrainer trainer(t.model, t.images, o);
+    EXPECT_EQ(trainer.gaussians().num_trainable(), n / 4);
+  }
+  // The training side cap only changes speed, not what trains: a step runs.
+  o = GaussianTrainerOptions{};
+  o.max_image_size = 40;
+  GaussianTrainer trainer(t.model, t.images, o);
+  EXPECT_TRUE(std::isfinite(trainer.Step(1)));
+  o.max_image_size = -1;
+  EXPECT_THROW(o.Check(), Error);
 }
 
 TEST(GaussianTrainer, OptionsAreChecked) {

@@ -103,11 +103,27 @@ GaussianTrainer::GaussianTrainer(const Reconstruction& reconstruction,
     : options_(options), rng_state_(options.seed) {
   options_.Check();
   gaussians_ = SfmGaussiansFromReconstruction(reconstruction, options_.max_sh_degree, &sfm_info_);
+  // Trainable Gaussians start at the SfM points. Dense matching gives many
+  // points (830k for 50 images at 1 MP), and one trainable Gaussian each
+  // doubled the set far past max_gaussians; so at most the cap's remainder
+  // start, but never fewer than a quarter of the points, evenly spread over
+  // the point ids (their kNN scales then grow to fill the gaps).
+  const size_t num_points = reconstruction.Points3D().size();
+  const size_t remainder =
+      options_.max_gaussians > gaussians_.size() ? options_.max_gaussians - gaussians_.size() : 0;
+  const size_t num_init = std::min(num_points, std::max(remainder, num_points / 4));
   std::vector<Eigen::Vector3d> points;
   std::vector<Vector3ub> colors;
+  points.reserve(num_init);
+  colors.reserve(num_init);
+  size_t index = 0;
   for (const auto& [id, point] : reconstruction.Points3D()) {
-    points.push_back(point.xyz);
-    colors.push_back(point.color);
+    // Point `index` is taken when floor(index * num_init / num_points) steps.
+    if ((index + 1) * num_init / num_points > index * num_init / num_points) {
+      points.push_back(point.xyz);
+      colors.push_back(point.color);
+    }
+    ++index;
   }
   AppendTrainableGaussians(points, colors, options_.init_opacity, &gaussians_);
   for (const TrainingImage& ti : images) {

@@ -57,7 +57,9 @@ struct GaussianTrainerOptions {
   int opacity_reset_start = 2001;         // Then every opacity_reset_interval.
   int opacity_reset_interval = 3000;
   double opacity_reset_value = 0.05;
-  size_t max_gaussians = 400000;          // Cap on all Gaussians (fixed included).
+  // Cap on all Gaussians (fixed included) for densification; it also limits
+  // the trainable set at the start (to at least a quarter of the SfM points).
+  size_t max_gaussians = 400000;
   bool white_background = false;
   bool deterministic = false;  // Static tile schedule; results match for any thread count anyway.
   uint64_t seed = 0;
