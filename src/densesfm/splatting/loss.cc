@@ -29,29 +29,13 @@ const std::array<T, kTaps>& Window() {
 }
 
 template <typename T>
-struct Kernels {
-  void (*blur_row_horizontal)(const T*, int, const T*, T*) = &BlurRowHorizontal<T, kGeneric>;
-  void (*accumulate_row)(const T*, T, int, T*) = &AccumulateRow<T, kGeneric>;
-  void (*ssim_row)(const T*, const T*, const T*, const T*, const T*, int, T*, T*, T*,
-                   T*) = &SsimRow<T, kGeneric>;
-  void (*gradient_row)(const T*, const T*, const T*, const T*, const T*, int, T, T,
-                       T*) = &GradientRow<T, kGeneric>;
-};
-
-template <typename T>
-const Kernels<T>& SelectKernels() {
-  static const Kernels<T> kernels = [] {
-    Kernels<T> k;
+const RowKernels<T>& SelectKernels() {
+  static const RowKernels<T> kernels = [] {
     if constexpr (std::is_same_v<T, float>) {
-      const FloatKernels avx2 = Avx2FloatKernels();
-      if (avx2.blur_row_horizontal != nullptr && RasterizerHasAvx2()) {
-        k.blur_row_horizontal = avx2.blur_row_horizontal;
-        k.accumulate_row = avx2.accumulate_row;
-        k.ssim_row = avx2.ssim_row;
-        k.gradient_row = avx2.gradient_row;
-      }
+      const RowKernels<float> avx2 = Avx2FloatKernels();
+      if (avx2.blur_row_horizontal != nullptr && RasterizerHasAvx2()) return avx2;
     }
-    return k;
+    return MakeRowKernels<T, kGeneric>();
   }();
   return kernels;
 }
@@ -77,7 +61,7 @@ double LossAndGradient(const std::vector<T>& x, const std::vector<T>& y, int wid
   // worker thread's own (empty) instance.
   static thread_local Workspace<T> workspace;
   Workspace<T>& ws = workspace;
-  const Kernels<T>& kern = SelectKernels<T>();
+  const RowKernels<T>& kern = SelectKernels<T>();
   const auto& k = Window<T>();
   const int row_len = kChannels * width;
   const size_t n = x.size();

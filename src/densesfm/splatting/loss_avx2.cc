@@ -4,10 +4,9 @@
 
 namespace densesfm::loss_internal {
 
-FloatKernels Avx2FloatKernels() {
+RowKernels<float> Avx2FloatKernels() {
 #if defined(__AVX2__) && defined(__FMA__)
-  return {&BlurRowHorizontal<float, kAvx2>, &AccumulateRow<float, kAvx2>, &SsimRow<float, kAvx2>,
-          &GradientRow<float, kAvx2>};
+  return MakeRowKernels<float, kAvx2>();
 #else
   return {nullptr, nullptr, nullptr, nullptr};
 #endif

@@ -71,16 +71,22 @@ void GradientRow(const T* __restrict x, const T* __restrict y, const T* __restri
   }
 }
 
-struct FloatKernels {
-  void (*blur_row_horizontal)(const float*, int, const float*, float*);
-  void (*accumulate_row)(const float*, float, int, float*);
-  void (*ssim_row)(const float*, const float*, const float*, const float*, const float*, int,
-                   float*, float*, float*, float*);
-  void (*gradient_row)(const float*, const float*, const float*, const float*, const float*, int,
-                       float, float, float*);
+// One instantiation of the row kernels.
+template <typename T>
+struct RowKernels {
+  void (*blur_row_horizontal)(const T*, int, const T*, T*);
+  void (*accumulate_row)(const T*, T, int, T*);
+  void (*ssim_row)(const T*, const T*, const T*, const T*, const T*, int, T*, T*, T*, T*);
+  void (*gradient_row)(const T*, const T*, const T*, const T*, const T*, int, T, T, T*);
 };
 
+template <typename T, int kIsa>
+constexpr RowKernels<T> MakeRowKernels() {
+  return {&BlurRowHorizontal<T, kIsa>, &AccumulateRow<T, kIsa>, &SsimRow<T, kIsa>,
+          &GradientRow<T, kIsa>};
+}
+
 // The AVX2 instantiation (loss_avx2.cc); null members when not compiled in.
-FloatKernels Avx2FloatKernels();
+RowKernels<float> Avx2FloatKernels();
 
 }  // namespace densesfm::loss_internal

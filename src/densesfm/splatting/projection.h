@@ -7,6 +7,7 @@
 
 #include <Eigen/Core>
 
+#include "densesfm/splatting/raster_kernels.h"
 #include "densesfm/splatting/rasterizer.h"
 
 namespace densesfm {
@@ -148,7 +149,7 @@ void ProjectGaussian(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& ca
   // opacity); per-axis extents sqrt(2 t Sigma_xx), sqrt(2 t Sigma_yy)).
   // Everything cut off fails the kernels' alpha test anyway, so results are
   // unchanged; low-opacity and elongated Gaussians touch far fewer tiles.
-  const T t = std::max(std::log(T(255) * s->opacity) + T(1e-3), T(0));
+  const T t = std::max(raster_internal::PaddedAlphaThreshold(s->opacity), T(0));
   const T ex = std::min(r, std::sqrt(T(2) * t * a) * T(1.001) + T(1e-3));
   const T ey = std::min(r, std::sqrt(T(2) * t * c) * T(1.001) + T(1e-3));
   const T W1 = T(cam.width - 1), H1 = T(cam.height - 1);

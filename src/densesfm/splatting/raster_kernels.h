@@ -48,11 +48,17 @@ inline T Power(const Splat<T>& s, int x, int y, T* dx_out, T* dy_out) {
 // these bounds only skip rows and 8-lane halves that would fail the test, so
 // they are padded (threshold and one pixel) to stay conservative under
 // rounding and never change a result.
+// log(255 opacity), padded: alpha >= 1/255 needs Mahalanobis² <= 2 * this.
+// The projection's drawing box and the kernels' culling both use it.
+template <typename T>
+T PaddedAlphaThreshold(T opacity) {
+  return std::log(T(1) / T(kMinAlpha) * opacity) + T(1e-3);
+}
+
 template <typename T>
 struct AlphaSupport {
-  T threshold = T(0);  // Padded log(255 opacity); < 0: the splat is invisible.
-  explicit AlphaSupport(const Splat<T>& s)
-      : threshold(std::log(T(1) / T(kMinAlpha) * s.opacity) + T(1e-3)) {}
+  T threshold = T(0);  // PaddedAlphaThreshold; < 0: the splat is invisible.
+  explicit AlphaSupport(const Splat<T>& s) : threshold(PaddedAlphaThreshold(s.opacity)) {}
   bool Visible() const { return threshold >= T(0); }
   // Narrows the row range [*y_lo, *y_hi] (pixel rows); false when empty.
   bool Rows(const Splat<T>& s, int* y_lo, int* y_hi) const {

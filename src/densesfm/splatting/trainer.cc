@@ -199,13 +199,12 @@ double GaussianTrainer::Step(int iteration) {
   timings_.loss += Ms(t0);
   t0 = std::chrono::steady_clock::now();
   grads_.Zero();
-  std::vector<float>& mean2d = mean2d_;
-  RenderBackward(gaussians_, view.camera, settings, result, d_color_, &grads_, &mean2d);
+  RenderBackward(gaussians_, view.camera, settings, result, d_color_, &grads_, &mean2d_);
   const size_t nf = gaussians_.num_fixed;
-  for (size_t k = 0; k < mean2d.size(); ++k) {
+  for (size_t k = 0; k < mean2d_.size(); ++k) {
     const Splat<float>& s = result.splats[nf + k];
     if (s.x0 <= s.x1) {
-      grad_accum_[k] += mean2d[k];
+      grad_accum_[k] += mean2d_[k];
       ++grad_count_[k];
     }
   }
