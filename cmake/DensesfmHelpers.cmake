@@ -4,6 +4,11 @@ set(DENSESFM_WARNING_FLAGS -Wall -Wextra -Wpedantic -Wnon-virtual-dtor -Woverloa
 if(DENSESFM_WERROR)
   list(APPEND DENSESFM_WARNING_FLAGS -Werror)
 endif()
+# The stages parallelise with their own OpenMP loops. Eigen built with OpenMP
+# would also start a team for every larger matrix product whenever the caller
+# runs in a one-thread team (--threads 1), which spun 60 % of the time in
+# libgomp and made track refinement 100x slower.
+add_compile_definitions(EIGEN_DONT_PARALLELIZE)
 if(DENSESFM_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=address,undefined)

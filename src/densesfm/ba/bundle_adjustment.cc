@@ -98,21 +98,34 @@ void BundleAdjustmentOptions::Check() const {
   DENSESFM_CHECK_OPTION("bundle adjustment", min_track_length >= 1);
 }
 
+bool BundleAdjustmentOptions::AdjustsCameras() const {
+  return refine_poses || refine_focal_length || refine_principal_point || refine_extra_params;
+}
+
 std::string BundleAdjustmentSummary::Report() const {
   return fmt::format(
       "BA: {} images, {} points, {} residuals, cost {:.6g} -> {:.6g}, mean error {:.4f} -> "
-      "{:.4f} px, {} iterations in {:.3f} s ({}), filter removed {} observations and {} "
+      "{:.4f} px, {} iterations in {:.3f} s ({}){}, filter removed {} observations and {} "
       "points; {}",
       num_images, num_points, num_residuals, initial_cost, final_cost,
       initial_mean_reproj_error, final_mean_reproj_error, num_iterations, solve_seconds,
-      linear_solver, filter.num_observations_removed, filter.num_points_removed, termination);
+      linear_solver,
+      num_point_problems == 0
+          ? std::string()
+          : fmt::format(", split: cameras with {} points, then {} points-only problems",
+                        num_joint_points, num_point_problems),
+      filter.num_observations_removed, filter.num_points_removed, termination);
 }
 
-BundleAdjustmentSummary RunBundleAdjustment(const BundleAdjustmentOptions& options,
-                                            Reconstruction* rec) {
-  options.Check();
-  const auto start = std::chrono::steady_clock::now();
-  BundleAdjustmentSummary summary;
+namespace {
+
+// One Ceres problem over the observations of `point_ids`: fills the
+// problem-size, cost, solver and gauge fields of *summary and returns the
+// images that received residuals.
+std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
+                               const std::vector<point3D_t>& point_ids, Reconstruction* rec,
+                               BundleAdjustmentSummary* out) {
+  BundleAdjustmentSummary& summary = *out;
 
   ceres::Problem::Options problem_options;
   // One shared loss object; the problem must not delete it per residual.
@@ -120,13 +133,8 @@ BundleAdjustmentSummary RunBundleAdjustment(const BundleAdjustmentOptions& optio
   ceres::Problem problem(problem_options);
   std::unique_ptr<ceres::LossFunction> loss(MakeLoss(options));
 
-  std::vector<point3D_t> point_ids;
   std::unordered_map<image_t, size_t> image_residuals;
   std::unordered_map<camera_t, bool> cameras_used;
-  for (auto& [point_id, point] : rec->Points3D()) {
-    if (static_cast<int>(point.track.size()) < options.min_track_length) continue;
-    point_ids.push_back(point_id);
-  }
   for (const point3D_t point_id : point_ids) {
     Point3D& point = rec->GetPoint3D(point_id);
     for (const TrackElement& el : point.track) {
@@ -157,9 +165,7 @@ BundleAdjustmentSummary RunBundleAdjustment(const BundleAdjustmentOptions& optio
       ++summary.num_residuals;
     }
   }
-  summary.num_images = image_residuals.size();
   summary.num_points = point_ids.size();
-  summary.initial_mean_reproj_error = MeanError(*rec, point_ids);
 
   // Poses: unit quaternions on their manifold; constant ones fixed.
   std::vector<image_t> variable_images, constant_images;
@@ -301,6 +307,103 @@ BundleAdjustmentSummary RunBundleAdjustment(const BundleAdjustmentOptions& optio
     summary.termination = "nothing to optimise";
     summary.converged = true;
   }
+  std::set<image_t> images;
+  for (const auto& [image_id, count] : image_residuals) images.insert(image_id);
+  return images;
+}
+
+size_t CountObservations(const Reconstruction& rec, const std::vector<point3D_t>& point_ids) {
+  size_t count = 0;
+  for (const point3D_t id : point_ids) count += rec.GetPoint3D(id).track.size();
+  return count;
+}
+
+// Consecutive runs of `point_ids` with at most `budget` observations each
+// (a longer track gets a run of its own).
+std::vector<std::vector<point3D_t>> SplitByObservations(const Reconstruction& rec,
+                                                         const std::vector<point3D_t>& point_ids,
+                                                         size_t budget) {
+  std::vector<std::vector<point3D_t>> chunks;
+  size_t in_chunk = 0;
+  for (const point3D_t id : point_ids) {
+    const size_t length = rec.GetPoint3D(id).track.size();
+    if (chunks.empty() || (in_chunk > 0 && in_chunk + length > budget)) {
+      chunks.emplace_back();
+      in_chunk = 0;
+    }
+    chunks.back().push_back(id);
+    in_chunk += length;
+  }
+  return chunks;
+}
+
+// Adds a points-only sub-problem's counts to the summary of the whole.
+void MergePointProblem(const BundleAdjustmentSummary& part, BundleAdjustmentSummary* whole) {
+  whole->num_residuals += part.num_residuals;
+  whole->num_skipped_behind += part.num_skipped_behind;
+  whole->initial_cost += part.initial_cost;
+  whole->final_cost += part.final_cost;
+  whole->solve_seconds += part.solve_seconds;
+  whole->converged = whole->converged && part.converged;
+  ++whole->num_point_problems;
+}
+
+}  // namespace
+
+BundleAdjustmentSummary RunBundleAdjustment(const BundleAdjustmentOptions& options,
+                                            Reconstruction* rec) {
+  options.Check();
+  if (rec == nullptr) ThrowError("bundle adjustment: no reconstruction given");
+  const auto start = std::chrono::steady_clock::now();
+  BundleAdjustmentSummary summary;
+  std::vector<point3D_t> point_ids;
+  for (const auto& [point_id, point] : rec->Points3D()) {
+    if (static_cast<int>(point.track.size()) >= options.min_track_length) {
+      point_ids.push_back(point_id);
+    }
+  }
+  summary.initial_mean_reproj_error = MeanError(*rec, point_ids);
+
+  const size_t budget = options.max_problem_observations;
+  const size_t num_observations = CountObservations(*rec, point_ids);
+  std::set<image_t> images;
+  if (budget == 0 || num_observations <= budget) {
+    images = SolveProblem(options, point_ids, rec, &summary);
+  } else {
+    // Too large for one problem (Ceres needs about 1 KB per observation).
+    // With the cameras fixed, points are independent, so solving them in
+    // chunks is exact. Otherwise the cameras are adjusted jointly with an
+    // evenly spread subset of the points, and the remaining points are then
+    // solved in chunks against the adjusted cameras.
+    std::sort(point_ids.begin(), point_ids.end());  // A split independent of hashing.
+    std::vector<point3D_t> rest;
+    if (options.AdjustsCameras()) {
+      const size_t stride = (num_observations + budget - 1) / budget;
+      std::vector<point3D_t> joint;
+      for (size_t k = 0; k < point_ids.size(); ++k) {
+        (k % stride == 0 ? joint : rest).push_back(point_ids[k]);
+      }
+      images = SolveProblem(options, joint, rec, &summary);
+      summary.num_joint_points = joint.size();
+    } else {
+      rest = point_ids;
+      summary.converged = true;
+    }
+    BundleAdjustmentOptions points_only = options;
+    points_only.refine_poses = false;
+    points_only.refine_focal_length = false;
+    points_only.refine_principal_point = false;
+    points_only.refine_extra_params = false;
+    for (const std::vector<point3D_t>& chunk : SplitByObservations(*rec, rest, budget)) {
+      BundleAdjustmentSummary part;
+      images.merge(SolveProblem(points_only, chunk, rec, &part));
+      MergePointProblem(part, &summary);
+      if (summary.linear_solver.empty()) summary.linear_solver = part.linear_solver;
+      if (summary.termination.empty()) summary.termination = part.termination;
+    }
+    summary.num_points = point_ids.size();
+  }
+  summary.num_images = images.size();
   summary.final_mean_reproj_error = MeanError(*rec, point_ids);
 
   if (options.filter_max_reproj_error > 0.0) {

@@ -40,8 +40,19 @@ struct BundleAdjustmentOptions {
   // the filter).
   int min_track_length = 2;
 
+  // Ceres holds about 1 KB per observation (Jacobian, residual and cost
+  // blocks), so larger problems are split to bound memory: with fixed cameras
+  // points are solved in independent chunks of this size (exact); otherwise
+  // cameras and an evenly spread subset of the points of about this many
+  // observations are adjusted jointly, then every other point is solved
+  // against those cameras. 0: one problem whatever its size. 2.5 M keeps
+  // every shared scene in one problem (fountain-P11 after extension: 2.05 M).
+  size_t max_problem_observations = 2500000;
+
   bool print_progress = false;  // Ceres per-iteration log to stdout.
 
+  // True when poses or any intrinsic parameter are refined.
+  bool AdjustsCameras() const;
   void Check() const;
 };
 
@@ -71,6 +82,11 @@ struct BundleAdjustmentSummary {
   image_t gauge_image_id1 = kInvalidImageId;
   image_t gauge_image_id2 = kInvalidImageId;
   int gauge_translation_coord = -1;
+  // Set when the problem was split (see max_problem_observations): points
+  // adjusted with the cameras, and points-only problems solved after them.
+  // Costs, residuals and solve time then sum over all problems.
+  size_t num_joint_points = 0;
+  int num_point_problems = 0;
   FilterSummary filter;
 
   std::string Report() const;  // One line for the log.

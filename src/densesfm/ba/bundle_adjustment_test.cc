@@ -227,6 +227,63 @@ TEST(BundleAdjustment, ConstantImagesFixTheGaugeAndPointsOnlyKeepsPoses) {
   }
 }
 
+TEST(BundleAdjustment, SplitProblemWithFixedCamerasEqualsOneProblem) {
+  const Reconstruction gt = MakeRingScene({});
+  Reconstruction one = gt;
+  Perturb(&one, 0.0, 0.0, 0.05, 13);
+  Reconstruction split = one;
+  BundleAdjustmentOptions options = TestOptions();
+  options.refine_poses = false;
+  options.refine_focal_length = false;
+  options.refine_extra_params = false;
+  const BundleAdjustmentSummary whole = RunBundleAdjustment(options, &one);
+  options.max_problem_observations = gt.NumObservations() / 5;
+  const BundleAdjustmentSummary parts = RunBundleAdjustment(options, &split);
+  SCOPED_TRACE(parts.Report());
+  EXPECT_EQ(whole.num_point_problems, 0);
+  EXPECT_GE(parts.num_point_problems, 5);
+  EXPECT_EQ(parts.num_joint_points, 0u);
+  EXPECT_EQ(parts.num_residuals, whole.num_residuals);
+  EXPECT_EQ(parts.num_points, whole.num_points);
+  EXPECT_EQ(parts.num_images, whole.num_images);
+  EXPECT_TRUE(parts.converged);
+  EXPECT_NEAR(parts.final_cost, whole.final_cost, 1e-9);
+  // Points are independent once the cameras are fixed: the same solution.
+  for (const auto& [id, point] : split.Points3D()) {
+    EXPECT_LT((point.xyz - one.GetPoint3D(id).xyz).norm(), 1e-9);
+    EXPECT_LT((point.xyz - gt.GetPoint3D(id).xyz).norm(), 1e-9);
+  }
+}
+
+TEST(BundleAdjustment, SplitProblemAdjustsCamerasOnASubsetAndSolvesEveryPoint) {
+  RingSceneOptions scene;
+  scene.num_points = 1200;
+  const Reconstruction gt = MakeRingScene(scene);
+  Reconstruction rec = gt;
+  Perturb(&rec, 0.03, 0.05, 0.03, 17);
+  BundleAdjustmentOptions options = TestOptions();
+  options.refine_focal_length = false;
+  options.refine_extra_params = false;
+  options.max_problem_observations = gt.NumObservations() / 4;
+  const BundleAdjustmentSummary summary = RunBundleAdjustment(options, &rec);
+  SCOPED_TRACE(summary.Report());
+  EXPECT_TRUE(summary.converged);
+  EXPECT_NE(summary.gauge_image_id1, kInvalidImageId);
+  EXPECT_GT(summary.num_joint_points, 0u);
+  EXPECT_LT(summary.num_joint_points, rec.Points3D().size() / 3);
+  EXPECT_GE(summary.num_point_problems, 3);
+  EXPECT_EQ(summary.num_residuals, gt.NumObservations());
+  EXPECT_EQ(summary.num_points, gt.Points3D().size());
+  // Exact observations: the subset fixes the cameras exactly, and every
+  // point, in the subset or not, ends at its true position.
+  EXPECT_LT(summary.final_mean_reproj_error, 1e-6);
+  const AlignedErrors errors = CompareAligned(rec, gt);
+  EXPECT_LT(errors.max_rotation_rad, 1e-8);
+  EXPECT_LT(errors.max_centre, 1e-7);
+  EXPECT_LT(errors.max_point, 1e-7);
+  EXPECT_NO_THROW(rec.Validate("split ba result"));
+}
+
 TEST(BundleAdjustment, CauchyBeatsTrivialLossAndFilterRemovesExactlyTheOutliers) {
   RingSceneOptions scene;
   scene.num_points = 400;

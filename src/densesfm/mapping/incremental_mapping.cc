@@ -92,7 +92,14 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
     scales[image.image_id] = image.matching_scale;
     by_id[image.image_id] = &image;
   }
-  const QuantizedMatches quantized = QuantizeMatches(pairs, scales, options.quantization_radius);
+  QuantizedMatches quantized = QuantizeMatches(pairs, scales, options.quantization_radius);
+  if (options.max_matches_per_pair > 0) {
+    size_t total = 0;
+    for (const auto& matches : quantized.matches) total += matches.size();
+    const size_t removed = CapMatchesPerPair(pairs, options.max_matches_per_pair, &quantized);
+    spdlog::info("mapping: {} of {} quantized matches given to COLMAP (at most ~{} per pair)",
+                 total - removed, total, options.max_matches_per_pair);
+  }
 
   IncrementalMappingResult result;
   {

@@ -27,4 +27,15 @@ struct QuantizedMatches {
 QuantizedMatches QuantizeMatches(const std::vector<ImagePairCoordinateMatches>& pairs,
                                  const std::map<image_t, double>& scale, double radius);
 
+// Leaves about max_per_pair matches in every pair that has more (coarse poses
+// need far fewer than dense matching gives, and COLMAP's mapper time grows
+// with them). Whole tracks are kept or dropped, so multi-view tracks stay
+// intact: matches are joined into tracks over shared keypoints, and a track
+// is kept when a deterministic hash of it falls below the largest keep
+// fraction min(1, max_per_pair / matches) of the pairs it touches (pairs at or
+// under the cap keep everything). `pairs` gives the image ids of
+// quantized.matches (same order). Returns the number of matches removed.
+size_t CapMatchesPerPair(const std::vector<ImagePairCoordinateMatches>& pairs,
+                         size_t max_per_pair, QuantizedMatches* quantized);
+
 }  // namespace densesfm

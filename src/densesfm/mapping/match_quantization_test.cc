@@ -1,6 +1,10 @@
 #include "densesfm/mapping/match_quantization.h"
 
+#include <set>
+
 #include <gtest/gtest.h>
+
+#include "densesfm/util/error.h"
 
 namespace densesfm {
 namespace {
@@ -38,6 +42,50 @@ TEST(MatchQuantization, RadiusZeroOnlyDeduplicatesPixels) {
   EXPECT_FLOAT_EQ(q.keypoints.at(1)[0].x(), 10.2f);
   EXPECT_EQ(q.keypoints.at(2).size(), 2u);
   EXPECT_EQ(q.matches[0].size(), 2u);
+}
+
+TEST(MatchQuantization, CapKeepsWholeTracksAndSmallPairs) {
+  // Images 1, 2, 3 see the same 2,000 points (one keypoint each per image, so
+  // every point is a 3-view track); pair (1, 4) has only 50 matches.
+  std::vector<ImagePairCoordinateMatches> pairs = {{1, 2, {}}, {2, 3, {}}, {1, 3, {}}, {1, 4, {}}};
+  for (int i = 0; i < 2000; ++i) {
+    const Eigen::Vector2d xy(8.0 * (i % 50), 8.0 * (i / 50));
+    pairs[0].matches.push_back({xy, xy});
+    pairs[1].matches.push_back({xy, xy});
+    pairs[2].matches.push_back({xy, xy});
+    if (i < 50) pairs[3].matches.push_back({xy, xy + Eigen::Vector2d(1.0, 0.0)});
+  }
+  QuantizedMatches q = QuantizeMatches(pairs, {}, 0.0);
+  QuantizedMatches uncapped = q;
+  EXPECT_EQ(CapMatchesPerPair(pairs, 0, &uncapped), 0u);
+  EXPECT_EQ(uncapped.matches, q.matches);
+
+  QuantizedMatches capped = q;
+  const size_t removed = CapMatchesPerPair(pairs, 500, &capped);
+  for (int p = 0; p < 3; ++p) {
+    // About a quarter kept (binomial: 500 +- 4 sigma of ~19).
+    EXPECT_NEAR(static_cast<double>(capped.matches[p].size()), 500.0, 80.0) << p;
+  }
+  // The same points kept in all three pairs: tracks are not broken.
+  std::set<uint32_t> image1_in_12, image1_in_13, image2_in_12, image2_in_23;
+  for (const auto& [a, b] : capped.matches[0]) image1_in_12.insert(a), image2_in_12.insert(b);
+  for (const auto& [a, b] : capped.matches[1]) image2_in_23.insert(a);
+  for (const auto& [a, b] : capped.matches[2]) image1_in_13.insert(a);
+  EXPECT_EQ(image2_in_12, image2_in_23);
+  EXPECT_EQ(image1_in_12, image1_in_13);
+  // Keypoints of image 1 that also match image 4 keep their whole track.
+  for (const auto& [a, b] : capped.matches[3]) EXPECT_TRUE(image1_in_13.count(a) > 0);
+  EXPECT_EQ(capped.matches[3].size(), 50u);  // Under the cap: untouched.
+  size_t before = 0, after = 0;
+  for (int p = 0; p < 4; ++p) before += q.matches[p].size(), after += capped.matches[p].size();
+  EXPECT_EQ(before - after, removed);
+  // Deterministic.
+  QuantizedMatches again = q;
+  CapMatchesPerPair(pairs, 500, &again);
+  EXPECT_EQ(again.matches, capped.matches);
+  // Mismatched inputs are an error, not a crash.
+  pairs.pop_back();
+  EXPECT_THROW(CapMatchesPerPair(pairs, 500, &again), Error);
 }
 
 }  // namespace

@@ -73,6 +73,7 @@ void Visit(V& v, BundleAdjustmentOptions& o) {
   v("parameter_tolerance", o.parameter_tolerance);
   v("filter_max_reproj_error", o.filter_max_reproj_error);
   v("min_track_length", o.min_track_length);
+  v("max_problem_observations", o.max_problem_observations);
   v("print_progress", o.print_progress);
 }
 
@@ -92,6 +93,7 @@ void Visit(V& v, IncrementalMappingOptions& o) {
   v("verification_max_num_trials", o.verification_max_num_trials);
   v("verification_min_inlier_ratio", o.verification_min_inlier_ratio);
   v("min_num_matches", o.min_num_matches);
+  v("max_matches_per_pair", o.max_matches_per_pair);
   v("init_max_error", o.init_max_error);
   v("abs_pose_max_error", o.abs_pose_max_error);
   v("filter_max_reproj_error", o.filter_max_reproj_error);

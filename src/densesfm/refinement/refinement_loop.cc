@@ -146,21 +146,26 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
   IterativeRefinementSummary summary;
   summary.before = ComputeLoopStatistics(*reconstruction);
   if (options.num_iterations == 0) return summary;
-  const auto start = std::chrono::steady_clock::now();
-  FeatureMapSet maps;
-  if (options.refine_tracks) {
-    maps = ComputeFeatureMaps(options.refinement.features, loader, *reconstruction,
-                              options.refinement.num_threads);
-    summary.feature_seconds = SecondsSince(start);
-    for (const auto& [image_id, map] : maps) summary.feature_bytes += map.MemoryBytes();
-    spdlog::info("refinement: feature maps of {} images ({:.1f} MB) in {:.2f} s", maps.size(),
-                 static_cast<double>(summary.feature_bytes) / 1e6, summary.feature_seconds);
-  }
   for (int i = 0; i < options.num_iterations; ++i) {
     IterationSummary iteration;
     if (options.refine_tracks) {
+      // Computed per iteration and released before bundle adjustment, so the
+      // two largest allocations (maps: 44 B per pixel; Ceres: ~0.75 KB per
+      // observation) never coexist; they take seconds against minutes of matching.
+      const auto start = std::chrono::steady_clock::now();
+      FeatureMapSet maps = ComputeFeatureMaps(options.refinement.features, loader,
+                                              *reconstruction, options.refinement.num_threads);
+      const double seconds = SecondsSince(start);
+      summary.feature_seconds += seconds;
+      size_t bytes = 0;
+      for (const auto& [image_id, map] : maps) bytes += map.MemoryBytes();
+      summary.feature_bytes = std::max(summary.feature_bytes, bytes);
+      spdlog::info("refinement: feature maps of {} images ({:.1f} MB) in {:.2f} s", maps.size(),
+                   static_cast<double>(bytes) / 1e6, seconds);
       iteration.refinement =
           RefineTracks(options.RefinementForIteration(i), maps, reconstruction, progress);
+      iteration.refinement.feature_seconds = seconds;
+      maps = FeatureMapSet();
       if (options.retriangulate) {
         iteration.num_retriangulated = RetriangulatePoints(reconstruction);
       }

@@ -71,8 +71,8 @@ struct IterationSummary {
 };
 
 struct IterativeRefinementSummary {
-  double feature_seconds = 0.0;
-  size_t feature_bytes = 0;  // Memory of all feature maps.
+  double feature_seconds = 0.0;  // Over all iterations (maps are recomputed per iteration).
+  size_t feature_bytes = 0;      // Memory of one iteration's feature maps.
   LoopStatistics before;
   std::vector<IterationSummary> iterations;
   std::vector<TrackRefinementStats> refinement;            // One per iteration.

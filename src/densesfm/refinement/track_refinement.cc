@@ -205,7 +205,6 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
 
   const int num_threads = ThreadCount(options.num_threads);
   std::vector<std::unique_ptr<MultiViewKernelMatcher>> matchers(static_cast<size_t>(num_threads));
-  std::vector<TrackResult> results(point_ids.size());
   std::atomic<size_t> done{0};
   std::mutex progress_mutex;
   std::exception_ptr failure;
@@ -214,108 +213,121 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
     const auto it = feature_maps.find(image_id);
     return it == feature_maps.end() ? nullptr : &it->second;
   };
-
-#pragma omp parallel for schedule(dynamic, 64) num_threads(num_threads)
-  for (size_t t = 0; t < point_ids.size(); ++t) {
-    try {
-      auto& matcher = matchers[static_cast<size_t>(omp_get_thread_num())];
-      if (!matcher) matcher = std::make_unique<MultiViewKernelMatcher>(options.matcher);
-      const point3D_t point_id = point_ids[t];
-      const Point3D& point = model.GetPoint3D(point_id);
-      TrackResult& result = results[t];
-      result.observations.resize(point.track.size());
-      for (size_t k = 0; k < point.track.size(); ++k) {
-        const TrackElement& element = point.track[k];
-        ObservationRefinement& observation = result.observations[k];
-        observation.point3D_id = point_id;
-        observation.image_id = element.image_id;
-        observation.point2D_idx = element.point2D_idx;
-        observation.old_xy = model.GetImage(element.image_id).points2D.at(element.point2D_idx).xy;
-        observation.new_xy = observation.old_xy;
-      }
-      // Projection gate (see max_distance_to_projection_px).
-      const auto near_projection = [&](size_t k, const Eigen::Vector2d& xy) {
-        if (options.max_distance_to_projection_px <= 0.0) return true;
-        Eigen::Vector2d projected;
-        if (!ProjectInto(model, point.track[k], point.xyz, &projected)) return false;
-        if ((projected - xy).norm() <= options.max_distance_to_projection_px) return true;
-        ++result.num_rejected_far;
-        return false;
-      };
-      const size_t reference = SelectReferenceElement(model, point);
-      result.observations[reference].is_reference = true;
-      MatchView reference_view{find_map(point.track[reference].image_id),
-                               result.observations[reference].old_xy};
-      bool reference_moved = false;
-      std::vector<MatchView> query_views;
-      for (const std::vector<size_t>& bag :
-           MakeTrackBags(model, point, reference, options.max_bag_size)) {
-        query_views.clear();
-        for (const size_t k : bag) {
-          query_views.push_back({find_map(point.track[k].image_id), result.observations[k].old_xy});
-        }
-        // Once a bag moved the reference, later bags match against that position.
-        MultiViewMatch match = matcher->Match(reference_view, query_views, reference_moved);
-        if (!reference_moved && match.reference_xy != reference_view.xy &&
-            !near_projection(reference, match.reference_xy)) {
-          // The queries were matched to a reference position the gate
-          // rejects: match them again to the reference as it is.
-          match = matcher->Match(reference_view, query_views, true);
-        }
-        bool accepted = false;
-        for (size_t i = 0; i < bag.size(); ++i) {
-          if (match.confidence[i] <= 0.0 || match.confidence[i] < options.min_confidence) continue;
-          ObservationRefinement& observation = result.observations[bag[i]];
-          if (!near_projection(bag[i], match.query_xy[i])) continue;
-          observation.new_xy = match.query_xy[i];
-          observation.confidence = match.confidence[i];
-          accepted = true;
-        }
-        if (accepted && !reference_moved) {
-          reference_view.xy = match.reference_xy;
-          result.observations[reference].new_xy = match.reference_xy;
-          result.observations[reference].confidence = match.reference_score;
-          reference_moved = true;
-        }
-        result.refined = result.refined || accepted;
-      }
-      if (result.refined && options.max_track_inconsistency_px > 0.0) {
-        ApplyConsistencyGate(model, point, options.max_track_inconsistency_px, &result);
-      }
-      const size_t count = done.fetch_add(1) + 1;
-      if (progress && (count % 1024 == 0 || count == point_ids.size())) {
-        const std::lock_guard<std::mutex> lock(progress_mutex);
-        progress(count, point_ids.size());
-      }
-    } catch (...) {
-      const std::lock_guard<std::mutex> lock(progress_mutex);
-      if (!failure) failure = std::current_exception();
+  // Matches one track against the model as it was before this call (each
+  // track reads only its own keypoints, so writing results back per chunk
+  // gives the same model as writing them all at the end).
+  const auto refine_track = [&](point3D_t point_id, MultiViewKernelMatcher& matcher,
+                                TrackResult& result) {
+    const Point3D& point = model.GetPoint3D(point_id);
+    result.observations.resize(point.track.size());
+    for (size_t k = 0; k < point.track.size(); ++k) {
+      const TrackElement& element = point.track[k];
+      ObservationRefinement& observation = result.observations[k];
+      observation.point3D_id = point_id;
+      observation.image_id = element.image_id;
+      observation.point2D_idx = element.point2D_idx;
+      observation.old_xy = model.GetImage(element.image_id).points2D.at(element.point2D_idx).xy;
+      observation.new_xy = observation.old_xy;
     }
-  }
-  if (failure) std::rethrow_exception(failure);
+    // Projection gate (see max_distance_to_projection_px).
+    const auto near_projection = [&](size_t k, const Eigen::Vector2d& xy) {
+      if (options.max_distance_to_projection_px <= 0.0) return true;
+      Eigen::Vector2d projected;
+      if (!ProjectInto(model, point.track[k], point.xyz, &projected)) return false;
+      if ((projected - xy).norm() <= options.max_distance_to_projection_px) return true;
+      ++result.num_rejected_far;
+      return false;
+    };
+    const size_t reference = SelectReferenceElement(model, point);
+    result.observations[reference].is_reference = true;
+    MatchView reference_view{find_map(point.track[reference].image_id),
+                             result.observations[reference].old_xy};
+    bool reference_moved = false;
+    std::vector<MatchView> query_views;
+    for (const std::vector<size_t>& bag :
+         MakeTrackBags(model, point, reference, options.max_bag_size)) {
+      query_views.clear();
+      for (const size_t k : bag) {
+        query_views.push_back({find_map(point.track[k].image_id), result.observations[k].old_xy});
+      }
+      // Once a bag moved the reference, later bags match against that position.
+      MultiViewMatch match = matcher.Match(reference_view, query_views, reference_moved);
+      if (!reference_moved && match.reference_xy != reference_view.xy &&
+          !near_projection(reference, match.reference_xy)) {
+        // The queries were matched to a reference position the gate
+        // rejects: match them again to the reference as it is.
+        match = matcher.Match(reference_view, query_views, true);
+      }
+      bool accepted = false;
+      for (size_t i = 0; i < bag.size(); ++i) {
+        if (match.confidence[i] <= 0.0 || match.confidence[i] < options.min_confidence) continue;
+        ObservationRefinement& observation = result.observations[bag[i]];
+        if (!near_projection(bag[i], match.query_xy[i])) continue;
+        observation.new_xy = match.query_xy[i];
+        observation.confidence = match.confidence[i];
+        accepted = true;
+      }
+      if (accepted && !reference_moved) {
+        reference_view.xy = match.reference_xy;
+        result.observations[reference].new_xy = match.reference_xy;
+        result.observations[reference].confidence = match.reference_score;
+        reference_moved = true;
+      }
+      result.refined = result.refined || accepted;
+    }
+    if (result.refined && options.max_track_inconsistency_px > 0.0) {
+      ApplyConsistencyGate(model, point, options.max_track_inconsistency_px, &result);
+    }
+  };
 
   TrackRefinementStats stats;
   stats.num_tracks = point_ids.size();
   double movement_sum = 0.0, confidence_sum = 0.0;
   size_t num_confident = 0;
-  for (const TrackResult& result : results) {
-    stats.num_tracks_refined += result.refined ? 1 : 0;
-    stats.num_rejected_far += result.num_rejected_far;
-    stats.num_rejected_inconsistent += result.num_rejected_inconsistent;
-    for (const ObservationRefinement& observation : result.observations) {
-      ++stats.num_observations;
-      if (!observation.is_reference && observation.confidence > 0.0) {
-        confidence_sum += observation.confidence;
-        ++num_confident;
+  // Chunks bound the per-observation results held at once (64 B each; 10 M
+  // observations would need 640 MB).
+  constexpr size_t kChunkTracks = size_t{1} << 16;
+  std::vector<TrackResult> results;
+  for (size_t chunk = 0; chunk < point_ids.size(); chunk += kChunkTracks) {
+    const size_t chunk_end = std::min(point_ids.size(), chunk + kChunkTracks);
+    results.assign(chunk_end - chunk, TrackResult());
+#pragma omp parallel for schedule(dynamic, 64) num_threads(num_threads)
+    for (size_t t = chunk; t < chunk_end; ++t) {
+      try {
+        auto& matcher = matchers[static_cast<size_t>(omp_get_thread_num())];
+        if (!matcher) matcher = std::make_unique<MultiViewKernelMatcher>(options.matcher);
+        refine_track(point_ids[t], *matcher, results[t - chunk]);
+        const size_t count = done.fetch_add(1) + 1;
+        if (progress && (count % 1024 == 0 || count == point_ids.size())) {
+          const std::lock_guard<std::mutex> lock(progress_mutex);
+          progress(count, point_ids.size());
+        }
+      } catch (...) {
+        const std::lock_guard<std::mutex> lock(progress_mutex);
+        if (!failure) failure = std::current_exception();
       }
-      if (observation.new_xy == observation.old_xy) continue;
-      reconstruction->GetImage(observation.image_id).points2D[observation.point2D_idx].xy =
-          observation.new_xy;
-      ++stats.num_observations_moved;
-      movement_sum += (observation.new_xy - observation.old_xy).norm();
     }
-    if (details != nullptr) {
-      details->insert(details->end(), result.observations.begin(), result.observations.end());
+    if (failure) std::rethrow_exception(failure);
+
+    for (const TrackResult& result : results) {
+      stats.num_tracks_refined += result.refined ? 1 : 0;
+      stats.num_rejected_far += result.num_rejected_far;
+      stats.num_rejected_inconsistent += result.num_rejected_inconsistent;
+      for (const ObservationRefinement& observation : result.observations) {
+        ++stats.num_observations;
+        if (!observation.is_reference && observation.confidence > 0.0) {
+          confidence_sum += observation.confidence;
+          ++num_confident;
+        }
+        if (observation.new_xy == observation.old_xy) continue;
+        reconstruction->GetImage(observation.image_id).points2D[observation.point2D_idx].xy =
+            observation.new_xy;
+        ++stats.num_observations_moved;
+        movement_sum += (observation.new_xy - observation.old_xy).norm();
+      }
+      if (details != nullptr) {
+        details->insert(details->end(), result.observations.begin(), result.observations.end());
+      }
     }
   }
   if (stats.num_observations_moved > 0) {
