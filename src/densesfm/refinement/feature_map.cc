@@ -80,34 +80,51 @@ std::vector<cv::Mat> LocalJetChannels(const cv::Mat& grey, double base) {
   return channels;
 }
 
-// A copy of `map` shifted so that out(x, y) = map(x + dx, y + dy).
-cv::Mat Shifted(const cv::Mat& map, int dx, int dy) {
-  cv::Mat out;
-  const cv::Mat transform = (cv::Mat_<double>(2, 3) << 1, 0, -dx, 0, 1, -dy);
-  cv::warpAffine(map, out, transform, map.size(), cv::INTER_NEAREST, cv::BORDER_REFLECT);
-  return out;
+// One output channel: channel(x, y) = maps[map](x + dx, y + dy), reflected at
+// the border. DAISY's ring samples are shifted views of 8 pooled maps; reading
+// them in place instead of as 32 shifted copies keeps 16 instead of 48 float
+// images alive (1.2 GB -> 0.4 GB for a 6 MP image, per thread).
+struct ChannelSource {
+  int map = 0;
+  int dx = 0;
+  int dy = 0;
+};
+
+struct Channels {
+  std::vector<cv::Mat> maps;
+  std::vector<ChannelSource> sources;
+};
+
+Channels Unshifted(std::vector<cv::Mat> maps) {
+  Channels channels;
+  for (size_t m = 0; m < maps.size(); ++m) channels.sources.push_back({static_cast<int>(m), 0, 0});
+  channels.maps = std::move(maps);
+  return channels;
 }
 
-std::vector<cv::Mat> DaisyChannels(const cv::Mat& grey, double base) {
+Channels DaisyChannels(const cv::Mat& grey, double base) {
   const cv::Mat smooth = Blur(grey, 0.5 * base);
   const cv::Mat gx = Derivative(smooth, 1, 0);
   const cv::Mat gy = Derivative(smooth, 0, 1);
   const double centre_sigma = 1.5 * base;
   const double ring_sigma = 2.5 * base;
   const int ring_radius = static_cast<int>(std::lround(4.0 * base));
-  std::vector<cv::Mat> centre, ring;
+  Channels channels;
+  channels.maps.resize(2 * kDaisyOrientations);  // Centre maps, then ring maps.
   for (int o = 0; o < kDaisyOrientations; ++o) {
     const double angle = 2.0 * std::numbers::pi * o / kDaisyOrientations;
     cv::Mat directional = gx * std::cos(angle) + gy * std::sin(angle);
     directional = cv::max(directional, 0.0);
-    centre.push_back(Blur(directional, centre_sigma));
-    ring.push_back(Blur(directional, ring_sigma));
+    channels.maps[o] = Blur(directional, centre_sigma);
+    channels.maps[kDaisyOrientations + o] = Blur(directional, ring_sigma);
+    channels.sources.push_back({o, 0, 0});
   }
-  std::vector<cv::Mat> channels = centre;
   const int offsets[kDaisyRingPoints][2] = {
       {ring_radius, 0}, {0, ring_radius}, {-ring_radius, 0}, {0, -ring_radius}};
   for (const auto& offset : offsets) {
-    for (const cv::Mat& map : ring) channels.push_back(Shifted(map, offset[0], offset[1]));
+    for (int o = 0; o < kDaisyOrientations; ++o) {
+      channels.sources.push_back({kDaisyOrientations + o, offset[0], offset[1]});
+    }
   }
   return channels;
 }
@@ -215,25 +232,34 @@ FeatureMap ComputeFeatureMap(const FeatureMapOptions& options, const cv::Mat& im
                image.type());
   }
   const cv::Mat grey = ToGrey(image);
-  std::vector<cv::Mat> channels;
+  Channels channels;
   switch (options.type) {
     case FeatureMapType::kIntensityGradient:
-      channels = IntensityGradientChannels(grey, options.base_sigma);
+      channels = Unshifted(IntensityGradientChannels(grey, options.base_sigma));
       break;
-    case FeatureMapType::kLocalJet: channels = LocalJetChannels(grey, options.base_sigma); break;
+    case FeatureMapType::kLocalJet:
+      channels = Unshifted(LocalJetChannels(grey, options.base_sigma));
+      break;
     case FeatureMapType::kDaisy: channels = DaisyChannels(grey, options.base_sigma); break;
   }
-  const int num_channels = static_cast<int>(channels.size());
-  FeatureMap map(grey.cols, grey.rows, num_channels);
-  std::vector<const float*> rows(channels.size());
-  std::vector<float> pixel(channels.size());
+  const std::vector<ChannelSource>& sources = channels.sources;
+  const int num_channels = static_cast<int>(sources.size());
+  const int width = grey.cols, height = grey.rows;
+  FeatureMap map(width, height, num_channels);
+  std::vector<const float*> rows(sources.size());
+  std::vector<float> pixel(sources.size());
   float* out = pixel.data();
-  for (int r = 0; r < grey.rows; ++r) {
-    for (int c = 0; c < num_channels; ++c) rows[c] = channels[c].ptr<float>(r);
-    for (int col = 0; col < grey.cols; ++col) {
+  for (int r = 0; r < height; ++r) {
+    for (int c = 0; c < num_channels; ++c) {
+      const int row = cv::borderInterpolate(r + sources[c].dy, height, cv::BORDER_REFLECT);
+      rows[c] = channels.maps[static_cast<size_t>(sources[c].map)].ptr<float>(row);
+    }
+    for (int col = 0; col < width; ++col) {
       float mean = 0.0f;
       for (int c = 0; c < num_channels; ++c) {
-        out[c] = rows[c][col];
+        int x = col + sources[c].dx;
+        if (x < 0 || x >= width) x = cv::borderInterpolate(x, width, cv::BORDER_REFLECT);
+        out[c] = rows[c][x];
         mean += out[c];
       }
       mean = options.center_channels ? mean / static_cast<float>(num_channels) : 0.0f;

@@ -24,6 +24,15 @@ void ApplyKernel(float inv_temperature, Eigen::MatrixXf* gram) {
   *gram = ((gram->array() - 1.0f) * inv_temperature).exp().matrix();
 }
 
+// The same on the lower triangle only (all the LLT reads): half the exps.
+void ApplyKernelLower(float inv_temperature, Eigen::MatrixXf* gram) {
+  const Eigen::Index n = gram->rows();
+  for (Eigen::Index j = 0; j < n; ++j) {
+    auto column = gram->col(j).tail(n - j).array();
+    column = ((column - 1.0f) * inv_temperature).exp();
+  }
+}
+
 }  // namespace
 
 void KernelMatcherOptions::Check() const {
@@ -112,7 +121,7 @@ void MultiViewKernelMatcher::SolveGp(const MatrixXf& train, const MatrixXf& test
   // Only the lower triangle is read by the LLT.
   k_qq_.resize(train.cols(), train.cols());
   k_qq_.triangularView<Eigen::Lower>() = train.transpose() * train;
-  ApplyKernel(inv_temperature, &k_qq_);
+  ApplyKernelLower(inv_temperature, &k_qq_);
   k_qq_.diagonal().array() += static_cast<float>(options_.gp_noise);
   llt_.compute(k_qq_);
   k_qr_.noalias() = train.transpose() * test;

@@ -38,6 +38,12 @@ BundleAdjustmentOptions IterativeRefinementOptions::DefaultBundleAdjustment() {
   BundleAdjustmentOptions options;
   options.loss = BundleAdjustmentOptions::Loss::kCauchy;
   options.loss_scale = 1.0;
+  // After extension the model has 5-10x the initial observations. Adjusting
+  // the cameras with every k-th point (about 0.5 M observations) and solving
+  // the other points against them made the two refinement BAs on
+  // fountain-P11 (2.05 M observations, GT intrinsics) 2.6x faster (486 ->
+  // 190 s) for AUC@1/3 93.70/97.90 instead of 93.76/97.92 (docs/BENCHMARKS.md).
+  options.max_problem_observations = 500000;
   return options;
 }
 
