@@ -85,6 +85,59 @@ std::vector<int> ConstantCameraParams(const BundleAdjustmentOptions& options,
   return constant;
 }
 
+// Intrinsics with separate fx and fy (PINHOLE, OPENCV, ...) whose focal
+// length is refined as one scale, so that fy / fx stays as given: free fx and
+// fy let ring-shaped scenes of mostly two-view tracks drift to absurd aspect
+// ratios at unchanged reprojection error (templeSparseRing: fx 1520 -> 2440
+// with fy 1534, AUC@1 100 -> 0.7). Other parameters are free unless listed as
+// constant. Tangent space: the free parameters in order, then the scale.
+class CoupledFocalManifold : public ceres::Manifold {
+ public:
+  CoupledFocalManifold(int ambient_size, int focal_x, int focal_y, const std::vector<int>& constant)
+      : ambient_size_(ambient_size), focal_x_(focal_x), focal_y_(focal_y) {
+    for (int k = 0; k < ambient_size; ++k) {
+      if (k != focal_x && k != focal_y && !std::binary_search(constant.begin(), constant.end(), k)) {
+        free_.push_back(k);
+      }
+    }
+  }
+  int AmbientSize() const override { return ambient_size_; }
+  int TangentSize() const override { return static_cast<int>(free_.size()) + 1; }
+
+  bool Plus(const double* x, const double* delta, double* x_plus_delta) const override {
+    std::copy(x, x + ambient_size_, x_plus_delta);
+    for (size_t t = 0; t < free_.size(); ++t) x_plus_delta[free_[t]] += delta[t];
+    const double scale = 1.0 + delta[free_.size()];
+    x_plus_delta[focal_x_] = x[focal_x_] * scale;
+    x_plus_delta[focal_y_] = x[focal_y_] * scale;
+    return true;
+  }
+  bool PlusJacobian(const double* x, double* jacobian) const override {
+    const int tangent = TangentSize();
+    std::fill(jacobian, jacobian + ambient_size_ * tangent, 0.0);
+    for (size_t t = 0; t < free_.size(); ++t) jacobian[free_[t] * tangent + static_cast<int>(t)] = 1.0;
+    jacobian[focal_x_ * tangent + tangent - 1] = x[focal_x_];
+    jacobian[focal_y_ * tangent + tangent - 1] = x[focal_y_];
+    return true;
+  }
+  bool Minus(const double* y, const double* x, double* y_minus_x) const override {
+    for (size_t t = 0; t < free_.size(); ++t) y_minus_x[t] = y[free_[t]] - x[free_[t]];
+    y_minus_x[free_.size()] = (y[focal_x_] - x[focal_x_]) / x[focal_x_];
+    return true;
+  }
+  bool MinusJacobian(const double* x, double* jacobian) const override {
+    std::fill(jacobian, jacobian + TangentSize() * ambient_size_, 0.0);
+    for (size_t t = 0; t < free_.size(); ++t) jacobian[t * ambient_size_ + free_[t]] = 1.0;
+    jacobian[free_.size() * ambient_size_ + focal_x_] = 1.0 / x[focal_x_];
+    return true;
+  }
+
+ private:
+  int ambient_size_;
+  int focal_x_, focal_y_;
+  std::vector<int> free_;
+};
+
 }  // namespace
 
 void BundleAdjustmentOptions::Check() const {
@@ -236,8 +289,15 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
   for (const auto& [camera_id, used] : cameras_used) {
     Camera& camera = rec->GetCamera(camera_id);
     const std::vector<int> constant = ConstantCameraParams(options, camera);
+    const std::vector<int> focal = camera.FocalLengthIdxs();
     if (constant.size() == camera.params.size()) {
       problem.SetParameterBlockConstant(camera.params.data());
+    } else if (options.refine_focal_length && focal.size() == 2 &&
+               camera.params[static_cast<size_t>(focal[0])] > 0.0) {
+      ++num_variable_cameras;
+      problem.SetManifold(camera.params.data(),
+                          new CoupledFocalManifold(static_cast<int>(camera.params.size()),
+                                                   focal[0], focal[1], constant));
     } else {
       ++num_variable_cameras;
       if (!constant.empty()) {

@@ -19,6 +19,7 @@ struct BundleAdjustmentOptions {
   Loss loss = Loss::kTrivial;
   double loss_scale = 1.0;  // Pixels: residual norm where the robust loss bends.
 
+  // Models with separate fx and fy have them scaled together (fy / fx fixed).
   bool refine_focal_length = true;
   bool refine_principal_point = false;
   bool refine_extra_params = true;

@@ -22,6 +22,7 @@ struct RingSceneOptions {
   int num_points = 300;
   CameraModelId model = CameraModelId::kPinhole;
   double extra = 0.0;  // First distortion coefficient.
+  double focal_y = 0.0;  // fy of models with two focal lengths (0: as fx).
   uint64_t seed = 1;
 };
 
@@ -31,6 +32,9 @@ Reconstruction MakeRingScene(const RingSceneOptions& options) {
   Reconstruction rec;
   Camera camera = Camera::Create(1, options.model, 600.0, 800, 600);
   if (!camera.ExtraParamsIdxs().empty()) camera.params[camera.ExtraParamsIdxs()[0]] = options.extra;
+  if (options.focal_y > 0.0 && camera.FocalLengthIdxs().size() == 2) {
+    camera.params[camera.FocalLengthIdxs()[1]] = options.focal_y;
+  }
   rec.AddCamera(camera);
   for (int i = 0; i < options.num_images; ++i) {
     const double angle = 2.0 * M_PI * i / options.num_images;
@@ -190,6 +194,38 @@ TEST(BundleAdjustment, RecoversFocalLengthAndDistortion) {
   EXPECT_LT(errors.max_rotation_rad, 1e-8);
   EXPECT_LT(errors.max_centre, 1e-7);
   EXPECT_LT(errors.max_point, 1e-7);
+}
+
+TEST(BundleAdjustment, SeparateFocalLengthsAreScaledTogether) {
+  RingSceneOptions scene;
+  scene.focal_y = 612.0;
+  const Reconstruction gt = MakeRingScene(scene);
+  Reconstruction rec = gt;
+  Perturb(&rec, 0.01, 0.02, 0.02, 23);
+  rec.GetCamera(1).params[0] *= 1.03;  // PINHOLE: fx, fy, cx, cy.
+  rec.GetCamera(1).params[1] *= 1.03;
+  const BundleAdjustmentSummary summary = RunBundleAdjustment(TestOptions(), &rec);
+  SCOPED_TRACE(summary.Report());
+  EXPECT_TRUE(summary.converged);
+  EXPECT_LT(summary.final_mean_reproj_error, 1e-6);
+  EXPECT_NEAR(rec.GetCamera(1).params[0], 600.0, 1e-5);
+  EXPECT_NEAR(rec.GetCamera(1).params[1], 612.0, 1e-5);
+  EXPECT_NEAR(rec.GetCamera(1).params[1] / rec.GetCamera(1).params[0], 612.0 / 600.0, 1e-12);
+  EXPECT_EQ(rec.GetCamera(1).params[2], 400.0);  // Principal point fixed by default.
+
+  // With the principal point free as well, the aspect ratio still holds.
+  rec = gt;
+  Perturb(&rec, 0.01, 0.02, 0.02, 29);
+  rec.GetCamera(1).params[0] *= 0.98;
+  rec.GetCamera(1).params[1] *= 0.98;
+  BundleAdjustmentOptions options = TestOptions();
+  options.refine_principal_point = true;
+  const BundleAdjustmentSummary summary2 = RunBundleAdjustment(options, &rec);
+  SCOPED_TRACE(summary2.Report());
+  EXPECT_LT(summary2.final_mean_reproj_error, 1e-6);
+  EXPECT_NEAR(rec.GetCamera(1).params[1] / rec.GetCamera(1).params[0], 612.0 / 600.0, 1e-12);
+  EXPECT_NEAR(rec.GetCamera(1).params[0], 600.0, 1e-4);
+  EXPECT_NEAR(rec.GetCamera(1).params[2], 400.0, 1e-4);
 }
 
 TEST(BundleAdjustment, ConstantImagesFixTheGaugeAndPointsOnlyKeepsPoses) {
