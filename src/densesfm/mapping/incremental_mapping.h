@@ -23,8 +23,8 @@ struct IncrementalMappingOptions {
   int verification_max_num_trials = 20000;
   double verification_min_inlier_ratio = 0.1;
   int min_num_matches = 15;
-  // Cap on the quantized matches per pair given to COLMAP, applied to whole
-  // tracks (see CapMatchesPerPair); 0: no cap. COLMAP only gives the coarse
+  // Cap on the quantized matches per pair given to COLMAP, by consistent
+  // keypoint subsets (see CapMatchesPerPair); 0: no cap. COLMAP only gives the coarse
   // poses: the raw matches are triangulated and adjusted afterwards.
   size_t max_matches_per_pair = 0;
   // COLMAP mapper thresholds (px); quantization adds up to r*s/sqrt(2) of error.

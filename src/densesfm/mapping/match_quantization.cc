@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <numeric>
 #include <unordered_map>
 
 #include "densesfm/util/error.h"
@@ -69,20 +68,11 @@ uint64_t SplitMix64(uint64_t x) {
   return x ^ (x >> 31);
 }
 
-struct DisjointSets {
-  std::vector<uint64_t> parent;
-  explicit DisjointSets(size_t n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
-  uint64_t Find(uint64_t x) {
-    while (parent[x] != x) x = parent[x] = parent[parent[x]];
-    return x;
-  }
-  // The smaller id becomes the root, so roots do not depend on merge order.
-  void Union(uint64_t a, uint64_t b) {
-    a = Find(a);
-    b = Find(b);
-    if (a != b) parent[std::max(a, b)] = std::min(a, b);
-  }
-};
+// Uniform in [0, 1), fixed per (image, keypoint).
+double KeypointDraw(image_t image_id, uint32_t keypoint) {
+  const uint64_t key = (static_cast<uint64_t>(image_id) << 32) | keypoint;
+  return static_cast<double>(SplitMix64(key) >> 11) * 0x1.0p-53;
+}
 
 }  // namespace
 
@@ -93,40 +83,17 @@ size_t CapMatchesPerPair(const std::vector<ImagePairCoordinateMatches>& pairs,
                quantized == nullptr ? 0 : quantized->matches.size());
   }
   if (max_per_pair == 0) return 0;
-  // Node id of keypoint k of an image: offset of the image + k.
-  std::map<image_t, uint64_t> offset;
-  uint64_t num_nodes = 0;
-  for (const auto& [image_id, keypoints] : quantized->keypoints) {
-    offset[image_id] = num_nodes;
-    num_nodes += keypoints.size();
-  }
-  const auto node = [&](image_t image_id, uint32_t keypoint) {
-    return offset.at(image_id) + keypoint;
-  };
-  DisjointSets tracks(num_nodes);
-  for (size_t p = 0; p < pairs.size(); ++p) {
-    for (const auto& [k1, k2] : quantized->matches[p]) {
-      tracks.Union(node(pairs[p].image_id1, k1), node(pairs[p].image_id2, k2));
-    }
-  }
-  std::unordered_map<uint64_t, double> keep_fraction;  // Per track root.
-  for (size_t p = 0; p < pairs.size(); ++p) {
-    const size_t count = quantized->matches[p].size();
-    const double fraction =
-        count <= max_per_pair ? 1.0 : static_cast<double>(max_per_pair) / static_cast<double>(count);
-    for (const auto& [k1, k2] : quantized->matches[p]) {
-      double& keep = keep_fraction[tracks.Find(node(pairs[p].image_id1, k1))];
-      keep = std::max(keep, fraction);
-    }
-  }
   size_t removed = 0;
   for (size_t p = 0; p < pairs.size(); ++p) {
     auto& matches = quantized->matches[p];
+    if (matches.size() <= max_per_pair) continue;
+    // Both keypoints must pass: keep fraction t^2 = max_per_pair / matches.
+    const double threshold =
+        std::sqrt(static_cast<double>(max_per_pair) / static_cast<double>(matches.size()));
     const size_t before = matches.size();
     std::erase_if(matches, [&](const std::pair<uint32_t, uint32_t>& m) {
-      const uint64_t root = tracks.Find(node(pairs[p].image_id1, m.first));
-      const double draw = static_cast<double>(SplitMix64(root) >> 11) * 0x1.0p-53;  // [0, 1)
-      return draw >= keep_fraction.at(root);
+      return KeypointDraw(pairs[p].image_id1, m.first) >= threshold ||
+             KeypointDraw(pairs[p].image_id2, m.second) >= threshold;
     });
     removed += before - matches.size();
   }

@@ -29,12 +29,14 @@ QuantizedMatches QuantizeMatches(const std::vector<ImagePairCoordinateMatches>& 
 
 // Leaves about max_per_pair matches in every pair that has more (coarse poses
 // need far fewer than dense matching gives, and COLMAP's mapper time grows
-// with them). Whole tracks are kept or dropped, so multi-view tracks stay
-// intact: matches are joined into tracks over shared keypoints, and a track
-// is kept when a deterministic hash of it falls below the largest keep
-// fraction min(1, max_per_pair / matches) of the pairs it touches (pairs at or
-// under the cap keep everything). `pairs` gives the image ids of
-// quantized.matches (same order). Returns the number of matches removed.
+// with them). Each keypoint gets a fixed random draw in [0, 1); a pair with n
+// matches keeps those whose two keypoints both draw below sqrt(max_per_pair /
+// n). A keypoint kept in one pair is so in every pair with the same or a
+// looser threshold, so the kept matches of an image use a consistent subset of
+// its keypoints and COLMAP still forms multi-view tracks. (Keeping whole
+// tracks instead does not cap anything: quantized keypoints chain most
+// matches of a scene into a few giant components.) `pairs` gives the image ids
+// of quantized.matches (same order). Returns the number of matches removed.
 size_t CapMatchesPerPair(const std::vector<ImagePairCoordinateMatches>& pairs,
                          size_t max_per_pair, QuantizedMatches* quantized);
 

@@ -1,5 +1,7 @@
 #include "densesfm/mapping/match_quantization.h"
 
+#include <algorithm>
+#include <iterator>
 #include <set>
 
 #include <gtest/gtest.h>
@@ -44,9 +46,9 @@ TEST(MatchQuantization, RadiusZeroOnlyDeduplicatesPixels) {
   EXPECT_EQ(q.matches[0].size(), 2u);
 }
 
-TEST(MatchQuantization, CapKeepsWholeTracksAndSmallPairs) {
-  // Images 1, 2, 3 see the same 2,000 points (one keypoint each per image, so
-  // every point is a 3-view track); pair (1, 4) has only 50 matches.
+TEST(MatchQuantization, CapUsesConsistentKeypointSubsetsAndKeepsSmallPairs) {
+  // Images 1, 2, 3 see the same 2,000 points (one keypoint each per image);
+  // pair (1, 4) has only 50 matches.
   std::vector<ImagePairCoordinateMatches> pairs = {{1, 2, {}}, {2, 3, {}}, {1, 3, {}}, {1, 4, {}}};
   for (int i = 0; i < 2000; ++i) {
     const Eigen::Vector2d xy(8.0 * (i % 50), 8.0 * (i / 50));
@@ -55,7 +57,7 @@ TEST(MatchQuantization, CapKeepsWholeTracksAndSmallPairs) {
     pairs[2].matches.push_back({xy, xy});
     if (i < 50) pairs[3].matches.push_back({xy, xy + Eigen::Vector2d(1.0, 0.0)});
   }
-  QuantizedMatches q = QuantizeMatches(pairs, {}, 0.0);
+  const QuantizedMatches q = QuantizeMatches(pairs, {}, 0.0);
   QuantizedMatches uncapped = q;
   EXPECT_EQ(CapMatchesPerPair(pairs, 0, &uncapped), 0u);
   EXPECT_EQ(uncapped.matches, q.matches);
@@ -63,19 +65,20 @@ TEST(MatchQuantization, CapKeepsWholeTracksAndSmallPairs) {
   QuantizedMatches capped = q;
   const size_t removed = CapMatchesPerPair(pairs, 500, &capped);
   for (int p = 0; p < 3; ++p) {
-    // About a quarter kept (binomial: 500 +- 4 sigma of ~19).
+    // About 500 kept (binomial sd ~19).
     EXPECT_NEAR(static_cast<double>(capped.matches[p].size()), 500.0, 80.0) << p;
   }
-  // The same points kept in all three pairs: tracks are not broken.
-  std::set<uint32_t> image1_in_12, image1_in_13, image2_in_12, image2_in_23;
-  for (const auto& [a, b] : capped.matches[0]) image1_in_12.insert(a), image2_in_12.insert(b);
-  for (const auto& [a, b] : capped.matches[1]) image2_in_23.insert(a);
-  for (const auto& [a, b] : capped.matches[2]) image1_in_13.insert(a);
-  EXPECT_EQ(image2_in_12, image2_in_23);
-  EXPECT_EQ(image1_in_12, image1_in_13);
-  // Keypoints of image 1 that also match image 4 keep their whole track.
-  for (const auto& [a, b] : capped.matches[3]) EXPECT_TRUE(image1_in_13.count(a) > 0);
   EXPECT_EQ(capped.matches[3].size(), 50u);  // Under the cap: untouched.
+  // Consistent subsets: a keypoint of image 2 kept in (1, 2) with the same
+  // threshold as (2, 3) is there exactly when its partner in image 1 and in
+  // image 3 pass too, so the kept keypoints of image 2 in (1, 2) and (2, 3)
+  // overlap far more than independent draws would (~25 %).
+  std::set<uint32_t> image2_in_12, image2_in_23, both;
+  for (const auto& [a, b] : capped.matches[0]) image2_in_12.insert(b);
+  for (const auto& [a, b] : capped.matches[1]) image2_in_23.insert(a);
+  std::set_intersection(image2_in_12.begin(), image2_in_12.end(), image2_in_23.begin(),
+                        image2_in_23.end(), std::inserter(both, both.begin()));
+  EXPECT_GT(static_cast<double>(both.size()), 0.4 * static_cast<double>(image2_in_12.size()));
   size_t before = 0, after = 0;
   for (int p = 0; p < 4; ++p) before += q.matches[p].size(), after += capped.matches[p].size();
   EXPECT_EQ(before - after, removed);
