@@ -1,7 +1,14 @@
 densesfm_add_library(NAME densesfm_refinement
-  SRCS feature_map.cc kernel_matcher.cc track_refinement.cc refinement_loop.cc
+  SRCS feature_map.cc gp_solve.cc kernel_matcher.cc track_refinement.cc refinement_loop.cc
   PUBLIC_DEPS densesfm_scene densesfm_ba densesfm_sfm Eigen3::Eigen ${OpenCV_LIBS}
   PRIVATE_DEPS OpenMP::OpenMP_CXX)
+# The GP solve (three quarters of the matcher's time) also gets an AVX2/FMA
+# build, chosen at run time; see gp_solve.h.
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  target_sources(densesfm_refinement PRIVATE gp_solve_avx2.cc)
+  set_source_files_properties(gp_solve_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+  set_source_files_properties(gp_solve.cc PROPERTIES COMPILE_DEFINITIONS DENSESFM_GP_AVX2)
+endif()
 
 densesfm_add_test(NAME refinement_test
   SRCS feature_map_test.cc kernel_matcher_test.cc track_refinement_test.cc refinement_loop_test.cc

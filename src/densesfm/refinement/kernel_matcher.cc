@@ -5,6 +5,7 @@
 
 #include <Eigen/Cholesky>
 
+#include "densesfm/refinement/gp_solve.h"
 #include "densesfm/util/error.h"
 
 namespace densesfm {
@@ -16,21 +17,6 @@ std::vector<Eigen::Vector2d> GridOffsets(int half, int stride) {
     for (int dx = -half; dx <= half; dx += stride) offsets.emplace_back(dx, dy);
   }
   return offsets;
-}
-
-// Kernel of the release: exp((cos - 1) / T); inputs are unit vectors, so the
-// Gram entries are the cosines.
-void ApplyKernel(float inv_temperature, Eigen::MatrixXf* gram) {
-  *gram = ((gram->array() - 1.0f) * inv_temperature).exp().matrix();
-}
-
-// The same on the lower triangle only (all the LLT reads): half the exps.
-void ApplyKernelLower(float inv_temperature, Eigen::MatrixXf* gram) {
-  const Eigen::Index n = gram->rows();
-  for (Eigen::Index j = 0; j < n; ++j) {
-    auto column = gram->col(j).tail(n - j).array();
-    column = ((column - 1.0f) * inv_temperature).exp();
-  }
 }
 
 }  // namespace
@@ -83,7 +69,7 @@ std::vector<Eigen::Vector2d> AnchorGrid(int window, int count) {
 }  // namespace
 
 MultiViewKernelMatcher::MultiViewKernelMatcher(const KernelMatcherOptions& options)
-    : options_(options) {
+    : options_(options), use_avx2_(options.use_simd && gp::GpAvx2Available()) {
   options_.Check();
   const int half = options_.search_window / 2;
   query_offsets_ = GridOffsets(half, options_.query_stride);
@@ -117,21 +103,25 @@ void MultiViewKernelMatcher::SamplePatch(const MatchView& view,
 void MultiViewKernelMatcher::SolveGp(const MatrixXf& train, const MatrixXf& test,
                                      const MatrixXf& anchor_kernel, MatrixXf* scores,
                                      VectorXf* variance, VectorXf* mass) {
-  const float inv_temperature = static_cast<float>(1.0 / options_.kernel_temperature);
-  // Only the lower triangle is read by the LLT.
-  k_qq_.resize(train.cols(), train.cols());
-  k_qq_.triangularView<Eigen::Lower>() = train.transpose() * train;
-  ApplyKernelLower(inv_temperature, &k_qq_);
-  k_qq_.diagonal().array() += static_cast<float>(options_.gp_noise);
-  llt_.compute(k_qq_);
-  k_qr_.noalias() = train.transpose() * test;
-  ApplyKernel(inv_temperature, &k_qr_);
-  // var(r) = k(r, r) - |L^-1 k_Qr|^2 with k(r, r) = 1; then alpha = L^-T L^-1 k_Qr.
-  llt_.matrixL().solveInPlace(k_qr_);
-  *variance = (1.0f - k_qr_.colwise().squaredNorm().array()).matrix().transpose();
-  llt_.matrixU().solveInPlace(k_qr_);
-  scores->noalias() = anchor_kernel.transpose() * k_qr_;
-  *mass = k_qr_.colwise().sum().transpose();
+  gp::GpInput input;
+  input.train = train.data();
+  input.test = test.data();
+  input.anchor_kernel = anchor_kernel.data();
+  input.channels = static_cast<int>(train.rows());
+  input.num_train = static_cast<int>(train.cols());
+  input.num_test = static_cast<int>(test.cols());
+  input.num_anchors = static_cast<int>(anchor_kernel.cols());
+  input.inv_temperature = static_cast<float>(1.0 / options_.kernel_temperature);
+  input.noise = static_cast<float>(options_.gp_noise);
+  scores->resize(anchor_kernel.cols(), test.cols());
+  variance->resize(test.cols());
+  mass->resize(test.cols());
+  const gp::GpOutput output{scores->data(), variance->data(), mass->data()};
+  if (use_avx2_) {
+    gp::SolveGpAvx2(input, output);
+  } else {
+    gp::SolveGpPortable(input, output);
+  }
 }
 
 bool MultiViewKernelMatcher::DecodeAnchors(const Eigen::Ref<const VectorXf>& scores,

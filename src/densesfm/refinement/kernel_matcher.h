@@ -39,6 +39,9 @@ struct KernelMatcherOptions {
   // Anchor scores below this fraction of the best one get zero probability.
   // 0.3 cuts the pull of far anchors toward the window centre.
   double anchor_floor = 0.3;
+  // AVX2/FMA build of the GP solve when the CPU has it (results differ from
+  // the portable build in the last bits).
+  bool use_simd = true;
 
   double AnchorSpacing() const {
     return static_cast<double>(search_window - 1) / static_cast<double>(num_anchors - 1);
@@ -88,6 +91,7 @@ class MultiViewKernelMatcher {
                      Eigen::Vector2d* offset) const;
 
   KernelMatcherOptions options_;
+  bool use_avx2_ = false;
   std::vector<Eigen::Vector2d> query_offsets_;      // GP training pixels (n).
   std::vector<Eigen::Vector2d> reference_offsets_;  // Candidates (w^2).
   std::vector<Eigen::Vector2d> anchors_;            // C^2 offsets in the query window.
@@ -95,8 +99,7 @@ class MultiViewKernelMatcher {
   std::vector<Eigen::Vector2d> fine_offsets_, fine_anchors_;
   MatrixXf fine_anchor_kernel_;
   // Scratch.
-  Eigen::LLT<MatrixXf> llt_;
-  MatrixXf reference_features_, query_features_, k_qq_, k_qr_, scores_;
+  MatrixXf reference_features_, query_features_, scores_;
   MatrixXf fine_features_, fine_reference_, fine_scores_;
   VectorXf variance_, mass_;
   std::vector<MatrixXf> query_scores_;
