@@ -4,6 +4,10 @@
 bench/added_observations.py INPUT_TXT EXTENDED_TXT REFINED_TXT: COLMAP text models (PINHOLE-style
 fx fy cx cy first) of the input to `densesfm extend`, its output, and a later model with the same
 point ids. "Added" = (point, image) pairs not in the input track."""
+import math
+import statistics
+import sys
+
 def load(d):
     cams = {}
     for l in open(d + '/cameras.txt'):
