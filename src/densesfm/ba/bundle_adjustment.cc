@@ -155,6 +155,15 @@ bool BundleAdjustmentOptions::AdjustsCameras() const {
   return refine_poses || refine_focal_length || refine_principal_point || refine_extra_params;
 }
 
+void BundleAdjustmentOptions::FixIntrinsics() {
+  refine_focal_length = refine_principal_point = refine_extra_params = false;
+}
+
+void BundleAdjustmentOptions::FixCameras() {
+  FixIntrinsics();
+  refine_poses = false;
+}
+
 std::string BundleAdjustmentSummary::Report() const {
   return fmt::format(
       "BA: {} images, {} points, {} residuals, cost {:.6g} -> {:.6g}, mean error {:.4f} -> "
@@ -450,10 +459,7 @@ BundleAdjustmentSummary RunBundleAdjustment(const BundleAdjustmentOptions& optio
       summary.converged = true;
     }
     BundleAdjustmentOptions points_only = options;
-    points_only.refine_poses = false;
-    points_only.refine_focal_length = false;
-    points_only.refine_principal_point = false;
-    points_only.refine_extra_params = false;
+    points_only.FixCameras();
     for (const std::vector<point3D_t>& chunk : SplitByObservations(*rec, rest, budget)) {
       BundleAdjustmentSummary part;
       images.merge(SolveProblem(points_only, chunk, rec, &part));

@@ -54,6 +54,9 @@ struct BundleAdjustmentOptions {
 
   // True when poses or any intrinsic parameter are refined.
   bool AdjustsCameras() const;
+  // Hold every intrinsic parameter fixed; FixCameras: intrinsics and poses.
+  void FixIntrinsics();
+  void FixCameras();
   void Check() const;
 };
 

@@ -280,14 +280,12 @@ InitialSfmResult RunInitialSfm(const InitialSfmOptions& options, const fs::path&
   std::map<image_t, Rigid3d> fixed_poses;
   if (summary.known_poses) {
     ba.refine_poses = false;
-    if (!options.refine_intrinsics_known) {
-      ba.refine_focal_length = ba.refine_principal_point = ba.refine_extra_params = false;
-    }
+    if (!options.refine_intrinsics_known) ba.FixIntrinsics();
     for (const auto& [image_id, image] : result.model.Images()) {
       fixed_poses[image_id] = image.cam_from_world;
     }
   } else if (options.fix_intrinsics) {
-    ba.refine_focal_length = ba.refine_principal_point = ba.refine_extra_params = false;
+    ba.FixIntrinsics();
   }
   summary.ba = RunBundleAdjustment(ba, &result.model);
   // BA re-normalises quaternions even of constant poses; given poses must

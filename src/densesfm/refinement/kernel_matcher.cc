@@ -3,8 +3,6 @@
 #include <algorithm>
 #include <cmath>
 
-#include <Eigen/Cholesky>
-
 #include "densesfm/refinement/gp_solve.h"
 #include "densesfm/util/error.h"
 

@@ -12,7 +12,6 @@
 
 #include <vector>
 
-#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
 #include "densesfm/refinement/feature_map.h"

@@ -1,7 +1,6 @@
 #include "densesfm/refinement/refinement_loop.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 
 #include <fmt/format.h>
@@ -16,10 +15,6 @@ namespace {
 template <typename T>
 T PerIteration(const std::vector<T>& values, int iteration) {
   return values[std::min(static_cast<size_t>(iteration), values.size() - 1)];
-}
-
-double SecondsSince(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
 // Sum of squared reprojection errors over the track (inf if behind a camera).
@@ -65,12 +60,7 @@ BundleAdjustmentOptions IterativeRefinementOptions::BundleAdjustmentForIteration
     int iteration) const {
   BundleAdjustmentOptions options = bundle_adjustment;
   options.filter_max_reproj_error = FilterThresholdForIteration(iteration);
-  if (known_poses) {
-    options.refine_poses = false;
-    options.refine_focal_length = false;
-    options.refine_principal_point = false;
-    options.refine_extra_params = false;
-  }
+  if (known_poses) options.FixCameras();
   return options;
 }
 
@@ -155,23 +145,17 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
   for (int i = 0; i < options.num_iterations; ++i) {
     IterationSummary iteration;
     if (options.refine_tracks) {
-      // Computed per iteration and released before bundle adjustment, so the
-      // two largest allocations (maps: 44 B per pixel; Ceres: ~0.75 KB per
-      // observation) never coexist; they take seconds against minutes of matching.
-      const auto start = std::chrono::steady_clock::now();
-      FeatureMapSet maps = ComputeFeatureMaps(options.refinement.features, loader,
-                                              *reconstruction, options.refinement.num_threads);
-      const double seconds = SecondsSince(start);
-      summary.feature_seconds += seconds;
-      size_t bytes = 0;
-      for (const auto& [image_id, map] : maps) bytes += map.MemoryBytes();
-      summary.feature_bytes = std::max(summary.feature_bytes, bytes);
-      spdlog::info("refinement: feature maps of {} images ({:.1f} MB) in {:.2f} s", maps.size(),
-                   static_cast<double>(bytes) / 1e6, seconds);
+      // The loader overload computes the feature maps per iteration and frees
+      // them on return, before bundle adjustment, so the two largest
+      // allocations (maps: 44 B per pixel; Ceres: ~0.75 KB per observation)
+      // never coexist; the maps take seconds against minutes of matching.
       iteration.refinement =
-          RefineTracks(options.RefinementForIteration(i), maps, reconstruction, progress);
-      iteration.refinement.feature_seconds = seconds;
-      maps = FeatureMapSet();
+          RefineTracks(options.RefinementForIteration(i), loader, reconstruction, progress);
+      const TrackRefinementStats& r = iteration.refinement;
+      summary.feature_seconds += r.feature_seconds;
+      summary.feature_bytes = std::max(summary.feature_bytes, r.feature_bytes);
+      spdlog::info("refinement: feature maps ({:.1f} MB) computed in {:.2f} s",
+                   static_cast<double>(r.feature_bytes) / 1e6, r.feature_seconds);
       if (options.retriangulate) {
         iteration.num_retriangulated = RetriangulatePoints(reconstruction);
       }

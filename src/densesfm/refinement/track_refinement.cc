@@ -351,6 +351,7 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
   const double feature_seconds = SecondsSince(start);
   TrackRefinementStats stats = RefineTracks(options, maps, reconstruction, progress);
   stats.feature_seconds = feature_seconds;
+  for (const auto& [image_id, map] : maps) stats.feature_bytes += map.MemoryBytes();
   return stats;
 }
 

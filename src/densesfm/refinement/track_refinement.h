@@ -54,6 +54,7 @@ struct TrackRefinementStats {
   double mean_movement_px = 0.0;     // Over moved observations.
   double mean_confidence = 0.0;      // Over matched query observations.
   double feature_seconds = 0.0;      // Computing feature maps (0 if given).
+  size_t feature_bytes = 0;          // Memory of those maps (0 if given).
   double match_seconds = 0.0;        // Matching and writing back.
 
   double TracksPerSecond() const {
