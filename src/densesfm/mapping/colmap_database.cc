@@ -32,6 +32,18 @@ CREATE TABLE IF NOT EXISTS two_view_geometries (pair_id INTEGER PRIMARY KEY NOT 
   F BLOB, E BLOB, H BLOB, qvec BLOB, tvec BLOB);
 )sql";
 
+// Binds model, width, height, params and prior_focal_length to the
+// parameters first..first+4.
+void BindCameraColumns(sqlite3_stmt* stmt, int first, const Camera& camera,
+                       bool prior_focal_length) {
+  sqlite3_bind_int64(stmt, first, static_cast<int>(camera.model_id));
+  sqlite3_bind_int64(stmt, first + 1, static_cast<sqlite3_int64>(camera.width));
+  sqlite3_bind_int64(stmt, first + 2, static_cast<sqlite3_int64>(camera.height));
+  sqlite3_bind_blob(stmt, first + 3, camera.params.data(),
+                    static_cast<int>(camera.params.size() * sizeof(double)), SQLITE_TRANSIENT);
+  sqlite3_bind_int64(stmt, first + 4, prior_focal_length ? 1 : 0);
+}
+
 class Statement {
  public:
   Statement(sqlite3* db, const char* sql, const std::filesystem::path& path) : path_(path) {
@@ -56,17 +68,28 @@ class Statement {
 
 }  // namespace
 
+constexpr uint64_t kColmapMaxImageId = 2147483647;  // COLMAP's pair_id multiplier.
+
 uint64_t ColmapPairId(image_t image_id1, image_t image_id2) {
   const uint64_t a = std::min(image_id1, image_id2), b = std::max(image_id1, image_id2);
-  return 2147483647ull * a + b;
+  return kColmapMaxImageId * a + b;
 }
 
-size_t CountDatabaseRows(const std::filesystem::path& path, const std::string& table) {
+namespace {
+
+sqlite3* OpenReadOnly(const std::filesystem::path& path) {
   sqlite3* db = nullptr;
   if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
     sqlite3_close(db);
     ThrowError("{}: cannot open database", path.string());
   }
+  return db;
+}
+
+}  // namespace
+
+size_t CountDatabaseRows(const std::filesystem::path& path, const std::string& table) {
+  sqlite3* db = OpenReadOnly(path);
   size_t count = 0;
   {
     const std::string sql = "SELECT COUNT(*) FROM " + table + ";";
@@ -77,6 +100,21 @@ size_t CountDatabaseRows(const std::filesystem::path& path, const std::string& t
   }
   sqlite3_close(db);
   return count;
+}
+
+std::set<image_t> ImagesInVerifiedPairs(const std::filesystem::path& path) {
+  sqlite3* db = OpenReadOnly(path);
+  std::set<image_t> ids;
+  {
+    Statement stmt(db, "SELECT pair_id FROM two_view_geometries WHERE rows > 0;", path);
+    while (sqlite3_step(stmt.get()) == SQLITE_ROW) {
+      const auto pair_id = static_cast<uint64_t>(sqlite3_column_int64(stmt.get(), 0));
+      ids.insert(static_cast<image_t>(pair_id / kColmapMaxImageId));
+      ids.insert(static_cast<image_t>(pair_id % kColmapMaxImageId));
+    }
+  }
+  sqlite3_close(db);
+  return ids;
 }
 
 ColmapDatabase ColmapDatabase::Create(const std::filesystem::path& path) {
@@ -93,6 +131,16 @@ ColmapDatabase ColmapDatabase::Create(const std::filesystem::path& path) {
   ColmapDatabase database(db, path);
   database.Execute(kSchema);
   return database;
+}
+
+ColmapDatabase ColmapDatabase::Open(const std::filesystem::path& path) {
+  sqlite3* db = nullptr;
+  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE, nullptr) != SQLITE_OK) {
+    const std::string message = db != nullptr ? sqlite3_errmsg(db) : "out of memory";
+    sqlite3_close(db);
+    ThrowError("{}: cannot open database: {}", path.string(), message);
+  }
+  return ColmapDatabase(db, path);
 }
 
 ColmapDatabase::~ColmapDatabase() {
@@ -122,13 +170,21 @@ void ColmapDatabase::WriteCamera(const Camera& camera, bool prior_focal_length) 
                  "prior_focal_length) VALUES(?, ?, ?, ?, ?, ?);",
                  path_);
   sqlite3_bind_int64(stmt.get(), 1, camera.camera_id);
-  sqlite3_bind_int64(stmt.get(), 2, static_cast<int>(camera.model_id));
-  sqlite3_bind_int64(stmt.get(), 3, static_cast<sqlite3_int64>(camera.width));
-  sqlite3_bind_int64(stmt.get(), 4, static_cast<sqlite3_int64>(camera.height));
-  sqlite3_bind_blob(stmt.get(), 5, camera.params.data(),
-                    static_cast<int>(camera.params.size() * sizeof(double)), SQLITE_TRANSIENT);
-  sqlite3_bind_int64(stmt.get(), 6, prior_focal_length ? 1 : 0);
+  BindCameraColumns(stmt.get(), 2, camera, prior_focal_length);
   stmt.Step(db_);
+}
+
+void ColmapDatabase::UpdateCamera(const Camera& camera, bool prior_focal_length) {
+  Statement stmt(db_,
+                 "UPDATE cameras SET model = ?, width = ?, height = ?, params = ?, "
+                 "prior_focal_length = ? WHERE camera_id = ?;",
+                 path_);
+  BindCameraColumns(stmt.get(), 1, camera, prior_focal_length);
+  sqlite3_bind_int64(stmt.get(), 6, camera.camera_id);
+  stmt.Step(db_);
+  if (sqlite3_changes(db_) != 1) {
+    ThrowError("{}: no camera {} to update", path_.string(), camera.camera_id);
+  }
 }
 
 void ColmapDatabase::WriteImage(image_t image_id, const std::string& name, camera_t camera_id) {

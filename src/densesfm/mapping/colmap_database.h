@@ -4,6 +4,7 @@
 // layouts and the pair_id formula are COLMAP's (dependencies.md §3.2).
 
 #include <filesystem>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -21,12 +22,17 @@ uint64_t ColmapPairId(image_t image_id1, image_t image_id2);
 
 // Rows in a table of an existing database (e.g. verified pairs).
 size_t CountDatabaseRows(const std::filesystem::path& path, const std::string& table);
+// Images that take part in at least one pair with verified inliers.
+std::set<image_t> ImagesInVerifiedPairs(const std::filesystem::path& path);
 
 class ColmapDatabase {
  public:
   // Creates the file with COLMAP 3.8's schema (fails if it already exists, so
   // stale rows never mix with new ones).
   static ColmapDatabase Create(const std::filesystem::path& path);
+  // Opens a database this class created (e.g. to change cameras between
+  // mapper runs); throws Error naming the file when it cannot be opened.
+  static ColmapDatabase Open(const std::filesystem::path& path);
   ~ColmapDatabase();
   ColmapDatabase(ColmapDatabase&& other) noexcept;
   ColmapDatabase& operator=(ColmapDatabase&&) = delete;
@@ -35,6 +41,8 @@ class ColmapDatabase {
 
   // prior_focal_length: whether COLMAP may trust the focal length.
   void WriteCamera(const Camera& camera, bool prior_focal_length);
+  // Replaces the parameters of an existing camera row.
+  void UpdateCamera(const Camera& camera, bool prior_focal_length);
   void WriteImage(image_t image_id, const std::string& name, camera_t camera_id);
   // Keypoints in COLMAP pixels (top-left corner at 0,0), stored as N x 2 float32.
   void WriteKeypoints(image_t image_id, const std::vector<Eigen::Vector2f>& keypoints);

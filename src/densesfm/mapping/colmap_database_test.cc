@@ -2,6 +2,7 @@
 
 #include <cstring>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <sqlite3.h>
 
@@ -55,6 +56,42 @@ TEST(ColmapDatabase, WritesColmapBlobs) {
   ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
   EXPECT_EQ(sqlite3_column_int(stmt, 0), 2);
   EXPECT_EQ(sqlite3_column_bytes(stmt, 1), 4 * 8);
+  sqlite3_finalize(stmt);
+  sqlite3_close(raw);
+}
+
+TEST(ColmapDatabase, ReopensToUpdateCamerasAndListsVerifiedImages) {
+  const auto dir = testing::MakeScratchDir();
+  const auto path = dir / "database.db";
+  EXPECT_THROW(ColmapDatabase::Open(path), Error);  // Not created yet.
+  {
+    ColmapDatabase db = ColmapDatabase::Create(path);
+    db.WriteCamera(Camera::Create(1, CameraModelId::kSimpleRadial, 500, 640, 480), false);
+    for (image_t id = 1; id <= 4; ++id) db.WriteImage(id, fmt::format("{}.png", id), 1);
+    db.WriteTwoViewGeometry(3, 1, {{0, 0}, {1, 1}}, 3);
+    db.WriteTwoViewGeometry(2, 4, {}, 1);  // Failed pair: no inliers.
+  }
+  EXPECT_EQ(ImagesInVerifiedPairs(path), (std::set<image_t>{1, 3}));
+  Camera fixed = Camera::Create(1, CameraModelId::kSimpleRadial, 1234, 640, 480);
+  {
+    ColmapDatabase db = ColmapDatabase::Open(path);
+    db.UpdateCamera(fixed, true);
+    fixed.camera_id = 7;
+    EXPECT_THROW(db.UpdateCamera(fixed, true), Error);  // No such camera.
+  }
+  sqlite3* raw = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &raw), SQLITE_OK);
+  sqlite3_stmt* stmt = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(raw, "SELECT params, prior_focal_length FROM cameras;", -1, &stmt,
+                               nullptr),
+            SQLITE_OK);
+  ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
+  double params[4];
+  ASSERT_EQ(sqlite3_column_bytes(stmt, 0), 4 * 8);
+  std::memcpy(params, sqlite3_column_blob(stmt, 0), sizeof params);
+  EXPECT_EQ(params[0], 1234.0);
+  EXPECT_EQ(sqlite3_column_int(stmt, 1), 1);
+  EXPECT_EQ(sqlite3_step(stmt), SQLITE_DONE);
   sqlite3_finalize(stmt);
   sqlite3_close(raw);
 }

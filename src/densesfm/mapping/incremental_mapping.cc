@@ -55,6 +55,31 @@ std::string DatabaseName(const MappingImage& image) {
 
 }  // namespace
 
+std::vector<Camera> CamerasForFixedIntrinsicsRetry(const std::vector<Camera>& cameras,
+                                                   const Reconstruction& model) {
+  auto size_of = [](const Camera& camera) {
+    return static_cast<double>(std::max<size_t>(1, std::max(camera.width, camera.height)));
+  };
+  std::vector<double> relative_focals;
+  for (const auto& [camera_id, camera] : model.Cameras()) {
+    relative_focals.push_back(camera.MeanFocalLength() / size_of(camera));
+  }
+  std::sort(relative_focals.begin(), relative_focals.end());
+  std::vector<Camera> result = cameras;
+  for (Camera& camera : result) {
+    const Camera* mapped = model.Cameras().find(camera.camera_id);
+    const std::vector<int> focal_idxs = camera.FocalLengthIdxs();
+    if (mapped != nullptr && mapped->model_id == camera.model_id) {
+      for (const int i : focal_idxs) camera.params[i] = mapped->params[i];
+    } else if (!relative_focals.empty()) {
+      const double focal = relative_focals[relative_focals.size() / 2] * size_of(camera);
+      for (const int i : focal_idxs) camera.params[i] = focal;
+    }
+    for (const int i : camera.ExtraParamsIdxs()) camera.params[i] = 0.0;
+  }
+  return result;
+}
+
 void IncrementalMappingOptions::Check() const {
   DENSESFM_CHECK_OPTION("mapping", quantization_radius >= 0);
   DENSESFM_CHECK_OPTION("mapping", verification_max_error > 0);
@@ -152,22 +177,58 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
                "({} images, {} matched pairs); see {}",
                options.min_num_matches, images.size(), pairs.size(), log_file.string());
   }
-  const std::string refine = options.refine_intrinsics ? "1" : "0";
+  auto run_mapper = [&](const std::filesystem::path& output, bool refine_intrinsics) {
+    const std::string refine = refine_intrinsics ? "1" : "0";
+    CreateDirectories(output);
+    RunColmap(colmap,
+              {"mapper", "--database_path", database_path.string(), "--image_path",
+               image_dir.string(), "--output_path", output.string(), "--Mapper.num_threads",
+               threads, "--Mapper.min_num_matches", Arg(options.min_num_matches),
+               "--Mapper.init_max_error", Arg(options.init_max_error),
+               "--Mapper.abs_pose_max_error", Arg(options.abs_pose_max_error),
+               "--Mapper.filter_max_reproj_error", Arg(options.filter_max_reproj_error),
+               "--Mapper.tri_ignore_two_view_tracks", options.ignore_two_view_tracks ? "1" : "0",
+               "--Mapper.min_model_size", Arg(options.min_model_size),
+               "--Mapper.ba_refine_focal_length", refine, "--Mapper.ba_refine_principal_point",
+               "0", "--Mapper.ba_refine_extra_params", refine, "--Mapper.extract_colors", "0"},
+              log_file);
+  };
   spdlog::info("COLMAP incremental mapping of {} images", images.size());
-  RunColmap(colmap,
-            {"mapper", "--database_path", database_path.string(), "--image_path",
-             image_dir.string(), "--output_path", sparse_dir.string(), "--Mapper.num_threads",
-             threads, "--Mapper.min_num_matches", Arg(options.min_num_matches),
-             "--Mapper.init_max_error", Arg(options.init_max_error), "--Mapper.abs_pose_max_error",
-             Arg(options.abs_pose_max_error), "--Mapper.filter_max_reproj_error",
-             Arg(options.filter_max_reproj_error), "--Mapper.tri_ignore_two_view_tracks",
-             options.ignore_two_view_tracks ? "1" : "0", "--Mapper.min_model_size",
-             Arg(options.min_model_size), "--Mapper.ba_refine_focal_length", refine,
-             "--Mapper.ba_refine_principal_point", "0", "--Mapper.ba_refine_extra_params", refine,
-             "--Mapper.extract_colors", "0"},
-            log_file);
-
+  run_mapper(sparse_dir, options.refine_intrinsics);
   result.model = ReadLargestModel(sparse_dir, &result.num_models);
+  result.first_pass_registered = result.model.Images().size();
+
+  if (options.refine_intrinsics && options.retry_with_fixed_intrinsics &&
+      !result.model.Images().empty()) {
+    const std::set<image_t> verified = ImagesInVerifiedPairs(database_path);
+    size_t registrable = 0;
+    for (const MappingImage& image : images) {
+      registrable += !result.model.Images().contains(image.image_id) &&
+                     verified.contains(image.image_id);
+    }
+    if (registrable > 0) {
+      spdlog::info("mapping: {} unregistered images have verified pairs; mapping again with "
+                   "the intrinsics fixed at the first model's focal length", registrable);
+      {
+        ColmapDatabase db = ColmapDatabase::Open(database_path);
+        for (const Camera& camera : CamerasForFixedIntrinsicsRetry(cameras, result.model)) {
+          db.UpdateCamera(camera, /*prior_focal_length=*/true);
+        }
+      }
+      const std::filesystem::path retry_dir = work_dir / "sparse-fixed-intrinsics";
+      std::filesystem::remove_all(retry_dir);
+      run_mapper(retry_dir, /*refine_intrinsics=*/false);
+      size_t retry_models = 0;
+      Reconstruction retry = ReadLargestModel(retry_dir, &retry_models);
+      spdlog::info("mapping: {} images registered with intrinsics refined, {} with them fixed",
+                   result.first_pass_registered, retry.Images().size());
+      if (retry.Images().size() > result.model.Images().size()) {
+        result.model = std::move(retry);
+        result.num_models = retry_models;
+        result.fixed_intrinsics_pass = true;
+      }
+    }
+  }
   for (const auto& [image_id, image] : result.model.Images()) {
     const auto it = by_id.find(image_id);
     if (it == by_id.end()) {

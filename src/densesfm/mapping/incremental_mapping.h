@@ -34,6 +34,12 @@ struct IncrementalMappingOptions {
   bool ignore_two_view_tracks = true;
   int min_model_size = 3;
   bool refine_intrinsics = true;  // False keeps user-given intrinsics fixed.
+  // When the mapper refined intrinsics and left images that have verified
+  // pairs unregistered, map again with the intrinsics fixed at the first
+  // model's focal length (no distortion) and keep the model with more images.
+  // Self-calibration drifts with narrow fields of view (dinoSparseRing:
+  // 6 -> 15 of 16 images); densesfm's own BA refines the intrinsics afterwards.
+  bool retry_with_fixed_intrinsics = true;
   int num_threads = -1;           // -1: all cores.
 
   void Check() const;
@@ -52,7 +58,16 @@ struct IncrementalMappingResult {
   size_t num_models = 0;
   size_t num_keypoints = 0;
   size_t num_verified_pairs = 0;
+  size_t first_pass_registered = 0;  // Images of the model with refined intrinsics.
+  bool fixed_intrinsics_pass = false;  // The retry's model was kept.
 };
+
+// Intrinsics for the retry: each camera takes the focal length of the same
+// camera in `model` (or, when absent, the median focal length relative to
+// the image size of the model's cameras), keeps its principal point, and
+// has its distortion parameters zeroed.
+std::vector<Camera> CamerasForFixedIntrinsicsRetry(const std::vector<Camera>& cameras,
+                                                   const Reconstruction& model);
 
 // cameras: one entry per camera_id used by images; prior_focal_length tells
 // COLMAP to trust the given focal lengths. Work files and COLMAP's log go to

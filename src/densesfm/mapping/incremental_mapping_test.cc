@@ -108,6 +108,23 @@ TEST(IncrementalMapping, RegistersSyntheticSceneWithUnknownFocalLength) {
   EXPECT_TRUE(std::filesystem::exists(dir / "work" / "colmap.log"));
 }
 
+TEST(IncrementalMapping, RetryIntrinsicsTakeTheFirstModelsFocalLengthWithoutDistortion) {
+  Reconstruction model;
+  Camera mapped = Camera::Create(1, CameraModelId::kSimpleRadial, 3697, 640, 480);
+  mapped.params[3] = -2.48;  // Distortion compensating a drifted focal length.
+  model.AddCamera(mapped);
+  const std::vector<Camera> input = {
+      Camera::Create(1, CameraModelId::kSimpleRadial, 768, 640, 480),
+      Camera::Create(2, CameraModelId::kSimpleRadial, 384, 320, 240)};  // Not in the model.
+  const std::vector<Camera> retry = CamerasForFixedIntrinsicsRetry(input, model);
+  ASSERT_EQ(retry.size(), 2u);
+  EXPECT_EQ(retry[0].params, (std::vector<double>{3697, 320, 240, 0}));
+  // Same focal length relative to the image size as the mapped camera.
+  EXPECT_NEAR(retry[1].params[0], 3697.0 / 2.0, 1e-9);
+  EXPECT_EQ(retry[1].params[3], 0.0);
+  EXPECT_EQ(retry[1].camera_id, 2u);
+}
+
 // COLMAP's pair list splits at whitespace; such names used to never register.
 TEST(IncrementalMapping, RegistersImagesWithSpacesInTheirNames) {
   if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";

@@ -100,6 +100,7 @@ void Visit(V& v, IncrementalMappingOptions& o) {
   v("ignore_two_view_tracks", o.ignore_two_view_tracks);
   v("min_model_size", o.min_model_size);
   v("refine_intrinsics", o.refine_intrinsics);
+  v("retry_with_fixed_intrinsics", o.retry_with_fixed_intrinsics);
 }
 
 template <typename V>

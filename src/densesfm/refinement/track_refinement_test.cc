@@ -210,7 +210,7 @@ TEST(TrackRefinement, GatesKeepKeypointsWhenFeaturesDisagree) {
 TEST(TrackRefinement, Throughput) {
   // Tracks of length 5 on 2 threads with precomputed features. The CPU time
   // is printed too: on a shared machine the wall clock mostly measures load.
-  const Reconstruction gt = refinement_test::MakeGtTracks(Scene(), 200, 5, 5, 11);
+  const Reconstruction gt = refinement_test::MakeGtTracks(Scene(), 2000, 5, 5, 11);
   for (const MatcherSetting& setting : kSettings) {
     Reconstruction model = gt;
     refinement_test::PerturbKeypoints(1.0, 12, &model);
@@ -225,7 +225,7 @@ TEST(TrackRefinement, Throughput) {
     std::printf("%s: %zu tracks, %.0f tracks/s wall, %.0f tracks per CPU second\n",
                 setting.label, stats.num_tracks, stats.TracksPerSecond(),
                 static_cast<double>(stats.num_tracks) / cpu_seconds);
-    EXPECT_EQ(stats.num_tracks, 200u);
+    EXPECT_EQ(stats.num_tracks, 2000u);
   }
 }
 
