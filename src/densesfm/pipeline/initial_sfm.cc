@@ -56,23 +56,6 @@ double MatchingScale(const ListedImage& image, int max_image_size) {
 
 // Pairs with the model's image ids; pairs with an image outside the model are
 // left out so they cannot split tracks of registered images.
-std::vector<ImagePairCoordinateMatches> ToCoordinatePairs(
-    const std::vector<PairMatches>& matches, const std::map<std::string, image_t>& id_of_name) {
-  std::vector<ImagePairCoordinateMatches> pairs;
-  for (const PairMatches& pair : matches) {
-    const auto a = id_of_name.find(pair.name_a);
-    const auto b = id_of_name.find(pair.name_b);
-    if (a == id_of_name.end() || b == id_of_name.end() || a->second == b->second) continue;
-    ImagePairCoordinateMatches out{a->second, b->second, {}};
-    out.matches.reserve(pair.matches.size());
-    for (const PointMatch& m : pair.matches) {
-      out.matches.push_back({Eigen::Vector2d(m.xa, m.ya), Eigen::Vector2d(m.xb, m.yb)});
-    }
-    pairs.push_back(std::move(out));
-  }
-  return pairs;
-}
-
 // Each point takes the colour of its first observation; every image is read
 // once, so memory stays at one decoded image.
 void ExtractColors(const fs::path& image_dir, Reconstruction* model) {
@@ -100,6 +83,23 @@ void ExtractColors(const fs::path& image_dir, Reconstruction* model) {
 }
 
 }  // namespace
+
+std::vector<ImagePairCoordinateMatches> ToCoordinatePairs(
+    const std::vector<PairMatches>& matches, const std::map<std::string, image_t>& id_of_name) {
+  std::vector<ImagePairCoordinateMatches> pairs;
+  for (const PairMatches& pair : matches) {
+    const auto a = id_of_name.find(pair.name_a);
+    const auto b = id_of_name.find(pair.name_b);
+    if (a == id_of_name.end() || b == id_of_name.end() || a->second == b->second) continue;
+    ImagePairCoordinateMatches out{a->second, b->second, {}};
+    out.matches.reserve(pair.matches.size());
+    for (const PointMatch& m : pair.matches) {
+      out.matches.push_back({Eigen::Vector2d(m.xa, m.ya), Eigen::Vector2d(m.xb, m.yb)});
+    }
+    pairs.push_back(std::move(out));
+  }
+  return pairs;
+}
 
 BundleAdjustmentOptions InitialSfmOptions::DefaultBundleAdjustmentOptions() {
   BundleAdjustmentOptions ba;

@@ -6,6 +6,7 @@
 // bundle adjusted (robust loss) and filtered (eps_f = 3 px).
 
 #include <filesystem>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -81,6 +82,9 @@ struct InitialSfmResult {
 
 // Matches as read from a store, restricted to successful pairs.
 std::vector<PairMatches> ReadStoredMatches(const MatchStore& store);
+// The pairs whose two images both have ids, with coordinates as given.
+std::vector<ImagePairCoordinateMatches> ToCoordinatePairs(
+    const std::vector<PairMatches>& matches, const std::map<std::string, image_t>& id_of_name);
 
 // `matches` name images relative to image_dir. known_poses: a COLMAP model
 // whose images (by name) give poses and intrinsics. Work files (COLMAP's

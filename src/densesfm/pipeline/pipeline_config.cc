@@ -228,6 +228,17 @@ void Visit(V& v, IterativeRefinementOptions& o) {
 }
 
 template <typename V>
+void Visit(V& v, ImageRegistrationOptions& o) {
+  v("max_error_px", o.max_error_px);
+  v("min_num_inliers", o.min_num_inliers);
+  v("min_inlier_ratio", o.min_inlier_ratio);
+  v("max_keypoint_distance_px", o.max_keypoint_distance_px);
+  v("max_observation_error_px", o.max_observation_error_px);
+  v("ransac_iterations", o.ransac_iterations);
+  v("ransac_confidence", o.ransac_confidence);
+}
+
+template <typename V>
 void Visit(V& v, PipelineConfig& o) {
   v("threads", o.num_threads);
   v("seed", o.seed);
@@ -237,6 +248,8 @@ void Visit(V& v, PipelineConfig& o) {
   v.Nested("gaussians", o.gaussians);
   v.Nested("extension", o.extension);
   v.Nested("refinement", o.refinement);
+  v("reregister_images", o.reregister_images);
+  v.Nested("reregistration", o.reregistration);
 }
 
 class JsonWriter {
@@ -385,6 +398,7 @@ void PipelineConfig::Check() const {
   copy.gaussians.Check();
   copy.extension.Check();
   copy.refinement.Check();
+  copy.reregistration.Check();
 }
 
 nlohmann::json PipelineConfigToJson(const PipelineConfig& config) {

@@ -14,6 +14,7 @@
 #include "densesfm/matching/matching_options.h"
 #include "densesfm/pipeline/initial_sfm.h"
 #include "densesfm/refinement/refinement_loop.h"
+#include "densesfm/sfm/image_registration.h"
 #include "densesfm/splatting/track_extension.h"
 #include "densesfm/splatting/trainer.h"
 
@@ -25,6 +26,10 @@ struct PipelineConfig {
   GaussianTrainerOptions gaussians;
   TrackExtensionOptions extension;
   IterativeRefinementOptions refinement;
+  // Unknown-pose runs: after refinement iteration 1, images without a pose
+  // are registered against the refined model (PnP) and bundle-adjusted.
+  bool reregister_images = true;
+  ImageRegistrationOptions reregistration;
   bool skip_extension = false;
   int num_threads = 0;  // 0: all hardware threads.
   uint64_t seed = 0;

@@ -21,6 +21,8 @@
 #include "densesfm/matching/match_store.h"
 #include "densesfm/pipeline/image_list.h"
 #include "densesfm/pipeline/initial_sfm.h"
+#include "densesfm/pipeline/pipeline_config.h"
+#include "densesfm/pipeline/reregistration.h"
 #include "densesfm/splatting/gaussians.h"
 #include "densesfm/splatting/track_extension.h"
 #include "densesfm/splatting/trainer.h"
@@ -340,8 +342,30 @@ json RunExtensionStage(const ReconstructOptions& options, const PipelineConfig& 
   return info;
 }
 
+// Unknown-pose runs, after the first iteration (as the release does).
+json ReregisterImagesAfterRefinement(const PipelineConfig& config,
+                                     const IterativeRefinementOptions& one,
+                                     const std::vector<ListedImage>& images,
+                                     const fs::path& matches_dir, Reconstruction* model) {
+  const ImageRegistrationSummary r = ReregisterMissingImages(
+      config.reregistration, images, ReadStoredMatches(MatchStore(matches_dir)), model);
+  if (r.num_candidates == 0) return json();
+  spdlog::info("{}", r.Report());
+  json info = {{"candidates", r.num_candidates},
+               {"registered", r.registered},
+               {"failed", r.failed},
+               {"observations_added", r.num_observations_added}};
+  if (!r.registered.empty() && one.run_bundle_adjustment) {
+    const BundleAdjustmentSummary ba = RunBundleAdjustment(one.BundleAdjustmentForIteration(0), model);
+    spdlog::info("re-registration BA: {}", ba.Report());
+    info["bundle_adjustment"] = ba.Report();
+  }
+  return info;
+}
+
 json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig& config,
-                        int iteration, Reconstruction* model, const Stage& stage) {
+                        int iteration, const std::vector<ListedImage>& images,
+                        const fs::path& matches_dir, Reconstruction* model, const Stage& stage) {
   spdlog::info("stage {}: track refinement, bundle adjustment, filter", stage.name());
   StageClock clock;
   // One stage per iteration so that each is resumable; the per-iteration
@@ -370,6 +394,10 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
         if (done > bar->done()) bar->Tick(done - bar->done());
       });
   if (bar) bar->Finish();
+  json reregistration;
+  if (iteration == 0 && config.reregister_images && !one.known_poses) {
+    reregistration = ReregisterImagesAfterRefinement(config, one, images, matches_dir, model);
+  }
   const fs::path temp = stage.BeginTemp();
   WriteColmapModel(*model, temp / "model", ModelFormat::kBinary);
   json stats = {{"search_window", one.search_windows[0]},
@@ -378,6 +406,7 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
                 {"feature_seconds", s.feature_seconds},
                 {"mean_reprojection_error_before_px", error_before},
                 {"mean_reprojection_error_after_px", model->ComputeMeanReprojectionError()}};
+  if (!reregistration.is_null()) stats["reregistration"] = std::move(reregistration);
   if (!s.iterations.empty()) {
     const IterationSummary& it = s.iterations[0];
     const TrackRefinementStats& r = it.refinement;
@@ -580,7 +609,10 @@ ReconstructResult RunReconstruct(const ReconstructOptions& options) {
     if (stage.Done()) {
       reuse(stage);
     } else {
-      record(stage, RunRefinementStage(options, config, i, &model, stage), false);
+      record(stage,
+             RunRefinementStage(options, config, i, listing.images, matches_stage.dir(), &model,
+                                stage),
+             false);
     }
     model = ReadColmapModel(stage.dir() / "model");
     const json& st = stages.back().at("stats");

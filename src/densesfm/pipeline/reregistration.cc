@@ -1,0 +1,54 @@
+#include "densesfm/pipeline/reregistration.h"
+
+#include <algorithm>
+#include <map>
+#include <string>
+
+#include "densesfm/pipeline/initial_sfm.h"
+
+namespace densesfm {
+namespace {
+
+std::string FolderOf(const std::string& name) {
+  const size_t slash = name.rfind('/');
+  return slash == std::string::npos ? std::string() : name.substr(0, slash);
+}
+
+camera_t CameraFor(const ListedImage& image, const Reconstruction& model) {
+  for (const auto& [id, registered] : model.Images()) {
+    const Camera& camera = model.CameraOf(registered);
+    if (FolderOf(registered.name) == image.folder && camera.width == image.width &&
+        camera.height == image.height) {
+      return registered.camera_id;
+    }
+  }
+  if (model.Cameras().size() == 1) {
+    const Camera& only = model.Cameras().begin()->second;
+    if (only.width == image.width && only.height == image.height) return only.camera_id;
+  }
+  return kInvalidCameraId;
+}
+
+}  // namespace
+
+ImageRegistrationSummary ReregisterMissingImages(const ImageRegistrationOptions& options,
+                                                 const std::vector<ListedImage>& images,
+                                                 const std::vector<PairMatches>& matches,
+                                                 Reconstruction* model) {
+  std::map<std::string, image_t> id_of_name;
+  image_t next_id = 1;
+  for (const auto& [id, image] : model->Images()) {
+    id_of_name[image.name] = id;
+    next_id = std::max(next_id, id + 1);
+  }
+  std::vector<UnregisteredImage> missing;
+  for (const ListedImage& image : images) {
+    if (id_of_name.count(image.name) != 0) continue;
+    missing.push_back({next_id, image.name, CameraFor(image, *model)});
+    id_of_name[image.name] = next_id++;
+  }
+  if (missing.empty()) return {};
+  return RegisterImages(options, missing, ToCoordinatePairs(matches, id_of_name), model);
+}
+
+}  // namespace densesfm

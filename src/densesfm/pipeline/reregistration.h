@@ -1,0 +1,22 @@
+#pragma once
+// Re-registration of the listed images that a model lacks, from the stored
+// matches (the release's image_registrator after refinement iteration 0).
+
+#include <vector>
+
+#include "densesfm/matching/match_store.h"
+#include "densesfm/pipeline/image_list.h"
+#include "densesfm/sfm/image_registration.h"
+
+namespace densesfm {
+
+// Each missing image takes the camera of a registered image in the same
+// folder with the same size, else the model's only camera when the sizes
+// agree; otherwise it has no intrinsics and fails. New images get ids after
+// the model's largest.
+ImageRegistrationSummary ReregisterMissingImages(const ImageRegistrationOptions& options,
+                                                 const std::vector<ListedImage>& images,
+                                                 const std::vector<PairMatches>& matches,
+                                                 Reconstruction* model);
+
+}  // namespace densesfm

@@ -1,0 +1,243 @@
+#include "densesfm/sfm/image_registration.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <set>
+#include <unordered_map>
+
+#include <fmt/format.h>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core/eigen.hpp>
+
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+namespace {
+
+// Keypoints of one registered image that observe a 3D point, hashed on a
+// grid of the search radius so a lookup reads nine cells.
+class KeypointGrid {
+ public:
+  KeypointGrid(const Image& image, double radius) : image_(&image), cell_(radius) {
+    for (size_t i = 0; i < image.points2D.size(); ++i) {
+      if (image.points2D[i].HasPoint3D()) cells_[Key(CellOf(image.points2D[i].xy))].push_back(i);
+    }
+  }
+
+  // The 3D point of the nearest linked keypoint within the radius, if any.
+  point3D_t Find(const Eigen::Vector2d& xy) const {
+    const auto [cx, cy] = CellOf(xy);
+    double best = cell_ * cell_;
+    point3D_t found = kInvalidPoint3DId;
+    for (int64_t dy = -1; dy <= 1; ++dy) {
+      for (int64_t dx = -1; dx <= 1; ++dx) {
+        const auto it = cells_.find(Key({cx + dx, cy + dy}));
+        if (it == cells_.end()) continue;
+        for (const size_t i : it->second) {
+          const Point2D& p = image_->points2D[i];
+          const double d2 = (p.xy - xy).squaredNorm();
+          if (d2 <= best) {
+            best = d2;
+            found = p.point3D_id;
+          }
+        }
+      }
+    }
+    return found;
+  }
+
+ private:
+  std::pair<int64_t, int64_t> CellOf(const Eigen::Vector2d& xy) const {
+    return {static_cast<int64_t>(std::floor(xy.x() / cell_)),
+            static_cast<int64_t>(std::floor(xy.y() / cell_))};
+  }
+  static int64_t Key(std::pair<int64_t, int64_t> cell) {
+    return cell.first * 1000003 + cell.second;
+  }
+
+  const Image* image_;
+  double cell_;
+  std::unordered_map<int64_t, std::vector<size_t>> cells_;
+};
+
+struct Correspondence {
+  Eigen::Vector2d xy;  // In the new image, pixels.
+  point3D_t point3D_id;
+};
+
+// 2D-3D correspondences of `image_id` through its matches to registered images.
+std::vector<Correspondence> CollectCorrespondences(
+    image_t image_id, const std::vector<ImagePairCoordinateMatches>& pairs,
+    const Reconstruction& model, double radius) {
+  std::map<image_t, KeypointGrid> grids;
+  std::set<std::tuple<double, double, point3D_t>> seen;
+  std::vector<Correspondence> out;
+  for (const ImagePairCoordinateMatches& pair : pairs) {
+    const bool first = pair.image_id1 == image_id;
+    if (!first && pair.image_id2 != image_id) continue;
+    const image_t other = first ? pair.image_id2 : pair.image_id1;
+    const Image* registered = model.Images().find(other);
+    if (registered == nullptr) continue;
+    auto grid = grids.try_emplace(other, *registered, radius).first;
+    for (const CoordinateMatch& m : pair.matches) {
+      const Eigen::Vector2d& mine = first ? m.xy1 : m.xy2;
+      const point3D_t id = grid->second.Find(first ? m.xy2 : m.xy1);
+      if (id == kInvalidPoint3DId || !seen.emplace(mine.x(), mine.y(), id).second) continue;
+      out.push_back({mine, id});
+    }
+  }
+  return out;
+}
+
+double ObservationError(const Camera& camera, const Rigid3d& cam_from_world,
+                        const Eigen::Vector3d& xyz, const Eigen::Vector2d& xy) {
+  Eigen::Vector2d projected;
+  if (!camera.ProjectPoint(cam_from_world * xyz, &projected)) {
+    return std::numeric_limits<double>::infinity();
+  }
+  return (projected - xy).norm();
+}
+
+}  // namespace
+
+void ImageRegistrationOptions::Check() const {
+  DENSESFM_CHECK_OPTION("image registration", max_error_px > 0);
+  DENSESFM_CHECK_OPTION("image registration", min_num_inliers >= 4);
+  DENSESFM_CHECK_OPTION("image registration", min_inlier_ratio >= 0 && min_inlier_ratio <= 1);
+  DENSESFM_CHECK_OPTION("image registration", max_keypoint_distance_px > 0);
+  DENSESFM_CHECK_OPTION("image registration", max_observation_error_px > 0);
+  DENSESFM_CHECK_OPTION("image registration", ransac_iterations > 0);
+  DENSESFM_CHECK_OPTION("image registration", ransac_confidence > 0 && ransac_confidence < 1);
+}
+
+std::string ImageRegistrationSummary::Report() const {
+  std::string text = fmt::format("re-registration: {} of {} images registered, {} observations added",
+                                 registered.size(), num_candidates, num_observations_added);
+  for (const std::string& f : failed) text += "; " + f;
+  return text;
+}
+
+ImageRegistrationSummary RegisterImages(const ImageRegistrationOptions& options,
+                                        const std::vector<UnregisteredImage>& images,
+                                        const std::vector<ImagePairCoordinateMatches>& pairs,
+                                        Reconstruction* reconstruction) {
+  options.Check();
+  ImageRegistrationSummary summary;
+  summary.num_candidates = images.size();
+  for (const UnregisteredImage& candidate : images) {
+    auto fail = [&](const std::string& reason) {
+      summary.failed.push_back(candidate.name + ": " + reason);
+    };
+    if (reconstruction->Images().contains(candidate.image_id)) {
+      fail(fmt::format("image id {} is already in the model", candidate.image_id));
+      continue;
+    }
+    const Camera* camera = reconstruction->Cameras().find(candidate.camera_id);
+    if (camera == nullptr) {
+      fail("its camera has no intrinsics in the model");
+      continue;
+    }
+    const std::vector<Correspondence> matches = CollectCorrespondences(
+        candidate.image_id, pairs, *reconstruction, options.max_keypoint_distance_px);
+    if (static_cast<int>(matches.size()) < options.min_num_inliers) {
+      fail(fmt::format("{} 2D-3D correspondences (need {})", matches.size(),
+                       options.min_num_inliers));
+      continue;
+    }
+    // PnP on normalised (undistorted) coordinates with K = I.
+    std::vector<cv::Point3d> object;
+    std::vector<cv::Point2d> normalised;
+    for (const Correspondence& c : matches) {
+      const Eigen::Vector3d& X = reconstruction->GetPoint3D(c.point3D_id).xyz;
+      const Eigen::Vector2d n = camera->CamFromImg(c.xy);
+      object.emplace_back(X.x(), X.y(), X.z());
+      normalised.emplace_back(n.x(), n.y());
+    }
+    const double threshold = options.max_error_px / camera->MeanFocalLength();
+    cv::Mat rvec, tvec;
+    std::vector<int> inliers;
+    const bool found = cv::solvePnPRansac(object, normalised, cv::Mat::eye(3, 3, CV_64F),
+                                          cv::noArray(), rvec, tvec, false,
+                                          options.ransac_iterations, static_cast<float>(threshold),
+                                          options.ransac_confidence, inliers, cv::SOLVEPNP_AP3P);
+    const double ratio = static_cast<double>(inliers.size()) / static_cast<double>(matches.size());
+    if (!found || static_cast<int>(inliers.size()) < options.min_num_inliers ||
+        ratio < options.min_inlier_ratio) {
+      fail(fmt::format("{} of {} correspondences are PnP inliers (need {} and {:.0f} %)",
+                       inliers.size(), matches.size(), options.min_num_inliers,
+                       100.0 * options.min_inlier_ratio));
+      continue;
+    }
+    // Refine on the RANSAC inliers, then once more on the correspondences
+    // within the observation threshold of that pose.
+    auto refine = [&](const std::vector<int>& subset) {
+      std::vector<cv::Point3d> object_in;
+      std::vector<cv::Point2d> normalised_in;
+      for (const int i : subset) {
+        object_in.push_back(object[static_cast<size_t>(i)]);
+        normalised_in.push_back(normalised[static_cast<size_t>(i)]);
+      }
+      cv::solvePnPRefineLM(object_in, normalised_in, cv::Mat::eye(3, 3, CV_64F), cv::noArray(),
+                           rvec, tvec);
+    };
+    auto pose = [&] {
+      cv::Mat rotation_cv;
+      cv::Rodrigues(rvec, rotation_cv);
+      Eigen::Matrix3d rotation;
+      Eigen::Vector3d translation;
+      cv::cv2eigen(rotation_cv, rotation);
+      cv::cv2eigen(tvec, translation);
+      return Rigid3d(Eigen::Quaterniond(rotation).normalized(), translation);
+    };
+    refine(inliers);
+    {
+      const Rigid3d first = pose();
+      std::vector<int> close;
+      for (size_t i = 0; i < matches.size(); ++i) {
+        const Eigen::Vector3d& X = reconstruction->GetPoint3D(matches[i].point3D_id).xyz;
+        if (ObservationError(*camera, first, X, matches[i].xy) <= options.max_observation_error_px) {
+          close.push_back(static_cast<int>(i));
+        }
+      }
+      if (static_cast<int>(close.size()) >= options.min_num_inliers) refine(close);
+    }
+    const Rigid3d cam_from_world = pose();
+
+    // One observation per point: the keypoint that reprojects best.
+    std::map<point3D_t, std::pair<double, Eigen::Vector2d>> best;
+    for (const Correspondence& c : matches) {
+      const double error = ObservationError(*camera, cam_from_world,
+                                            reconstruction->GetPoint3D(c.point3D_id).xyz, c.xy);
+      if (!(error <= options.max_observation_error_px)) continue;
+      auto [it, inserted] = best.try_emplace(c.point3D_id, error, c.xy);
+      if (!inserted && error < it->second.first) it->second = {error, c.xy};
+    }
+    if (static_cast<int>(best.size()) < options.min_num_inliers) {
+      fail(fmt::format("{} observations within {} px after pose refinement (need {})",
+                       best.size(), options.max_observation_error_px, options.min_num_inliers));
+      continue;
+    }
+    Image image;
+    image.image_id = candidate.image_id;
+    image.name = candidate.name;
+    image.camera_id = candidate.camera_id;
+    image.cam_from_world = cam_from_world;
+    for (const auto& [point_id, entry] : best) {
+      Point2D p;
+      p.xy = entry.second;
+      image.points2D.push_back(p);
+    }
+    reconstruction->AddImage(std::move(image));
+    point2D_t idx = 0;
+    for (const auto& [point_id, entry] : best) {
+      reconstruction->AddObservation(point_id, {candidate.image_id, idx++});
+    }
+    summary.registered.push_back(candidate.name);
+    summary.num_observations_added += best.size();
+  }
+  return summary;
+}
+
+}  // namespace densesfm

@@ -1,0 +1,57 @@
+#pragma once
+// Registration of images that are not in a model (the release's
+// image_registrator step after the first refinement iteration): the image's
+// matches to registered images are linked to 3D points through the keypoints
+// of those images, the pose is found by PnP RANSAC (OpenCV) and refined, and
+// the inlier keypoints join the points' tracks. Bundle adjustment afterwards
+// is the caller's.
+
+#include <string>
+#include <vector>
+
+#include "densesfm/scene/reconstruction.h"
+#include "densesfm/sfm/track_builder.h"
+
+namespace densesfm {
+
+struct ImageRegistrationOptions {
+  // Thresholds of the release's image_registrator (algorithm.md §5.2).
+  double max_error_px = 12.0;   // RANSAC inlier threshold.
+  int min_num_inliers = 30;
+  double min_inlier_ratio = 0.25;
+  // A match links to a model keypoint of the registered image within this
+  // distance (refinement moves keypoints by a few pixels).
+  double max_keypoint_distance_px = 2.0;
+  // Inliers kept as observations must reproject within this (the refiner's
+  // filter threshold).
+  double max_observation_error_px = 4.0;
+  int ransac_iterations = 10000;
+  double ransac_confidence = 0.9999;
+
+  void Check() const;
+};
+
+// An image to register; its camera must be in the model (its intrinsics are
+// used as they are).
+struct UnregisteredImage {
+  image_t image_id = kInvalidImageId;
+  std::string name;
+  camera_t camera_id = kInvalidCameraId;
+};
+
+struct ImageRegistrationSummary {
+  size_t num_candidates = 0;
+  std::vector<std::string> registered;
+  std::vector<std::string> failed;  // "NAME: reason".
+  size_t num_observations_added = 0;
+  std::string Report() const;
+};
+
+// pairs: matches in original pixels between any images (pairs without a
+// candidate, or without a registered partner, are ignored).
+ImageRegistrationSummary RegisterImages(const ImageRegistrationOptions& options,
+                                        const std::vector<UnregisteredImage>& images,
+                                        const std::vector<ImagePairCoordinateMatches>& pairs,
+                                        Reconstruction* reconstruction);
+
+}  // namespace densesfm
