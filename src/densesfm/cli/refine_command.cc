@@ -12,6 +12,9 @@
 
 #include "densesfm/cli/commands.h"
 #include "densesfm/io/colmap_model.h"
+#include "densesfm/pipeline/image_list.h"
+#include "densesfm/pipeline/initial_sfm.h"
+#include "densesfm/pipeline/reregistration.h"
 #include "densesfm/refinement/refinement_loop.h"
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
@@ -27,6 +30,7 @@ struct RefineArgs {
   std::string model;
   std::string output;
   std::string features = "daisy";
+  std::string matches;  // Match store: re-register images without a pose.
   bool no_bundle_adjustment = false;
   IterativeRefinementOptions options;
 };
@@ -65,11 +69,21 @@ void RunRefine(RefineArgs& args) {
     if (!bar) bar = std::make_unique<ProgressBar>(fmt::format("refine {}", iteration + 1), total);
     bar->Tick(done - bar->done());
   };
+  nlohmann::json reregistration;
   const IterationCallback on_iteration = [&](int i, const IterationSummary& summary) {
     if (bar) bar->Finish();
     bar.reset();
     fmt::print("iteration {}: {}\n", i + 1, summary.Report());
     iteration = i + 1;
+    // As reconstruct does: after the first iteration; the next one's bundle
+    // adjustment refines the new poses.
+    if (i == 0 && !args.matches.empty() && !options.known_poses) {
+      const ImageRegistrationSummary r = ReregisterMissingImages(
+          {}, ListInputImages(images_dir).images, ReadStoredMatches(MatchStore(args.matches)),
+          &model);
+      fmt::print("{}\n", r.Report());
+      reregistration = {{"registered", r.registered}, {"failed", r.failed}};
+    }
   };
   fmt::print("before: {} ({} tracks)\n", ComputeLoopStatistics(model).Report(), num_tracks);
   const IterativeRefinementSummary summary =
@@ -92,7 +106,8 @@ void RunRefine(RefineArgs& args) {
                                {"feature_seconds", summary.feature_seconds},
                                {"feature_bytes", summary.feature_bytes},
                                {"before", StatsJson(summary.before)},
-                               {"iterations", iterations}};
+                               {"iterations", iterations},
+                               {"reregistration", reregistration}};
   WriteFileAtomically(fs::path(args.output) / "refine_summary.json", json.dump(2) + "\n");
   fmt::print("wrote {}\n", args.output);
 }
@@ -115,6 +130,9 @@ void RegisterRefineCommand(CLI::App& app) {
   cmd->add_option("--features", args->features, "daisy, local_jet or intensity_gradient")
       ->capture_default_str();
   cmd->add_flag("--no-ba", args->no_bundle_adjustment, "Refine keypoints only");
+  cmd->add_option("--matches", args->matches,
+                  "Match store (densesfm match): register images without a pose after "
+                  "iteration 1");
   cmd->add_flag("--no-track-refinement", [&o](int64_t) { o.refine_tracks = false; },
                 "Bundle adjustment and filter only (ablation)");
   cmd->add_option("--search-windows", o.search_windows,

@@ -102,19 +102,19 @@ size_t CountDatabaseRows(const std::filesystem::path& path, const std::string& t
   return count;
 }
 
-std::set<image_t> ImagesInVerifiedPairs(const std::filesystem::path& path) {
+std::vector<std::pair<image_t, image_t>> VerifiedPairs(const std::filesystem::path& path) {
   sqlite3* db = OpenReadOnly(path);
-  std::set<image_t> ids;
+  std::vector<std::pair<image_t, image_t>> pairs;
   {
     Statement stmt(db, "SELECT pair_id FROM two_view_geometries WHERE rows > 0;", path);
     while (sqlite3_step(stmt.get()) == SQLITE_ROW) {
       const auto pair_id = static_cast<uint64_t>(sqlite3_column_int64(stmt.get(), 0));
-      ids.insert(static_cast<image_t>(pair_id / kColmapMaxImageId));
-      ids.insert(static_cast<image_t>(pair_id % kColmapMaxImageId));
+      pairs.emplace_back(static_cast<image_t>(pair_id / kColmapMaxImageId),
+                         static_cast<image_t>(pair_id % kColmapMaxImageId));
     }
   }
   sqlite3_close(db);
-  return ids;
+  return pairs;
 }
 
 ColmapDatabase ColmapDatabase::Create(const std::filesystem::path& path) {

@@ -4,7 +4,6 @@
 // layouts and the pair_id formula are COLMAP's (dependencies.md §3.2).
 
 #include <filesystem>
-#include <set>
 #include <string>
 #include <vector>
 
@@ -22,8 +21,8 @@ uint64_t ColmapPairId(image_t image_id1, image_t image_id2);
 
 // Rows in a table of an existing database (e.g. verified pairs).
 size_t CountDatabaseRows(const std::filesystem::path& path, const std::string& table);
-// Images that take part in at least one pair with verified inliers.
-std::set<image_t> ImagesInVerifiedPairs(const std::filesystem::path& path);
+// Image pairs (smaller id first) with verified inliers.
+std::vector<std::pair<image_t, image_t>> VerifiedPairs(const std::filesystem::path& path);
 
 class ColmapDatabase {
  public:

@@ -71,7 +71,8 @@ TEST(ColmapDatabase, ReopensToUpdateCamerasAndListsVerifiedImages) {
     db.WriteTwoViewGeometry(3, 1, {{0, 0}, {1, 1}}, 3);
     db.WriteTwoViewGeometry(2, 4, {}, 1);  // Failed pair: no inliers.
   }
-  EXPECT_EQ(ImagesInVerifiedPairs(path), (std::set<image_t>{1, 3}));
+  const std::vector<std::pair<image_t, image_t>> verified = {{1, 3}};
+  EXPECT_EQ(VerifiedPairs(path), verified);
   Camera fixed = Camera::Create(1, CameraModelId::kSimpleRadial, 1234, 640, 480);
   {
     ColmapDatabase db = ColmapDatabase::Open(path);

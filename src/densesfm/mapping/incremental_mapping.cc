@@ -200,14 +200,15 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
 
   if (options.refine_intrinsics && options.retry_with_fixed_intrinsics &&
       !result.model.Images().empty()) {
-    const std::set<image_t> verified = ImagesInVerifiedPairs(database_path);
-    size_t registrable = 0;
-    for (const MappingImage& image : images) {
-      registrable += !result.model.Images().contains(image.image_id) &&
-                     verified.contains(image.image_id);
+    // Only images verified against a registered image can join the model.
+    std::set<image_t> registrable_ids;
+    for (const auto& [a, b] : VerifiedPairs(database_path)) {
+      const bool has_a = result.model.Images().contains(a), has_b = result.model.Images().contains(b);
+      if (has_a != has_b) registrable_ids.insert(has_a ? b : a);
     }
+    const size_t registrable = registrable_ids.size();
     if (registrable > 0) {
-      spdlog::info("mapping: {} unregistered images have verified pairs; mapping again with "
+      spdlog::info("mapping: {} unregistered images have verified pairs with registered ones; mapping again with "
                    "the intrinsics fixed at the first model's focal length", registrable);
       {
         ColmapDatabase db = ColmapDatabase::Open(database_path);

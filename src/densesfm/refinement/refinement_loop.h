@@ -6,9 +6,10 @@
 // refiner follows COLMAP's incremental_model_refiner as the release calls it:
 // up to 5 rounds of {bundle adjustment -> filter}, stopping once a round
 // changes fewer than 0.05 % of the observations (algorithm.md §5.3).
-// Not done: re-registration of images that are not in the model (the
-// release runs COLMAP's image_registrator after iteration 0), and track
-// completion/merging, which need the full match graph rather than a model.
+// Re-registration of images that are not in the model (the release runs
+// COLMAP's image_registrator after iteration 0) needs the match store and is
+// done by the callers (reconstruct; refine --matches) with RegisterImages.
+// Not done: track completion/merging, which need the full match graph.
 
 #include <functional>
 #include <string>
