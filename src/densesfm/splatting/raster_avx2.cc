@@ -107,7 +107,6 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
         mask = _mm256_and_ps(mask, _mm256_cmp_ps(power, zero, _CMP_LE_OQ));
         const __m256 alpha = _mm256_min_ps(max_alpha, _mm256_mul_ps(op, Exp(power)));
         mask = _mm256_and_ps(mask, _mm256_cmp_ps(alpha, min_alpha, _CMP_GE_OQ));
-        if (_mm256_testz_ps(mask, mask)) continue;
         const __m256 T = _mm256_loadu_ps(T_buf + base);
         const __m256 test_T = _mm256_mul_ps(T, _mm256_sub_ps(one, alpha));
         const __m256 stop = _mm256_and_ps(mask, _mm256_cmp_ps(test_T, min_T, _CMP_LT_OQ));
@@ -203,7 +202,6 @@ void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count
           const __m256 raw = _mm256_mul_ps(op, G);
           const __m256 alpha = _mm256_min_ps(max_alpha, raw);
           mask = _mm256_and_ps(mask, _mm256_cmp_ps(alpha, min_alpha, _CMP_GE_OQ));
-          if (_mm256_testz_ps(mask, mask)) continue;
           const __m256 one_minus = _mm256_sub_ps(one, alpha);
           const __m256 inv = _mm256_div_ps(one, one_minus);
           const __m256 T_old = _mm256_load_ps(T_cur + base);
