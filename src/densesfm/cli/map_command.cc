@@ -45,6 +45,8 @@ nlohmann::json SummaryJson(const InitialSfmSummary& s) {
           {"num_matches", s.num_matches},
           {"num_registered_images", s.num_registered_images},
           {"unregistered_images", s.unregistered_images},
+          {"mapping_first_pass_registered", s.mapping_first_pass_registered},
+          {"mapping_fixed_intrinsics_retry", s.mapping_fixed_intrinsics_retry},
           {"num_tracks", s.num_tracks},
           {"num_triangulated_points", s.num_triangulated_points},
           {"num_points", s.num_points},

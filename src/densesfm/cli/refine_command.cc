@@ -52,6 +52,14 @@ void RunRefine(RefineArgs& args) {
     ThrowError("{}: not a COLMAP model (no cameras/images/points3D .bin or .txt)", args.model);
   }
   Reconstruction model = ReadColmapModel(args.model);
+  // Checked before the long first iteration; the store is read after it.
+  std::vector<ListedImage> listed_images;
+  if (!args.matches.empty()) {
+    if (!fs::is_directory(args.matches)) {
+      ThrowError("{}: match store directory does not exist", args.matches);
+    }
+    listed_images = ListInputImages(args.images).images;
+  }
   const fs::path images_dir(args.images);
   const ImageLoader loader = [&](image_t image_id) {
     const fs::path path = images_dir / model.GetImage(image_id).name;
@@ -75,14 +83,21 @@ void RunRefine(RefineArgs& args) {
     bar.reset();
     fmt::print("iteration {}: {}\n", i + 1, summary.Report());
     iteration = i + 1;
-    // As reconstruct does: after the first iteration; the next one's bundle
-    // adjustment refines the new poses.
+    // As reconstruct does: after the first iteration.
     if (i == 0 && !args.matches.empty() && !options.known_poses) {
       const ImageRegistrationSummary r = ReregisterMissingImages(
-          {}, ListInputImages(images_dir).images, ReadStoredMatches(MatchStore(args.matches)),
-          &model);
+          {}, listed_images, [&] { return ReadStoredMatches(MatchStore(args.matches)); }, &model);
       fmt::print("{}\n", r.Report());
-      reregistration = {{"registered", r.registered}, {"failed", r.failed}};
+      reregistration = {{"registered", r.registered},
+                        {"failed", r.failed},
+                        {"observations_added", r.num_observations_added}};
+      // As reconstruct does: adjust the new poses now (there may be no next iteration).
+      if (!r.registered.empty() && options.run_bundle_adjustment) {
+        const BundleAdjustmentSummary ba =
+            RunBundleAdjustment(options.BundleAdjustmentForIteration(0), &model);
+        fmt::print("re-registration BA: {}\n", ba.Report());
+        reregistration["bundle_adjustment"] = ba.Report();
+      }
     }
   };
   fmt::print("before: {} ({} tracks)\n", ComputeLoopStatistics(model).Report(), num_tracks);

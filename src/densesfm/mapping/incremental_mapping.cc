@@ -171,7 +171,7 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
                Arg(options.min_num_matches)},
               log_file);
   }
-  result.num_verified_pairs = CountDatabaseRows(database_path, "two_view_geometries");
+  result.num_verified_pairs = VerifiedPairs(database_path).size();
   if (result.num_verified_pairs == 0) {
     ThrowError("COLMAP registered no images: no image pair has {} or more verified matches "
                "({} images, {} matched pairs); see {}",
@@ -198,7 +198,8 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
   result.model = ReadLargestModel(sparse_dir, &result.num_models);
   result.first_pass_registered = result.model.Images().size();
 
-  if (options.refine_intrinsics && options.retry_with_fixed_intrinsics &&
+  // Not with user-given intrinsics: those are kept as given.
+  if (options.refine_intrinsics && options.retry_with_fixed_intrinsics && !prior_focal_length &&
       !result.model.Images().empty()) {
     // Only images verified against a registered image can join the model.
     std::set<image_t> registrable_ids;
@@ -208,25 +209,32 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
     }
     const size_t registrable = registrable_ids.size();
     if (registrable > 0) {
-      spdlog::info("mapping: {} unregistered images have verified pairs with registered ones; mapping again with "
-                   "the intrinsics fixed at the first model's focal length", registrable);
-      {
-        ColmapDatabase db = ColmapDatabase::Open(database_path);
-        for (const Camera& camera : CamerasForFixedIntrinsicsRetry(cameras, result.model)) {
-          db.UpdateCamera(camera, /*prior_focal_length=*/true);
+      spdlog::info("mapping: {} unregistered images have verified pairs with registered ones; "
+                   "mapping again with the intrinsics fixed at the first model's focal length",
+                   registrable);
+      // The first model stands if the retry fails for any reason.
+      try {
+        {
+          ColmapDatabase db = ColmapDatabase::Open(database_path);
+          for (const Camera& camera : CamerasForFixedIntrinsicsRetry(cameras, result.model)) {
+            db.UpdateCamera(camera, /*prior_focal_length=*/true);
+          }
         }
-      }
-      const std::filesystem::path retry_dir = work_dir / "sparse-fixed-intrinsics";
-      std::filesystem::remove_all(retry_dir);
-      run_mapper(retry_dir, /*refine_intrinsics=*/false);
-      size_t retry_models = 0;
-      Reconstruction retry = ReadLargestModel(retry_dir, &retry_models);
-      spdlog::info("mapping: {} images registered with intrinsics refined, {} with them fixed",
-                   result.first_pass_registered, retry.Images().size());
-      if (retry.Images().size() > result.model.Images().size()) {
-        result.model = std::move(retry);
-        result.num_models = retry_models;
-        result.fixed_intrinsics_pass = true;
+        const std::filesystem::path retry_dir = work_dir / "sparse-fixed-intrinsics";
+        std::filesystem::remove_all(retry_dir);
+        run_mapper(retry_dir, /*refine_intrinsics=*/false);
+        size_t retry_models = 0;
+        Reconstruction retry = ReadLargestModel(retry_dir, &retry_models);
+        spdlog::info("mapping: {} images registered with intrinsics refined, {} with them fixed",
+                     result.first_pass_registered, retry.Images().size());
+        if (retry.Images().size() > result.model.Images().size()) {
+          result.model = std::move(retry);
+          result.num_models = retry_models;
+          result.fixed_intrinsics_pass = true;
+        }
+      } catch (const Error& e) {
+        spdlog::warn("mapping: the retry with fixed intrinsics failed, keeping the first model: {}",
+                     e.what());
       }
     }
   }

@@ -237,6 +237,8 @@ InitialSfmResult RunInitialSfm(const InitialSfmOptions& options, const fs::path&
         RunIncrementalMapping(mapping, setup.cameras, setup.intrinsics_known, mapping_images,
                               ToCoordinatePairs(ok_matches, id_of_name), image_dir, work_dir);
     summary.mapping_log = (work_dir / "colmap.log").string();
+    summary.mapping_first_pass_registered = mapped.first_pass_registered;
+    summary.mapping_fixed_intrinsics_retry = mapped.fixed_intrinsics_pass;
     summary.timings.mapping_seconds = clock.Lap();
     // COLMAP keeps the database's image ids, but map by name to be safe.
     id_of_name.clear();

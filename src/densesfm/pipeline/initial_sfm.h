@@ -66,6 +66,10 @@ struct InitialSfmSummary {
   double mean_track_length = 0.0;
   double mean_reprojection_error = 0.0;  // Pixels, final model.
   std::string mapping_log;               // COLMAP's log file (unknown poses).
+  // Unknown poses: images of the mapper's first model, and whether the retry
+  // with fixed intrinsics gave the model (IncrementalMappingOptions).
+  size_t mapping_first_pass_registered = 0;
+  bool mapping_fixed_intrinsics_retry = false;
   TriangulationSummary triangulation;
   BundleAdjustmentSummary ba;
   InitialSfmTimings timings;

@@ -280,7 +280,9 @@ json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& co
                 {"ba_initial_mean_reprojection_error_px", s.ba.initial_mean_reproj_error},
                 {"ba_final_mean_reprojection_error_px", s.ba.final_mean_reproj_error},
                 {"ba", s.ba.Report()},
-                {"mapping_seconds", s.timings.mapping_seconds}};
+                {"mapping_seconds", s.timings.mapping_seconds},
+                {"mapping_first_pass_registered", s.mapping_first_pass_registered},
+                {"mapping_fixed_intrinsics_retry", s.mapping_fixed_intrinsics_retry}};
   const json info = clock.Finish(std::move(stats));
   stage.Commit(info);
   RemoveAll(work);
@@ -348,7 +350,8 @@ json ReregisterImagesAfterRefinement(const PipelineConfig& config,
                                      const std::vector<ListedImage>& images,
                                      const fs::path& matches_dir, Reconstruction* model) {
   const ImageRegistrationSummary r = ReregisterMissingImages(
-      config.reregistration, images, ReadStoredMatches(MatchStore(matches_dir)), model);
+      config.reregistration, images,
+      [&matches_dir] { return ReadStoredMatches(MatchStore(matches_dir)); }, model);
   if (r.num_candidates == 0) return json();
   spdlog::info("{}", r.Report());
   json info = {{"candidates", r.num_candidates},

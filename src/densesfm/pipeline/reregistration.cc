@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <map>
+#include <set>
 #include <string>
 
 #include "densesfm/pipeline/initial_sfm.h"
@@ -31,10 +32,9 @@ camera_t CameraFor(const ListedImage& image, const Reconstruction& model) {
 
 }  // namespace
 
-ImageRegistrationSummary ReregisterMissingImages(const ImageRegistrationOptions& options,
-                                                 const std::vector<ListedImage>& images,
-                                                 const std::vector<PairMatches>& matches,
-                                                 Reconstruction* model) {
+ImageRegistrationSummary ReregisterMissingImages(
+    const ImageRegistrationOptions& options, const std::vector<ListedImage>& images,
+    const std::function<std::vector<PairMatches>()>& load_matches, Reconstruction* model) {
   std::map<std::string, image_t> id_of_name;
   image_t next_id = 1;
   for (const auto& [id, image] : model->Images()) {
@@ -48,6 +48,13 @@ ImageRegistrationSummary ReregisterMissingImages(const ImageRegistrationOptions&
     id_of_name[image.name] = next_id++;
   }
   if (missing.empty()) return {};
+  // Only pairs with a missing image can link one.
+  std::set<std::string> missing_names;
+  for (const UnregisteredImage& image : missing) missing_names.insert(image.name);
+  std::vector<PairMatches> matches = load_matches();
+  std::erase_if(matches, [&](const PairMatches& pair) {
+    return missing_names.count(pair.name_a) == 0 && missing_names.count(pair.name_b) == 0;
+  });
   return RegisterImages(options, missing, ToCoordinatePairs(matches, id_of_name), model);
 }
 

@@ -2,6 +2,7 @@
 // Re-registration of the listed images that a model lacks, from the stored
 // matches (the release's image_registrator after refinement iteration 0).
 
+#include <functional>
 #include <vector>
 
 #include "densesfm/matching/match_store.h"
@@ -13,10 +14,9 @@ namespace densesfm {
 // Each missing image takes the camera of a registered image in the same
 // folder with the same size, else the model's only camera when the sizes
 // agree; otherwise it has no intrinsics and fails. New images get ids after
-// the model's largest.
-ImageRegistrationSummary ReregisterMissingImages(const ImageRegistrationOptions& options,
-                                                 const std::vector<ListedImage>& images,
-                                                 const std::vector<PairMatches>& matches,
-                                                 Reconstruction* model);
+// the model's largest. load_matches is called only when an image is missing.
+ImageRegistrationSummary ReregisterMissingImages(
+    const ImageRegistrationOptions& options, const std::vector<ListedImage>& images,
+    const std::function<std::vector<PairMatches>()>& load_matches, Reconstruction* model);
 
 }  // namespace densesfm

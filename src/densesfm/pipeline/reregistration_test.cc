@@ -25,8 +25,13 @@ TEST(Reregistration, MissingImagesTakeTheCameraOfTheirFolderAndSize) {
                                            {"left/c.png", "left", 640, 480},
                                            {"right/b.png", "right", 1200, 800},
                                            {"other/d.png", "other", 320, 240}};
-  const ImageRegistrationSummary summary =
-      ReregisterMissingImages({}, listed, {}, &model);
+  int loads = 0;
+  const auto no_matches = [&loads] {
+    ++loads;
+    return std::vector<PairMatches>{};
+  };
+  const ImageRegistrationSummary summary = ReregisterMissingImages({}, listed, no_matches, &model);
+  EXPECT_EQ(loads, 1);
   EXPECT_EQ(summary.num_candidates, 2u);
   EXPECT_TRUE(summary.registered.empty());
   ASSERT_EQ(summary.failed.size(), 2u);
@@ -35,7 +40,8 @@ TEST(Reregistration, MissingImagesTakeTheCameraOfTheirFolderAndSize) {
   EXPECT_EQ(model.Images().size(), 2u);
   // Nothing missing: nothing to do.
   const std::vector<ListedImage> complete = {listed[0], listed[2]};
-  EXPECT_EQ(ReregisterMissingImages({}, complete, {}, &model).num_candidates, 0u);
+  EXPECT_EQ(ReregisterMissingImages({}, complete, no_matches, &model).num_candidates, 0u);
+  EXPECT_EQ(loads, 1);  // The store is not read when nothing is missing.
 }
 
 }  // namespace

@@ -100,6 +100,120 @@ double ObservationError(const Camera& camera, const Rigid3d& cam_from_world,
   return (projected - xy).norm();
 }
 
+// Registers one image; returns why it failed ("" on success).
+std::string RegisterOne(const ImageRegistrationOptions& options, const UnregisteredImage& candidate,
+                        const std::vector<ImagePairCoordinateMatches>& pairs,
+                        Reconstruction* reconstruction, size_t* num_added) {
+  if (reconstruction->Images().contains(candidate.image_id)) {
+    return fmt::format("image id {} is already in the model", candidate.image_id);
+  }
+  const Camera* camera = reconstruction->Cameras().find(candidate.camera_id);
+  if (camera == nullptr) return "its camera has no intrinsics in the model";
+  const std::vector<Correspondence> matches = CollectCorrespondences(
+      candidate.image_id, pairs, *reconstruction, options.max_keypoint_distance_px);
+  if (static_cast<int>(matches.size()) < options.min_num_inliers) {
+    return fmt::format("{} 2D-3D correspondences (need {})", matches.size(),
+                       options.min_num_inliers);
+  }
+  // PnP on normalised (undistorted) coordinates with K = I.
+  std::vector<cv::Point3d> object;
+  std::vector<cv::Point2d> normalised;
+  for (const Correspondence& c : matches) {
+    const Eigen::Vector3d& X = reconstruction->GetPoint3D(c.point3D_id).xyz;
+    const Eigen::Vector2d n = camera->CamFromImg(c.xy);
+    object.emplace_back(X.x(), X.y(), X.z());
+    normalised.emplace_back(n.x(), n.y());
+  }
+  const double threshold = options.max_error_px / camera->MeanFocalLength();
+  cv::Mat rvec, tvec;
+  std::vector<int> inliers;
+  const bool found = cv::solvePnPRansac(object, normalised, cv::Mat::eye(3, 3, CV_64F),
+                                        cv::noArray(), rvec, tvec, false,
+                                        options.ransac_iterations, static_cast<float>(threshold),
+                                        options.ransac_confidence, inliers, cv::SOLVEPNP_AP3P);
+  const double ratio = static_cast<double>(inliers.size()) / static_cast<double>(matches.size());
+  if (!found || static_cast<int>(inliers.size()) < options.min_num_inliers ||
+      ratio < options.min_inlier_ratio) {
+    return fmt::format("{} of {} correspondences are PnP inliers (need {} and {:.0f} %)",
+                       inliers.size(), matches.size(), options.min_num_inliers,
+                       100.0 * options.min_inlier_ratio);
+  }
+  // Refine on the RANSAC inliers, then once more on the correspondences
+  // within the observation threshold of that pose.
+  auto refine = [&](const std::vector<int>& subset) {
+    std::vector<cv::Point3d> object_in;
+    std::vector<cv::Point2d> normalised_in;
+    for (const int i : subset) {
+      object_in.push_back(object[static_cast<size_t>(i)]);
+      normalised_in.push_back(normalised[static_cast<size_t>(i)]);
+    }
+    cv::solvePnPRefineLM(object_in, normalised_in, cv::Mat::eye(3, 3, CV_64F), cv::noArray(),
+                         rvec, tvec);
+  };
+  auto pose = [&] {
+    cv::Mat rotation_cv;
+    cv::Rodrigues(rvec, rotation_cv);
+    Eigen::Matrix3d rotation;
+    Eigen::Vector3d translation;
+    cv::cv2eigen(rotation_cv, rotation);
+    cv::cv2eigen(tvec, translation);
+    return Rigid3d(Eigen::Quaterniond(rotation).normalized(), translation);
+  };
+  refine(inliers);
+  {
+    const Rigid3d first = pose();
+    std::vector<int> close;
+    for (size_t i = 0; i < matches.size(); ++i) {
+      const Eigen::Vector3d& X = reconstruction->GetPoint3D(matches[i].point3D_id).xyz;
+      if (ObservationError(*camera, first, X, matches[i].xy) <= options.max_observation_error_px) {
+        close.push_back(static_cast<int>(i));
+      }
+    }
+    if (static_cast<int>(close.size()) >= options.min_num_inliers) refine(close);
+  }
+  const Rigid3d cam_from_world = pose();
+
+  // One observation per point: the keypoint that reprojects best.
+  std::map<point3D_t, std::pair<double, Eigen::Vector2d>> best;
+  for (const Correspondence& c : matches) {
+    const double error = ObservationError(*camera, cam_from_world,
+                                          reconstruction->GetPoint3D(c.point3D_id).xyz, c.xy);
+    if (!(error <= options.max_observation_error_px)) continue;
+    auto [it, inserted] = best.try_emplace(c.point3D_id, error, c.xy);
+    if (!inserted && error < it->second.first) it->second = {error, c.xy};
+  }
+  // One point per keypoint: a pixel linked to two points (a split track seen
+  // through two partners) keeps the one it reprojects onto best.
+  std::map<std::pair<double, double>, std::pair<double, point3D_t>> by_pixel;
+  for (const auto& [point_id, entry] : best) {
+    const auto key = std::make_pair(entry.second.x(), entry.second.y());
+    auto [it, inserted] = by_pixel.try_emplace(key, entry.first, point_id);
+    if (!inserted && entry.first < it->second.first) it->second = {entry.first, point_id};
+  }
+  if (static_cast<int>(by_pixel.size()) < options.min_num_inliers) {
+    return fmt::format("{} observations within {} px after pose refinement (need {})",
+                       by_pixel.size(), options.max_observation_error_px,
+                       options.min_num_inliers);
+  }
+  Image image;
+  image.image_id = candidate.image_id;
+  image.name = candidate.name;
+  image.camera_id = candidate.camera_id;
+  image.cam_from_world = cam_from_world;
+  for (const auto& [xy, entry] : by_pixel) {
+    Point2D p;
+    p.xy = Eigen::Vector2d(xy.first, xy.second);
+    image.points2D.push_back(p);
+  }
+  reconstruction->AddImage(std::move(image));
+  point2D_t idx = 0;
+  for (const auto& [xy, entry] : by_pixel) {
+    reconstruction->AddObservation(entry.second, {candidate.image_id, idx++});
+  }
+  *num_added = by_pixel.size();
+  return {};
+}
+
 }  // namespace
 
 void ImageRegistrationOptions::Check() const {
@@ -126,117 +240,34 @@ ImageRegistrationSummary RegisterImages(const ImageRegistrationOptions& options,
   options.Check();
   ImageRegistrationSummary summary;
   summary.num_candidates = images.size();
-  for (const UnregisteredImage& candidate : images) {
-    auto fail = [&](const std::string& reason) {
-      summary.failed.push_back(candidate.name + ": " + reason);
-    };
-    if (reconstruction->Images().contains(candidate.image_id)) {
-      fail(fmt::format("image id {} is already in the model", candidate.image_id));
-      continue;
-    }
-    const Camera* camera = reconstruction->Cameras().find(candidate.camera_id);
-    if (camera == nullptr) {
-      fail("its camera has no intrinsics in the model");
-      continue;
-    }
-    const std::vector<Correspondence> matches = CollectCorrespondences(
-        candidate.image_id, pairs, *reconstruction, options.max_keypoint_distance_px);
-    if (static_cast<int>(matches.size()) < options.min_num_inliers) {
-      fail(fmt::format("{} 2D-3D correspondences (need {})", matches.size(),
-                       options.min_num_inliers));
-      continue;
-    }
-    // PnP on normalised (undistorted) coordinates with K = I.
-    std::vector<cv::Point3d> object;
-    std::vector<cv::Point2d> normalised;
-    for (const Correspondence& c : matches) {
-      const Eigen::Vector3d& X = reconstruction->GetPoint3D(c.point3D_id).xyz;
-      const Eigen::Vector2d n = camera->CamFromImg(c.xy);
-      object.emplace_back(X.x(), X.y(), X.z());
-      normalised.emplace_back(n.x(), n.y());
-    }
-    const double threshold = options.max_error_px / camera->MeanFocalLength();
-    cv::Mat rvec, tvec;
-    std::vector<int> inliers;
-    const bool found = cv::solvePnPRansac(object, normalised, cv::Mat::eye(3, 3, CV_64F),
-                                          cv::noArray(), rvec, tvec, false,
-                                          options.ransac_iterations, static_cast<float>(threshold),
-                                          options.ransac_confidence, inliers, cv::SOLVEPNP_AP3P);
-    const double ratio = static_cast<double>(inliers.size()) / static_cast<double>(matches.size());
-    if (!found || static_cast<int>(inliers.size()) < options.min_num_inliers ||
-        ratio < options.min_inlier_ratio) {
-      fail(fmt::format("{} of {} correspondences are PnP inliers (need {} and {:.0f} %)",
-                       inliers.size(), matches.size(), options.min_num_inliers,
-                       100.0 * options.min_inlier_ratio));
-      continue;
-    }
-    // Refine on the RANSAC inliers, then once more on the correspondences
-    // within the observation threshold of that pose.
-    auto refine = [&](const std::vector<int>& subset) {
-      std::vector<cv::Point3d> object_in;
-      std::vector<cv::Point2d> normalised_in;
-      for (const int i : subset) {
-        object_in.push_back(object[static_cast<size_t>(i)]);
-        normalised_in.push_back(normalised[static_cast<size_t>(i)]);
+  // Passes until nothing more registers: a later image can link through an
+  // earlier one's new observations.
+  std::vector<UnregisteredImage> pending = images;
+  std::vector<std::string> reasons;
+  for (bool progress = true; progress && !pending.empty();) {
+    progress = false;
+    std::vector<UnregisteredImage> still;
+    reasons.clear();
+    for (const UnregisteredImage& candidate : pending) {
+      size_t added = 0;
+      std::string reason;
+      try {
+        reason = RegisterOne(options, candidate, pairs, reconstruction, &added);
+      } catch (const cv::Exception& e) {
+        reason = std::string("OpenCV: ") + e.what();
       }
-      cv::solvePnPRefineLM(object_in, normalised_in, cv::Mat::eye(3, 3, CV_64F), cv::noArray(),
-                           rvec, tvec);
-    };
-    auto pose = [&] {
-      cv::Mat rotation_cv;
-      cv::Rodrigues(rvec, rotation_cv);
-      Eigen::Matrix3d rotation;
-      Eigen::Vector3d translation;
-      cv::cv2eigen(rotation_cv, rotation);
-      cv::cv2eigen(tvec, translation);
-      return Rigid3d(Eigen::Quaterniond(rotation).normalized(), translation);
-    };
-    refine(inliers);
-    {
-      const Rigid3d first = pose();
-      std::vector<int> close;
-      for (size_t i = 0; i < matches.size(); ++i) {
-        const Eigen::Vector3d& X = reconstruction->GetPoint3D(matches[i].point3D_id).xyz;
-        if (ObservationError(*camera, first, X, matches[i].xy) <= options.max_observation_error_px) {
-          close.push_back(static_cast<int>(i));
-        }
+      if (reason.empty()) {
+        summary.registered.push_back(candidate.name);
+        summary.num_observations_added += added;
+        progress = true;
+      } else {
+        still.push_back(candidate);
+        reasons.push_back(candidate.name + ": " + reason);
       }
-      if (static_cast<int>(close.size()) >= options.min_num_inliers) refine(close);
     }
-    const Rigid3d cam_from_world = pose();
-
-    // One observation per point: the keypoint that reprojects best.
-    std::map<point3D_t, std::pair<double, Eigen::Vector2d>> best;
-    for (const Correspondence& c : matches) {
-      const double error = ObservationError(*camera, cam_from_world,
-                                            reconstruction->GetPoint3D(c.point3D_id).xyz, c.xy);
-      if (!(error <= options.max_observation_error_px)) continue;
-      auto [it, inserted] = best.try_emplace(c.point3D_id, error, c.xy);
-      if (!inserted && error < it->second.first) it->second = {error, c.xy};
-    }
-    if (static_cast<int>(best.size()) < options.min_num_inliers) {
-      fail(fmt::format("{} observations within {} px after pose refinement (need {})",
-                       best.size(), options.max_observation_error_px, options.min_num_inliers));
-      continue;
-    }
-    Image image;
-    image.image_id = candidate.image_id;
-    image.name = candidate.name;
-    image.camera_id = candidate.camera_id;
-    image.cam_from_world = cam_from_world;
-    for (const auto& [point_id, entry] : best) {
-      Point2D p;
-      p.xy = entry.second;
-      image.points2D.push_back(p);
-    }
-    reconstruction->AddImage(std::move(image));
-    point2D_t idx = 0;
-    for (const auto& [point_id, entry] : best) {
-      reconstruction->AddObservation(point_id, {candidate.image_id, idx++});
-    }
-    summary.registered.push_back(candidate.name);
-    summary.num_observations_added += best.size();
+    pending = std::move(still);
   }
+  summary.failed = std::move(reasons);
   return summary;
 }
 

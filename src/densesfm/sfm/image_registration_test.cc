@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <set>
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
@@ -31,7 +32,7 @@ struct Problem {
 // 300 points seen by images 1-4; the model holds tracks over images 1 and 2
 // only (keypoints displaced by `keypoint_shift` px, as refinement would), and
 // image 4 matches image 1 (and, with wrong matches mixed in, image 3).
-Problem MakeProblem(double keypoint_shift, double outlier_fraction) {
+Problem MakeProblem(double keypoint_shift, double outlier_fraction, bool split_tracks = false) {
   Problem p;
   p.model.AddCamera(Camera::Create(1, CameraModelId::kSimpleRadial, 600.0, 800, 600));
   p.model.GetCamera(1).params[3] = -0.03;
@@ -65,9 +66,16 @@ Problem MakeProblem(double keypoint_shift, double outlier_fraction) {
       track.push_back({id, static_cast<point2D_t>(image.points2D.size() - 1)});
     }
     p.model.AddPoint3D(xyz, track);
+    if (split_tracks) {  // The same surface point again, as a track of its own in image 3.
+      Image& third = p.model.GetImage(3);
+      Point2D kp;
+      kp.xy = project(third.cam_from_world, xyz);
+      third.points2D.push_back(kp);
+      p.model.AddPoint3D(xyz, {{3, static_cast<point2D_t>(third.points2D.size() - 1)}});
+    }
     const Eigen::Vector2d in_new = project(p.new_pose, xyz);
     to_first.matches.push_back({project(PoseOnArc(1), xyz), in_new});
-    // Image 3 has no keypoints: its matches must be ignored.
+    // Without split tracks image 3 has no keypoints: its matches link nothing.
     to_third.matches.push_back({in_new, project(PoseOnArc(3), xyz)});
     if (outlier(rng)) to_first.matches.push_back({project(PoseOnArc(1), xyz), {pixel(rng), pixel(rng)}});
   }
@@ -103,6 +111,25 @@ TEST(ImageRegistration, RecoversThePoseAndLinksTheTracks) {
   std::sort(errors.begin(), errors.end());
   EXPECT_LT(errors[errors.size() / 2], 0.05);
   EXPECT_LT(errors.back(), 4.0);
+}
+
+// A pixel of the new image that reaches two points (a split track, through
+// images 1 and 3) becomes one keypoint of one of them, never two.
+TEST(ImageRegistration, OneKeypointPerPixelWhenTracksAreSplit) {
+  Problem p = MakeProblem(0.0, 0.0, /*split_tracks=*/true);
+  const ImageRegistrationSummary summary =
+      RegisterImages({}, {{kNewImage, "img4", 1}}, p.pairs, &p.model);
+  ASSERT_EQ(summary.registered.size(), 1u) << summary.Report();
+  const Image& image = p.model.GetImage(kNewImage);
+  EXPECT_EQ(image.points2D.size(), 300u);
+  EXPECT_EQ(summary.num_observations_added, 300u);
+  std::set<std::pair<double, double>> pixels;
+  for (const Point2D& kp : image.points2D) {
+    EXPECT_TRUE(kp.HasPoint3D());
+    pixels.emplace(kp.xy.x(), kp.xy.y());
+  }
+  EXPECT_EQ(pixels.size(), image.points2D.size());
+  EXPECT_NO_THROW(p.model.Validate("registered model"));
 }
 
 TEST(ImageRegistration, FailsWithAReasonInsteadOfAddingABadPose) {
