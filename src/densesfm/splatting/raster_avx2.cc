@@ -43,6 +43,24 @@ inline __m256 Exp(__m256 x) {
   return _mm256_mul_ps(y, _mm256_castsi256_ps(n));
 }
 
+// Sum of the 8 lanes of v.
+inline float SumLanes(__m256 v) {
+  const __m128 quad = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+  const __m128 pair = _mm_add_ps(quad, _mm_movehl_ps(quad, quad));
+  return _mm_cvtss_f32(_mm_add_ss(pair, _mm_shuffle_ps(pair, pair, 1)));
+}
+
+// Lane j of the result is the sum of the 8 lanes of v[j] (j < 8).
+inline __m256 SumLanes8(const __m256* v) {
+  const __m256 s01 = _mm256_hadd_ps(v[0], v[1]), s23 = _mm256_hadd_ps(v[2], v[3]);
+  const __m256 s45 = _mm256_hadd_ps(v[4], v[5]), s67 = _mm256_hadd_ps(v[6], v[7]);
+  const __m256 s0123 = _mm256_hadd_ps(s01, s23), s4567 = _mm256_hadd_ps(s45, s67);
+  // s0123 holds v0..v3's low-half sums in its low 128 bits and high-half sums
+  // in its high 128 bits; likewise s4567 for v4..v7.
+  return _mm256_add_ps(_mm256_permute2f128_ps(s0123, s4567, 0x20),
+                       _mm256_permute2f128_ps(s0123, s4567, 0x31));
+}
+
 }  // namespace
 
 void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
@@ -245,12 +263,14 @@ void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count
       }
     }
     float* out = entry_grads + static_cast<size_t>(k) * kSplatGradSize;
-    for (int j = 0; j < kSplatGradSize; ++j) {
-      alignas(32) float lanes[8];
-      _mm256_store_ps(lanes, acc[j]);
-      out[j] = ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3])) +
-               ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]));
+    if (!trainable) {  // Nothing reads fixed Gaussians' entries.
+      std::fill(out, out + kSplatGradSize, 0.0f);
+      continue;
     }
+    // Lane sums of acc[0..7] at once (a fixed order, so results do not depend
+    // on the schedule), then acc[8].
+    _mm256_storeu_ps(out, SumLanes8(acc));
+    out[8] = SumLanes(acc[8]);
   }
 }
 
