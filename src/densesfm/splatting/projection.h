@@ -149,7 +149,8 @@ void ProjectGaussian(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& ca
   // opacity); per-axis extents sqrt(2 t Sigma_xx), sqrt(2 t Sigma_yy)).
   // Everything cut off fails the kernels' alpha test anyway, so results are
   // unchanged; low-opacity and elongated Gaussians touch far fewer tiles.
-  const T t = std::max(raster_internal::PaddedAlphaThreshold(s->opacity), T(0));
+  raster_internal::SetAlphaSupport(s);
+  const T t = std::max(s->alpha_threshold, T(0));
   const T ex = std::min(r, std::sqrt(T(2) * t * a) * T(1.001) + T(1e-3));
   const T ey = std::min(r, std::sqrt(T(2) * t * c) * T(1.001) + T(1e-3));
   const T W1 = T(cam.width - 1), H1 = T(cam.height - 1);

@@ -55,17 +55,27 @@ T PaddedAlphaThreshold(T opacity) {
   return std::log(T(1) / T(kMinAlpha) * opacity) + T(1e-3);
 }
 
+// Fills the splat's alpha_threshold and row_extent from its conic and
+// opacity (every splat the kernels read must have them).
+template <typename T>
+void SetAlphaSupport(Splat<T>* s) {
+  s->alpha_threshold = PaddedAlphaThreshold(s->opacity);
+  const T a = s->conic[0], b = s->conic[1], c = s->conic[2];
+  const T det = a * c - b * b;
+  s->row_extent = (a > T(0) && det > T(0) && s->alpha_threshold >= T(0))
+                      ? std::sqrt(T(2) * a * s->alpha_threshold / det)
+                      : T(-1);
+}
+
 template <typename T>
 struct AlphaSupport {
   T threshold = T(0);  // PaddedAlphaThreshold; < 0: the splat is invisible.
-  explicit AlphaSupport(const Splat<T>& s) : threshold(PaddedAlphaThreshold(s.opacity)) {}
+  explicit AlphaSupport(const Splat<T>& s) : threshold(s.alpha_threshold) {}
   bool Visible() const { return threshold >= T(0); }
   // Narrows the row range [*y_lo, *y_hi] (pixel rows); false when empty.
   bool Rows(const Splat<T>& s, int* y_lo, int* y_hi) const {
-    const T a = s.conic[0], b = s.conic[1], c = s.conic[2];
-    const T det = a * c - b * b;
-    if (!(a > T(0) && det > T(0))) return *y_lo <= *y_hi;  // Degenerate: no narrowing.
-    const T ext = std::sqrt(T(2) * a * threshold / det);
+    const T ext = s.row_extent;
+    if (!(ext >= T(0))) return *y_lo <= *y_hi;  // Degenerate: no narrowing.
     const T lo = std::floor(s.v - T(0.5) - ext) - T(1), hi = std::ceil(s.v - T(0.5) + ext) + T(1);
     if (lo > T(*y_lo)) *y_lo = static_cast<int>(std::min(lo, T(*y_hi + 1)));
     if (hi < T(*y_hi)) *y_hi = static_cast<int>(std::max(hi, T(*y_lo - 1)));

@@ -56,6 +56,10 @@ struct Splat {
   T opacity;
   T rgb[3];
   int32_t x0, y0, x1, y1;  // Inclusive pixel-index box; x0 > x1 when culled.
+  // Alpha support, computed once per splat for the raster kernels
+  // (raster_internal::SetAlphaSupport): log(255 opacity) padded (< 0:
+  // invisible), and the ellipse's half height in rows (< 0: no narrowing).
+  T alpha_threshold, row_extent;
 };
 
 template <typename T>

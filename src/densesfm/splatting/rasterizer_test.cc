@@ -285,6 +285,7 @@ TEST(Rasterizer, AlphaSupportContainsEveryContributingPixel) {
     s.conic[1] = -xy / det;
     s.conic[2] = xx / det;
     s.opacity = trial % 10 == 0 ? 0.003f : u(rng);
+    raster_internal::SetAlphaSupport(&s);
     const raster_internal::AlphaSupport<float> support(s);
     int y_lo = 0, y_hi = 60;
     const bool rows = support.Visible() && support.Rows(s, &y_lo, &y_hi);
