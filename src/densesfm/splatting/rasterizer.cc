@@ -322,20 +322,25 @@ void RenderBackward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
 #pragma omp parallel for schedule(dynamic, 4) if (parallel)
     for (int tile = 0; tile < num_tiles; ++tile) do_tile(tile);
   }
-  // Each thread owns a contiguous range of Gaussians and adds their entries
-  // in tile order.
+  // Splat gradients of the trainable Gaussians (index i - num_fixed). Each
+  // thread owns a contiguous range of them and adds their entries in tile
+  // order. Entries of other Gaussians go to a scratch row instead of being
+  // skipped: the ids are in random order, so that branch mispredicted about
+  // half the time.
+  const size_t nf = g.num_fixed, num_trainable = n - nf;
   std::vector<T>& splat_grads = splat_grads_buffer;
-  splat_grads.assign(n * kSplatGradSize, T(0));
+  splat_grads.assign(num_trainable * kSplatGradSize, T(0));
 #pragma omp parallel if (parallel)
   {
     const size_t nt = static_cast<size_t>(omp_get_num_threads());
     const size_t t = static_cast<size_t>(omp_get_thread_num());
-    const size_t lo = n * t / nt, hi = n * (t + 1) / nt;
+    const size_t lo = nf + num_trainable * t / nt, hi = nf + num_trainable * (t + 1) / nt;
+    T scratch[kSplatGradSize] = {};
     for (size_t e = 0; e < num_entries; ++e) {
       const size_t id = r.tile_ids[e];
-      if (id < lo || id >= hi) continue;
+      const bool mine = id - lo < hi - lo;  // Unsigned: lo <= id < hi.
+      T* dst = mine ? splat_grads.data() + (id - nf) * kSplatGradSize : scratch;
       const T* src = entry_grads.data() + e * kSplatGradSize;
-      T* dst = splat_grads.data() + id * kSplatGradSize;
       for (int j = 0; j < kSplatGradSize; ++j) dst[j] += src[j];
     }
   }
@@ -345,7 +350,7 @@ void RenderBackward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
   for (size_t i = g.num_fixed; i < n; ++i) {
     const Splat<T>& s = r.splats[i];
     if (s.x0 > s.x1) continue;
-    const T* sg = splat_grads.data() + i * kSplatGradSize;
+    const T* sg = splat_grads.data() + (i - nf) * kSplatGradSize;
     if (mean2d_ndc_norm != nullptr) {
       const T gx = sg[0] * T(0.5) * T(cam.width), gy = sg[1] * T(0.5) * T(cam.height);
       (*mean2d_ndc_norm)[i - g.num_fixed] = std::sqrt(gx * gx + gy * gy);
