@@ -106,7 +106,8 @@ std::vector<std::pair<image_t, image_t>> VerifiedPairs(const std::filesystem::pa
   sqlite3* db = OpenReadOnly(path);
   std::vector<std::pair<image_t, image_t>> pairs;
   {
-    Statement stmt(db, "SELECT pair_id FROM two_view_geometries WHERE rows > 0;", path);
+    Statement stmt(db, "SELECT pair_id FROM two_view_geometries WHERE rows > 0 ORDER BY pair_id;",
+                   path);
     while (sqlite3_step(stmt.get()) == SQLITE_ROW) {
       const auto pair_id = static_cast<uint64_t>(sqlite3_column_int64(stmt.get(), 0));
       pairs.emplace_back(static_cast<image_t>(pair_id / kColmapMaxImageId),

@@ -70,8 +70,10 @@ TEST(ColmapDatabase, ReopensToUpdateCamerasAndListsVerifiedImages) {
     for (image_t id = 1; id <= 4; ++id) db.WriteImage(id, fmt::format("{}.png", id), 1);
     db.WriteTwoViewGeometry(3, 1, {{0, 0}, {1, 1}}, 3);
     db.WriteTwoViewGeometry(2, 4, {}, 1);  // Failed pair: no inliers.
+    // The largest id COLMAP allows decodes back from the pair id.
+    db.WriteTwoViewGeometry(2147483646, 5, {{0, 0}}, 3);
   }
-  const std::vector<std::pair<image_t, image_t>> verified = {{1, 3}};
+  const std::vector<std::pair<image_t, image_t>> verified = {{1, 3}, {5, 2147483646}};
   EXPECT_EQ(VerifiedPairs(path), verified);
   Camera fixed = Camera::Create(1, CameraModelId::kSimpleRadial, 1234, 640, 480);
   {

@@ -24,7 +24,9 @@ TEST(Reregistration, MissingImagesTakeTheCameraOfTheirFolderAndSize) {
   const std::vector<ListedImage> listed = {{"left/a.png", "left", 640, 480},
                                            {"left/c.png", "left", 640, 480},
                                            {"right/b.png", "right", 1200, 800},
-                                           {"other/d.png", "other", 320, 240}};
+                                           {"other/d.png", "other", 320, 240},
+                                           // Camera 1's size, but in the folder of camera 2.
+                                           {"right/e.png", "right", 640, 480}};
   int loads = 0;
   const auto no_matches = [&loads] {
     ++loads;
@@ -32,11 +34,12 @@ TEST(Reregistration, MissingImagesTakeTheCameraOfTheirFolderAndSize) {
   };
   const ImageRegistrationSummary summary = ReregisterMissingImages({}, listed, no_matches, &model);
   EXPECT_EQ(loads, 1);
-  EXPECT_EQ(summary.num_candidates, 2u);
+  EXPECT_EQ(summary.num_candidates, 3u);
   EXPECT_TRUE(summary.registered.empty());
-  ASSERT_EQ(summary.failed.size(), 2u);
+  ASSERT_EQ(summary.failed.size(), 3u);
   EXPECT_EQ(summary.failed[0], "left/c.png: 0 2D-3D correspondences (need 30)");
   EXPECT_EQ(summary.failed[1], "other/d.png: its camera has no intrinsics in the model");
+  EXPECT_EQ(summary.failed[2], "right/e.png: its camera has no intrinsics in the model");
   EXPECT_EQ(model.Images().size(), 2u);
   // Nothing missing: nothing to do.
   const std::vector<ListedImage> complete = {listed[0], listed[2]};
