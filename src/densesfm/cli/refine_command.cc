@@ -14,7 +14,7 @@
 #include "densesfm/io/colmap_model.h"
 #include "densesfm/pipeline/image_list.h"
 #include "densesfm/pipeline/initial_sfm.h"
-#include "densesfm/pipeline/reregistration.h"
+#include "densesfm/pipeline/reconstruct.h"
 #include "densesfm/refinement/refinement_loop.h"
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
@@ -85,19 +85,11 @@ void RunRefine(RefineArgs& args) {
     iteration = i + 1;
     // As reconstruct does: after the first iteration.
     if (i == 0 && !args.matches.empty() && !options.known_poses) {
-      const ImageRegistrationSummary r = ReregisterMissingImages(
-          {}, listed_images, [&] { return ReadStoredMatches(MatchStore(args.matches)); }, &model);
-      fmt::print("{}\n", r.Report());
-      reregistration = {{"registered", r.registered},
-                        {"failed", r.failed},
-                        {"observations_added", r.num_observations_added}};
-      // As reconstruct does: adjust the new poses now (there may be no next iteration).
-      if (!r.registered.empty() && options.run_bundle_adjustment) {
-        const BundleAdjustmentSummary ba =
-            RunBundleAdjustment(options.BundleAdjustmentForIteration(0), &model);
-        fmt::print("re-registration BA: {}\n", ba.Report());
-        reregistration["bundle_adjustment"] = ba.Report();
-      }
+      // Adjusted right away: there may be no next iteration.
+      const BundleAdjustmentOptions ba = options.BundleAdjustmentForIteration(0);
+      reregistration = ReregistrationJson(ReregisterAndAdjust(
+          {}, listed_images, [&] { return ReadStoredMatches(MatchStore(args.matches)); },
+          options.run_bundle_adjustment ? &ba : nullptr, &model));
     }
   };
   fmt::print("before: {} ({} tracks)\n", ComputeLoopStatistics(model).Report(), num_tracks);

@@ -77,13 +77,19 @@ uint64_t ColmapPairId(image_t image_id1, image_t image_id2) {
 
 namespace {
 
-sqlite3* OpenReadOnly(const std::filesystem::path& path) {
+// `action` names the attempt in the error ("open", "create").
+sqlite3* OpenSqlite(const std::filesystem::path& path, int flags, const char* action) {
   sqlite3* db = nullptr;
-  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
+  if (sqlite3_open_v2(path.c_str(), &db, flags, nullptr) != SQLITE_OK) {
+    const std::string message = db != nullptr ? sqlite3_errmsg(db) : "out of memory";
     sqlite3_close(db);
-    ThrowError("{}: cannot open database", path.string());
+    ThrowError("{}: cannot {} database: {}", path.string(), action, message);
   }
   return db;
+}
+
+sqlite3* OpenReadOnly(const std::filesystem::path& path) {
+  return OpenSqlite(path, SQLITE_OPEN_READONLY, "open");
 }
 
 }  // namespace
@@ -122,26 +128,14 @@ ColmapDatabase ColmapDatabase::Create(const std::filesystem::path& path) {
   if (std::filesystem::exists(path)) {
     ThrowError("{}: database already exists; remove it first", path.string());
   }
-  sqlite3* db = nullptr;
-  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr) !=
-      SQLITE_OK) {
-    const std::string message = db != nullptr ? sqlite3_errmsg(db) : "out of memory";
-    sqlite3_close(db);
-    ThrowError("{}: cannot create database: {}", path.string(), message);
-  }
-  ColmapDatabase database(db, path);
+  ColmapDatabase database(OpenSqlite(path, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, "create"),
+                          path);
   database.Execute(kSchema);
   return database;
 }
 
 ColmapDatabase ColmapDatabase::Open(const std::filesystem::path& path) {
-  sqlite3* db = nullptr;
-  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE, nullptr) != SQLITE_OK) {
-    const std::string message = db != nullptr ? sqlite3_errmsg(db) : "out of memory";
-    sqlite3_close(db);
-    ThrowError("{}: cannot open database: {}", path.string(), message);
-  }
-  return ColmapDatabase(db, path);
+  return ColmapDatabase(OpenSqlite(path, SQLITE_OPEN_READWRITE, "open"), path);
 }
 
 ColmapDatabase::~ColmapDatabase() {

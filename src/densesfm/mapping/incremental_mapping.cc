@@ -171,7 +171,8 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
                Arg(options.min_num_matches)},
               log_file);
   }
-  result.num_verified_pairs = VerifiedPairs(database_path).size();
+  const std::vector<std::pair<image_t, image_t>> verified_pairs = VerifiedPairs(database_path);
+  result.num_verified_pairs = verified_pairs.size();
   if (result.num_verified_pairs == 0) {
     ThrowError("COLMAP registered no images: no image pair has {} or more verified matches "
                "({} images, {} matched pairs); see {}",
@@ -203,7 +204,7 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
       !result.model.Images().empty()) {
     // Only images verified against a registered image can join the model.
     std::set<image_t> registrable_ids;
-    for (const auto& [a, b] : VerifiedPairs(database_path)) {
+    for (const auto& [a, b] : verified_pairs) {
       const bool has_a = result.model.Images().contains(a), has_b = result.model.Images().contains(b);
       if (has_a != has_b) registrable_ids.insert(has_a ? b : a);
     }

@@ -54,8 +54,6 @@ double MatchingScale(const ListedImage& image, int max_image_size) {
   return longest > max_image_size ? longest / max_image_size : 1.0;
 }
 
-// Pairs with the model's image ids; pairs with an image outside the model are
-// left out so they cannot split tracks of registered images.
 // Each point takes the colour of its first observation; every image is read
 // once, so memory stays at one decoded image.
 void ExtractColors(const fs::path& image_dir, Reconstruction* model) {
@@ -84,6 +82,8 @@ void ExtractColors(const fs::path& image_dir, Reconstruction* model) {
 
 }  // namespace
 
+// Pairs with an image outside id_of_name are left out, so that (with the
+// model's ids) they cannot split tracks of registered images.
 std::vector<ImagePairCoordinateMatches> ToCoordinatePairs(
     const std::vector<PairMatches>& matches, const std::map<std::string, image_t>& id_of_name) {
   std::vector<ImagePairCoordinateMatches> pairs;

@@ -21,8 +21,6 @@
 #include "densesfm/matching/match_store.h"
 #include "densesfm/pipeline/image_list.h"
 #include "densesfm/pipeline/initial_sfm.h"
-#include "densesfm/pipeline/pipeline_config.h"
-#include "densesfm/pipeline/reregistration.h"
 #include "densesfm/splatting/gaussians.h"
 #include "densesfm/splatting/track_extension.h"
 #include "densesfm/splatting/trainer.h"
@@ -344,28 +342,6 @@ json RunExtensionStage(const ReconstructOptions& options, const PipelineConfig& 
   return info;
 }
 
-// Unknown-pose runs, after the first iteration (as the release does).
-json ReregisterImagesAfterRefinement(const PipelineConfig& config,
-                                     const IterativeRefinementOptions& one,
-                                     const std::vector<ListedImage>& images,
-                                     const fs::path& matches_dir, Reconstruction* model) {
-  const ImageRegistrationSummary r = ReregisterMissingImages(
-      config.reregistration, images,
-      [&matches_dir] { return ReadStoredMatches(MatchStore(matches_dir)); }, model);
-  if (r.num_candidates == 0) return json();
-  spdlog::info("{}", r.Report());
-  json info = {{"candidates", r.num_candidates},
-               {"registered", r.registered},
-               {"failed", r.failed},
-               {"observations_added", r.num_observations_added}};
-  if (!r.registered.empty() && one.run_bundle_adjustment) {
-    const BundleAdjustmentSummary ba = RunBundleAdjustment(one.BundleAdjustmentForIteration(0), model);
-    spdlog::info("re-registration BA: {}", ba.Report());
-    info["bundle_adjustment"] = ba.Report();
-  }
-  return info;
-}
-
 json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig& config,
                         int iteration, const std::vector<ListedImage>& images,
                         const fs::path& matches_dir, Reconstruction* model, const Stage& stage) {
@@ -397,9 +373,14 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
         if (done > bar->done()) bar->Tick(done - bar->done());
       });
   if (bar) bar->Finish();
+  // Unknown-pose runs, after the first iteration (as the release does).
   json reregistration;
   if (iteration == 0 && config.reregister_images && !one.known_poses) {
-    reregistration = ReregisterImagesAfterRefinement(config, one, images, matches_dir, model);
+    const BundleAdjustmentOptions ba = one.BundleAdjustmentForIteration(0);
+    reregistration = ReregistrationJson(ReregisterAndAdjust(
+        config.reregistration, images,
+        [&matches_dir] { return ReadStoredMatches(MatchStore(matches_dir)); },
+        one.run_bundle_adjustment ? &ba : nullptr, model));
   }
   const fs::path temp = stage.BeginTemp();
   WriteColmapModel(*model, temp / "model", ModelFormat::kBinary);
@@ -513,6 +494,17 @@ std::string ReconstructResult::Report() const {
                       ProgressBar::FormatDuration(summary.at("total_seconds").get<double>()),
                       summary.at("peak_rss_mb").get<double>());
   return text;
+}
+
+json ReregistrationJson(const ReregistrationResult& result) {
+  const ImageRegistrationSummary& r = result.registration;
+  if (r.num_candidates == 0) return json();
+  json info = {{"candidates", r.num_candidates},
+               {"registered", r.registered},
+               {"failed", r.failed},
+               {"observations_added", r.num_observations_added}};
+  if (result.adjusted) info["bundle_adjustment"] = result.bundle_adjustment.Report();
+  return info;
 }
 
 ReconstructResult RunReconstruct(const ReconstructOptions& options) {

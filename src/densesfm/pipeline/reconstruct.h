@@ -21,6 +21,7 @@
 #include <nlohmann/json.hpp>
 
 #include "densesfm/pipeline/pipeline_config.h"
+#include "densesfm/pipeline/reregistration.h"
 #include "densesfm/scene/reconstruction.h"
 
 namespace densesfm {
@@ -48,6 +49,10 @@ struct ReconstructResult {
 // that holds unrelated files or a previous run without resume/overwrite, a
 // resume whose inputs or options differ, and stage failures.
 ReconstructResult RunReconstruct(const ReconstructOptions& options);
+
+// What stage.json (refined-1) and refine_summary.json say of a re-registration;
+// null when no image was missing.
+nlohmann::json ReregistrationJson(const ReregistrationResult& result);
 
 // Checks the output folder and creates it; returns true if a previous run
 // is being resumed. Exposed for tests.

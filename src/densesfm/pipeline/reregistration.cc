@@ -5,6 +5,8 @@
 #include <set>
 #include <string>
 
+#include <spdlog/spdlog.h>
+
 #include "densesfm/pipeline/initial_sfm.h"
 
 namespace densesfm {
@@ -56,6 +58,22 @@ ImageRegistrationSummary ReregisterMissingImages(
     return missing_names.count(pair.name_a) == 0 && missing_names.count(pair.name_b) == 0;
   });
   return RegisterImages(options, missing, ToCoordinatePairs(matches, id_of_name), model);
+}
+
+ReregistrationResult ReregisterAndAdjust(
+    const ImageRegistrationOptions& options, const std::vector<ListedImage>& images,
+    const std::function<std::vector<PairMatches>()>& load_matches,
+    const BundleAdjustmentOptions* ba, Reconstruction* model) {
+  ReregistrationResult result;
+  result.registration = ReregisterMissingImages(options, images, load_matches, model);
+  if (result.registration.num_candidates == 0) return result;
+  spdlog::info("{}", result.registration.Report());
+  if (ba != nullptr && !result.registration.registered.empty()) {
+    result.bundle_adjustment = RunBundleAdjustment(*ba, model);
+    result.adjusted = true;
+    spdlog::info("re-registration BA: {}", result.bundle_adjustment.Report());
+  }
+  return result;
 }
 
 }  // namespace densesfm

@@ -5,6 +5,7 @@
 #include <functional>
 #include <vector>
 
+#include "densesfm/ba/bundle_adjustment.h"
 #include "densesfm/matching/match_store.h"
 #include "densesfm/pipeline/image_list.h"
 #include "densesfm/sfm/image_registration.h"
@@ -18,5 +19,19 @@ namespace densesfm {
 ImageRegistrationSummary ReregisterMissingImages(
     const ImageRegistrationOptions& options, const std::vector<ListedImage>& images,
     const std::function<std::vector<PairMatches>()>& load_matches, Reconstruction* model);
+
+struct ReregistrationResult {
+  ImageRegistrationSummary registration;
+  bool adjusted = false;
+  BundleAdjustmentSummary bundle_adjustment;  // When adjusted.
+};
+
+// ReregisterMissingImages, logged, then one bundle adjustment with `ba` (when
+// given) if an image registered: the new poses are PnP estimates. Used by
+// reconstruct and `densesfm refine --matches` after refinement iteration 1.
+ReregistrationResult ReregisterAndAdjust(
+    const ImageRegistrationOptions& options, const std::vector<ListedImage>& images,
+    const std::function<std::vector<PairMatches>()>& load_matches,
+    const BundleAdjustmentOptions* ba, Reconstruction* model);
 
 }  // namespace densesfm

@@ -324,9 +324,7 @@ void RenderBackward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
   }
   // Splat gradients of the trainable Gaussians (index i - num_fixed). Each
   // thread owns a contiguous range of them and adds their entries in tile
-  // order. Entries of other Gaussians go to a scratch row instead of being
-  // skipped: the ids are in random order, so that branch mispredicted about
-  // half the time.
+  // order.
   const size_t nf = g.num_fixed, num_trainable = n - nf;
   std::vector<T>& splat_grads = splat_grads_buffer;
   splat_grads.assign(num_trainable * kSplatGradSize, T(0));
@@ -335,12 +333,11 @@ void RenderBackward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
     const size_t nt = static_cast<size_t>(omp_get_num_threads());
     const size_t t = static_cast<size_t>(omp_get_thread_num());
     const size_t lo = nf + num_trainable * t / nt, hi = nf + num_trainable * (t + 1) / nt;
-    T scratch[kSplatGradSize] = {};
     for (size_t e = 0; e < num_entries; ++e) {
       const size_t id = r.tile_ids[e];
-      const bool mine = id - lo < hi - lo;  // Unsigned: lo <= id < hi.
-      T* dst = mine ? splat_grads.data() + (id - nf) * kSplatGradSize : scratch;
+      if (id < lo || id >= hi) continue;
       const T* src = entry_grads.data() + e * kSplatGradSize;
+      T* dst = splat_grads.data() + (id - nf) * kSplatGradSize;
       for (int j = 0; j < kSplatGradSize; ++j) dst[j] += src[j];
     }
   }
