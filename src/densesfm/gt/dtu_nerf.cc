@@ -157,10 +157,7 @@ void AppendNerfViews(const std::filesystem::path& file, const GtImportOptions& o
     std::optional<double> h = OptionalNumber(frame, root, "h", source);
     ImageSize size;
     if (w && h) {
-      if (*w < 1 || *h < 1 || *w != std::floor(*w) || *h != std::floor(*h)) {
-        ThrowError("{}: invalid image size {}x{}", source, *w, *h);
-      }
-      size = {static_cast<uint64_t>(*w), static_cast<uint64_t>(*h)};
+      size = ImageSizeFromNumbers(*w, *h, source);
     } else {
       size = ResolveImageSize(image, options, source);
     }

@@ -379,6 +379,9 @@ TEST(GtNerf, ExplicitIntrinsicsAndErrors) {
   WriteText(dir / "noimage.json", R"({"fl_x": 5, "frames": [{"file_path": "gone",
     "transform_matrix": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]})");
   ExpectError([&] { ImportNerf(dir / "noimage.json", GtImportOptions()); }, "image size unknown");
+  WriteText(dir / "huge.json", R"({"fl_x": 5, "w": 1e300, "h": 2, "frames": [{"file_path": "a",
+    "transform_matrix": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]})");
+  ExpectError([&] { ImportNerf(dir / "huge.json", GtImportOptions()); }, "invalid image size");
   ExpectError([&] { ImportNerf(dir / "sub", GtImportOptions()); }, "no such file");
   std::filesystem::create_directories(dir / "emptydir");
   ExpectError([&] { ImportNerf(dir / "emptydir", GtImportOptions()); }, "no transforms.json");
@@ -440,6 +443,14 @@ TEST(GtStrecha, BadInput) {
               "0.camera:2: 'nan' is not a finite number");
   WriteText(dir / "short" / "0.camera", "1 0 0\n0 1 0\n");
   ExpectError([&] { ImportStrecha(dir / "short", GtImportOptions()); }, "expected 9 lines");
+  // A size beyond any integer type (a fuzzer finding: the cast was undefined).
+  for (const char* size : {"1e30 480", "640 0", "640.5 480"}) {
+    text = StrechaCamera(MakeView(0));
+    text.replace(text.find("640 480"), 7, size);
+    WriteText(dir / "size" / "0.camera", text);
+    ExpectError([&] { ImportStrecha(dir / "size", GtImportOptions()); },
+                "0.camera:9: invalid image size");
+  }
 }
 
 TEST(GtMiddlebury, ImportsParFileAndReportsBadLines) {

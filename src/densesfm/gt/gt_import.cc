@@ -94,6 +94,17 @@ ImageSize ResolveImageSize(const std::optional<std::filesystem::path>& image_pat
              image_path ? "'" + image_path->string() + "'" : std::string("name"));
 }
 
+ImageSize ImageSizeFromNumbers(double width, double height, const std::string& where) {
+  auto valid = [](double side) {
+    return side >= 1.0 && side <= kMaxImageSide && side == std::floor(side);
+  };
+  if (!valid(width) || !valid(height)) {
+    ThrowError("{}: invalid image size {}x{} (whole numbers from 1 to {} expected)", where, width,
+               height, kMaxImageSide);
+  }
+  return {static_cast<uint64_t>(width), static_cast<uint64_t>(height)};
+}
+
 Eigen::Matrix3d CheckCalibration(const Eigen::Matrix3d& K_in, const std::string& source) {
   if (!K_in.allFinite() || K_in(2, 2) == 0.0) ThrowError("{}: invalid calibration matrix", source);
   const Eigen::Matrix3d K = K_in / K_in(2, 2);
@@ -246,18 +257,16 @@ Reconstruction ImportStrecha(const std::filesystem::path& input, const GtImportO
     }
     const auto c = ParseNumbers(file, lines[7], 0, 3);
     const auto size = ParseNumbers(file, lines[8], 0, 2);
-    if (size[0] < 1 || size[1] < 1 || size[0] != std::floor(size[0]) ||
-        size[1] != std::floor(size[1])) {
-      ThrowError("{}:{}: invalid image size", file.string(), lines[8].number);
-    }
+    const ImageSize image_size = ImageSizeFromNumbers(
+        size[0], size[1], fmt::format("{}:{}", file.string(), lines[8].number));
     // Orthonormal only to ~1e-6 in the files: snap to the nearest rotation.
     R = NearestRotation(R, 1e-3, file.string());
     GtView view;
     view.name = file.filename().string();
     view.name.resize(view.name.size() - std::string(".camera").size());
     view.K = CheckCalibration(K, file.string());
-    view.width = static_cast<uint64_t>(size[0]);
-    view.height = static_cast<uint64_t>(size[1]);
+    view.width = image_size.width;
+    view.height = image_size.height;
     view.cam_from_world = CamFromWorldFromCenter(R, Eigen::Vector3d(c[0], c[1], c[2]));
     views.push_back(std::move(view));
   }

@@ -36,6 +36,11 @@ void RequireDirectory(const std::filesystem::path& dir);
 ImageSize ResolveImageSize(const std::optional<std::filesystem::path>& image_path,
                            const GtImportOptions& options, const std::string& source);
 
+// An image size given as numbers in a ground-truth file: whole, at least 1 and at
+// most kMaxImageSide (so the conversion to integers is defined). Errors name `where`.
+inline constexpr double kMaxImageSide = 1e6;
+ImageSize ImageSizeFromNumbers(double width, double height, const std::string& where);
+
 // Normalises K by K(2,2), checks it is finite with positive focal lengths.
 Eigen::Matrix3d CheckCalibration(const Eigen::Matrix3d& K, const std::string& source);
 
