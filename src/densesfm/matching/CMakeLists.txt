@@ -7,12 +7,19 @@ else()
 endif()
 
 densesfm_add_library(NAME densesfm_matching
-  SRCS matching_options.cc sparse_geometry.cc epipm.cc sampling.cc match_store.cc
+  SRCS matching_options.cc sparse_geometry.cc descriptor_dots.cc epipm.cc sampling.cc match_store.cc
        image_loader.cc match_images.cc learned_matcher.cc ${DENSESFM_TORCH_MATCHER_SRC}
   PUBLIC_DEPS densesfm_scene ${OpenCV_LIBS}
   PRIVATE_DEPS OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json)
 if(DENSESFM_WITH_TORCH)
   target_link_libraries(densesfm_matching PRIVATE torch)
+endif()
+# SIFT matching's dot products also get an AVX2/FMA build, chosen at run time.
+target_link_libraries(densesfm_matching PRIVATE Eigen3::Eigen)
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  target_sources(densesfm_matching PRIVATE descriptor_dots_avx2.cc)
+  set_source_files_properties(descriptor_dots_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+  set_source_files_properties(descriptor_dots.cc PROPERTIES COMPILE_DEFINITIONS DENSESFM_DOTS_AVX2)
 endif()
 
 densesfm_add_test(NAME matching_test

@@ -11,6 +11,8 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "densesfm/matching/descriptor_dots.h"
+
 namespace densesfm {
 namespace {
 
@@ -22,47 +24,14 @@ cv::Mat ToGrey(const cv::Mat& image) {
 }
 
 constexpr int kDim = 128;
-constexpr int kColumnBlock = 256;  // 128 KB of B descriptors: stays in L2.
+// Blocks of the dot-product matrix: 512 x 1024 floats (2 MB) stay in cache
+// while they are scanned, whatever the feature counts.
+constexpr int kRowBlock = 512;
+constexpr int kColumnBlock = 1024;
 
-using V8 = float __attribute__((vector_size(32)));
-
-// Dot products of rows a0, a1 with num_cols consecutive 128-float rows of b
-// (num_cols a multiple of 4). Cloned for AVX2+FMA with a plain fallback, so
-// the binary still runs on any x86-64.
-__attribute__((target_clones("arch=haswell", "default"))) void DotTwoRows(
-    const float* a0, const float* a1, const float* b, int num_cols, float* out0, float* out1) {
-  for (int j = 0; j < num_cols; j += 4) {
-    const float* b0 = b + static_cast<size_t>(j) * kDim;
-    // V8 values never cross a function boundary (that would change the ABI
-    // between the clones); memcpy compiles to unaligned vector loads.
-    V8 acc[8] = {};
-    for (int k = 0; k < kDim; k += 8) {
-      V8 x0, x1;
-      std::memcpy(&x0, a0 + k, sizeof(V8));
-      std::memcpy(&x1, a1 + k, sizeof(V8));
-      for (int c = 0; c < 4; ++c) {
-        V8 y;
-        std::memcpy(&y, b0 + c * kDim + k, sizeof(V8));
-        acc[c] += x0 * y;
-        acc[4 + c] += x1 * y;
-      }
-    }
-    float sums[8];
-    for (int c = 0; c < 8; ++c) {
-      const V8& v = acc[c];
-      sums[c] = ((v[0] + v[4]) + (v[1] + v[5])) + ((v[2] + v[6]) + (v[3] + v[7]));
-    }
-    for (int c = 0; c < 4; ++c) {
-      out0[j + c] = sums[c];
-      out1[j + c] = sums[4 + c];
-    }
-  }
-}
-
-// Rows padded with zeros to a multiple of `multiple`.
-std::vector<float> PaddedRows(const cv::Mat& d, int multiple) {
-  const int rows = (d.rows + multiple - 1) / multiple * multiple;
-  std::vector<float> out(static_cast<size_t>(rows) * kDim, 0.f);
+// Descriptor rows as one contiguous float array.
+std::vector<float> ContiguousRows(const cv::Mat& d) {
+  std::vector<float> out(static_cast<size_t>(d.rows) * kDim);
   for (int r = 0; r < d.rows; ++r) {
     std::memcpy(out.data() + static_cast<size_t>(r) * kDim, d.ptr<float>(r), kDim * sizeof(float));
   }
@@ -125,41 +94,44 @@ std::vector<std::pair<int, int>> MatchSiftFeatures(const SiftFeatures& a, const 
   // dot products gives A's two nearest neighbours and B's nearest (for the
   // mutual check) at once, instead of two brute-force searches.
   const int na = a.descriptors.rows, nb = b.descriptors.rows;
-  const std::vector<float> pa = PaddedRows(a.descriptors, 2);
-  const std::vector<float> pb = PaddedRows(b.descriptors, kColumnBlock);
-  const int nb_padded = static_cast<int>(pb.size() / kDim);
+  const std::vector<float> pa = ContiguousRows(a.descriptors);
+  const std::vector<float> pb = ContiguousRows(b.descriptors);
   const float kLow = -std::numeric_limits<float>::infinity();
-  std::vector<float> best1(na + 1, kLow), best2(na + 1, kLow), col_best(nb, kLow);
-  std::vector<int> arg1(na + 1, -1), col_arg(nb, -1);
-  std::vector<float> out0(kColumnBlock), out1(kColumnBlock);
-  for (int j0 = 0; j0 < nb_padded; j0 += kColumnBlock) {
+  std::vector<float> best1(na, kLow), best2(na, kLow), col_best(nb, kLow);
+  std::vector<int> arg1(na, -1), col_arg(nb, -1);
+  std::vector<float> dots(static_cast<size_t>(kRowBlock) * kColumnBlock);
+  for (int j0 = 0; j0 < nb; j0 += kColumnBlock) {
     const int cols = std::min(kColumnBlock, nb - j0);
-    if (cols <= 0) break;
-    for (int i = 0; i < na; i += 2) {
-      DotTwoRows(pa.data() + static_cast<size_t>(i) * kDim,
-                 pa.data() + static_cast<size_t>(i + 1) * kDim,
-                 pb.data() + static_cast<size_t>(j0) * kDim, kColumnBlock, out0.data(),
-                 out1.data());
-      const float* outs[2] = {out0.data(), out1.data()};
-      for (int r = 0; r < 2 && i + r < na; ++r) {
-        const float* dots = outs[r];
-        float& b1 = best1[i + r];
-        float& b2 = best2[i + r];
+    for (int i0 = 0; i0 < na; i0 += kRowBlock) {
+      const int rows = std::min(kRowBlock, na - i0);
+      descriptor_dots::Dots(pa.data() + static_cast<size_t>(i0) * kDim, rows,
+                            pb.data() + static_cast<size_t>(j0) * kDim, cols, kDim, dots.data());
+      for (int r = 0; r < rows; ++r) {
+        const float* row = dots.data() + static_cast<size_t>(r) * cols;
+        const int i = i0 + r;
+        float b1 = best1[i], b2 = best2[i];
+        int a1 = arg1[i];
         for (int c = 0; c < cols; ++c) {
-          const float v = dots[c];
+          const float v = row[c];
           if (v > b2) {
             if (v > b1) {
               b2 = b1;
               b1 = v;
-              arg1[i + r] = j0 + c;
+              a1 = j0 + c;
             } else {
               b2 = v;
             }
           }
-          if (v > col_best[j0 + c]) {
-            col_best[j0 + c] = v;
-            col_arg[j0 + c] = i + r;
-          }
+        }
+        best1[i] = b1;
+        best2[i] = b2;
+        arg1[i] = a1;
+        float* column_best = col_best.data() + j0;
+        int* column_arg = col_arg.data() + j0;
+        for (int c = 0; c < cols; ++c) {
+          const bool better = row[c] > column_best[c];
+          column_best[c] = better ? row[c] : column_best[c];
+          column_arg[c] = better ? i : column_arg[c];
         }
       }
     }

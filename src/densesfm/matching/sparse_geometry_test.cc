@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
+#include "densesfm/matching/descriptor_dots.h"
 #include "densesfm/matching/test_scenes.h"
 #include "densesfm/synth/synthetic_scene.h"
 #include "densesfm/util/error.h"
@@ -129,6 +130,62 @@ TEST(SparseGeometry, ClusteredInliersAreDegenerate) {
   // The same features pass once the gate is off: it is the spread that fails.
   options.min_inlier_hull_share = 0;
   EXPECT_TRUE(EstimateTwoViewGeometry(fa, fb, options).ok());
+}
+
+// Random unit rows (RootSIFT descriptors have unit L2 norm).
+cv::Mat RandomUnitRows(int rows, uint64_t seed) {
+  cv::Mat d(rows, 128, CV_32F);
+  cv::RNG rng(seed);
+  rng.fill(d, cv::RNG::UNIFORM, 0.f, 1.f);
+  for (int r = 0; r < rows; ++r) cv::normalize(d.row(r), d.row(r));
+  return d;
+}
+
+TEST(SparseGeometry, SiftMatchingEqualsBruteForceAcrossBlocks) {
+  // Sizes that span several of the dot-product blocks, with partial last blocks.
+  SiftFeatures a, b;
+  a.descriptors = RandomUnitRows(1100, 1);
+  b.descriptors = RandomUnitRows(1300, 2);
+  // Plant near-duplicates so that some pairs pass the ratio test.
+  for (int i = 0; i < 1100; i += 7) {
+    cv::Mat row = b.descriptors.row((i * 13) % 1300);
+    a.descriptors.row(i).copyTo(row);
+    row.at<float>(0) += 0.01f;
+    cv::normalize(row, row);
+  }
+  const double ratio = 0.8;
+  std::vector<std::pair<int, int>> expected;
+  const cv::Mat dots = a.descriptors * b.descriptors.t();
+  for (int i = 0; i < dots.rows; ++i) {
+    cv::Point best;
+    double d1 = 0;
+    cv::minMaxLoc(dots.row(i), nullptr, &d1, nullptr, &best);
+    cv::Mat rest = dots.row(i).clone();
+    rest.at<float>(best.x) = -2.f;
+    double d2 = 0;
+    cv::minMaxLoc(rest, nullptr, &d2);
+    cv::Point best_in_column;
+    cv::minMaxLoc(dots.col(best.x), nullptr, nullptr, nullptr, &best_in_column);
+    if (best_in_column.y != i) continue;
+    if (2 - 2 * d1 > ratio * ratio * (2 - 2 * d2)) continue;
+    expected.emplace_back(i, best.x);
+  }
+  ASSERT_GE(expected.size(), 100u);
+  EXPECT_EQ(MatchSiftFeatures(a, b, ratio), expected);
+}
+
+TEST(SparseGeometry, PortableAndAvx2DotProductsAgree) {
+  const cv::Mat a = RandomUnitRows(37, 3), b = RandomUnitRows(53, 4);
+  const cv::Mat expected = a * b.t();
+  std::vector<decltype(&descriptor_dots::DotsPortable)> builds = {&descriptor_dots::DotsPortable};
+  if (descriptor_dots::Avx2Available()) builds.push_back(&descriptor_dots::DotsAvx2);
+  for (auto* dots : builds) {
+    std::vector<float> out(37 * 53, -5.f);
+    dots(a.ptr<float>(), 37, b.ptr<float>(), 53, 128, out.data());
+    for (int i = 0; i < 37; ++i) {
+      for (int j = 0; j < 53; ++j) EXPECT_NEAR(out[i * 53 + j], expected.at<float>(i, j), 1e-5f);
+    }
+  }
 }
 
 TEST(SparseGeometry, OptionsAreChecked) {

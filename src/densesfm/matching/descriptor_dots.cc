@@ -1,0 +1,23 @@
+#include "densesfm/matching/descriptor_dots.h"
+
+#define DESCRIPTOR_DOTS_NAME DotsPortable
+#include "densesfm/matching/descriptor_dots_impl.h"
+
+namespace densesfm::descriptor_dots {
+
+#if !defined(DENSESFM_DOTS_AVX2)
+void DotsAvx2(const float* a, int rows, const float* b, int cols, int dim, float* out) {
+  DotsPortable(a, rows, b, cols, dim, out);
+}
+#endif
+
+bool Avx2Available() {
+#if defined(DENSESFM_DOTS_AVX2)
+  static const bool available = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  return available;
+#else
+  return false;
+#endif
+}
+
+}  // namespace densesfm::descriptor_dots
