@@ -62,6 +62,9 @@ void RegisterMatchCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--mutual-check-px", o.mutual_check_px, "Bidirectional check in matching px")
       ->capture_default_str();
+  cmd->add_option("--refine-off-epipolar", o.refine_off_epipolar,
+                  "EpiPM: move matches up to 1.5 dense px across the SIFT F's epipolar lines")
+      ->capture_default_str();
   cmd->add_option("--threads", o.num_threads, "Worker threads")->capture_default_str();
   cmd->add_option("--top-k", o.pair_top_k, "Partners per image above 40 images")
       ->capture_default_str();

@@ -25,6 +25,11 @@ constexpr int kMinSamples = 25;  // At least half the window must land inside B.
 constexpr int kWindowArea = (2 * kHalfWindow + 1) * (2 * kHalfWindow + 1);
 constexpr float kInvalidCost = 3.f;
 constexpr int kNumLevels = 3;
+// Off-epipolar search (RefineOffEpipolar): +-1.5 level-0 px in 0.5 px steps, and
+// the least cost gain that moves a match (below it the cost is flat across the line).
+constexpr float kOffEpipolarPx = 1.5f;
+constexpr float kOffEpipolarStepPx = 0.5f;
+constexpr float kOffEpipolarMinGain = 0.005f;
 constexpr float kHomographyResidualPx = 6.f;  // Residual search around H, dense px.
 const float kNaN = std::numeric_limits<float>::quiet_NaN();
 
@@ -209,9 +214,17 @@ class DirectionSolver {
   // Distinctiveness where gate (CV_8U) is set, 0 elsewhere: it costs 14-28
   // ZNCC evaluations per cell, so only cells that can still be kept pay.
   cv::Mat Distinctiveness(const cv::Mat& gate) const;
+  // F mode: moves the match of every gated cell across its epipolar line (at
+  // most kOffEpipolarPx) to the best ZNCC, updating warp and zncc. The search
+  // above keeps matches on the lines of the SIFT F, whose error away from the
+  // SIFT inliers reaches several pixels on weak pairs; every dense match of the
+  // pair would carry that error into the bundle adjustment.
+  void RefineOffEpipolar(const cv::Mat& gate, cv::Mat* warp, cv::Mat* zncc) const;
 
  private:
-  float Cost(int level, int x, int y, const State& s) const;
+  // shift_x, shift_y: a constant offset of the whole window in B (level px).
+  float Cost(int level, int x, int y, const State& s, float shift_x = 0.f,
+             float shift_y = 0.f) const;
   // |d x_B / d rho| and |d x_B / d tau| in level pixels at the window centre.
   void Jacobians(int level, int x, int y, const State& s, float* j_rho, float* j_tau) const;
   void InitCoarsest(int level, const std::vector<Eigen::Vector2d>& inliers_a,
@@ -246,18 +259,30 @@ class DirectionSolver {
   std::array<std::vector<float>, kNumLevels> window_sum_, window_sum_sq_;
 };
 
-float DirectionSolver::Cost(int level, int x, int y, const State& s) const {
+float DirectionSolver::Cost(int level, int x, int y, const State& s, float shift_x,
+                            float shift_y) const {
   const LevelGeometry& g = geometry_[level];
   const cv::Mat& A = pyr_a_[level];
   const cv::Mat& B = pyr_b_[level];
   const float px = x + 0.5f, py = y + 0.5f;
   const float* h = g.h;
   // Window point q = p + (dx, dy): n(q) = c0 + dx * cx + dy * cy (linear in q).
-  const float c0x = h[0] * px + h[1] * py + h[2] + s.rho * g.e.x + s.tau * g.f.x;
-  const float c0y = h[3] * px + h[4] * py + h[5] + s.rho * g.e.y + s.tau * g.f.y;
+  float c0x = h[0] * px + h[1] * py + h[2] + s.rho * g.e.x + s.tau * g.f.x;
+  float c0y = h[3] * px + h[4] * py + h[5] + s.rho * g.e.y + s.tau * g.f.y;
   const float c0z = h[6] * px + h[7] * py + h[8] + s.rho * g.e.z + s.tau * g.f.z;
-  const float cxx = h[0] + s.w1 * g.e.x, cxy = h[3] + s.w1 * g.e.y, cxz = h[6] + s.w1 * g.e.z;
-  const float cyx = h[1] + s.w2 * g.e.x, cyy = h[4] + s.w2 * g.e.y, cyz = h[7] + s.w2 * g.e.z;
+  float cxx = h[0] + s.w1 * g.e.x, cxy = h[3] + s.w1 * g.e.y;
+  const float cxz = h[6] + s.w1 * g.e.z;
+  float cyx = h[1] + s.w2 * g.e.x, cyy = h[4] + s.w2 * g.e.y;
+  const float cyz = h[7] + s.w2 * g.e.z;
+  if (shift_x != 0.f || shift_y != 0.f) {
+    // u = n_x / n_z, so adding shift * n_z to n_x moves every window point by shift.
+    c0x += shift_x * c0z;
+    c0y += shift_y * c0z;
+    cxx += shift_x * cxz;
+    cxy += shift_y * cxz;
+    cyx += shift_x * cyz;
+    cyy += shift_y * cyz;
+  }
   const float max_u = static_cast<float>(B.cols - 1), max_v = static_cast<float>(B.rows - 1);
   const size_t step = B.step1();
   const float* bdata = B.ptr<float>(0);
@@ -651,6 +676,55 @@ cv::Mat DirectionSolver::Distinctiveness(const cv::Mat& gate) const {
   return distinct;
 }
 
+void DirectionSolver::RefineOffEpipolar(const cv::Mat& gate, cv::Mat* warp, cv::Mat* zncc) const {
+  if (model_.homography_mode) return;  // tau already searches the second direction.
+  const LevelGeometry& g = geometry_[0];
+  constexpr int kSteps = static_cast<int>(kOffEpipolarPx / kOffEpipolarStepPx + 0.5f);
+#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
+  for (int y = 0; y < height_; ++y) {
+    const uchar* gate_row = gate.ptr<uchar>(y);
+    for (int x = 0; x < width_; ++x) {
+      if (!gate_row[x]) continue;
+      const size_t idx = static_cast<size_t>(y) * width_ + x;
+      const State& s = states_[idx];
+      const float px = x + 0.5f, py = y + 0.5f;
+      const float* h = g.h;
+      const float nx = h[0] * px + h[1] * py + h[2] + s.rho * g.e.x;
+      const float ny = h[3] * px + h[4] * py + h[5] + s.rho * g.e.y;
+      const float nz = h[6] * px + h[7] * py + h[8] + s.rho * g.e.z;
+      if (nz <= 1e-6f) continue;
+      // The epipolar line's direction at the match is d x_B / d rho.
+      const float du = g.e.x * nz - nx * g.e.z, dv = g.e.y * nz - ny * g.e.z;
+      const float norm = std::sqrt(du * du + dv * dv);
+      if (!(norm > 0.f)) continue;
+      const float normal_x = -dv / norm, normal_y = du / norm;
+      std::array<float, 2 * kSteps + 1> costs;
+      costs[kSteps] = costs_[idx];
+      int best = kSteps;
+      for (int k = -kSteps; k <= kSteps; ++k) {
+        if (k == 0) continue;
+        const float t = k * kOffEpipolarStepPx;
+        costs[k + kSteps] = Cost(0, x, y, s, t * normal_x, t * normal_y);
+        if (costs[k + kSteps] < costs[best]) best = k + kSteps;
+      }
+      if (best == kSteps || costs[best] > costs[kSteps] - kOffEpipolarMinGain) continue;
+      float t = (best - kSteps) * kOffEpipolarStepPx;
+      if (best > 0 && best < 2 * kSteps) {
+        // Parabola through the best sample and its neighbours.
+        const float cm = costs[best - 1], c = costs[best], cp = costs[best + 1];
+        const float curvature = cm - 2.f * c + cp;
+        if (curvature > 0.f && cm < kInvalidCost && cp < kInvalidCost) {
+          t += std::clamp(0.5f * (cm - cp) / curvature, -0.5f, 0.5f) * kOffEpipolarStepPx;
+        }
+      }
+      cv::Vec2f& w = warp->at<cv::Vec2f>(y, x);
+      w[0] += t * normal_x;
+      w[1] += t * normal_y;
+      zncc->at<float>(y, x) = 1.f - costs[best];
+    }
+  }
+}
+
 // Bilinear sample of a CV_32FC2 map at COLMAP position (x, y); NaN propagates.
 cv::Vec2f SampleWarp(const cv::Mat& warp, float x, float y) {
   const float u = x - 0.5f, v = y - 0.5f;
@@ -968,6 +1042,7 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
       }
     }
     const cv::Mat distinct = solver[d]->Distinctiveness(gate);
+    if (options_.refine_off_epipolar) solver[d]->RefineOffEpipolar(gate, &warp[d], &zncc[d]);
     cv::Mat cert(fwd.size(), CV_32F, cv::Scalar(0));
     for (int y = 0; y < fwd.rows; ++y) {
       for (int x = 0; x < fwd.cols; ++x) {

@@ -30,6 +30,10 @@ struct MatchingOptions {
   int max_matches_per_pair = 0;
   // Bidirectional check ||p_a - W_ba(W_ab(p_a))|| <= this, in matching px (Eq. 2).
   double mutual_check_px = 3.0;
+  // EpiPM: after the epipolar search, move each kept match up to 1.5 dense px
+  // across its epipolar line to the best ZNCC, so the matches do not inherit
+  // the error of the SIFT fundamental matrix.
+  bool refine_off_epipolar = true;
   // Worker threads (pairs in parallel, OpenMP inside a pair).
   int num_threads = 2;
 

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <array>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 #include <spdlog/spdlog.h>
@@ -20,6 +21,7 @@ namespace {
 struct PairQuality {
   size_t matches = 0;
   double within1 = 0, within3 = 0;
+  double median_error = 0;  // Of the verified matches onto visible surfaces, px.
   // Covisible cells with certainty >= threshold, A->B and B->A, and the
   // share of those within 3 px.
   double coverage = 0, coverage_ba = 0;
@@ -48,12 +50,18 @@ PairQuality Measure(const SyntheticSceneOptions& scene_options, const char* labe
   const auto matches =
       SampleMatches(warp, MakeSamplingOptions(options, warp, matcher.SampleThreshold()));
   q.matches = matches.size();
+  std::vector<double> errors;
   for (const PointMatch& m : matches) {
     const auto gt = scene.Correspondence(va.image_id, vb.image_id, Eigen::Vector2d(m.xa, m.ya));
     // Matches onto hidden surfaces count as wrong.
     const double err = gt ? (*gt - Eigen::Vector2d(m.xb, m.yb)).norm() : 1e9;
     q.within1 += err <= 1.0;
     q.within3 += err <= 3.0;
+    if (gt) errors.push_back(err);
+  }
+  if (!errors.empty()) {
+    std::nth_element(errors.begin(), errors.begin() + errors.size() / 2, errors.end());
+    q.median_error = errors[errors.size() / 2];
   }
   if (q.matches > 0) {
     q.within1 /= q.matches;
@@ -89,9 +97,9 @@ PairQuality Measure(const SyntheticSceneOptions& scene_options, const char* labe
     (ab ? q.coverage_precision3 : q.coverage_ba_precision3) =
         covered ? static_cast<double>(covered_good) / covered : 0;
   }
-  spdlog::info("{}: {} verified matches, {:.1f}% within 1 px, {:.1f}% within 3 px; coverage "
+  spdlog::info("{}: {} verified matches, median error {:.3f} px, {:.1f}% within 1 px, {:.1f}% within 3 px; coverage "
                "of covisible cells A->B {:.1f}% ({:.1f}% within 3 px), B->A {:.1f}% ({:.1f}%)",
-               label, q.matches, 100 * q.within1, 100 * q.within3, 100 * q.coverage,
+               label, q.matches, q.median_error, 100 * q.within1, 100 * q.within3, 100 * q.coverage,
                100 * q.coverage_precision3, 100 * q.coverage_ba, 100 * q.coverage_ba_precision3);
   return q;
 }
@@ -127,6 +135,26 @@ TEST(SyntheticAccuracy, TexturedForwardPair) {
   EXPECT_GE(q.coverage_precision3, 0.97);
   EXPECT_GE(q.coverage_ba, 0.75);
   EXPECT_GE(q.coverage_ba_precision3, 0.97);
+}
+
+// The epipolar search keeps matches on the lines of the SIFT F. A loose F (few
+// keypoints, a 4 px RANSAC threshold) is off by about a pixel away from its
+// inliers, and every dense match inherits that unless it may move across the
+// line. Measured: median error 1.05 -> 0.51 px, within 1 px 47.5 -> 72.0 %.
+TEST(SyntheticAccuracy, OffEpipolarRefinementRemovesTheSiftFError) {
+  SyntheticSceneOptions o = test::TwoSyntheticViews();
+  o.orbit_arc_degrees = 20;
+  MatchingOptions options;
+  options.sift_max_features = 300;
+  options.ransac_threshold_px = 4.0;
+  options.refine_off_epipolar = false;
+  const PairQuality on_line = Measure(o, "orbit 20 deg, loose F, on its lines", options);
+  options.refine_off_epipolar = true;
+  const PairQuality refined = Measure(o, "orbit 20 deg, loose F, refined across", options);
+  ASSERT_TRUE(on_line.ok && refined.ok);
+  EXPECT_LT(refined.median_error, 0.7 * on_line.median_error);
+  EXPECT_GT(refined.within1, on_line.within1 + 0.1);
+  EXPECT_GE(refined.within3, on_line.within3);
 }
 
 TEST(SyntheticAccuracy, TexturePoorPairIsReported) {

@@ -47,6 +47,7 @@ void Visit(V& v, MatchingOptions& o) {
   v("certainty_threshold", o.certainty_threshold);
   v("max_matches_per_pair", o.max_matches_per_pair);
   v("mutual_check_px", o.mutual_check_px);
+  v("refine_off_epipolar", o.refine_off_epipolar);
   v("sift_max_features", o.sift_max_features);
   v("sift_contrast_threshold", o.sift_contrast_threshold);
   v("sift_ratio", o.sift_ratio);
