@@ -54,6 +54,7 @@ nlohmann::json SummaryJson(const InitialSfmSummary& s) {
           {"mean_track_length", s.mean_track_length},
           {"mean_reprojection_error", s.mean_reprojection_error},
           {"ba", s.ba.Report()},
+          {"ba_rounds", s.ba_rounds},
           {"seconds",
            {{"read_matches", t.read_matches_seconds},
             {"mapping", t.mapping_seconds},
@@ -162,6 +163,8 @@ void RegisterMapCommand(CLI::App& app) {
   cmd->add_flag("--fix-intrinsics", o.fix_intrinsics, "Keep --camera-params fixed");
   cmd->add_flag("--refine-intrinsics", o.refine_intrinsics_known,
                 "With --known-poses: refine the model's intrinsics too");
+  cmd->add_option("--ba-rounds", o.ba_rounds, "Bundle adjustment + filter rounds")
+      ->capture_default_str();
   cmd->add_option("--max-image-size", o.matching_max_image_size,
                   "Matching resolution the matches were computed at (densesfm match)")
       ->capture_default_str();

@@ -116,6 +116,7 @@ void InitialSfmOptions::Check() const {
   triangulation.Check();
   ba.Check();
   DENSESFM_CHECK_OPTION("initial_sfm", matching_max_image_size > 0);
+  DENSESFM_CHECK_OPTION("initial_sfm", ba_rounds >= 1);
   DENSESFM_CHECK_OPTION("initial_sfm", num_threads == -1 || num_threads > 0);
   DENSESFM_CHECK_OPTION("initial_sfm", !fix_intrinsics || !camera.camera_params.empty());
 }
@@ -290,6 +291,17 @@ InitialSfmResult RunInitialSfm(const InitialSfmOptions& options, const fs::path&
     ba.FixIntrinsics();
   }
   summary.ba = RunBundleAdjustment(ba, &result.model);
+  summary.ba_rounds = 1;
+  size_t removed_last_round = summary.ba.filter.num_observations_removed;
+  while (summary.ba_rounds < options.ba_rounds && removed_last_round > 0) {
+    spdlog::info("{}", summary.ba.Report());
+    const FilterSummary removed_before = summary.ba.filter;
+    summary.ba = RunBundleAdjustment(ba, &result.model);
+    removed_last_round = summary.ba.filter.num_observations_removed;
+    summary.ba.filter.num_observations_removed += removed_before.num_observations_removed;
+    summary.ba.filter.num_points_removed += removed_before.num_points_removed;
+    ++summary.ba_rounds;
+  }
   // BA re-normalises quaternions even of constant poses; given poses must
   // come back bit for bit.
   for (const auto& [image_id, pose] : fixed_poses) {

@@ -30,6 +30,11 @@ struct InitialSfmOptions {
   // Longest side of the matching resolution the matches were computed at
   // (`densesfm match --max-image-size`); sets the quantization step r * s.
   int matching_max_image_size = 840;
+  // BA + filter rounds (stopping early when a filter removes nothing): a round
+  // after the filter re-fits the poses without the observations it removed, as
+  // COLMAP's mapper alternates BA and filtering. On dinoSparseRing (GT
+  // intrinsics) 1 -> 3 rounds took AUC@3 from 57.6 to 63.0.
+  int ba_rounds = 3;
   // User-given intrinsics stay fixed (unknown-pose mode).
   bool fix_intrinsics = false;
   // Known-pose mode: also refine the model's intrinsics (poses stay fixed).
@@ -71,7 +76,8 @@ struct InitialSfmSummary {
   size_t mapping_first_pass_registered = 0;
   bool mapping_fixed_intrinsics_retry = false;
   TriangulationSummary triangulation;
-  BundleAdjustmentSummary ba;
+  BundleAdjustmentSummary ba;  // The last round; its filter counts sum over all rounds.
+  int ba_rounds = 0;           // Rounds run.
   InitialSfmTimings timings;
   std::string Report() const;  // A few lines for the terminal.
 };

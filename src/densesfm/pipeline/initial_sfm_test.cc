@@ -171,6 +171,34 @@ TEST(InitialSfm, KnownPosesStayBitIdenticalAndPointsAreExact) {
   EXPECT_GT(coloured, s.num_points / 2);
 }
 
+TEST(InitialSfm, BundleAdjustmentRoundsRepeatWhileTheFilterRemovesObservations) {
+  const Fixture& f = SharedFixture();
+  // Every 10th match of each pair moved 3.5 px in B: within the triangulation
+  // gate (4 px), over the filter's 3 px once the BA has fitted the rest.
+  std::vector<PairMatches> noisy = f.matches;
+  for (PairMatches& pair : noisy) {
+    for (size_t k = 0; k < pair.matches.size(); k += 10) pair.matches[k].xb += 3.5f;
+  }
+  InitialSfmOptions options = TestOptions();
+  options.ba_rounds = 1;
+  const InitialSfmSummary one =
+      RunInitialSfm(options, f.image_dir, noisy, f.scene.model(), testing::MakeScratchDir())
+          .summary;
+  EXPECT_EQ(one.ba_rounds, 1);
+  ASSERT_GT(one.ba.filter.num_observations_removed, 0u);
+  options.ba_rounds = 3;
+  const InitialSfmSummary more =
+      RunInitialSfm(options, f.image_dir, noisy, f.scene.model(), testing::MakeScratchDir())
+          .summary;
+  // Round 2 removes nothing more on this scene, so round 3 is not run.
+  EXPECT_EQ(more.ba_rounds, 2);
+  // Removals sum over the rounds.
+  EXPECT_GE(more.ba.filter.num_observations_removed, one.ba.filter.num_observations_removed);
+  EXPECT_LE(more.mean_reprojection_error, one.mean_reprojection_error + 1e-9);
+  options.ba_rounds = 0;
+  EXPECT_THROW(options.Check(), Error);
+}
+
 TEST(InitialSfm, KnownPosesReportImagesMissingFromTheModel) {
   const Fixture& f = SharedFixture();
   Reconstruction partial = f.scene.model();

@@ -120,6 +120,7 @@ void Visit(V& v, InitialSfmOptions& o) {
   v.Nested("mapping", o.mapping);
   v.Nested("triangulation", o.triangulation);
   v.Nested("ba", o.ba);
+  v("ba_rounds", o.ba_rounds);
   v("fix_intrinsics", o.fix_intrinsics);
   v("refine_intrinsics_known", o.refine_intrinsics_known);
   v("extract_colors", o.extract_colors);

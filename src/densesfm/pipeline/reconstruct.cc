@@ -278,6 +278,7 @@ json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& co
                 {"ba_initial_mean_reprojection_error_px", s.ba.initial_mean_reproj_error},
                 {"ba_final_mean_reprojection_error_px", s.ba.final_mean_reproj_error},
                 {"ba", s.ba.Report()},
+                {"ba_rounds", s.ba_rounds},
                 {"mapping_seconds", s.timings.mapping_seconds},
                 {"mapping_first_pass_registered", s.mapping_first_pass_registered},
                 {"mapping_fixed_intrinsics_retry", s.mapping_fixed_intrinsics_retry}};
