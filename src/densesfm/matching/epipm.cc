@@ -227,6 +227,12 @@ class DirectionSolver {
              float shift_y = 0.f) const;
   // |d x_B / d rho| and |d x_B / d tau| in level pixels at the window centre.
   void Jacobians(int level, int x, int y, const State& s, float* j_rho, float* j_tau) const;
+  // d x_B / d p for a state direction d (g.e: rho, g.f: tau) at the window
+  // centre, in level pixels.
+  cv::Vec2f ImageDerivative(int level, int x, int y, const State& s, const V3& d) const;
+  // Runs body(x, y, idx) on every cell with gate set, rows across the threads.
+  template <typename Body>
+  void ForEachGatedCell(const cv::Mat& gate, Body&& body) const;
   void InitCoarsest(int level, const std::vector<Eigen::Vector2d>& inliers_a,
                     const std::vector<Eigen::Vector2d>& inliers_b);
   void Upsample(int from_level);
@@ -339,8 +345,8 @@ float DirectionSolver::Cost(int level, int x, int y, const State& s, float shift
   return CostFromSums(sa, saa, sb, sbb, sab, n);
 }
 
-void DirectionSolver::Jacobians(int level, int x, int y, const State& s, float* j_rho,
-                                float* j_tau) const {
+cv::Vec2f DirectionSolver::ImageDerivative(int level, int x, int y, const State& s,
+                                           const V3& d) const {
   const LevelGeometry& g = geometry_[level];
   const float* h = g.h;
   const float px = x + 0.5f, py = y + 0.5f;
@@ -348,12 +354,28 @@ void DirectionSolver::Jacobians(int level, int x, int y, const State& s, float* 
   const float ny = h[3] * px + h[4] * py + h[5] + s.rho * g.e.y + s.tau * g.f.y;
   const float nz = h[6] * px + h[7] * py + h[8] + s.rho * g.e.z + s.tau * g.f.z;
   const float inv2 = 1.f / std::max(nz * nz, 1e-12f);
+  return {(d.x * nz - nx * d.z) * inv2, (d.y * nz - ny * d.z) * inv2};
+}
+
+void DirectionSolver::Jacobians(int level, int x, int y, const State& s, float* j_rho,
+                                float* j_tau) const {
   const auto norm = [&](const V3& d) {
-    const float du = (d.x * nz - nx * d.z) * inv2, dv = (d.y * nz - ny * d.z) * inv2;
-    return std::max(std::sqrt(du * du + dv * dv), 1e-6f);
+    const cv::Vec2f v = ImageDerivative(level, x, y, s, d);
+    return std::max(std::sqrt(v[0] * v[0] + v[1] * v[1]), 1e-6f);
   };
-  *j_rho = norm(g.e);
-  *j_tau = model_.homography_mode ? norm(g.f) : 1.f;
+  *j_rho = norm(geometry_[level].e);
+  *j_tau = model_.homography_mode ? norm(geometry_[level].f) : 1.f;
+}
+
+template <typename Body>
+void DirectionSolver::ForEachGatedCell(const cv::Mat& gate, Body&& body) const {
+#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
+  for (int y = 0; y < height_; ++y) {
+    const uchar* gate_row = gate.ptr<uchar>(y);
+    for (int x = 0; x < width_; ++x) {
+      if (gate_row[x]) body(x, y, static_cast<size_t>(y) * width_ + x);
+    }
+  }
 }
 
 float DirectionSolver::RhoFromTarget(const LevelGeometry& g, float px, float py, float tx,
@@ -642,87 +664,68 @@ cv::Mat DirectionSolver::Distinctiveness(const cv::Mat& gate) const {
   cv::Mat distinct(height_, width_, CV_32F, cv::Scalar(0));
   static constexpr float kSlides[] = {2, 3, 4, 6, 8, 11, 16};
   const bool hmode = model_.homography_mode;
-#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
-  for (int y = 0; y < height_; ++y) {
-    const uchar* gate_row = gate.ptr<uchar>(y);
-    for (int x = 0; x < width_; ++x) {
-      if (!gate_row[x]) continue;
-      const size_t idx = static_cast<size_t>(y) * width_ + x;
-      const float cost = costs_[idx];
-      const State& s = states_[idx];
-      // How much worse the best alternative along the epipolar line (or, for
-      // H, in x and y) is than the chosen match.
-      float j_rho, j_tau;
-      Jacobians(0, x, y, s, &j_rho, &j_tau);
-      float alt = kInvalidCost;
-      // The result is clamped at -0.5 (Match), so stop once it is reached.
-      const float floor = cost - 0.5f;
-      for (float d : kSlides) {
-        if (alt <= floor) break;
-        for (float sign : {-1.f, 1.f}) {
-          State c = s;
-          c.rho += sign * d / j_rho;
-          alt = std::min(alt, Cost(0, x, y, c));
-          if (hmode) {
-            State t = s;
-            t.tau += sign * d / j_tau;
-            alt = std::min(alt, Cost(0, x, y, t));
-          }
+  ForEachGatedCell(gate, [&](int x, int y, size_t idx) {
+    const float cost = costs_[idx];
+    const State& s = states_[idx];
+    // How much worse the best alternative along the epipolar line (or, for
+    // H, in x and y) is than the chosen match.
+    float j_rho, j_tau;
+    Jacobians(0, x, y, s, &j_rho, &j_tau);
+    float alt = kInvalidCost;
+    // The result is clamped at -0.5 (Match), so stop once it is reached.
+    const float floor = cost - 0.5f;
+    for (float d : kSlides) {
+      if (alt <= floor) break;
+      for (float sign : {-1.f, 1.f}) {
+        State c = s;
+        c.rho += sign * d / j_rho;
+        alt = std::min(alt, Cost(0, x, y, c));
+        if (hmode) {
+          State t = s;
+          t.tau += sign * d / j_tau;
+          alt = std::min(alt, Cost(0, x, y, t));
         }
       }
-      distinct.at<float>(y, x) = alt >= 2.f ? 0.5f : alt - cost;
     }
-  }
+    distinct.at<float>(y, x) = alt >= 2.f ? 0.5f : alt - cost;
+  });
   return distinct;
 }
 
 void DirectionSolver::RefineOffEpipolar(const cv::Mat& gate, cv::Mat* warp, cv::Mat* zncc) const {
   if (model_.homography_mode) return;  // tau already searches the second direction.
-  const LevelGeometry& g = geometry_[0];
   constexpr int kSteps = static_cast<int>(kOffEpipolarPx / kOffEpipolarStepPx + 0.5f);
-#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
-  for (int y = 0; y < height_; ++y) {
-    const uchar* gate_row = gate.ptr<uchar>(y);
-    for (int x = 0; x < width_; ++x) {
-      if (!gate_row[x]) continue;
-      const size_t idx = static_cast<size_t>(y) * width_ + x;
-      const State& s = states_[idx];
-      const float px = x + 0.5f, py = y + 0.5f;
-      const float* h = g.h;
-      const float nx = h[0] * px + h[1] * py + h[2] + s.rho * g.e.x;
-      const float ny = h[3] * px + h[4] * py + h[5] + s.rho * g.e.y;
-      const float nz = h[6] * px + h[7] * py + h[8] + s.rho * g.e.z;
-      if (nz <= 1e-6f) continue;
-      // The epipolar line's direction at the match is d x_B / d rho.
-      const float du = g.e.x * nz - nx * g.e.z, dv = g.e.y * nz - ny * g.e.z;
-      const float norm = std::sqrt(du * du + dv * dv);
-      if (!(norm > 0.f)) continue;
-      const float normal_x = -dv / norm, normal_y = du / norm;
-      std::array<float, 2 * kSteps + 1> costs;
-      costs[kSteps] = costs_[idx];
-      int best = kSteps;
-      for (int k = -kSteps; k <= kSteps; ++k) {
-        if (k == 0) continue;
-        const float t = k * kOffEpipolarStepPx;
-        costs[k + kSteps] = Cost(0, x, y, s, t * normal_x, t * normal_y);
-        if (costs[k + kSteps] < costs[best]) best = k + kSteps;
-      }
-      if (best == kSteps || costs[best] > costs[kSteps] - kOffEpipolarMinGain) continue;
-      float t = (best - kSteps) * kOffEpipolarStepPx;
-      if (best > 0 && best < 2 * kSteps) {
-        // Parabola through the best sample and its neighbours.
-        const float cm = costs[best - 1], c = costs[best], cp = costs[best + 1];
-        const float curvature = cm - 2.f * c + cp;
-        if (curvature > 0.f && cm < kInvalidCost && cp < kInvalidCost) {
-          t += std::clamp(0.5f * (cm - cp) / curvature, -0.5f, 0.5f) * kOffEpipolarStepPx;
-        }
-      }
-      cv::Vec2f& w = warp->at<cv::Vec2f>(y, x);
-      w[0] += t * normal_x;
-      w[1] += t * normal_y;
-      zncc->at<float>(y, x) = 1.f - costs[best];
+  ForEachGatedCell(gate, [&](int x, int y, size_t idx) {
+    const State& s = states_[idx];
+    // The epipolar line's direction at the match is d x_B / d rho.
+    const cv::Vec2f along = ImageDerivative(0, x, y, s, geometry_[0].e);
+    const float norm = std::sqrt(along[0] * along[0] + along[1] * along[1]);
+    if (!(norm > 0.f)) return;
+    const float normal_x = -along[1] / norm, normal_y = along[0] / norm;
+    std::array<float, 2 * kSteps + 1> costs;
+    costs[kSteps] = costs_[idx];
+    int best = kSteps;
+    for (int k = -kSteps; k <= kSteps; ++k) {
+      if (k == 0) continue;
+      const float t = k * kOffEpipolarStepPx;
+      costs[k + kSteps] = Cost(0, x, y, s, t * normal_x, t * normal_y);
+      if (costs[k + kSteps] < costs[best]) best = k + kSteps;
     }
-  }
+    if (best == kSteps || costs[best] > costs[kSteps] - kOffEpipolarMinGain) return;
+    float t = (best - kSteps) * kOffEpipolarStepPx;
+    if (best > 0 && best < 2 * kSteps) {
+      // Parabola through the best sample and its neighbours.
+      const float cm = costs[best - 1], c = costs[best], cp = costs[best + 1];
+      const float curvature = cm - 2.f * c + cp;
+      if (curvature > 0.f && cm < kInvalidCost && cp < kInvalidCost) {
+        t += std::clamp(0.5f * (cm - cp) / curvature, -0.5f, 0.5f) * kOffEpipolarStepPx;
+      }
+    }
+    cv::Vec2f& w = warp->at<cv::Vec2f>(y, x);
+    w[0] += t * normal_x;
+    w[1] += t * normal_y;
+    zncc->at<float>(y, x) = 1.f - costs[best];
+  });
 }
 
 // Bilinear sample of a CV_32FC2 map at COLMAP position (x, y); NaN propagates.

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 #include <limits>
 #include <vector>
 
@@ -28,15 +27,6 @@ constexpr int kDim = 128;
 // while they are scanned, whatever the feature counts.
 constexpr int kRowBlock = 512;
 constexpr int kColumnBlock = 1024;
-
-// Descriptor rows as one contiguous float array.
-std::vector<float> ContiguousRows(const cv::Mat& d) {
-  std::vector<float> out(static_cast<size_t>(d.rows) * kDim);
-  for (int r = 0; r < d.rows; ++r) {
-    std::memcpy(out.data() + static_cast<size_t>(r) * kDim, d.ptr<float>(r), kDim * sizeof(float));
-  }
-  return out;
-}
 
 }  // namespace
 
@@ -94,8 +84,11 @@ std::vector<std::pair<int, int>> MatchSiftFeatures(const SiftFeatures& a, const 
   // dot products gives A's two nearest neighbours and B's nearest (for the
   // mutual check) at once, instead of two brute-force searches.
   const int na = a.descriptors.rows, nb = b.descriptors.rows;
-  const std::vector<float> pa = ContiguousRows(a.descriptors);
-  const std::vector<float> pb = ContiguousRows(b.descriptors);
+  // Continuous already after convertTo; clone() only for a caller's ROI.
+  const cv::Mat da = a.descriptors.isContinuous() ? a.descriptors : a.descriptors.clone();
+  const cv::Mat db = b.descriptors.isContinuous() ? b.descriptors : b.descriptors.clone();
+  const float* pa = da.ptr<float>();
+  const float* pb = db.ptr<float>();
   const float kLow = -std::numeric_limits<float>::infinity();
   std::vector<float> best1(na, kLow), best2(na, kLow), col_best(nb, kLow);
   std::vector<int> arg1(na, -1), col_arg(nb, -1);
@@ -104,8 +97,8 @@ std::vector<std::pair<int, int>> MatchSiftFeatures(const SiftFeatures& a, const 
     const int cols = std::min(kColumnBlock, nb - j0);
     for (int i0 = 0; i0 < na; i0 += kRowBlock) {
       const int rows = std::min(kRowBlock, na - i0);
-      descriptor_dots::Dots(pa.data() + static_cast<size_t>(i0) * kDim, rows,
-                            pb.data() + static_cast<size_t>(j0) * kDim, cols, kDim, dots.data());
+      descriptor_dots::Dots(pa + static_cast<size_t>(i0) * kDim, rows,
+                            pb + static_cast<size_t>(j0) * kDim, cols, kDim, dots.data());
       for (int r = 0; r < rows; ++r) {
         const float* row = dots.data() + static_cast<size_t>(r) * cols;
         const int i = i0 + r;
