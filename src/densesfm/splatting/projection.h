@@ -64,22 +64,12 @@ struct ProjectionState {
   T raw_rgb[3];                    // Before the max(0, .) clamp.
 };
 
-// Fills state; returns false when culled (behind the near plane or degenerate).
+// The perspective Jacobian at camera-space point t_c with gsplat's clamp of
+// x/z and y/z (gaussian-splatting.md §2).
 template <typename T>
-bool ComputeProjection(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& cam,
-                       const ProjectionConstants<T>& pc, int sh_degree, ProjectionState<T>* st) {
-  const Eigen::Map<const Eigen::Matrix<T, 3, 1>> mu(&g.mean[3 * i]);
-  st->t_c = cam.rotation * mu + cam.translation;
-  const T x = st->t_c.x(), y = st->t_c.y(), z = st->t_c.z();
-  if (!(z >= pc.near_plane)) return false;
-  for (int j = 0; j < 3; ++j) st->scale[j] = std::exp(g.log_scale[3 * i + j]);
-  const T* q = &g.quat[4 * i];
-  st->qnorm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-  if (!(st->qnorm > T(0))) return false;
-  st->qhat << q[0] / st->qnorm, q[1] / st->qnorm, q[2] / st->qnorm, q[3] / st->qnorm;
-  st->Rq = QuatToRotation(st->qhat[0], st->qhat[1], st->qhat[2], st->qhat[3]);
-  st->M = st->Rq * st->scale.asDiagonal();
-  st->Sigma_c = cam.rotation * (st->M * st->M.transpose()) * cam.rotation.transpose();
+void ProjectionJacobian(const Eigen::Matrix<T, 3, 1>& t_c, const RenderCamera<T>& cam,
+                        const ProjectionConstants<T>& pc, ProjectionState<T>* st) {
+  const T x = t_c.x(), y = t_c.y(), z = t_c.z();
   const T rx = x / z, ry = y / z;
   st->clamp_x = rx < -pc.lim_x_neg || rx > pc.lim_x_pos;
   st->clamp_y = ry < -pc.lim_y_neg || ry > pc.lim_y_pos;
@@ -87,16 +77,26 @@ bool ComputeProjection(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& 
   st->ty = z * std::clamp(ry, -pc.lim_y_neg, pc.lim_y_pos);
   st->J << cam.fx / z, T(0), -cam.fx * st->tx / (z * z), T(0), cam.fy / z,
       -cam.fy * st->ty / (z * z);
-  st->Sigma2 = st->J * st->Sigma_c * st->J.transpose();
+}
+
+// Dilates Sigma2 and inverts it; false when degenerate.
+template <typename T>
+bool DilateAndInvert(ProjectionState<T>* st) {
   st->Sigma2(0, 0) += T(kDilation);
   st->Sigma2(1, 1) += T(kDilation);
   const T a = st->Sigma2(0, 0), b = st->Sigma2(0, 1), c = st->Sigma2(1, 1);
   st->det = a * c - b * b;
   if (!(st->det > T(0))) return false;
   st->Q << c / st->det, -b / st->det, -b / st->det, a / st->det;
-  // View-dependent colour: degree 0 (DC) or 1.
-  const int stride = g.sh_stride();
-  const T* f = &g.sh[static_cast<size_t>(stride) * i];
+  return true;
+}
+
+// View-dependent colour, SH degree 0 (DC) or 1, before the max(0, .) clamp.
+template <typename T>
+void ShColor(const GaussiansT<T>& g, size_t i, const ProjectionConstants<T>& pc, int sh_degree,
+             ProjectionState<T>* st) {
+  const Eigen::Map<const Eigen::Matrix<T, 3, 1>> mu(&g.mean[3 * i]);
+  const T* f = &g.sh[static_cast<size_t>(g.sh_stride()) * i];
   const Eigen::Matrix<T, 3, 1> v = mu - pc.center;
   st->dir_norm = v.norm();
   st->dir = st->dir_norm > T(0) ? Eigen::Matrix<T, 3, 1>(v / st->dir_norm)
@@ -109,33 +109,115 @@ bool ComputeProjection(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& 
     }
     st->raw_rgb[ch] = value + T(0.5);
   }
+}
+
+// Fills the whole state the backward needs; returns false when culled (behind
+// the near plane or degenerate).
+template <typename T>
+bool ComputeProjection(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& cam,
+                       const ProjectionConstants<T>& pc, int sh_degree, ProjectionState<T>* st) {
+  const Eigen::Map<const Eigen::Matrix<T, 3, 1>> mu(&g.mean[3 * i]);
+  st->t_c = cam.rotation * mu + cam.translation;
+  if (!(st->t_c.z() >= pc.near_plane)) return false;
+  for (int j = 0; j < 3; ++j) st->scale[j] = std::exp(g.log_scale[3 * i + j]);
+  const T* q = &g.quat[4 * i];
+  st->qnorm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+  if (!(st->qnorm > T(0))) return false;
+  st->qhat << q[0] / st->qnorm, q[1] / st->qnorm, q[2] / st->qnorm, q[3] / st->qnorm;
+  st->Rq = QuatToRotation(st->qhat[0], st->qhat[1], st->qhat[2], st->qhat[3]);
+  st->M = st->Rq * st->scale.asDiagonal();
+  st->Sigma_c = cam.rotation * (st->M * st->M.transpose()) * cam.rotation.transpose();
+  ProjectionJacobian(st->t_c, cam, pc, st);
+  st->Sigma2 = st->J * st->Sigma_c * st->J.transpose();
+  if (!DilateAndInvert(st)) return false;
+  ShColor(g, i, pc, sh_degree, st);
   return true;
 }
 
+// The forward's projection of Gaussian i to its splat and depth (x0 > x1 when
+// it is not drawn). Gaussians whose 3-sigma square provably misses the image
+// stop before their covariance (30-50 % of a scene per training view), and
+// isotropic ones (every SfM Gaussian; rotation is irrelevant for them) skip
+// the rotation: Sigma_c = s^2 I, so Sigma2 = s^2 J J^T.
 template <typename T>
 void ProjectGaussian(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& cam,
-                     const ProjectionConstants<T>& pc, int sh_degree, Splat<T>* s, T* depth,
-                     ProjectionState<T>* state_out) {
-  ProjectionState<T> local;
-  ProjectionState<T>* st = state_out != nullptr ? state_out : &local;
+                     const ProjectionConstants<T>& pc, int sh_degree, Splat<T>* s, T* depth) {
   s->x0 = 1;
   s->x1 = 0;
   s->y0 = 1;
   s->y1 = 0;
   *depth = T(0);
-  if (!ComputeProjection(g, i, cam, pc, sh_degree, st)) return;
+  ProjectionState<T> state;
+  ProjectionState<T>* st = &state;
+  const Eigen::Map<const Eigen::Matrix<T, 3, 1>> mu(&g.mean[3 * i]);
+  st->t_c = cam.rotation * mu + cam.translation;
+  if (!(st->t_c.z() >= pc.near_plane)) return;
+  const T* q = &g.quat[4 * i];
+  const T qnorm2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+  if (!(qnorm2 > T(0))) return;
+  ProjectionJacobian(st->t_c, cam, pc, st);
+  const Eigen::Matrix<T, 2, 3>& J = st->J;
+  const T* ls = &g.log_scale[3 * i];
+  // Cull test with a bound on the radius below: lambda <= trace(Sigma2) +
+  // sqrt(0.1) and trace(J Sigma_c J^T) <= s_max^2 ||J||_F^2. NaNs fall through
+  // to the exact test.
+  {
+    const T s_max2 = std::exp(T(2) * std::max({ls[0], ls[1], ls[2]}));
+    const T j2 = J(0, 0) * J(0, 0) + J(0, 2) * J(0, 2) + J(1, 1) * J(1, 1) + J(1, 2) * J(1, 2);
+    const T bound = (s_max2 * j2 + T(2 * kDilation) + T(0.32)) * T(1.001);
+    const T r_max = T(3) * std::sqrt(bound) + T(1);
+    const T z = st->t_c.z();
+    const T u = cam.fx * st->t_c.x() / z + cam.cx, v = cam.fy * st->t_c.y() / z + cam.cy;
+    if (u + r_max < T(0) || v + r_max < T(0) || u - r_max > T(cam.width) ||
+        v - r_max > T(cam.height)) {
+      return;
+    }
+  }
+  // Sigma2 = [a b; b c] in scalars: Eigen's 2x2 result was stored lane by
+  // lane and reloaded as a vector, a store-forwarding stall per Gaussian.
+  T a, b, c;
+  if (ls[0] == ls[1] && ls[1] == ls[2]) {
+    const T s2 = std::exp(T(2) * ls[0]);
+    a = s2 * (J(0, 0) * J(0, 0) + J(0, 2) * J(0, 2));
+    b = s2 * J(0, 2) * J(1, 2);
+    c = s2 * (J(1, 1) * J(1, 1) + J(1, 2) * J(1, 2));
+  } else {
+    // Rows of J W M, M = Rq diag(s): Sigma2 = (J W M)(J W M)^T.
+    const T qn = std::sqrt(qnorm2);
+    const Eigen::Matrix<T, 3, 3> Rq = QuatToRotation(q[0] / qn, q[1] / qn, q[2] / qn, q[3] / qn);
+    const T sc[3] = {std::exp(ls[0]), std::exp(ls[1]), std::exp(ls[2])};
+    T row0[3], row1[3];
+    for (int k = 0; k < 3; ++k) {
+      T w0 = T(0), w1 = T(0);  // (J W)(:, m) . Rq(m, k)
+      for (int m = 0; m < 3; ++m) {
+        const T jw0 = J(0, 0) * cam.rotation(0, m) + J(0, 2) * cam.rotation(2, m);
+        const T jw1 = J(1, 1) * cam.rotation(1, m) + J(1, 2) * cam.rotation(2, m);
+        w0 += jw0 * Rq(m, k);
+        w1 += jw1 * Rq(m, k);
+      }
+      row0[k] = w0 * sc[k];
+      row1[k] = w1 * sc[k];
+    }
+    a = row0[0] * row0[0] + row0[1] * row0[1] + row0[2] * row0[2];
+    b = row0[0] * row1[0] + row0[1] * row1[1] + row0[2] * row1[2];
+    c = row1[0] * row1[0] + row1[1] * row1[1] + row1[2] * row1[2];
+  }
+  a += T(kDilation);
+  c += T(kDilation);
+  const T det = a * c - b * b;
+  if (!(det > T(0))) return;
+  ShColor(g, i, pc, sh_degree, st);
   const T x = st->t_c.x(), y = st->t_c.y(), z = st->t_c.z();
   s->u = cam.fx * x / z + cam.cx;
   s->v = cam.fy * y / z + cam.cy;
-  s->conic[0] = st->Q(0, 0);
-  s->conic[1] = st->Q(0, 1);
-  s->conic[2] = st->Q(1, 1);
+  s->conic[0] = c / det;
+  s->conic[1] = -b / det;
+  s->conic[2] = a / det;
   s->opacity = i < g.num_fixed ? T(1) : T(1) / (T(1) + std::exp(-g.opacity_logit[i]));
   for (int ch = 0; ch < 3; ++ch) s->rgb[ch] = std::max(T(0), st->raw_rgb[ch]);
   *depth = z;
-  const T a = st->Sigma2(0, 0), c = st->Sigma2(1, 1);
   const T mid = T(0.5) * (a + c);
-  const T lambda = mid + std::sqrt(std::max(T(0.1), mid * mid - st->det));
+  const T lambda = mid + std::sqrt(std::max(T(0.1), mid * mid - det));
   const T r = std::ceil(T(3) * std::sqrt(lambda));
   // Pixel j's centre is j + 0.5; a Gaussian is in view when some centre lies
   // within [u - r, u + r]² (the 3-sigma square, as in 3DGS).

@@ -200,8 +200,7 @@ void ProjectAndBin(const GaussiansT<T>& g, const RenderCamera<T>& cam,
   const ProjectionConstants<T> pc = MakeProjectionConstants(cam, settings);
 #pragma omp parallel for schedule(static, 1024) if (WorthParallel(n))
   for (size_t i = 0; i < n; ++i) {
-    ProjectGaussian(g, i, cam, pc, settings.sh_degree, &r->splats[i], &r->depth[i],
-                    static_cast<ProjectionState<T>*>(nullptr));
+    ProjectGaussian(g, i, cam, pc, settings.sh_degree, &r->splats[i], &r->depth[i]);
   }
   // Depth order (ties by index) once; the counting sort keeps it per tile.
   std::vector<uint32_t>& order = r->depth_order;

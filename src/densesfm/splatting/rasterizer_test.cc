@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include "densesfm/splatting/projection.h"
 #include "densesfm/splatting/raster_kernels.h"
 
 namespace densesfm {
@@ -168,6 +169,47 @@ TEST(Rasterizer, ForwardMatchesBruteForceReference) {
     double spread = 0.0;
     for (size_t i = 0; i < ref.size(); ++i) spread = std::max(spread, std::abs(ref[i] - bg[i % 3]));
     EXPECT_GT(spread, 0.3);
+  }
+}
+
+// The forward stops before the covariance for Gaussians whose 3-sigma square
+// provably misses the image, and takes Sigma2 = s^2 J J^T for isotropic ones.
+// Against the full projection (ComputeProjection, as the backward uses it)
+// with the exact in-view test: the same Gaussians are drawn, with the same
+// conics. Spread 3 puts most of them off-screen, many in the Jacobian clamp.
+TEST(Rasterizer, EarlyCullAndIsotropicPathMatchTheFullProjection) {
+  for (const double scale_hi : {0.05, 0.6}) {
+    const GaussiansT<double> g = RandomGaussians(300, 300, 1, 3.0, 0.005, scale_hi, 11);
+    const RenderCamera<double> cam = TestCamera<double>(45, 37, 40.0);
+    RenderSettings settings;
+    settings.sh_degree = 1;
+    RenderResult<double> r;
+    RenderForward(g, cam, settings, &r);
+    const ProjectionConstants<double> pc = MakeProjectionConstants(cam, settings);
+    int in_view = 0, off_view = 0;
+    for (size_t i = 0; i < g.size(); ++i) {
+      ProjectionState<double> st;
+      bool expect_drawn = ComputeProjection(g, i, cam, pc, 1, &st);
+      if (expect_drawn) {
+        const double u = cam.fx * st.t_c.x() / st.t_c.z() + cam.cx;
+        const double v = cam.fy * st.t_c.y() / st.t_c.z() + cam.cy;
+        const double mid = 0.5 * (st.Sigma2(0, 0) + st.Sigma2(1, 1));
+        const double rad = std::ceil(3.0 * std::sqrt(mid + std::sqrt(std::max(0.1, mid * mid - st.det))));
+        expect_drawn = std::floor(u + rad - 0.5) >= 0 && std::floor(v + rad - 0.5) >= 0 &&
+                       std::ceil(u - rad - 0.5) <= cam.width - 1 &&
+                       std::ceil(v - rad - 0.5) <= cam.height - 1;
+      }
+      const Splat<double>& s = r.splats[i];
+      ASSERT_EQ(s.x0 <= s.x1, expect_drawn) << "Gaussian " << i << ", scale_hi " << scale_hi;
+      (expect_drawn ? in_view : off_view) += 1;
+      if (!expect_drawn) continue;
+      EXPECT_NEAR(s.conic[0], st.Q(0, 0), 1e-9 * std::abs(st.Q(0, 0)));
+      EXPECT_NEAR(s.conic[1], st.Q(0, 1), 1e-9 * std::abs(st.Q(0, 0)));
+      EXPECT_NEAR(s.conic[2], st.Q(1, 1), 1e-9 * std::abs(st.Q(1, 1)));
+      for (int c = 0; c < 3; ++c) EXPECT_NEAR(s.rgb[c], std::max(0.0, st.raw_rgb[c]), 1e-12);
+    }
+    EXPECT_GT(in_view, 50);
+    EXPECT_GT(off_view, 200);
   }
 }
 

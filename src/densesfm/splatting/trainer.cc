@@ -5,6 +5,7 @@
 #include <cmath>
 #include <random>
 
+#include <Eigen/Core>
 #include <opencv2/imgproc.hpp>
 
 #include "densesfm/splatting/loss.h"
@@ -72,26 +73,35 @@ void FilterGradients(GaussianGradients<float>* s, const std::vector<char>& keep,
   FilterState(&s->sh, keep, sh_stride, num_appended);
 }
 
-void AdamUpdate(std::vector<float>* param, size_t offset, const std::vector<float>& grad,
-                std::vector<float>* m, std::vector<float>* v, size_t stride, size_t begin_col,
-                size_t end_col, double lr, double b1, double b2, double eps, int step) {
-  const float bias1 = static_cast<float>(1.0 - std::pow(b1, step));
-  const float bias2 = static_cast<float>(1.0 - std::pow(b2, step));
-  const float step_size = static_cast<float>(lr) / bias1;
+// One Adam step over a parameter array of `stride` values per trainable
+// Gaussian; column c uses learning rate lr[c]. The loop runs over blocks of
+// rows with a repeated step-size pattern so it is flat and vectorised (the
+// per-column loop it replaces ran scalar, 7 % of a training step). The
+// gradient is zeroed as it is consumed, saving a pass for the next backward.
+void AdamUpdate(float* param, float* grad, float* m, float* v, size_t rows, size_t stride,
+                const double* lr, double b1, double b2, double eps, int step) {
+  constexpr size_t kBlockRows = 256;
+  const double bias1 = 1.0 - std::pow(b1, step);
+  const float inv_sqrt_bias2 = static_cast<float>(1.0 / std::sqrt(1.0 - std::pow(b2, step)));
+  std::vector<float> pattern(kBlockRows * stride);
+  for (size_t q = 0; q < pattern.size(); ++q) {
+    pattern[q] = static_cast<float>(lr[q % stride] / bias1);
+  }
   const float fb1 = static_cast<float>(b1), fb2 = static_cast<float>(b2);
   const float feps = static_cast<float>(eps);
-  const float inv_sqrt_bias2 = 1.0f / std::sqrt(bias2);
-  const size_t rows = grad.size() / stride;
-#pragma omp parallel for schedule(static, 4096) if (raster_internal::WorthParallel(grad.size()))
-  for (size_t r = 0; r < rows; ++r) {
-    for (size_t c = begin_col; c < end_col; ++c) {
-      const size_t j = r * stride + c;
-      const float g = grad[j];
-      (*m)[j] = fb1 * (*m)[j] + (1.0f - fb1) * g;
-      (*v)[j] = fb2 * (*v)[j] + (1.0f - fb2) * g * g;
-      (*param)[offset * stride + j] -=
-          step_size * (*m)[j] / (std::sqrt((*v)[j]) * inv_sqrt_bias2 + feps);
-    }
+  const size_t num_blocks = (rows + kBlockRows - 1) / kBlockRows;
+#pragma omp parallel for schedule(static, 16) if (raster_internal::WorthParallel(rows * stride))
+  for (size_t b = 0; b < num_blocks; ++b) {
+    const size_t begin = b * kBlockRows * stride;
+    const size_t count = (std::min(rows, (b + 1) * kBlockRows) - b * kBlockRows) * stride;
+    // Eigen's packet sqrt: std::sqrt's errno branch kept the plain loop scalar.
+    Eigen::Map<Eigen::ArrayXf> p(param + begin, count), g(grad + begin, count);
+    Eigen::Map<Eigen::ArrayXf> mb(m + begin, count), vb(v + begin, count);
+    const Eigen::Map<const Eigen::ArrayXf> step_size(pattern.data(), count);
+    mb = fb1 * mb + (1.0f - fb1) * g;
+    vb = fb2 * vb + (1.0f - fb2) * g.square();
+    p -= step_size * mb / (vb.sqrt() * inv_sqrt_bias2 + feps);
+    g.setZero();
   }
 }
 
@@ -198,7 +208,7 @@ double GaussianTrainer::Step(int iteration) {
                                       view.camera.height, options_.lambda_dssim, &d_color_);
   timings_.loss += Ms(t0);
   t0 = std::chrono::steady_clock::now();
-  grads_.Zero();
+  // grads_ is zero here: Resize zero-fills it and AdamUpdate clears what it reads.
   RenderBackward(gaussians_, view.camera, settings, result, d_color_, &grads_, &mean2d_);
   const size_t nf = gaussians_.num_fixed;
   for (size_t k = 0; k < mean2d_.size(); ++k) {
@@ -216,21 +226,25 @@ double GaussianTrainer::Step(int iteration) {
   const double pos_lr = std::exp((1 - t) * std::log(options_.position_lr_init) +
                                  t * std::log(options_.position_lr_final)) * extent_;
   const double b1 = options_.adam_beta1, b2 = options_.adam_beta2, eps = options_.adam_epsilon;
-  const int stride = gaussians_.sh_stride();
-  AdamUpdate(&gaussians_.mean, nf, grads_.mean, &adam_m_.mean, &adam_v_.mean, 3, 0, 3, pos_lr, b1,
-             b2, eps, adam_step_);
-  AdamUpdate(&gaussians_.log_scale, nf, grads_.log_scale, &adam_m_.log_scale, &adam_v_.log_scale,
-             3, 0, 3, options_.scaling_lr, b1, b2, eps, adam_step_);
-  AdamUpdate(&gaussians_.quat, nf, grads_.quat, &adam_m_.quat, &adam_v_.quat, 4, 0, 4,
-             options_.rotation_lr, b1, b2, eps, adam_step_);
-  AdamUpdate(&gaussians_.opacity_logit, nf, grads_.opacity_logit, &adam_m_.opacity_logit,
-             &adam_v_.opacity_logit, 1, 0, 1, options_.opacity_lr, b1, b2, eps, adam_step_);
-  AdamUpdate(&gaussians_.sh, nf, grads_.sh, &adam_m_.sh, &adam_v_.sh, stride, 0, 3,
-             options_.sh_dc_lr, b1, b2, eps, adam_step_);
-  if (stride > 3) {
-    AdamUpdate(&gaussians_.sh, nf, grads_.sh, &adam_m_.sh, &adam_v_.sh, stride, 3, stride,
-               options_.sh_rest_lr, b1, b2, eps, adam_step_);
-  }
+  const size_t rows = gaussians_.num_trainable();
+  const size_t stride = static_cast<size_t>(gaussians_.sh_stride());
+  auto adam = [&](std::vector<float>& param, std::vector<float>& grad, std::vector<float>& m,
+                  std::vector<float>& v, size_t cols, const double* lr) {
+    AdamUpdate(param.data() + nf * cols, grad.data(), m.data(), v.data(), rows, cols, lr, b1, b2,
+               eps, adam_step_);
+  };
+  const double mean_lr[3] = {pos_lr, pos_lr, pos_lr};
+  const double scale_lr[3] = {options_.scaling_lr, options_.scaling_lr, options_.scaling_lr};
+  const double quat_lr[4] = {options_.rotation_lr, options_.rotation_lr, options_.rotation_lr,
+                             options_.rotation_lr};
+  std::vector<double> sh_lr(stride, options_.sh_rest_lr);
+  std::fill_n(sh_lr.begin(), 3, options_.sh_dc_lr);  // DC band.
+  adam(gaussians_.mean, grads_.mean, adam_m_.mean, adam_v_.mean, 3, mean_lr);
+  adam(gaussians_.log_scale, grads_.log_scale, adam_m_.log_scale, adam_v_.log_scale, 3, scale_lr);
+  adam(gaussians_.quat, grads_.quat, adam_m_.quat, adam_v_.quat, 4, quat_lr);
+  adam(gaussians_.opacity_logit, grads_.opacity_logit, adam_m_.opacity_logit,
+       adam_v_.opacity_logit, 1, &options_.opacity_lr);
+  adam(gaussians_.sh, grads_.sh, adam_m_.sh, adam_v_.sh, stride, sh_lr.data());
   timings_.adam += Ms(t0);
 
   t0 = std::chrono::steady_clock::now();
