@@ -161,8 +161,8 @@ void ProjectGaussian(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& ca
   // Cull test with a bound on the radius below: lambda <= trace(Sigma2) +
   // sqrt(0.1) and trace(J Sigma_c J^T) <= s_max^2 ||J||_F^2. NaNs fall through
   // to the exact test.
+  const T s_max2 = std::exp(T(2) * std::max({ls[0], ls[1], ls[2]}));
   {
-    const T s_max2 = std::exp(T(2) * std::max({ls[0], ls[1], ls[2]}));
     const T j2 = J(0, 0) * J(0, 0) + J(0, 2) * J(0, 2) + J(1, 1) * J(1, 1) + J(1, 2) * J(1, 2);
     const T bound = (s_max2 * j2 + T(2 * kDilation) + T(0.32)) * T(1.001);
     const T r_max = T(3) * std::sqrt(bound) + T(1);
@@ -177,10 +177,9 @@ void ProjectGaussian(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& ca
   // lane and reloaded as a vector, a store-forwarding stall per Gaussian.
   T a, b, c;
   if (ls[0] == ls[1] && ls[1] == ls[2]) {
-    const T s2 = std::exp(T(2) * ls[0]);
-    a = s2 * (J(0, 0) * J(0, 0) + J(0, 2) * J(0, 2));
-    b = s2 * J(0, 2) * J(1, 2);
-    c = s2 * (J(1, 1) * J(1, 1) + J(1, 2) * J(1, 2));
+    a = s_max2 * (J(0, 0) * J(0, 0) + J(0, 2) * J(0, 2));
+    b = s_max2 * J(0, 2) * J(1, 2);
+    c = s_max2 * (J(1, 1) * J(1, 1) + J(1, 2) * J(1, 2));
   } else {
     // Rows of J W M, M = Rq diag(s): Sigma2 = (J W M)(J W M)^T.
     const T qn = std::sqrt(qnorm2);
