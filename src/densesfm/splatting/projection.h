@@ -162,12 +162,12 @@ void ProjectGaussian(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& ca
   // sqrt(0.1) and trace(J Sigma_c J^T) <= s_max^2 ||J||_F^2. NaNs fall through
   // to the exact test.
   const T s_max2 = std::exp(T(2) * std::max({ls[0], ls[1], ls[2]}));
+  const T z = st->t_c.z();
+  const T u = cam.fx * st->t_c.x() / z + cam.cx, v = cam.fy * st->t_c.y() / z + cam.cy;
   {
     const T j2 = J(0, 0) * J(0, 0) + J(0, 2) * J(0, 2) + J(1, 1) * J(1, 1) + J(1, 2) * J(1, 2);
     const T bound = (s_max2 * j2 + T(2 * kDilation) + T(0.32)) * T(1.001);
     const T r_max = T(3) * std::sqrt(bound) + T(1);
-    const T z = st->t_c.z();
-    const T u = cam.fx * st->t_c.x() / z + cam.cx, v = cam.fy * st->t_c.y() / z + cam.cy;
     if (u + r_max < T(0) || v + r_max < T(0) || u - r_max > T(cam.width) ||
         v - r_max > T(cam.height)) {
       return;
@@ -185,14 +185,17 @@ void ProjectGaussian(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& ca
     const T qn = std::sqrt(qnorm2);
     const Eigen::Matrix<T, 3, 3> Rq = QuatToRotation(q[0] / qn, q[1] / qn, q[2] / qn, q[3] / qn);
     const T sc[3] = {std::exp(ls[0]), std::exp(ls[1]), std::exp(ls[2])};
+    T jw0[3], jw1[3];  // Rows of J W (J's zero entries skipped).
+    for (int m = 0; m < 3; ++m) {
+      jw0[m] = J(0, 0) * cam.rotation(0, m) + J(0, 2) * cam.rotation(2, m);
+      jw1[m] = J(1, 1) * cam.rotation(1, m) + J(1, 2) * cam.rotation(2, m);
+    }
     T row0[3], row1[3];
     for (int k = 0; k < 3; ++k) {
-      T w0 = T(0), w1 = T(0);  // (J W)(:, m) . Rq(m, k)
+      T w0 = T(0), w1 = T(0);
       for (int m = 0; m < 3; ++m) {
-        const T jw0 = J(0, 0) * cam.rotation(0, m) + J(0, 2) * cam.rotation(2, m);
-        const T jw1 = J(1, 1) * cam.rotation(1, m) + J(1, 2) * cam.rotation(2, m);
-        w0 += jw0 * Rq(m, k);
-        w1 += jw1 * Rq(m, k);
+        w0 += jw0[m] * Rq(m, k);
+        w1 += jw1[m] * Rq(m, k);
       }
       row0[k] = w0 * sc[k];
       row1[k] = w1 * sc[k];
@@ -206,9 +209,8 @@ void ProjectGaussian(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& ca
   const T det = a * c - b * b;
   if (!(det > T(0))) return;
   ShColor(g, i, pc, sh_degree, st);
-  const T x = st->t_c.x(), y = st->t_c.y(), z = st->t_c.z();
-  s->u = cam.fx * x / z + cam.cx;
-  s->v = cam.fy * y / z + cam.cy;
+  s->u = u;
+  s->v = v;
   s->conic[0] = c / det;
   s->conic[1] = -b / det;
   s->conic[2] = a / det;
