@@ -151,6 +151,9 @@ void RegisterRefineCommand(CLI::App& app) {
   cmd->add_option("--feature-sigma", o.refinement.features.base_sigma,
                   "Base scale of the feature maps in pixels")
       ->capture_default_str();
+  cmd->add_option("--feature-max-image-size", o.refinement.features.max_image_size,
+                  "Describe images downscaled to this longest side (px; 0: full size)")
+      ->capture_default_str();
   cmd->add_flag("--refine-principal-point", o.bundle_adjustment.refine_principal_point,
                 "Also refine the principal point in bundle adjustment");
   cmd->add_option("--min-confidence", o.refinement.min_confidence,

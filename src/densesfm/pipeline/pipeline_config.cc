@@ -201,6 +201,7 @@ void Visit(V& v, FeatureMapOptions& o) {
   v.Enum("type", o.type, kFeatureNames);
   v("base_sigma", o.base_sigma);
   v("center_channels", o.center_channels);
+  v("max_image_size", o.max_image_size);
 }
 
 template <typename V>

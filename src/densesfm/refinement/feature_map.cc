@@ -160,6 +160,15 @@ int FeatureMapOptions::NumChannels() const {
 void FeatureMapOptions::Check() const {
   DENSESFM_CHECK_OPTION("feature map", base_sigma >= 0.25 && base_sigma <= 16.0);
   DENSESFM_CHECK_OPTION("feature map", NumChannels() > 0);
+  DENSESFM_CHECK_OPTION("feature map", max_image_size == 0 || max_image_size >= 16);
+}
+
+void FeatureMap::SetImageSize(int image_width, int image_height) {
+  if (image_width <= 0 || image_height <= 0) {
+    ThrowError("feature map: invalid image size {}x{}", image_width, image_height);
+  }
+  scale_x_ = static_cast<double>(width_) / image_width;
+  scale_y_ = static_cast<double>(height_) / image_height;
 }
 
 FeatureMap::FeatureMap(int width, int height, int channels)
@@ -231,7 +240,16 @@ FeatureMap ComputeFeatureMap(const FeatureMapOptions& options, const cv::Mat& im
     ThrowError("feature map: unsupported image type {} (need 8U/16U/32F with 1, 3 or 4 channels)",
                image.type());
   }
-  const cv::Mat grey = ToGrey(image);
+  cv::Mat grey = ToGrey(image);
+  const int longest_side = std::max(image.cols, image.rows);
+  if (options.max_image_size > 0 && longest_side > options.max_image_size) {
+    const double factor = static_cast<double>(options.max_image_size) / longest_side;
+    const cv::Size size(std::max(1, static_cast<int>(std::lround(image.cols * factor))),
+                        std::max(1, static_cast<int>(std::lround(image.rows * factor))));
+    cv::Mat small;
+    cv::resize(grey, small, size, 0.0, 0.0, cv::INTER_AREA);
+    grey = small;
+  }
   Channels channels;
   switch (options.type) {
     case FeatureMapType::kIntensityGradient:
@@ -274,6 +292,7 @@ FeatureMap ComputeFeatureMap(const FeatureMapOptions& options, const cv::Mat& im
       map.SetPixel(col, r, out);
     }
   }
+  map.SetImageSize(image.cols, image.rows);
   return map;
 }
 

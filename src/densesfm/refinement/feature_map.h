@@ -42,6 +42,11 @@ struct FeatureMapOptions {
   // Subtract each pixel's channel mean before normalising, so that cosine
   // similarities use the full [-1, 1] range (histograms are non-negative).
   bool center_channels = true;
+  // Images whose longest side exceeds this are described downscaled to it
+  // (0: always at full size). DFSfM refines ETH3D at a 1600 px longest side;
+  // at Strecha's 3072 px the full-size maps cost 3.7x the pixels, and the
+  // matcher's fixed windows (15 px) would then see less context.
+  int max_image_size = 1600;
 
   int NumChannels() const;
   void Check() const;
@@ -59,6 +64,17 @@ class FeatureMap {
 
   int width() const { return width_; }
   int height() const { return height_; }
+  // Map pixels per pixel of the described image (1 unless it was downscaled).
+  double scale_x() const { return scale_x_; }
+  double scale_y() const { return scale_y_; }
+  // Records the size of the image the map describes (call after downscaling).
+  void SetImageSize(int image_width, int image_height);
+  // Between image pixel positions and map positions (COLMAP convention: the
+  // corner of the image is the origin of both, so positions scale).
+  double ToMapX(double x) const { return x * scale_x_; }
+  double ToMapY(double y) const { return y * scale_y_; }
+  double FromMapX(double x) const { return x / scale_x_; }
+  double FromMapY(double y) const { return y / scale_y_; }
   int channels() const { return channels_; }
   bool empty() const { return codes_.empty(); }
   // Quantises channels() values into pixel (col, row) / reads them back.
@@ -83,12 +99,16 @@ class FeatureMap {
   int width_ = 0;
   int height_ = 0;
   int channels_ = 0;
+  double scale_x_ = 1.0;
+  double scale_y_ = 1.0;
   std::vector<signed char> codes_;
   std::vector<float> scales_;
 };
 
 // Image: CV_8U, CV_16U or CV_32F (values in [0, 1] for float), 1, 3 or 4
 // channels (BGR order as OpenCV reads them). Throws Error for other types.
+// The map is at the image's size, or downscaled per options.max_image_size
+// (see FeatureMap::ToMapX and FromMapX).
 FeatureMap ComputeFeatureMap(const FeatureMapOptions& options, const cv::Mat& image);
 
 }  // namespace densesfm

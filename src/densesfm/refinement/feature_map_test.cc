@@ -95,6 +95,38 @@ TEST(FeatureMap, QuantisedStorageRoundTrips) {
   EXPECT_EQ(map.MemoryBytes(), 2u * 4u + 2u * sizeof(float));
 }
 
+TEST(FeatureMap, DescribesLargeImagesDownscaledAndMapsPositions) {
+  cv::Mat grey;
+  cv::cvtColor(NoiseImage(200, 100), grey, cv::COLOR_BGR2GRAY);
+  grey.convertTo(grey, CV_32F, 1.0 / 255.0);
+  FeatureMapOptions options;
+  options.max_image_size = 100;
+  const FeatureMap map = ComputeFeatureMap(options, grey);
+  ASSERT_EQ(map.width(), 100);
+  ASSERT_EQ(map.height(), 50);
+  EXPECT_DOUBLE_EQ(map.scale_x(), 0.5);
+  EXPECT_DOUBLE_EQ(map.scale_y(), 0.5);
+  EXPECT_DOUBLE_EQ(map.ToMapX(50.0), 25.0);
+  EXPECT_DOUBLE_EQ(map.FromMapY(map.ToMapY(33.3)), 33.3);
+  // Same descriptors as describing the area-downscaled image at full size.
+  cv::Mat small;
+  cv::resize(grey, small, cv::Size(100, 50), 0.0, 0.0, cv::INTER_AREA);
+  options.max_image_size = 0;
+  const FeatureMap direct = ComputeFeatureMap(options, small);
+  EXPECT_DOUBLE_EQ(direct.scale_x(), 1.0);
+  std::vector<float> a(static_cast<size_t>(map.channels())), b(a.size());
+  for (int row = 0; row < 50; row += 7) {
+    for (int col = 0; col < 100; col += 9) {
+      map.GetPixel(col, row, a.data());
+      direct.GetPixel(col, row, b.data());
+      for (size_t c = 0; c < a.size(); ++c) ASSERT_EQ(a[c], b[c]) << col << "," << row;
+    }
+  }
+  // Images within the limit keep their size.
+  options.max_image_size = 200;
+  EXPECT_EQ(ComputeFeatureMap(options, grey).width(), 200);
+}
+
 TEST(FeatureMap, BadInputAndOptionsThrow) {
   const FeatureMapOptions options;
   EXPECT_THROW(ComputeFeatureMap(options, cv::Mat()), Error);
@@ -104,6 +136,9 @@ TEST(FeatureMap, BadInputAndOptionsThrow) {
   FeatureMapOptions bad;
   bad.base_sigma = 0.1;
   EXPECT_THROW(bad.Check(), Error);
+  FeatureMapOptions tiny;
+  tiny.max_image_size = 8;
+  EXPECT_THROW(tiny.Check(), Error);
   EXPECT_NO_THROW(options.Check());
 }
 

@@ -238,22 +238,34 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
       ++result.num_rejected_far;
       return false;
     };
+    // The matcher works in feature-map pixels (maps may be downscaled); an
+    // unmoved position maps back to exactly its old xy.
+    const auto to_map = [&](size_t k) -> Eigen::Vector2d {
+      const Eigen::Vector2d& xy = result.observations[k].old_xy;
+      const FeatureMap* map = find_map(point.track[k].image_id);
+      return map == nullptr ? xy : Eigen::Vector2d(map->ToMapX(xy.x()), map->ToMapY(xy.y()));
+    };
+    const auto to_image = [&](size_t k, const Eigen::Vector2d& map_xy) -> Eigen::Vector2d {
+      const FeatureMap* map = find_map(point.track[k].image_id);
+      if (map == nullptr) return map_xy;
+      if (map_xy == to_map(k)) return result.observations[k].old_xy;
+      return {map->FromMapX(map_xy.x()), map->FromMapY(map_xy.y())};
+    };
     const size_t reference = SelectReferenceElement(model, point);
     result.observations[reference].is_reference = true;
-    MatchView reference_view{find_map(point.track[reference].image_id),
-                             result.observations[reference].old_xy};
+    MatchView reference_view{find_map(point.track[reference].image_id), to_map(reference)};
     bool reference_moved = false;
     std::vector<MatchView> query_views;
     for (const std::vector<size_t>& bag :
          MakeTrackBags(model, point, reference, options.max_bag_size)) {
       query_views.clear();
       for (const size_t k : bag) {
-        query_views.push_back({find_map(point.track[k].image_id), result.observations[k].old_xy});
+        query_views.push_back({find_map(point.track[k].image_id), to_map(k)});
       }
       // Once a bag moved the reference, later bags match against that position.
       MultiViewMatch match = matcher.Match(reference_view, query_views, reference_moved);
       if (!reference_moved && match.reference_xy != reference_view.xy &&
-          !near_projection(reference, match.reference_xy)) {
+          !near_projection(reference, to_image(reference, match.reference_xy))) {
         // The queries were matched to a reference position the gate
         // rejects: match them again to the reference as it is.
         match = matcher.Match(reference_view, query_views, true);
@@ -262,14 +274,15 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
       for (size_t i = 0; i < bag.size(); ++i) {
         if (match.confidence[i] <= 0.0 || match.confidence[i] < options.min_confidence) continue;
         ObservationRefinement& observation = result.observations[bag[i]];
-        if (!near_projection(bag[i], match.query_xy[i])) continue;
-        observation.new_xy = match.query_xy[i];
+        const Eigen::Vector2d query_xy = to_image(bag[i], match.query_xy[i]);
+        if (!near_projection(bag[i], query_xy)) continue;
+        observation.new_xy = query_xy;
         observation.confidence = match.confidence[i];
         accepted = true;
       }
       if (accepted && !reference_moved) {
         reference_view.xy = match.reference_xy;
-        result.observations[reference].new_xy = match.reference_xy;
+        result.observations[reference].new_xy = to_image(reference, match.reference_xy);
         result.observations[reference].confidence = match.reference_score;
         reference_moved = true;
       }

@@ -33,9 +33,9 @@ const SyntheticScene& Scene() {
 }
 
 const FeatureMapSet& Maps(const FeatureMapOptions& options, const Reconstruction& model) {
-  static std::map<std::tuple<int, bool, double>, FeatureMapSet> cache;
+  static std::map<std::tuple<int, bool, double, int>, FeatureMapSet> cache;
   const auto key = std::make_tuple(static_cast<int>(options.type), options.center_channels,
-                                   options.base_sigma);
+                                   options.base_sigma, options.max_image_size);
   auto it = cache.find(key);
   if (it == cache.end()) {
     const std::vector<cv::Mat> images = refinement_test::ImagesById(Scene());
@@ -124,6 +124,18 @@ TEST(TrackRefinement, RefinesNoisyGtTracksToSubpixel) {
   EXPECT_GT(one.stats.mean_movement_px, 0.5);
   EXPECT_GT(one.stats.mean_confidence, 0.0);
   EXPECT_LE(one.stats.mean_confidence, 1.0);
+}
+
+// Maps at 0.6x: the matcher works in map pixels, the model keeps image
+// pixels. Errors grow by about the scale (0.28 px at full size).
+TEST(TrackRefinement, RefinesOnDownscaledMapsInImagePixels) {
+  TrackRefinementOptions options;
+  options.features.max_image_size = 192;  // The scene's images are 320 px wide.
+  const Outcome o = RunOnGt(options, 1.0, 150);
+  Print("daisy at 0.6x, 1 px noise", o);
+  EXPECT_GT(o.median_before, 1.4);
+  EXPECT_LE(o.median_after, 0.6);
+  EXPECT_GT(o.stats.num_tracks_refined, 130u);
 }
 
 TEST(TrackRefinement, FineStageBeatsCoarseOnly) {
