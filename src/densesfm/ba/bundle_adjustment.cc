@@ -1,6 +1,7 @@
 #include "densesfm/ba/bundle_adjustment.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -17,17 +18,36 @@
 namespace densesfm {
 namespace {
 
-// Pixel residual of one observation; parameter blocks are the quaternion
-// (Eigen order x, y, z, w), translation, point and camera parameters.
+// One parameter block per pose: the quaternion (Eigen order x, y, z, w) then
+// the translation. Ceres' Schur eliminator updates (and locks) one cell per
+// pair of camera-side blocks a point sees; a single pose block instead of
+// rotation + translation cuts those pairs about 3x on long tracks.
+constexpr int kPoseSize = 7;
+using PoseBlock = std::array<double, kPoseSize>;
+
+PoseBlock ToPoseBlock(const Rigid3d& cam_from_world) {
+  PoseBlock pose;
+  std::copy_n(cam_from_world.rotation.coeffs().data(), 4, pose.begin());
+  std::copy_n(cam_from_world.translation.data(), 3, pose.begin() + 4);
+  return pose;
+}
+
+void FromPoseBlock(const PoseBlock& pose, Rigid3d* cam_from_world) {
+  std::copy_n(pose.begin(), 4, cam_from_world->rotation.coeffs().data());
+  cam_from_world->rotation.normalize();
+  std::copy_n(pose.begin() + 4, 3, cam_from_world->translation.data());
+}
+
+// Pixel residual of one observation; parameter blocks are the pose (see
+// PoseBlock), point and camera parameters.
 template <typename Model>
 struct ReprojectionCost {
   explicit ReprojectionCost(const Eigen::Vector2d& observed) : observed(observed) {}
 
   template <typename T>
-  bool operator()(const T* quat, const T* trans, const T* point, const T* params,
-                  T* residual) const {
-    const Eigen::Map<const Eigen::Quaternion<T>> rotation(quat);
-    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> translation(trans);
+  bool operator()(const T* pose, const T* point, const T* params, T* residual) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> rotation(pose);
+    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> translation(pose + 4);
     const Eigen::Map<const Eigen::Matrix<T, 3, 1>> xyz(point);
     const Eigen::Matrix<T, 3, 1> in_cam = rotation * xyz + translation;
     T x, y;
@@ -38,7 +58,7 @@ struct ReprojectionCost {
   }
 
   static ceres::CostFunction* Create(const Eigen::Vector2d& observed) {
-    return new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 4, 3, 3, Model::kNumParams>(
+    return new ceres::AutoDiffCostFunction<ReprojectionCost, 2, kPoseSize, 3, Model::kNumParams>(
         new ReprojectionCost(observed));
   }
 
@@ -147,6 +167,7 @@ void BundleAdjustmentOptions::Check() const {
   DENSESFM_CHECK_OPTION("bundle adjustment", gradient_tolerance >= 0.0);
   DENSESFM_CHECK_OPTION("bundle adjustment", parameter_tolerance >= 0.0);
   DENSESFM_CHECK_OPTION("bundle adjustment", num_threads == -1 || num_threads >= 1);
+  DENSESFM_CHECK_OPTION("bundle adjustment", dense_schur_max_threads >= 0);
   DENSESFM_CHECK_OPTION("bundle adjustment", std::isfinite(filter_max_reproj_error));
   DENSESFM_CHECK_OPTION("bundle adjustment", min_track_length >= 1);
 }
@@ -196,6 +217,8 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
   std::unique_ptr<ceres::LossFunction> loss(MakeLoss(options));
 
   std::unordered_map<image_t, size_t> image_residuals;
+  // Node-based: the blocks keep their addresses while images are added.
+  std::unordered_map<image_t, PoseBlock> poses;
   std::unordered_map<camera_t, bool> cameras_used;
   for (const point3D_t point_id : point_ids) {
     Point3D& point = rec->GetPoint3D(point_id);
@@ -209,7 +232,10 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
       if (!camera.VerifyParams()) {
         ThrowError("bundle adjustment: camera {} has invalid parameters", camera.camera_id);
       }
-      if (image_residuals.count(el.image_id) == 0) image.cam_from_world.rotation.normalize();
+      if (image_residuals.count(el.image_id) == 0) {
+        image.cam_from_world.rotation.normalize();
+        poses.emplace(el.image_id, ToPoseBlock(image.cam_from_world));
+      }
       // A point behind the camera has no meaningful residual (and z = 0 would
       // poison the cost); the filter removes such observations afterwards.
       if (!((image.cam_from_world * point.xyz).z() > 0.0)) {
@@ -219,8 +245,7 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
       ceres::CostFunction* cost = VisitCameraModel(camera.model_id, [&](auto model) {
         return ReprojectionCost<decltype(model)>::Create(image.points2D[el.point2D_idx].xy);
       });
-      problem.AddResidualBlock(cost, loss.get(), image.cam_from_world.rotation.coeffs().data(),
-                               image.cam_from_world.translation.data(), point.xyz.data(),
+      problem.AddResidualBlock(cost, loss.get(), poses.at(el.image_id).data(), point.xyz.data(),
                                camera.params.data());
       ++image_residuals[el.image_id];
       cameras_used[image.camera_id] = true;
@@ -229,15 +254,13 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
   }
   summary.num_points = point_ids.size();
 
-  // Poses: unit quaternions on their manifold; constant ones fixed.
+  // Poses: unit quaternions on their manifold; constant ones fixed. The
+  // manifold is set below, once the gauge is known.
   std::vector<image_t> variable_images, constant_images;
+  std::unordered_map<image_t, int> fixed_translation_coord;  // The gauge's scale.
   for (const auto& [image_id, count] : image_residuals) {
-    Image& image = rec->GetImage(image_id);
-    double* quat = image.cam_from_world.rotation.coeffs().data();
-    problem.SetManifold(quat, new ceres::EigenQuaternionManifold);
     if (!options.refine_poses || options.constant_image_ids.count(image_id) > 0) {
-      problem.SetParameterBlockConstant(quat);
-      problem.SetParameterBlockConstant(image.cam_from_world.translation.data());
+      problem.SetParameterBlockConstant(poses.at(image_id).data());
       constant_images.push_back(image_id);
     } else {
       variable_images.push_back(image_id);
@@ -271,9 +294,7 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
         }
       }
       if (first == kInvalidImageId) first = variable_images[0];  // A single image.
-      Image& image = rec->GetImage(first);
-      problem.SetParameterBlockConstant(image.cam_from_world.rotation.coeffs().data());
-      problem.SetParameterBlockConstant(image.cam_from_world.translation.data());
+      problem.SetParameterBlockConstant(poses.at(first).data());
       std::erase(variable_images, first);
     }
     summary.gauge_image_id1 = first;
@@ -281,15 +302,27 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
       // The scale acts on the baseline seen from the second camera, so fix
       // its largest coordinate.
       const Image& image1 = rec->GetImage(first);
-      Image& image2 = rec->GetImage(second);
+      const Image& image2 = rec->GetImage(second);
       const Eigen::Vector3d baseline =
           image2.cam_from_world.rotation * (image1.ProjectionCenter() - image2.ProjectionCenter());
       int coord = 0;
       baseline.cwiseAbs().maxCoeff(&coord);
-      problem.SetManifold(image2.cam_from_world.translation.data(),
-                          new ceres::SubsetManifold(3, {coord}));
+      fixed_translation_coord[second] = coord;
       summary.gauge_image_id2 = second;
       summary.gauge_translation_coord = coord;
+    }
+  }
+
+  for (const auto& [image_id, count] : image_residuals) {
+    double* pose = poses.at(image_id).data();
+    const auto fixed = fixed_translation_coord.find(image_id);
+    if (fixed == fixed_translation_coord.end()) {
+      problem.SetManifold(pose, new ceres::ProductManifold(ceres::EigenQuaternionManifold{},
+                                                           ceres::EuclideanManifold<3>{}));
+    } else {
+      problem.SetManifold(pose,
+                          new ceres::ProductManifold(ceres::EigenQuaternionManifold{},
+                                                     ceres::SubsetManifold(3, {fixed->second})));
     }
   }
 
@@ -354,6 +387,9 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
   if (solver_options.linear_solver_type == ceres::ITERATIVE_SCHUR) {
     solver_options.preconditioner_type = ceres::SCHUR_JACOBI;
   }
+  if (solver_options.linear_solver_type == ceres::DENSE_SCHUR && options.dense_schur_max_threads > 0) {
+    solver_options.num_threads = std::min(solver_options.num_threads, options.dense_schur_max_threads);
+  }
   summary.linear_solver = ceres::LinearSolverTypeToString(solver_options.linear_solver_type);
 
   if (summary.num_residuals > 0 && (num_variable_frames > 0 || num_variable_points > 0)) {
@@ -369,8 +405,8 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
         fmt::format("{}: {}", ceres::TerminationTypeToString(ceres_summary.termination_type),
                     ceres_summary.message);
     summary.converged = ceres_summary.termination_type == ceres::CONVERGENCE;
-    for (auto& [image_id, count] : image_residuals) {
-      rec->GetImage(image_id).cam_from_world.rotation.normalize();
+    for (const auto& [image_id, count] : image_residuals) {
+      FromPoseBlock(poses.at(image_id), &rec->GetImage(image_id).cam_from_world);
     }
   } else {
     summary.termination = "nothing to optimise";

@@ -33,6 +33,12 @@ struct BundleAdjustmentOptions {
   double gradient_tolerance = 1e-10;
   double parameter_tolerance = 1e-8;
   int num_threads = -1;  // -1: all hardware threads.
+  // Cap on the threads of DENSE_SCHUR solves (few cameras; 0: no cap). Ceres
+  // 2.1's Schur eliminator locks one cell of the reduced camera matrix per
+  // pair of camera blocks of each point, and with few cameras the threads
+  // fight over the same cells: one thread was faster than two on every
+  // measured problem (docs/BENCHMARKS.md, "Bundle adjustment threads").
+  int dense_schur_max_threads = 1;
 
   // After the solve, observations with a larger reprojection error are
   // removed (paper's eps_f); <= 0 disables the filter.

@@ -448,7 +448,8 @@ TEST(BundleAdjustment, DISABLED_Timing20Images20kPoints) {
   Reconstruction rec = gt;
   Perturb(&rec, 0.02, 0.03, 0.02, 17);
   BundleAdjustmentOptions options;
-  options.num_threads = 2;
+  const char* threads = std::getenv("DENSESFM_BA_THREADS");
+  options.num_threads = threads != nullptr ? std::atoi(threads) : 2;
   options.print_progress = std::getenv("DENSESFM_BA_PROGRESS") != nullptr;
   const BundleAdjustmentSummary summary = RunBundleAdjustment(options, &rec);
   std::printf("%s\ntotal %.3f s\n", summary.Report().c_str(), summary.total_seconds);

@@ -75,6 +75,7 @@ void Visit(V& v, BundleAdjustmentOptions& o) {
   v("filter_max_reproj_error", o.filter_max_reproj_error);
   v("min_track_length", o.min_track_length);
   v("max_problem_observations", o.max_problem_observations);
+  v("dense_schur_max_threads", o.dense_schur_max_threads);
   v("print_progress", o.print_progress);
 }
 
