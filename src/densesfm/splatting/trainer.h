@@ -21,8 +21,10 @@ struct GaussianTrainerOptions {
   double resolution_scale = 0.5;    // Training images are resized by this factor ...
   // ... and further so that their longest side is at most this (0: no cap).
   // Cost grows with pixels: Strecha's 3072x2048 at half size trained at
-  // 1.25 s per iteration; visibility still runs at full resolution.
-  int max_image_size = 800;
+  // 1.25 s per iteration; visibility still runs at full resolution. On
+  // Herz-Jesus 560 instead of 800 took 160 -> 99 ms per iteration and added
+  // 617,227 instead of 619,937 observations (docs/BENCHMARKS.md).
+  int max_image_size = 560;
   int max_sh_degree = 1;            // 0 or 1.
   int sh_degree_interval = 500;     // Active degree += 1 every this many iterations.
   double lambda_dssim = 0.2;
