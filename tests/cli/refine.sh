@@ -57,6 +57,23 @@ auc1="$("$prog" evaluate poses --gt "$tmp/scene/sparse" --model "$tmp/refined" -
   python3 -c 'import json,sys; d=json.load(sys.stdin); print(d["auc"][0]["auc_percent"])')"
 python3 -c "import sys; sys.exit(0 if $auc1 > 99.9 else 1)" || fail "AUC@1 $auc1"
 
+# --fix-intrinsics: poses and points move, cameras stay exactly as given.
+"$prog" --log-level warn refine --images "$tmp/scene/images" --model "$tmp/initial" \
+  --output "$tmp/fixed_k" --fix-intrinsics --iterations 1 --threads 2 >/dev/null 2>&1 ||
+  fail "refine --fix-intrinsics failed"
+"$prog" model-convert --input "$tmp/initial" --output "$tmp/initial_txt" --output-type txt >/dev/null
+"$prog" model-convert --input "$tmp/fixed_k" --output "$tmp/fixed_k_txt" --output-type txt >/dev/null
+diff <(grep -v '^#' "$tmp/initial_txt/cameras.txt") <(grep -v '^#' "$tmp/fixed_k_txt/cameras.txt") >/dev/null ||
+  fail "--fix-intrinsics changed the cameras"
+poses() { grep -v '^#' "$1" | awk 'NR % 2 == 1'; }
+[ "$(poses "$tmp/initial_txt/images.txt")" != "$(poses "$tmp/fixed_k_txt/images.txt")" ] ||
+  fail "--fix-intrinsics left the poses untouched"
+# A usage error (CLI11's message and --help hint, non-zero exit).
+"$prog" refine --images "$tmp/scene/images" --model "$tmp/initial" --output "$tmp/x" \
+  --fix-intrinsics --refine-principal-point >/dev/null 2>"$tmp/err" &&
+  fail "--fix-intrinsics with --refine-principal-point was accepted"
+grep -q "excludes" "$tmp/err" || fail "no exclusion message: $(cat "$tmp/err")"
+
 # Bad input.
 expect_error "image directory does not exist" refine --images "$tmp/none" \
   --model "$tmp/initial" --output "$tmp/x"

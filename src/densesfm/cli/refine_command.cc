@@ -154,8 +154,12 @@ void RegisterRefineCommand(CLI::App& app) {
   cmd->add_option("--feature-max-image-size", o.refinement.features.max_image_size,
                   "Describe images downscaled to this longest side (px; 0: full size)")
       ->capture_default_str();
-  cmd->add_flag("--refine-principal-point", o.bundle_adjustment.refine_principal_point,
-                "Also refine the principal point in bundle adjustment");
+  CLI::Option* principal_point =
+      cmd->add_flag("--refine-principal-point", o.bundle_adjustment.refine_principal_point,
+                    "Also refine the principal point in bundle adjustment");
+  cmd->add_flag("--fix-intrinsics", [&o](int64_t) { o.bundle_adjustment.FixIntrinsics(); },
+                "Keep every camera's intrinsics as in --model (poses and points move)")
+      ->excludes(principal_point);
   cmd->add_option("--min-confidence", o.refinement.min_confidence,
                   "Queries matched with a lower confidence keep their keypoint")
       ->capture_default_str();
