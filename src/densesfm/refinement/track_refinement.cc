@@ -220,6 +220,8 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
                                 TrackResult& result) {
     const Point3D& point = model.GetPoint3D(point_id);
     result.observations.resize(point.track.size());
+    // The matcher works in feature-map pixels (maps may be downscaled).
+    std::vector<MatchView> views(point.track.size());
     for (size_t k = 0; k < point.track.size(); ++k) {
       const TrackElement& element = point.track[k];
       ObservationRefinement& observation = result.observations[k];
@@ -228,7 +230,18 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
       observation.point2D_idx = element.point2D_idx;
       observation.old_xy = model.GetImage(element.image_id).points2D.at(element.point2D_idx).xy;
       observation.new_xy = observation.old_xy;
+      const FeatureMap* map = find_map(element.image_id);
+      const Eigen::Vector2d& xy = observation.old_xy;
+      views[k] = {map, map == nullptr ? xy
+                                      : Eigen::Vector2d(map->ToMapX(xy.x()), map->ToMapY(xy.y()))};
     }
+    // Back to image pixels; an unmoved position gives exactly its old xy.
+    const auto to_image = [&](size_t k, const Eigen::Vector2d& map_xy) -> Eigen::Vector2d {
+      const FeatureMap* map = views[k].features;
+      if (map_xy == views[k].xy) return result.observations[k].old_xy;
+      if (map == nullptr) return map_xy;
+      return {map->FromMapX(map_xy.x()), map->FromMapY(map_xy.y())};
+    };
     // Projection gate (see max_distance_to_projection_px).
     const auto near_projection = [&](size_t k, const Eigen::Vector2d& xy) {
       if (options.max_distance_to_projection_px <= 0.0) return true;
@@ -238,29 +251,16 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
       ++result.num_rejected_far;
       return false;
     };
-    // The matcher works in feature-map pixels (maps may be downscaled); an
-    // unmoved position maps back to exactly its old xy.
-    const auto to_map = [&](size_t k) -> Eigen::Vector2d {
-      const Eigen::Vector2d& xy = result.observations[k].old_xy;
-      const FeatureMap* map = find_map(point.track[k].image_id);
-      return map == nullptr ? xy : Eigen::Vector2d(map->ToMapX(xy.x()), map->ToMapY(xy.y()));
-    };
-    const auto to_image = [&](size_t k, const Eigen::Vector2d& map_xy) -> Eigen::Vector2d {
-      const FeatureMap* map = find_map(point.track[k].image_id);
-      if (map == nullptr) return map_xy;
-      if (map_xy == to_map(k)) return result.observations[k].old_xy;
-      return {map->FromMapX(map_xy.x()), map->FromMapY(map_xy.y())};
-    };
     const size_t reference = SelectReferenceElement(model, point);
     result.observations[reference].is_reference = true;
-    MatchView reference_view{find_map(point.track[reference].image_id), to_map(reference)};
+    MatchView reference_view = views[reference];
     bool reference_moved = false;
     std::vector<MatchView> query_views;
     for (const std::vector<size_t>& bag :
          MakeTrackBags(model, point, reference, options.max_bag_size)) {
       query_views.clear();
       for (const size_t k : bag) {
-        query_views.push_back({find_map(point.track[k].image_id), to_map(k)});
+        query_views.push_back(views[k]);
       }
       // Once a bag moved the reference, later bags match against that position.
       MultiViewMatch match = matcher.Match(reference_view, query_views, reference_moved);
