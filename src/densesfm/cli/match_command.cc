@@ -65,6 +65,15 @@ void RegisterMatchCommand(CLI::App& app) {
   cmd->add_option("--refine-off-epipolar", o.refine_off_epipolar,
                   "EpiPM: move matches up to 1.5 dense px across the SIFT F's epipolar lines")
       ->capture_default_str();
+  cmd->add_option("--subpixel-max-image-size", o.subpixel_max_image_size,
+                  "Refine matches to sub-pixel at this longest side (0: off)")
+      ->capture_default_str();
+  cmd->add_option("--subpixel-window-radius", o.subpixel_window_radius,
+                  "Sub-pixel window radius in pixels at that resolution")
+      ->capture_default_str();
+  cmd->add_option("--subpixel-min-zncc", o.subpixel_min_zncc,
+                  "Keep the dense position where the refined window correlates less")
+      ->capture_default_str();
   cmd->add_option("--threads", o.num_threads, "Worker threads")->capture_default_str();
   cmd->add_option("--top-k", o.pair_top_k, "Partners per image above 40 images")
       ->capture_default_str();

@@ -1,6 +1,7 @@
 #include "densesfm/matching/match_images.h"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <map>
 #include <memory>
@@ -17,6 +18,7 @@
 #include "densesfm/matching/learned_matcher.h"
 #include "densesfm/matching/sampling.h"
 #include "densesfm/matching/sparse_geometry.h"
+#include "densesfm/matching/subpixel.h"
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
 #include "densesfm/util/progress.h"
@@ -223,6 +225,13 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
       learned ? 1 : std::max(1, std::min<int>(options.num_threads, static_cast<int>(todo.size())));
   const int inner_threads = std::max(1, options.num_threads / workers);
   ImageCache images(image_dir, options.max_image_size);
+  ImageCache fine_images(image_dir, options.subpixel_max_image_size);
+  SubpixelOptions subpixel;
+  subpixel.max_image_size = options.subpixel_max_image_size;
+  subpixel.window_radius = options.subpixel_window_radius;
+  subpixel.min_zncc = options.subpixel_min_zncc;
+  // Refined; kept because of: no affine, left window, aperture, low ZNCC.
+  std::array<std::atomic<long>, 5> subpixel_counts{};
   auto features = std::make_shared<FeatureCache>();
   // Load the model up front so a bad model file fails before any pair runs.
   std::vector<std::unique_ptr<DenseMatcher>> matchers;
@@ -255,6 +264,19 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
             result.matches =
                 SampleMatches(warp, MakeSamplingOptions(options, warp, matcher.SampleThreshold()));
             if (result.matches.empty()) result.failure = "pair failed: no verified matches";
+            if (subpixel.max_image_size > 0 && !result.matches.empty()) {
+              const auto fine_a = fine_images.Get(name_a), fine_b = fine_images.Get(name_b);
+              if (fine_a && fine_b) {
+                const SubpixelStats stats = RefineMatchesSubpixel(
+                    warp, MakeSubpixelImage(fine_a->image, warp.original_a),
+                    MakeSubpixelImage(fine_b->image, warp.original_b), subpixel, &result.matches);
+                subpixel_counts[0] += stats.refined;
+                subpixel_counts[1] += stats.no_affine;
+                subpixel_counts[2] += stats.left_window;
+                subpixel_counts[3] += stats.aperture;
+                subpixel_counts[4] += stats.low_zncc;
+              }
+            }
           } else {
             result.failure = warp.failure;
           }
@@ -280,6 +302,16 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
   for (auto& t : threads) t.join();
   bar.Finish();
   if (!first_error.empty()) throw Error(first_error);
+  long subpixel_total = 0;
+  for (const auto& count : subpixel_counts) subpixel_total += count;
+  if (subpixel_total > 0) {
+    spdlog::info(
+        "matching: {} of {} matches refined to sub-pixel at {} px (kept: {} without a local "
+        "affine map, {} left the window, {} aperture, {} low ZNCC)",
+        subpixel_counts[0].load(), subpixel_total, subpixel.max_image_size,
+        subpixel_counts[1].load(), subpixel_counts[2].load(), subpixel_counts[3].load(),
+        subpixel_counts[4].load());
+  }
   summary.num_computed = static_cast<int>(todo.size());
   summary.num_failed = failed;
   summary.num_matches = total_matches;

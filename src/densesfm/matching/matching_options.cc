@@ -30,6 +30,9 @@ void MatchingOptions::Check() const {
   DENSESFM_CHECK_OPTION("matching", certainty_threshold <= 1.0);
   DENSESFM_CHECK_OPTION("matching", max_matches_per_pair >= 0);
   DENSESFM_CHECK_OPTION("matching", mutual_check_px > 0.0);
+  DENSESFM_CHECK_OPTION("matching", subpixel_max_image_size >= 0);
+  DENSESFM_CHECK_OPTION("matching", subpixel_window_radius >= 1 && subpixel_window_radius <= 32);
+  DENSESFM_CHECK_OPTION("matching", subpixel_min_zncc >= -1.0 && subpixel_min_zncc <= 1.0);
   DENSESFM_CHECK_OPTION("matching", num_threads >= 1);
   DENSESFM_CHECK_OPTION("matching", sift_max_features >= 100);
   DENSESFM_CHECK_OPTION("matching", sift_contrast_threshold > 0.0);

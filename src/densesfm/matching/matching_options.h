@@ -34,6 +34,14 @@ struct MatchingOptions {
   // across its epipolar line to the best ZNCC, so the matches do not inherit
   // the error of the SIFT fundamental matrix.
   bool refine_off_epipolar = true;
+  // Sub-pixel refinement of the sampled matches (subpixel.h) at this longest
+  // side, never upsampling; 0 = off.
+  int subpixel_max_image_size = 1600;
+  // Its Lucas-Kanade window, (2r+1)^2 pixels at that resolution.
+  int subpixel_window_radius = 5;
+  // A refined window must correlate at least this well (ZNCC), else the match
+  // keeps the dense stage's position.
+  double subpixel_min_zncc = 0.6;
   // Worker threads (pairs in parallel, OpenMP inside a pair).
   int num_threads = 2;
 

@@ -12,6 +12,7 @@
 
 #include "densesfm/matching/epipm.h"
 #include "densesfm/matching/sampling.h"
+#include "densesfm/matching/subpixel.h"
 #include "densesfm/matching/test_scenes.h"
 #include "densesfm/synth/synthetic_scene.h"
 
@@ -34,7 +35,7 @@ struct PairQuality {
 };
 
 PairQuality Measure(const SyntheticSceneOptions& scene_options, const char* label,
-                    MatchingOptions options = {}) {
+                    MatchingOptions options = {}, bool subpixel = false) {
   const SyntheticScene scene = GenerateSyntheticScene(scene_options);
   const SyntheticView& va = scene.views()[0];
   const SyntheticView& vb = scene.views()[1];
@@ -47,8 +48,13 @@ PairQuality Measure(const SyntheticSceneOptions& scene_options, const char* labe
     spdlog::info("{}: {}", label, warp.failure);
     return q;
   }
-  const auto matches =
+  auto matches =
       SampleMatches(warp, MakeSamplingOptions(options, warp, matcher.SampleThreshold()));
+  if (subpixel) {
+    RefineMatchesSubpixel(warp, MakeSubpixelImage(va.image, va.image.size()),
+                          MakeSubpixelImage(vb.image, vb.image.size()), SubpixelOptions{},
+                          &matches);
+  }
   q.matches = matches.size();
   std::vector<double> errors;
   for (const PointMatch& m : matches) {
@@ -155,6 +161,20 @@ TEST(SyntheticAccuracy, OffEpipolarRefinementRemovesTheSiftFError) {
   EXPECT_LT(refined.median_error, 0.7 * on_line.median_error);
   EXPECT_GT(refined.within1, on_line.within1 + 0.1);
   EXPECT_GE(refined.within3, on_line.within3);
+}
+
+// The dense stage works at half the matching resolution; Lucas-Kanade at the
+// full resolution, in 2-D, sharpens the matches it samples.
+TEST(SyntheticAccuracy, SubpixelRefinementSharpensMatches) {
+  SyntheticSceneOptions o = test::TwoSyntheticViews();
+  o.orbit_arc_degrees = 20;
+  const PairQuality dense = Measure(o, "orbit 20 deg, dense stage");
+  const PairQuality fine = Measure(o, "orbit 20 deg, sub-pixel refined", {}, true);
+  ASSERT_TRUE(dense.ok && fine.ok);
+  EXPECT_EQ(fine.matches, dense.matches);
+  EXPECT_LT(fine.median_error, 0.7 * dense.median_error);
+  EXPECT_GT(fine.within1, dense.within1);
+  EXPECT_GE(fine.within3, dense.within3 - 0.002);
 }
 
 TEST(SyntheticAccuracy, TexturePoorPairIsReported) {

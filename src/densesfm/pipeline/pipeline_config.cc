@@ -48,6 +48,9 @@ void Visit(V& v, MatchingOptions& o) {
   v("max_matches_per_pair", o.max_matches_per_pair);
   v("mutual_check_px", o.mutual_check_px);
   v("refine_off_epipolar", o.refine_off_epipolar);
+  v("subpixel_max_image_size", o.subpixel_max_image_size);
+  v("subpixel_window_radius", o.subpixel_window_radius);
+  v("subpixel_min_zncc", o.subpixel_min_zncc);
   v("sift_max_features", o.sift_max_features);
   v("sift_contrast_threshold", o.sift_contrast_threshold);
   v("sift_ratio", o.sift_ratio);
