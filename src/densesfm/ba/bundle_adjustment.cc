@@ -158,6 +158,38 @@ class CoupledFocalManifold : public ceres::Manifold {
   std::vector<int> free_;
 };
 
+// (params[idx] - centre) / sigma for the principal-point entries of a camera's
+// parameter block.
+class PrincipalPointPrior : public ceres::CostFunction {
+ public:
+  PrincipalPointPrior(int num_params, std::vector<int> idxs, std::vector<double> centre,
+                      double sigma)
+      : num_params_(num_params), idxs_(std::move(idxs)), centre_(std::move(centre)),
+        inv_sigma_(1.0 / sigma) {
+    set_num_residuals(static_cast<int>(idxs_.size()));
+    mutable_parameter_block_sizes()->push_back(num_params);
+  }
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    for (size_t k = 0; k < idxs_.size(); ++k) {
+      residuals[k] = (parameters[0][idxs_[k]] - centre_[k]) * inv_sigma_;
+    }
+    if (jacobians != nullptr && jacobians[0] != nullptr) {
+      std::fill(jacobians[0], jacobians[0] + idxs_.size() * num_params_, 0.0);
+      for (size_t k = 0; k < idxs_.size(); ++k) {
+        jacobians[0][k * num_params_ + idxs_[k]] = inv_sigma_;
+      }
+    }
+    return true;
+  }
+
+ private:
+  int num_params_;
+  std::vector<int> idxs_;
+  std::vector<double> centre_;
+  double inv_sigma_;
+};
+
 }  // namespace
 
 void BundleAdjustmentOptions::Check() const {
@@ -166,6 +198,7 @@ void BundleAdjustmentOptions::Check() const {
   DENSESFM_CHECK_OPTION("bundle adjustment", function_tolerance >= 0.0);
   DENSESFM_CHECK_OPTION("bundle adjustment", gradient_tolerance >= 0.0);
   DENSESFM_CHECK_OPTION("bundle adjustment", parameter_tolerance >= 0.0);
+  DENSESFM_CHECK_OPTION("bundle adjustment", principal_point_prior_px >= 0.0);
   DENSESFM_CHECK_OPTION("bundle adjustment", num_threads == -1 || num_threads >= 1);
   DENSESFM_CHECK_OPTION("bundle adjustment", dense_schur_max_threads >= 0);
   DENSESFM_CHECK_OPTION("bundle adjustment", std::isfinite(filter_max_reproj_error));
@@ -347,6 +380,16 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
                             new ceres::SubsetManifold(static_cast<int>(camera.params.size()),
                                                       constant));
       }
+    }
+    const std::vector<int> principal = camera.PrincipalPointIdxs();
+    if (options.refine_principal_point && options.principal_point_prior_px > 0.0 &&
+        principal.size() == 2 && constant.size() < camera.params.size()) {
+      problem.AddResidualBlock(
+          new PrincipalPointPrior(static_cast<int>(camera.params.size()), principal,
+                                  {0.5 * static_cast<double>(camera.width),
+                                   0.5 * static_cast<double>(camera.height)},
+                                  options.principal_point_prior_px),
+          nullptr, camera.params.data());
     }
   }
 

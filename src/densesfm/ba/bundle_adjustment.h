@@ -22,6 +22,12 @@ struct BundleAdjustmentOptions {
   // Models with separate fx and fy have them scaled together (fy / fx fixed).
   bool refine_focal_length = true;
   bool refine_principal_point = false;
+  // With refine_principal_point: a Gaussian prior of this standard deviation
+  // (pixels) toward the image centre, one residual per camera (0: none). Dense
+  // tracks over wide fields of view determine the principal point and outweigh
+  // it; with narrow ones (rotation and principal point trade off) it holds the
+  // point near the centre instead of letting it wander.
+  double principal_point_prior_px = 0.0;
   bool refine_extra_params = true;
   bool refine_poses = true;
   bool refine_points = true;

@@ -23,6 +23,7 @@ struct RingSceneOptions {
   CameraModelId model = CameraModelId::kPinhole;
   double extra = 0.0;  // First distortion coefficient.
   double focal_y = 0.0;  // fy of models with two focal lengths (0: as fx).
+  Eigen::Vector2d principal_offset = Eigen::Vector2d::Zero();  // From the image centre.
   uint64_t seed = 1;
 };
 
@@ -35,6 +36,9 @@ Reconstruction MakeRingScene(const RingSceneOptions& options) {
   if (options.focal_y > 0.0 && camera.FocalLengthIdxs().size() == 2) {
     camera.params[camera.FocalLengthIdxs()[1]] = options.focal_y;
   }
+  const std::vector<int> principal = camera.PrincipalPointIdxs();
+  camera.params[principal[0]] += options.principal_offset.x();
+  camera.params[principal[1]] += options.principal_offset.y();
   rec.AddCamera(camera);
   for (int i = 0; i < options.num_images; ++i) {
     const double angle = 2.0 * M_PI * i / options.num_images;
@@ -226,6 +230,44 @@ TEST(BundleAdjustment, SeparateFocalLengthsAreScaledTogether) {
   EXPECT_NEAR(rec.GetCamera(1).params[1] / rec.GetCamera(1).params[0], 612.0 / 600.0, 1e-12);
   EXPECT_NEAR(rec.GetCamera(1).params[0], 600.0, 1e-4);
   EXPECT_NEAR(rec.GetCamera(1).params[2], 400.0, 1e-4);
+}
+
+// The dense-track case: observations that determine an off-centre principal
+// point recover it through the weak prior toward the centre; a strong prior
+// (the narrow-field case, where data does not determine it) holds it there.
+TEST(BundleAdjustment, PrincipalPointIsRecoveredThroughItsPrior) {
+  RingSceneOptions scene;
+  scene.model = CameraModelId::kSimpleRadial;
+  scene.principal_offset = {12.0, -9.0};
+  scene.num_points = 600;
+  const Reconstruction gt = MakeRingScene(scene);
+  BundleAdjustmentOptions options = TestOptions();
+  options.refine_principal_point = true;
+  options.principal_point_prior_px = 10.0;
+  // This ring determines cy only weakly (cameras at nearly one height all
+  // look at the centre: cy trades off against their tilt), so the weak prior
+  // is 100 px here; 10 px already holds cy 4 px short of the truth.
+  for (const double prior : {100.0, 1e-3}) {
+    Reconstruction rec = gt;
+    Perturb(&rec, 0.01, 0.02, 0.02, 31);
+    rec.GetCamera(1).params[1] = 400.0;  // SIMPLE_RADIAL: f, cx, cy, k.
+    rec.GetCamera(1).params[2] = 300.0;
+    options.principal_point_prior_px = prior;
+    const BundleAdjustmentSummary summary = RunBundleAdjustment(options, &rec);
+    SCOPED_TRACE(summary.Report());
+    if (prior > 1.0) {
+      EXPECT_LT(summary.final_mean_reproj_error, 1e-3);
+      EXPECT_NEAR(rec.GetCamera(1).params[1], 412.0, 0.1);
+      EXPECT_NEAR(rec.GetCamera(1).params[2], 291.0, 0.1);
+      EXPECT_LT(CompareAligned(rec, gt).max_rotation_rad, 3e-4);
+    } else {
+      EXPECT_NEAR(rec.GetCamera(1).params[1], 400.0, 0.01);
+      EXPECT_NEAR(rec.GetCamera(1).params[2], 300.0, 0.01);
+    }
+  }
+  options.principal_point_prior_px = -1.0;
+  Reconstruction rec = gt;
+  EXPECT_THROW(RunBundleAdjustment(options, &rec), Error);
 }
 
 TEST(BundleAdjustment, ConstantImagesFixTheGaugeAndPointsOnlyKeepsPoses) {

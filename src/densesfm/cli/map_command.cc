@@ -177,6 +177,12 @@ void RegisterMapCommand(CLI::App& app) {
   cmd->add_option("--filter-max-error", o.ba.filter_max_reproj_error,
                   "Drop observations above this reprojection error after BA (px)")
       ->capture_default_str();
+  cmd->add_option("--refine-principal-point", o.ba.refine_principal_point,
+                  "Refine the principal point in bundle adjustment (unless intrinsics are fixed)")
+      ->capture_default_str();
+  cmd->add_option("--principal-point-prior", o.ba.principal_point_prior_px,
+                  "Std. dev. (px) of its prior toward the image centre (0: none)")
+      ->capture_default_str();
   cmd->add_option("--threads", o.num_threads, "Threads for COLMAP and Ceres (-1: all)")
       ->capture_default_str();
   cmd->callback([args] { RunMap(*args); });

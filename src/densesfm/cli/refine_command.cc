@@ -157,6 +157,9 @@ void RegisterRefineCommand(CLI::App& app) {
   CLI::Option* principal_point =
       cmd->add_flag("--refine-principal-point", o.bundle_adjustment.refine_principal_point,
                     "Also refine the principal point in bundle adjustment");
+  cmd->add_option("--principal-point-prior", o.bundle_adjustment.principal_point_prior_px,
+                  "Std. dev. (px) of the principal point's prior toward the image centre")
+      ->capture_default_str();
   cmd->add_flag("--fix-intrinsics", [&o](int64_t) { o.bundle_adjustment.FixIntrinsics(); },
                 "Keep every camera's intrinsics as in --model (poses and points move)")
       ->excludes(principal_point);

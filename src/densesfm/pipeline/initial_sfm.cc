@@ -107,6 +107,12 @@ BundleAdjustmentOptions InitialSfmOptions::DefaultBundleAdjustmentOptions() {
   ba.loss_scale = 1.0;
   ba.filter_max_reproj_error = 3.0;
   ba.min_track_length = 2;
+  // COLMAP keeps the principal point at the image centre; dense tracks over
+  // the whole image determine it (Herz-Jesus: 1522.8, 1006.7 against the GT's
+  // 1520.7, 1006.8, AUC@1 72.7 -> 94.0), and the prior holds it where they do
+  // not. Fixed or known intrinsics switch it off with the rest.
+  ba.refine_principal_point = true;
+  ba.principal_point_prior_px = 10.0;
   return ba;
 }
 
@@ -283,6 +289,8 @@ InitialSfmResult RunInitialSfm(const InitialSfmOptions& options, const fs::path&
   std::map<image_t, Rigid3d> fixed_poses;
   if (summary.known_poses) {
     ba.refine_poses = false;
+    // Known intrinsics keep their principal point even when refined.
+    ba.refine_principal_point = false;
     if (!options.refine_intrinsics_known) ba.FixIntrinsics();
     for (const auto& [image_id, image] : result.model.Images()) {
       fixed_poses[image_id] = image.cam_from_world;

@@ -68,6 +68,7 @@ void Visit(V& v, BundleAdjustmentOptions& o) {
   v("loss_scale", o.loss_scale);
   v("refine_focal_length", o.refine_focal_length);
   v("refine_principal_point", o.refine_principal_point);
+  v("principal_point_prior_px", o.principal_point_prior_px);
   v("refine_extra_params", o.refine_extra_params);
   v("refine_poses", o.refine_poses);
   v("refine_points", o.refine_points);
