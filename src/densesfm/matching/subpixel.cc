@@ -44,10 +44,11 @@ bool OnGrid(double x, double y, cv::Size grid, cv::Size original, int* i, int* j
   const double gx = x * grid.width / original.width - 0.5;
   const double gy = y * grid.height / original.height - 0.5;
   const double rx = std::round(gx), ry = std::round(gy);
-  if (std::abs(gx - rx) > 1e-3 || std::abs(gy - ry) > 1e-3) return false;
+  if (!(std::abs(gx - rx) <= 1e-3 && std::abs(gy - ry) <= 1e-3)) return false;  // Also NaN.
+  if (rx < 0 || ry < 0 || rx >= grid.width || ry >= grid.height) return false;
   *i = static_cast<int>(rx);
   *j = static_cast<int>(ry);
-  return *i >= 0 && *j >= 0 && *i < grid.width && *j < grid.height;
+  return true;
 }
 
 // Least-squares affine map of the warp over the 3x3 cells around (i, j), as
