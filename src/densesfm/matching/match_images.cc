@@ -227,7 +227,6 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
   ImageCache images(image_dir, options.max_image_size);
   ImageCache fine_images(image_dir, options.subpixel_max_image_size);
   SubpixelOptions subpixel;
-  subpixel.max_image_size = options.subpixel_max_image_size;
   subpixel.window_radius = options.subpixel_window_radius;
   subpixel.min_zncc = options.subpixel_min_zncc;
   // Refined; kept because of: no affine, left window, aperture, low ZNCC.
@@ -264,7 +263,7 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
             result.matches =
                 SampleMatches(warp, MakeSamplingOptions(options, warp, matcher.SampleThreshold()));
             if (result.matches.empty()) result.failure = "pair failed: no verified matches";
-            if (subpixel.max_image_size > 0 && !result.matches.empty()) {
+            if (options.subpixel_max_image_size > 0 && !result.matches.empty()) {
               const auto fine_a = fine_images.Get(name_a), fine_b = fine_images.Get(name_b);
               if (fine_a && fine_b) {
                 const SubpixelStats stats = RefineMatchesSubpixel(
@@ -308,7 +307,7 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
     spdlog::info(
         "matching: {} of {} matches refined to sub-pixel at {} px (kept: {} without a local "
         "affine map, {} left the window, {} aperture, {} low ZNCC)",
-        subpixel_counts[0].load(), subpixel_total, subpixel.max_image_size,
+        subpixel_counts[0].load(), subpixel_total, options.subpixel_max_image_size,
         subpixel_counts[1].load(), subpixel_counts[2].load(), subpixel_counts[3].load(),
         subpixel_counts[4].load());
   }

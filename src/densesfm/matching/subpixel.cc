@@ -92,6 +92,13 @@ struct Window {
   std::vector<float> dx, dy;  // Offsets q_k in source refinement px.
 };
 
+// Per-match buffers, allocated once per pair: template, destination samples
+// and gradients, and the window's offsets in the destination.
+struct Scratch {
+  explicit Scratch(size_t n) : tmpl(n), value(n), gx(n), gy(n), ox(n), oy(n) {}
+  std::vector<float> tmpl, value, gx, gy, ox, oy;
+};
+
 Window MakeWindow(int radius) {
   Window w;
   for (int v = -radius; v <= radius; ++v) {
@@ -109,16 +116,21 @@ enum class Outcome { kRefined, kLeftWindow, kAperture, kLowZncc };
 // bias (I_dst * alpha + beta ~ T).
 Outcome RefineOne(const SubpixelImage& src, const SubpixelImage& dst, const Window& window,
                   const SubpixelOptions& options, double max_shift, Eigen::Vector2f s,
-                  Eigen::Vector2f d, const Eigen::Matrix2f& L, Eigen::Vector2f* refined) {
+                  Eigen::Vector2f d, const Eigen::Matrix2f& L, Scratch* scratch,
+                  Eigen::Vector2f* refined) {
   const size_t n = window.dx.size();
-  std::vector<float> tmpl(n), value(n), gx(n), gy(n);
+  std::vector<float>& tmpl = scratch->tmpl;
+  std::vector<float>& value = scratch->value;
+  std::vector<float>& gx = scratch->gx;
+  std::vector<float>& gy = scratch->gy;
+  std::vector<float>& ox = scratch->ox;
+  std::vector<float>& oy = scratch->oy;
   for (size_t k = 0; k < n; ++k) {
     if (!Sample(src.grey, s.x() + window.dx[k], s.y() + window.dy[k], &tmpl[k])) {
       return Outcome::kLeftWindow;
     }
   }
   // Offsets of the window in the destination, fixed by the affine map.
-  std::vector<float> ox(n), oy(n);
   for (size_t k = 0; k < n; ++k) {
     ox[k] = L(0, 0) * window.dx[k] + L(0, 1) * window.dy[k];
     oy[k] = L(1, 0) * window.dx[k] + L(1, 1) * window.dy[k];
@@ -187,7 +199,6 @@ Outcome RefineOne(const SubpixelImage& src, const SubpixelImage& dst, const Wind
 }  // namespace
 
 void SubpixelOptions::Check() const {
-  DENSESFM_CHECK_OPTION("matching", max_image_size >= 0);
   DENSESFM_CHECK_OPTION("matching", window_radius >= 1 && window_radius <= 32);
   DENSESFM_CHECK_OPTION("matching", max_shift_px > 0.0);
   DENSESFM_CHECK_OPTION("matching", max_iterations >= 1);
@@ -222,7 +233,7 @@ SubpixelStats RefineMatchesSubpixel(const DenseWarp& warp, const SubpixelImage& 
   SubpixelStats stats;
   if (!warp.ok()) return stats;
   const Window window = MakeWindow(options.window_radius);
-  double shift_sum = 0.0;
+  Scratch scratch(window.dx.size());
   for (PointMatch& m : *matches) {
     int i = 0, j = 0;
     bool a_on_grid = OnGrid(m.xa, m.ya, warp.grid_a, warp.original_a, &i, &j);
@@ -258,7 +269,8 @@ SubpixelStats RefineMatchesSubpixel(const DenseWarp& warp, const SubpixelImage& 
     const double max_shift =
         options.max_shift_px * match_pixel * std::max(dst.scale_x, dst.scale_y);
     Eigen::Vector2f refined;
-    const Outcome outcome = RefineOne(src, dst, window, options, max_shift, s, d, L, &refined);
+    const Outcome outcome = RefineOne(src, dst, window, options, max_shift, s, d, L, &scratch,
+                                      &refined);
     if (outcome != Outcome::kRefined) {
       ++stats.kept;
       ++(outcome == Outcome::kLeftWindow ? stats.left_window
@@ -266,14 +278,10 @@ SubpixelStats RefineMatchesSubpixel(const DenseWarp& warp, const SubpixelImage& 
                                          : stats.low_zncc);
       continue;
     }
-    const float nx = static_cast<float>((refined.x() + 0.5) / dst.scale_x);
-    const float ny = static_cast<float>((refined.y() + 0.5) / dst.scale_y);
-    shift_sum += std::hypot(nx - dx, ny - dy);
-    dx = nx;
-    dy = ny;
+    dx = static_cast<float>((refined.x() + 0.5) / dst.scale_x);
+    dy = static_cast<float>((refined.y() + 0.5) / dst.scale_y);
     ++stats.refined;
   }
-  if (stats.refined > 0) stats.mean_shift_px = shift_sum / stats.refined;
   return stats;
 }
 

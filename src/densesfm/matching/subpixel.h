@@ -16,9 +16,9 @@
 
 namespace densesfm {
 
+// The refinement resolution is the caller's choice (the images it passes;
+// matching.subpixel_max_image_size in the pipeline).
 struct SubpixelOptions {
-  // Longest side of the refinement resolution; images are never upsampled.
-  int max_image_size = 1600;
   // Window (2r+1)^2 in refinement pixels.
   int window_radius = 5;
   // A refined match may move at most this far from the matcher's, in pixels
@@ -54,7 +54,6 @@ struct SubpixelStats {
   int left_window = 0;   // window left the image or moved beyond max_shift_px;
   int aperture = 0;      // gradients along one direction only;
   int low_zncc = 0;      // correlation below min_zncc or below the start's.
-  double mean_shift_px = 0.0;  // Of the refined ones, in original pixels.
 };
 
 // Refines each match's position in the image that is not on its warp grid
