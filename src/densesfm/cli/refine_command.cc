@@ -107,7 +107,10 @@ void RunRefine(RefineArgs& args) {
                           {"num_observations_moved", it.refinement.num_observations_moved},
                           {"num_retriangulated", it.num_retriangulated},
                           {"ba_rounds", it.num_refiner_rounds},
-                          {"ba_seconds", it.bundle_adjustment_seconds}});
+                          {"ba_seconds", it.bundle_adjustment_seconds},
+                          {"polish_aligned", it.polish.num_aligned},
+                          {"polish_queries", it.polish.num_queries},
+                          {"polish_mean_shift_px", it.polish.mean_shift_px}});
   }
   const nlohmann::json json = {{"known_poses", options.known_poses},
                                {"feature_seconds", summary.feature_seconds},
@@ -173,6 +176,15 @@ void RegisterRefineCommand(CLI::App& app) {
   cmd->add_option("--max-inconsistency", o.refinement.max_track_inconsistency_px,
                   "Refined keypoints reprojecting farther (px) from the re-triangulated track "
                   "keep their xy (0: off)")
+      ->capture_default_str();
+  cmd->add_option("--photometric-polish", o.photometric_polish,
+                  "Align each query to its track's reference photometrically after matching")
+      ->capture_default_str();
+  cmd->add_option("--polish-max-shift", o.polish.max_shift_px,
+                  "Largest photometric move (px at the polish resolution)")
+      ->capture_default_str();
+  cmd->add_option("--polish-max-image-size", o.polish.max_image_size,
+                  "Polish on images downscaled to this longest side (px; 0: full size)")
       ->capture_default_str();
   cmd->callback([args] { RunRefine(*args); });
 }

@@ -70,15 +70,33 @@ bool LocalAffine(const cv::Mat& warp, cv::Size grid, cv::Size original, int i, i
     }
   }
   if (n < 5) return false;
+  return FitLocalAffine(std::vector<Eigen::Vector2d>(src, src + n),
+                        std::vector<Eigen::Vector2d>(dst, dst + n), affine);
+}
+
+}  // namespace
+
+void SubpixelOptions::Check() const {
+  DENSESFM_CHECK_OPTION("matching", window_radius >= 1 && window_radius <= 32);
+  DENSESFM_CHECK_OPTION("matching", max_shift_px > 0.0);
+  DENSESFM_CHECK_OPTION("matching", max_iterations >= 1);
+  DENSESFM_CHECK_OPTION("matching", min_zncc >= -1.0 && min_zncc <= 1.0);
+  DENSESFM_CHECK_OPTION("matching", min_eigen_ratio >= 0.0 && min_eigen_ratio <= 1.0);
+}
+
+bool FitLocalAffine(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst,
+                    Eigen::Matrix2d* affine) {
+  const size_t n = std::min(src.size(), dst.size());
+  if (n < 3) return false;
   Eigen::Vector2d mean_src = Eigen::Vector2d::Zero(), mean_dst = Eigen::Vector2d::Zero();
-  for (int k = 0; k < n; ++k) {
+  for (size_t k = 0; k < n; ++k) {
     mean_src += src[k];
     mean_dst += dst[k];
   }
-  mean_src /= n;
-  mean_dst /= n;
+  mean_src /= static_cast<double>(n);
+  mean_dst /= static_cast<double>(n);
   Eigen::Matrix2d ss = Eigen::Matrix2d::Zero(), ds = Eigen::Matrix2d::Zero();
-  for (int k = 0; k < n; ++k) {
+  for (size_t k = 0; k < n; ++k) {
     const Eigen::Vector2d p = src[k] - mean_src, q = dst[k] - mean_dst;
     ss += p * p.transpose();
     ds += q * p.transpose();
@@ -88,91 +106,75 @@ bool LocalAffine(const cv::Mat& warp, cv::Size grid, cv::Size original, int i, i
   return affine->determinant() > 0.0 && affine->allFinite();
 }
 
-struct Window {
-  std::vector<float> dx, dy;  // Offsets q_k in source refinement px.
-};
-
-// Per-match buffers, allocated once per pair: template, destination samples
-// and gradients, and the window's offsets in the destination.
-struct Scratch {
-  explicit Scratch(size_t n) : tmpl(n), value(n), gx(n), gy(n), ox(n), oy(n) {}
-  std::vector<float> tmpl, value, gx, gy, ox, oy;
-};
-
-Window MakeWindow(int radius) {
-  Window w;
-  for (int v = -radius; v <= radius; ++v) {
-    for (int u = -radius; u <= radius; ++u) {
-      w.dx.push_back(static_cast<float>(u));
-      w.dy.push_back(static_cast<float>(v));
+PatchAligner::PatchAligner(const SubpixelOptions& options) : options_(options) {
+  options_.Check();
+  const int r = options_.window_radius;
+  for (int v = -r; v <= r; ++v) {
+    for (int u = -r; u <= r; ++u) {
+      dx_.push_back(static_cast<float>(u));
+      dy_.push_back(static_cast<float>(v));
     }
   }
-  return w;
+  const size_t n = dx_.size();
+  tmpl_.resize(n);
+  value_.resize(n);
+  gx_.resize(n);
+  gy_.resize(n);
+  ox_.resize(n);
+  oy_.resize(n);
 }
 
-enum class Outcome { kRefined, kLeftWindow, kAperture, kLowZncc };
-
-// Lucas-Kanade for the translation t of x_dst = d + L q + t, with gain and
-// bias (I_dst * alpha + beta ~ T).
-Outcome RefineOne(const SubpixelImage& src, const SubpixelImage& dst, const Window& window,
-                  const SubpixelOptions& options, double max_shift, Eigen::Vector2f s,
-                  Eigen::Vector2f d, const Eigen::Matrix2f& L, Scratch* scratch,
-                  Eigen::Vector2f* refined) {
-  const size_t n = window.dx.size();
-  std::vector<float>& tmpl = scratch->tmpl;
-  std::vector<float>& value = scratch->value;
-  std::vector<float>& gx = scratch->gx;
-  std::vector<float>& gy = scratch->gy;
-  std::vector<float>& ox = scratch->ox;
-  std::vector<float>& oy = scratch->oy;
+PatchAligner::Outcome PatchAligner::Align(const SubpixelImage& src, const SubpixelImage& dst,
+                                          const Eigen::Vector2f& s, const Eigen::Vector2f& d,
+                                          const Eigen::Matrix2f& L, double max_shift,
+                                          Eigen::Vector2f* aligned) {
+  const size_t n = dx_.size();
   for (size_t k = 0; k < n; ++k) {
-    if (!Sample(src.grey, s.x() + window.dx[k], s.y() + window.dy[k], &tmpl[k])) {
-      return Outcome::kLeftWindow;
-    }
+    if (!Sample(src.grey, s.x() + dx_[k], s.y() + dy_[k], &tmpl_[k])) return Outcome::kLeftWindow;
   }
   // Offsets of the window in the destination, fixed by the affine map.
   for (size_t k = 0; k < n; ++k) {
-    ox[k] = L(0, 0) * window.dx[k] + L(0, 1) * window.dy[k];
-    oy[k] = L(1, 0) * window.dx[k] + L(1, 1) * window.dy[k];
+    ox_[k] = L(0, 0) * dx_[k] + L(0, 1) * dy_[k];
+    oy_[k] = L(1, 0) * dx_[k] + L(1, 1) * dy_[k];
   }
   auto sample_at = [&](const Eigen::Vector2f& c, bool gradients) {
     for (size_t k = 0; k < n; ++k) {
-      const float x = c.x() + ox[k], y = c.y() + oy[k];
-      if (!Sample(dst.grey, x, y, &value[k])) return false;
+      const float x = c.x() + ox_[k], y = c.y() + oy_[k];
+      if (!Sample(dst.grey, x, y, &value_[k])) return false;
       if (gradients) {
-        Sample(dst.grad_x, x, y, &gx[k]);
-        Sample(dst.grad_y, x, y, &gy[k]);
+        Sample(dst.grad_x, x, y, &gx_[k]);
+        Sample(dst.grad_y, x, y, &gy_[k]);
       }
     }
     return true;
   };
   if (!sample_at(d, false)) return Outcome::kLeftWindow;
-  const double zncc_start = Zncc(tmpl, value);
+  const double zncc_start = Zncc(tmpl_, value_);
 
   double mean_t = 0, mean_v = 0;
   for (size_t k = 0; k < n; ++k) {
-    mean_t += tmpl[k];
-    mean_v += value[k];
+    mean_t += tmpl_[k];
+    mean_v += value_[k];
   }
   mean_t /= n;
   mean_v /= n;
   double var_t = 0, var_v = 0;
   for (size_t k = 0; k < n; ++k) {
-    var_t += (tmpl[k] - mean_t) * (tmpl[k] - mean_t);
-    var_v += (value[k] - mean_v) * (value[k] - mean_v);
+    var_t += (tmpl_[k] - mean_t) * (tmpl_[k] - mean_t);
+    var_v += (value_[k] - mean_v) * (value_[k] - mean_v);
   }
   if (var_t <= 1e-10 || var_v <= 1e-10) return Outcome::kAperture;
   double alpha = std::sqrt(var_t / var_v), beta = mean_t - alpha * mean_v;
 
   Eigen::Vector2f c = d;
   Eigen::Matrix2d gradient_matrix = Eigen::Matrix2d::Zero();
-  for (int it = 0; it < options.max_iterations; ++it) {
+  for (int it = 0; it < options_.max_iterations; ++it) {
     if (!sample_at(c, true)) return Outcome::kLeftWindow;
     Eigen::Matrix4d h = Eigen::Matrix4d::Zero();
     Eigen::Vector4d g = Eigen::Vector4d::Zero();
     for (size_t k = 0; k < n; ++k) {
-      const Eigen::Vector4d j(alpha * gx[k], alpha * gy[k], value[k], 1.0);
-      const double r = alpha * value[k] + beta - tmpl[k];
+      const Eigen::Vector4d j(alpha * gx_[k], alpha * gy_[k], value_[k], 1.0);
+      const double r = alpha * value_[k] + beta - tmpl_[k];
       h.selfadjointView<Eigen::Lower>().rankUpdate(j);
       g += j * r;
     }
@@ -188,22 +190,12 @@ Outcome RefineOne(const SubpixelImage& src, const SubpixelImage& dst, const Wind
   }
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eigen(gradient_matrix);
   const Eigen::Vector2d ev = eigen.eigenvalues();
-  if (!(ev[1] > 0.0) || ev[0] < options.min_eigen_ratio * ev[1]) return Outcome::kAperture;
+  if (!(ev[1] > 0.0) || ev[0] < options_.min_eigen_ratio * ev[1]) return Outcome::kAperture;
   if (!sample_at(c, false)) return Outcome::kLeftWindow;
-  const double zncc_end = Zncc(tmpl, value);
-  if (zncc_end < options.min_zncc || zncc_end < zncc_start) return Outcome::kLowZncc;
-  *refined = c;
-  return Outcome::kRefined;
-}
-
-}  // namespace
-
-void SubpixelOptions::Check() const {
-  DENSESFM_CHECK_OPTION("matching", window_radius >= 1 && window_radius <= 32);
-  DENSESFM_CHECK_OPTION("matching", max_shift_px > 0.0);
-  DENSESFM_CHECK_OPTION("matching", max_iterations >= 1);
-  DENSESFM_CHECK_OPTION("matching", min_zncc >= -1.0 && min_zncc <= 1.0);
-  DENSESFM_CHECK_OPTION("matching", min_eigen_ratio >= 0.0 && min_eigen_ratio <= 1.0);
+  const double zncc_end = Zncc(tmpl_, value_);
+  if (zncc_end < options_.min_zncc || zncc_end < zncc_start) return Outcome::kLowZncc;
+  *aligned = c;
+  return Outcome::kAligned;
 }
 
 SubpixelImage MakeSubpixelImage(const cv::Mat& image, cv::Size original) {
@@ -232,8 +224,7 @@ SubpixelStats RefineMatchesSubpixel(const DenseWarp& warp, const SubpixelImage& 
   options.Check();
   SubpixelStats stats;
   if (!warp.ok()) return stats;
-  const Window window = MakeWindow(options.window_radius);
-  Scratch scratch(window.dx.size());
+  PatchAligner aligner(options);
   for (PointMatch& m : *matches) {
     int i = 0, j = 0;
     bool a_on_grid = OnGrid(m.xa, m.ya, warp.grid_a, warp.original_a, &i, &j);
@@ -269,9 +260,9 @@ SubpixelStats RefineMatchesSubpixel(const DenseWarp& warp, const SubpixelImage& 
     const double max_shift =
         options.max_shift_px * match_pixel * std::max(dst.scale_x, dst.scale_y);
     Eigen::Vector2f refined;
-    const Outcome outcome = RefineOne(src, dst, window, options, max_shift, s, d, L, &scratch,
-                                      &refined);
-    if (outcome != Outcome::kRefined) {
+    using Outcome = PatchAligner::Outcome;
+    const Outcome outcome = aligner.Align(src, dst, s, d, L, max_shift, &refined);
+    if (outcome != Outcome::kAligned) {
       ++stats.kept;
       ++(outcome == Outcome::kLeftWindow ? stats.left_window
          : outcome == Outcome::kAperture ? stats.aperture

@@ -9,6 +9,7 @@
 
 #include <vector>
 
+#include <Eigen/Core>
 #include <opencv2/core.hpp>
 
 #include "densesfm/matching/dense_matcher.h"
@@ -46,6 +47,31 @@ struct SubpixelImage {
 // image: 8-bit grey/BGR already at the refinement resolution; original: the
 // size the match coordinates live in.
 SubpixelImage MakeSubpixelImage(const cv::Mat& image, cv::Size original);
+
+// Lucas-Kanade alignment of one window: the translation t of
+// x_dst = d + L q + t (q the window offsets around s in src, refinement index
+// coordinates with pixel centres at integers) with a gain/bias model. Shared
+// by the pairwise match refinement and the track refinement's photometric
+// polish. Not thread-safe (scratch buffers): one per thread.
+class PatchAligner {
+ public:
+  enum class Outcome { kAligned, kLeftWindow, kAperture, kLowZncc };
+  explicit PatchAligner(const SubpixelOptions& options);
+  // max_shift: largest |t| in dst refinement px. On kAligned, *aligned = d + t.
+  Outcome Align(const SubpixelImage& src, const SubpixelImage& dst, const Eigen::Vector2f& s,
+                const Eigen::Vector2f& d, const Eigen::Matrix2f& L, double max_shift,
+                Eigen::Vector2f* aligned);
+
+ private:
+  SubpixelOptions options_;
+  std::vector<float> dx_, dy_;  // Window offsets in src refinement px.
+  std::vector<float> tmpl_, value_, gx_, gy_, ox_, oy_;
+};
+
+// Least-squares affine map dst ~ A src + b of point correspondences (centred);
+// false with fewer than 3 points, a degenerate spread or a folding map.
+bool FitLocalAffine(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst,
+                    Eigen::Matrix2d* affine);
 
 struct SubpixelStats {
   int refined = 0;  // Moved to the refined position.

@@ -220,8 +220,23 @@ void Visit(V& v, TrackRefinementOptions& o) {
 }
 
 template <typename V>
+void Visit(V& v, PhotometricPolishOptions& o) {
+  v("max_image_size", o.max_image_size);
+  v("window_radius", o.alignment.window_radius);
+  v("min_zncc", o.alignment.min_zncc);
+  v("min_eigen_ratio", o.alignment.min_eigen_ratio);
+  v("max_shift_px", o.max_shift_px);
+  v("num_neighbours", o.num_neighbours);
+  v("neighbour_radius_px", o.neighbour_radius_px);
+  v("min_neighbours", o.min_neighbours);
+  v("max_affine_residual_px", o.max_affine_residual_px);
+}
+
+template <typename V>
 void Visit(V& v, IterativeRefinementOptions& o) {
   v.Nested("track_refinement", o.refinement);
+  v("photometric_polish", o.photometric_polish);
+  v.Nested("polish", o.polish);
   v("num_iterations", o.num_iterations);
   v("search_windows", o.search_windows);
   v("reference_windows", o.reference_windows);
@@ -393,6 +408,7 @@ void PipelineConfig::Propagate() {
   initial_sfm.ba.num_threads = threads;
   initial_sfm.matching_max_image_size = matching.max_image_size;
   refinement.refinement.num_threads = threads;
+  refinement.polish.num_threads = threads;
   refinement.bundle_adjustment.num_threads = threads;
   gaussians.seed = seed;
 }

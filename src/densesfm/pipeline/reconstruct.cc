@@ -403,6 +403,13 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
     stats["retriangulated_points"] = it.num_retriangulated;
     stats["refiner_rounds"] = it.num_refiner_rounds;
     stats["bundle_adjustment_seconds"] = it.bundle_adjustment_seconds;
+    if (one.photometric_polish) {
+      const PhotometricPolishStats& p = it.polish;
+      stats["polish"] = {{"queries", p.num_queries},       {"aligned", p.num_aligned},
+                         {"no_affine", p.num_no_affine},   {"left_window", p.num_left_window},
+                         {"aperture", p.num_aperture},     {"low_zncc", p.num_low_zncc},
+                         {"mean_shift_px", p.mean_shift_px}, {"seconds", p.seconds}};
+    }
     spdlog::info("{}", it.Report());
   }
   if (!s.bundle_adjustment.empty()) {

@@ -1,7 +1,8 @@
 densesfm_add_library(NAME densesfm_refinement
   SRCS feature_map.cc gp_solve.cc kernel_matcher.cc track_refinement.cc refinement_loop.cc
-  PUBLIC_DEPS densesfm_scene densesfm_ba densesfm_sfm Eigen3::Eigen ${OpenCV_LIBS}
-  PRIVATE_DEPS OpenMP::OpenMP_CXX)
+       photometric_polish.cc
+  PUBLIC_DEPS densesfm_scene densesfm_ba densesfm_sfm densesfm_matching Eigen3::Eigen ${OpenCV_LIBS}
+  PRIVATE_DEPS OpenMP::OpenMP_CXX nanoflann::nanoflann)
 # The GP solve (three quarters of the matcher's time) also gets an AVX2/FMA
 # build, chosen at run time; see gp_solve.h.
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
@@ -12,4 +13,5 @@ endif()
 
 densesfm_add_test(NAME refinement_test
   SRCS feature_map_test.cc kernel_matcher_test.cc track_refinement_test.cc refinement_loop_test.cc
+       photometric_polish_test.cc
   DEPS densesfm_refinement densesfm_synth OpenMP::OpenMP_CXX)

@@ -38,7 +38,9 @@ BundleAdjustmentOptions IterativeRefinementOptions::DefaultBundleAdjustment() {
   // the other points against them made the two refinement BAs on
   // fountain-P11 (2.05 M observations, GT intrinsics) 2.6x faster (486 ->
   // 190 s) for AUC@1/3 93.70/97.90 instead of 93.76/97.92 (docs/BENCHMARKS.md).
-  options.max_problem_observations = 500000;
+  // 0.2 M: Herz-Jesus (GT intrinsics, 0.91 M observations) refines in 37
+  // instead of 61 s of BA, AUC@1 94.98 against 94.91 (tenth session).
+  options.max_problem_observations = 200000;
   return options;
 }
 
@@ -81,6 +83,7 @@ void IterativeRefinementOptions::Check() const {
     DENSESFM_CHECK_OPTION("iterative refinement", FilterThresholdForIteration(i) > 0.0);
   }
   if (run_bundle_adjustment) bundle_adjustment.Check();
+  if (photometric_polish) polish.Check();
 }
 
 LoopStatistics ComputeLoopStatistics(const Reconstruction& reconstruction) {
@@ -156,9 +159,13 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
       summary.feature_bytes = std::max(summary.feature_bytes, r.feature_bytes);
       spdlog::info("refinement: feature maps ({:.1f} MB) computed in {:.2f} s",
                    static_cast<double>(r.feature_bytes) / 1e6, r.feature_seconds);
-      if (options.retriangulate) {
-        iteration.num_retriangulated = RetriangulatePoints(reconstruction);
-      }
+    }
+    if (options.photometric_polish) {
+      iteration.polish = PolishTracks(options.polish, loader, reconstruction);
+      spdlog::info("refinement iteration {}: {}", i + 1, iteration.polish.Report());
+    }
+    if ((options.refine_tracks || options.photometric_polish) && options.retriangulate) {
+      iteration.num_retriangulated = RetriangulatePoints(reconstruction);
     }
     summary.refinement.push_back(iteration.refinement);
     if (options.run_bundle_adjustment) {

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "densesfm/ba/bundle_adjustment.h"
+#include "densesfm/refinement/photometric_polish.h"
 #include "densesfm/refinement/track_refinement.h"
 
 namespace densesfm {
@@ -30,6 +31,10 @@ struct IterativeRefinementOptions {
   // false skips the keypoint matching (BA + filter only: the "no refinement"
   // ablation of paper Tab. 3).
   bool refine_tracks = true;
+  // After the matcher, align each query photometrically to the track's
+  // reference (photometric_polish.h); also without refine_tracks.
+  bool photometric_polish = false;
+  PhotometricPolishOptions polish;
   bool run_bundle_adjustment = true;
   // Triangulation task: poses and intrinsics stay fixed, only points move.
   bool known_poses = false;
@@ -64,6 +69,7 @@ LoopStatistics ComputeLoopStatistics(const Reconstruction& reconstruction);
 
 struct IterationSummary {
   TrackRefinementStats refinement;
+  PhotometricPolishStats polish;  // Empty when the polish is off.
   size_t num_retriangulated = 0;  // Points whose DLT position was kept.
   int num_refiner_rounds = 0;
   double bundle_adjustment_seconds = 0.0;  // All rounds.

@@ -93,6 +93,40 @@ TEST(RefinementLoop, RefineThenBundleAdjustBeatsBundleAdjustmentAlone) {
   EXPECT_GT(refined.Points3D().size(), 100u);
 }
 
+TEST(RefinementLoop, PhotometricPolishAloneRefinesAndReports) {
+  const SyntheticScene scene = GenerateSyntheticScene(refinement_test::SceneOptions(5));
+  const std::vector<cv::Mat> images = refinement_test::ImagesById(scene);
+  const Reconstruction gt = refinement_test::MakeGtTracks(scene, 1500, 3, 5, 31);
+  Reconstruction noisy = gt;
+  refinement_test::PerturbKeypoints(0.7, 32, &noisy);
+  IterativeRefinementOptions options;
+  options.known_poses = true;
+  options.num_iterations = 1;
+  options.refine_tracks = false;
+  options.photometric_polish = true;
+  options.polish.max_affine_residual_px = 3.0;  // Neighbours carry the same noise.
+  options.bundle_adjustment.num_threads = 2;
+  Reconstruction baseline = noisy;
+  RunBundleAdjustment(options.BundleAdjustmentForIteration(0), &baseline);
+  Reconstruction polished = noisy;
+  const IterativeRefinementSummary summary = RunIterativeRefinement(
+      options, [&](image_t id) { return images.at(id); }, &polished);
+  ASSERT_EQ(summary.iterations.size(), 1u);
+  const PhotometricPolishStats& polish = summary.iterations[0].polish;
+  EXPECT_GT(polish.num_aligned, polish.num_queries / 2);
+  EXPECT_GT(polish.mean_shift_px, 0.3);
+  EXPECT_GT(summary.iterations[0].num_retriangulated, 0u);
+  EXPECT_EQ(summary.feature_bytes, 0u);  // No feature maps without the matcher.
+  const double baseline_distance = MeanSurfaceDistance(scene, baseline);
+  const double polished_distance = MeanSurfaceDistance(scene, polished);
+  std::printf("BA only: reprojection %.3f px, surface distance %.4f; polish+BA: %.3f px, %.4f\n",
+              baseline.ComputeMeanReprojectionError(), baseline_distance,
+              polished.ComputeMeanReprojectionError(), polished_distance);
+  // The references keep their noise, so the error drops by less than with the matcher.
+  EXPECT_LT(polished.ComputeMeanReprojectionError(), 0.7 * baseline.ComputeMeanReprojectionError());
+  EXPECT_LT(polished_distance, baseline_distance);
+}
+
 TEST(RefinementLoop, RetriangulationRecoversPointsFromExactKeypoints) {
   const SyntheticScene scene = GenerateSyntheticScene(refinement_test::SceneOptions());
   const Reconstruction gt = refinement_test::MakeGtTracks(scene, 30, 3, 5, 4);
