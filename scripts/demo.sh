@@ -3,11 +3,12 @@
 # views in data/pavilion-chair-sample (CC-BY 2.0) with `densesfm reconstruct`,
 # imports their ground-truth cameras and scores the estimated poses.
 #
-# To stay within about ten minutes on two idle cores the demo trains the
-# Gaussians for 2000 instead of the paper's 6000 iterations (densification
-# schedule scaled to match); the images are 640x360, so --max-image-size 640
-# matches them at full resolution. Everything else is the paper's default.
-# Set DEMO_FULL=1 for the full schedule.
+# Like bench/compare_colmap.sh it trains the Gaussians for 600 instead of the
+# paper's 6000 iterations (bench/compare_config.json, densification schedule
+# scaled to match; the visibility comes mostly from the fixed SfM Gaussians,
+# docs/BENCHMARKS.md); the images are 640x360, so --max-image-size 640 matches
+# them at full resolution. Everything else is the paper's default. Set
+# DEMO_FULL=1 for the full schedule.
 set -euo pipefail
 densesfm="${1:-build/densesfm}"
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -18,12 +19,7 @@ mkdir -p "$out"
 
 config=()
 if [ -z "${DEMO_FULL:-}" ]; then
-  cat >"$out/demo-config.json" <<'JSON'
-{"gaussians": {"num_iterations": 2000, "position_lr_max_steps": 2000,
-               "densify_from": 500, "densify_until": 1700, "densify_interval": 200,
-               "proximity_until": 1700, "opacity_reset_start": 1001}}
-JSON
-  config=(--config "$out/demo-config.json")
+  config=(--config "$root/bench/compare_config.json")
 fi
 
 echo "== Reconstructing $sample/images"
