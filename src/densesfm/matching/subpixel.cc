@@ -85,7 +85,7 @@ void SubpixelOptions::Check() const {
 }
 
 bool FitLocalAffine(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst,
-                    Eigen::Matrix2d* affine) {
+                    Eigen::Matrix2d* affine, double* rms_residual) {
   const size_t n = std::min(src.size(), dst.size());
   if (n < 3) return false;
   Eigen::Vector2d mean_src = Eigen::Vector2d::Zero(), mean_dst = Eigen::Vector2d::Zero();
@@ -103,7 +103,15 @@ bool FitLocalAffine(const std::vector<Eigen::Vector2d>& src, const std::vector<E
   }
   if (std::abs(ss.determinant()) < 1e-9) return false;
   *affine = ds * ss.inverse();
-  return affine->determinant() > 0.0 && affine->allFinite();
+  if (!(affine->determinant() > 0.0 && affine->allFinite())) return false;
+  if (rms_residual != nullptr) {
+    double sq = 0.0;
+    for (size_t k = 0; k < n; ++k) {
+      sq += (*affine * (src[k] - mean_src) + mean_dst - dst[k]).squaredNorm();
+    }
+    *rms_residual = std::sqrt(sq / static_cast<double>(n));
+  }
+  return true;
 }
 
 PatchAligner::PatchAligner(const SubpixelOptions& options) : options_(options) {

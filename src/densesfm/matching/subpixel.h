@@ -70,8 +70,9 @@ class PatchAligner {
 
 // Least-squares affine map dst ~ A src + b of point correspondences (centred);
 // false with fewer than 3 points, a degenerate spread or a folding map.
+// rms_residual, when given, receives the fit's RMS residual in dst units.
 bool FitLocalAffine(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst,
-                    Eigen::Matrix2d* affine);
+                    Eigen::Matrix2d* affine, double* rms_residual = nullptr);
 
 struct SubpixelStats {
   int refined = 0;  // Moved to the refined position.

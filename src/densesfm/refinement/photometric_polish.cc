@@ -5,16 +5,14 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <exception>
 #include <memory>
-#include <mutex>
 #include <unordered_map>
 #include <vector>
 
 #include <fmt/format.h>
 #include <nanoflann.hpp>
-#include <opencv2/imgproc.hpp>
 
+#include "densesfm/matching/epipm.h"
 #include "densesfm/util/error.h"
 
 namespace densesfm {
@@ -101,42 +99,17 @@ PhotometricPolishStats PolishTracks(const PhotometricPolishOptions& options,
     if (!entry.observed.xy.empty()) image_ids.push_back(image_id);
   }
   std::sort(image_ids.begin(), image_ids.end());
-  std::mutex loader_mutex;
-  std::exception_ptr failure;
-#pragma omp parallel for schedule(dynamic, 1) num_threads(num_threads)
-  for (size_t k = 0; k < image_ids.size(); ++k) {
-    try {
-      const Image& image = model.GetImage(image_ids[k]);
-      const Camera& camera = model.CameraOf(image);
-      cv::Mat pixels;
-      {
-        const std::lock_guard<std::mutex> lock(loader_mutex);
-        pixels = loader(image.image_id);
-      }
-      if (pixels.empty()) {
-        ThrowError("photometric polish: no image for '{}' (id {})", image.name, image.image_id);
-      }
-      if (pixels.cols != static_cast<int>(camera.width) ||
-          pixels.rows != static_cast<int>(camera.height)) {
-        ThrowError("photometric polish: image '{}' is {}x{} but its camera is {}x{}", image.name,
-                   pixels.cols, pixels.rows, camera.width, camera.height);
-      }
-      const cv::Size original(pixels.cols, pixels.rows);
-      const int longest = std::max(pixels.cols, pixels.rows);
-      if (options.max_image_size > 0 && longest > options.max_image_size) {
-        const double f = static_cast<double>(options.max_image_size) / longest;
-        cv::resize(pixels, pixels, cv::Size(), f, f, cv::INTER_AREA);
-      }
-      PolishImage& entry = images.at(image.image_id);
-      entry.pixels = MakeSubpixelImage(pixels, original);
-      entry.tree = std::make_unique<KdTree2>(2, entry.observed,
-                                             nanoflann::KDTreeSingleIndexAdaptorParams(16));
-    } catch (...) {
-      const std::lock_guard<std::mutex> lock(loader_mutex);
-      if (!failure) failure = std::current_exception();
-    }
-  }
-  if (failure) std::rethrow_exception(failure);
+  ForEachLoadedImage(
+      loader, model, image_ids, num_threads, "photometric polish",
+      [&](size_t, const Image& image, const cv::Mat& pixels) {
+        const cv::Size original(pixels.cols, pixels.rows);
+        PolishImage& entry = images.at(image.image_id);
+        entry.pixels = MakeSubpixelImage(
+            options.max_image_size > 0 ? ResizeForMatching(pixels, options.max_image_size) : pixels,
+            original);
+        entry.tree = std::make_unique<KdTree2>(2, entry.observed,
+                                               nanoflann::KDTreeSingleIndexAdaptorParams(16));
+      });
 
   std::vector<point3D_t> point_ids;
   for (const auto& [point_id, point] : model.Points3D()) {
@@ -187,24 +160,10 @@ PhotometricPolishStats PolishTracks(const PhotometricPolishOptions& options,
           dst.push_back(other_xy);
         }
         Eigen::Matrix2d affine;
-        bool ok = static_cast<int>(src.size()) >= options.min_neighbours &&
-                  FitLocalAffine(src, dst, &affine);
-        if (ok) {
-          // RMS residual of the fit, in query alignment px.
-          Eigen::Vector2d ms = Eigen::Vector2d::Zero(), md = Eigen::Vector2d::Zero();
-          for (size_t n = 0; n < src.size(); ++n) {
-            ms += src[n];
-            md += dst[n];
-          }
-          ms /= static_cast<double>(src.size());
-          md /= static_cast<double>(src.size());
-          double sq = 0.0;
-          for (size_t n = 0; n < src.size(); ++n) {
-            sq += (affine * (src[n] - ms) + md - dst[n]).squaredNorm();
-          }
-          const double rms = std::sqrt(sq / static_cast<double>(src.size())) * query.pixels.scale_x;
-          ok = rms <= options.max_affine_residual_px;
-        }
+        double rms = 0.0;  // Query image px.
+        const bool ok = static_cast<int>(src.size()) >= options.min_neighbours &&
+                        FitLocalAffine(src, dst, &affine, &rms) &&
+                        rms * query.pixels.scale_x <= options.max_affine_residual_px;
         if (!ok) {
           ++local.num_no_affine;
           continue;

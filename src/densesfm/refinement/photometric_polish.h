@@ -21,7 +21,9 @@ struct PhotometricPolishOptions {
   // Images are aligned downscaled to this longest side (0: full size), the
   // resolution of the pairwise sub-pixel refinement.
   int max_image_size = 1600;
-  SubpixelOptions alignment;  // Window, iterations, ZNCC and aperture gates.
+  // Window, iterations, ZNCC and aperture gates (its max_shift_px, in
+  // matching pixels, is the pairwise refinement's; the polish uses the one below).
+  SubpixelOptions alignment;
   // Largest move of a query, in pixels of the alignment resolution.
   double max_shift_px = 2.0;
   // The local affine map: nearest observations of other tracks in the

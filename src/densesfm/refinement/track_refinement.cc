@@ -109,14 +109,10 @@ std::string TrackRefinementStats::Report() const {
       match_seconds, TracksPerSecond());
 }
 
-FeatureMapSet ComputeFeatureMaps(const FeatureMapOptions& options, const ImageLoader& loader,
-                                 const Reconstruction& reconstruction, int num_threads) {
-  options.Check();
-  std::vector<image_t> image_ids;
-  for (const auto& [image_id, image] : reconstruction.Images()) {
-    if (image.NumPoints3D() > 0) image_ids.push_back(image_id);
-  }
-  std::vector<FeatureMap> maps(image_ids.size());
+void ForEachLoadedImage(const ImageLoader& loader, const Reconstruction& reconstruction,
+                        const std::vector<image_t>& image_ids, int num_threads,
+                        std::string_view what,
+                        const std::function<void(size_t, const Image&, const cv::Mat&)>& use) {
   std::exception_ptr failure;
   std::mutex mutex;
 #pragma omp parallel for schedule(dynamic, 1) num_threads(ThreadCount(num_threads))
@@ -131,20 +127,34 @@ FeatureMapSet ComputeFeatureMaps(const FeatureMapOptions& options, const ImageLo
         pixels = loader(image.image_id);
       }
       if (pixels.empty()) {
-        ThrowError("refinement: no image for '{}' (id {})", image.name, image.image_id);
+        ThrowError("{}: no image for '{}' (id {})", what, image.name, image.image_id);
       }
       if (static_cast<uint64_t>(pixels.cols) != camera.width ||
           static_cast<uint64_t>(pixels.rows) != camera.height) {
-        ThrowError("refinement: image '{}' is {}x{} but its camera is {}x{}", image.name,
+        ThrowError("{}: image '{}' is {}x{} but its camera is {}x{}", what, image.name,
                    pixels.cols, pixels.rows, camera.width, camera.height);
       }
-      maps[k] = ComputeFeatureMap(options, pixels);
+      use(k, image, pixels);
     } catch (...) {
       const std::lock_guard<std::mutex> lock(mutex);
       if (!failure) failure = std::current_exception();
     }
   }
   if (failure) std::rethrow_exception(failure);
+}
+
+FeatureMapSet ComputeFeatureMaps(const FeatureMapOptions& options, const ImageLoader& loader,
+                                 const Reconstruction& reconstruction, int num_threads) {
+  options.Check();
+  std::vector<image_t> image_ids;
+  for (const auto& [image_id, image] : reconstruction.Images()) {
+    if (image.NumPoints3D() > 0) image_ids.push_back(image_id);
+  }
+  std::vector<FeatureMap> maps(image_ids.size());
+  ForEachLoadedImage(loader, reconstruction, image_ids, num_threads, "refinement",
+                     [&](size_t k, const Image&, const cv::Mat& pixels) {
+                       maps[k] = ComputeFeatureMap(options, pixels);
+                     });
   FeatureMapSet result;
   for (size_t k = 0; k < image_ids.size(); ++k) result.emplace(image_ids[k], std::move(maps[k]));
   return result;

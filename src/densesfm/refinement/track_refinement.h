@@ -7,6 +7,7 @@
 #include <cstddef>
 #include <functional>
 #include <string>
+#include <string_view>
 #include <unordered_map>
 #include <vector>
 
@@ -79,6 +80,15 @@ struct ObservationRefinement {
 using ImageLoader = std::function<cv::Mat(image_t)>;
 using RefinementProgress = std::function<void(size_t done, size_t total)>;
 using FeatureMapSet = std::unordered_map<image_t, FeatureMap>;
+
+// Loads image_ids[k] (the loader called one at a time) and calls
+// use(k, image, pixels) for each, in parallel. Throws Error starting with
+// `what` when the loader returns an empty image or one whose size differs from
+// the camera's; the first failure of any call is rethrown.
+void ForEachLoadedImage(const ImageLoader& loader, const Reconstruction& reconstruction,
+                        const std::vector<image_t>& image_ids, int num_threads,
+                        std::string_view what,
+                        const std::function<void(size_t, const Image&, const cv::Mat&)>& use);
 
 // Feature maps of every image that observes a 3D point, in parallel. Throws
 // Error when the loader returns an empty image or one whose size differs from
