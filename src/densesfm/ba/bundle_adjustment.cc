@@ -228,8 +228,9 @@ std::string BundleAdjustmentSummary::Report() const {
       linear_solver,
       num_point_problems == 0
           ? std::string()
-          : fmt::format(", split: cameras with {} points, then {} points-only problems",
-                        num_joint_points, num_point_problems),
+          : fmt::format(", split: cameras with {} points, then {} points-only problems "
+                        "({:.3f} s)",
+                        num_joint_points, num_point_problems, points_only_seconds),
       filter.num_observations_removed, filter.num_points_removed, termination);
 }
 
@@ -492,6 +493,7 @@ void MergePointProblem(const BundleAdjustmentSummary& part, BundleAdjustmentSumm
   whole->initial_cost += part.initial_cost;
   whole->final_cost += part.final_cost;
   whole->solve_seconds += part.solve_seconds;
+  whole->points_only_seconds += part.solve_seconds;
   whole->converged = whole->converged && part.converged;
   ++whole->num_point_problems;
 }

@@ -103,6 +103,7 @@ struct BundleAdjustmentSummary {
   // Costs, residuals and solve time then sum over all problems.
   size_t num_joint_points = 0;
   int num_point_problems = 0;
+  double points_only_seconds = 0.0;  // Part of solve_seconds.
   FilterSummary filter;
 
   std::string Report() const;  // One line for the log.

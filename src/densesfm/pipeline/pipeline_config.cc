@@ -262,12 +262,26 @@ void Visit(V& v, ImageRegistrationOptions& o) {
 }
 
 template <typename V>
+void Visit(V& v, SparseRescueOptions& o) {
+  v("neighbour_radius_fraction", o.neighbour_radius_fraction);
+  v("min_neighbours", o.min_neighbours);
+  v("max_depth_spread", o.max_depth_spread);
+  v("max_error_px", o.max_error_px);
+  v("max_observation_error_px", o.max_observation_error_px);
+  v("min_num_inliers", o.min_num_inliers);
+  v("min_inlier_ratio", o.min_inlier_ratio);
+  v("ransac_iterations", o.ransac_iterations);
+}
+
+template <typename V>
 void Visit(V& v, PipelineConfig& o) {
   v("threads", o.num_threads);
   v("seed", o.seed);
   v("skip_extension", o.skip_extension);
   v.Nested("matching", o.matching);
   v.Nested("initial_sfm", o.initial_sfm);
+  v("rescue_images", o.rescue_images);
+  v.Nested("rescue", o.rescue);
   v.Nested("gaussians", o.gaussians);
   v.Nested("extension", o.extension);
   v.Nested("refinement", o.refinement);
@@ -423,6 +437,7 @@ void PipelineConfig::Check() const {
   copy.extension.Check();
   copy.refinement.Check();
   copy.reregistration.Check();
+  copy.rescue.Check();
 }
 
 nlohmann::json PipelineConfigToJson(const PipelineConfig& config) {

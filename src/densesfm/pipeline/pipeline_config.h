@@ -13,6 +13,7 @@
 
 #include "densesfm/matching/matching_options.h"
 #include "densesfm/pipeline/initial_sfm.h"
+#include "densesfm/pipeline/sparse_rescue.h"
 #include "densesfm/refinement/refinement_loop.h"
 #include "densesfm/sfm/image_registration.h"
 #include "densesfm/splatting/track_extension.h"
@@ -23,6 +24,10 @@ namespace densesfm {
 struct PipelineConfig {
   MatchingOptions matching;
   InitialSfmOptions initial_sfm;
+  // Unknown-pose runs: images the mapper left out are registered by PnP on
+  // lifted SIFT matches before the track extension (SparseRescueOptions).
+  bool rescue_images = true;
+  SparseRescueOptions rescue;
   GaussianTrainerOptions gaussians;
   TrackExtensionOptions extension;
   IterativeRefinementOptions refinement;

@@ -242,7 +242,8 @@ json RunMatchingStage(const ReconstructOptions& options, const PipelineConfig& c
 }
 
 json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& config,
-                     const fs::path& matches_dir, const Stage& stage) {
+                     const std::vector<ListedImage>& images, const fs::path& matches_dir,
+                     const Stage& stage) {
   spdlog::info("stage initial: {} mode", options.known_poses.empty() ? "unknown-pose" : "known-pose");
   StageClock clock;
   std::optional<Reconstruction> known;
@@ -256,13 +257,31 @@ json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& co
   RemoveAll(work);
   InitialSfmOptions sfm_options = config.initial_sfm;
   if (known) sfm_options.fix_intrinsics = false;
-  const InitialSfmResult result =
-      RunInitialSfm(sfm_options, options.image_dir, matches, known, work);
+  InitialSfmResult result = RunInitialSfm(sfm_options, options.image_dir, matches, known, work);
+  InitialSfmSummary& s = result.summary;
+  json rescue;
+  if (!known && config.rescue_images && !s.unregistered_images.empty()) {
+    const SparseRescueSummary r = RescueUnregisteredImages(config.rescue, config.matching,
+                                                           options.image_dir, images, &result.model);
+    spdlog::info("{}", r.Report());
+    rescue = {{"candidates", r.num_candidates},
+              {"registered", r.registered},
+              {"failed", r.failed},
+              {"points_added", r.num_points_added},
+              {"seconds", r.seconds}};
+    std::erase_if(s.unregistered_images, [&](const std::string& name) {
+      return result.model.FindImageWithName(name) != nullptr;
+    });
+    s.num_registered_images = result.model.Images().size();
+    s.num_points = result.model.Points3D().size();
+    s.num_observations = result.model.NumObservations();
+    s.mean_track_length = result.model.MeanTrackLength();
+    s.mean_reprojection_error = result.model.ComputeMeanReprojectionError();
+  }
   const fs::path temp = stage.BeginTemp();
   WriteColmapModel(result.model, temp / "model", ModelFormat::kBinary);
   WriteColmapModel(result.coarse_model, temp / "coarse", ModelFormat::kBinary);
   if (fs::exists(work / "colmap.log")) fs::copy_file(work / "colmap.log", temp / "colmap.log");
-  const InitialSfmSummary& s = result.summary;
   json stats = {{"known_poses", s.known_poses},
                 {"input_images", s.num_input_images},
                 {"pairs", s.num_pairs},
@@ -282,6 +301,7 @@ json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& co
                 {"mapping_seconds", s.timings.mapping_seconds},
                 {"mapping_first_pass_registered", s.mapping_first_pass_registered},
                 {"mapping_fixed_intrinsics_retry", s.mapping_fixed_intrinsics_retry}};
+  if (!rescue.is_null()) stats["rescue"] = std::move(rescue);
   const json info = clock.Finish(std::move(stats));
   stage.Commit(info);
   RemoveAll(work);
@@ -586,7 +606,7 @@ ReconstructResult RunReconstruct(const ReconstructOptions& options) {
   if (initial_stage.Done()) {
     reuse(initial_stage);
   } else {
-    record(initial_stage, RunInitialStage(options, config, matches_stage.dir(), initial_stage),
+    record(initial_stage, RunInitialStage(options, config, listing.images, matches_stage.dir(), initial_stage),
            false);
   }
   // Each later stage starts from the bytes of the previous stage folder.

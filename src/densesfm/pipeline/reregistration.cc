@@ -34,21 +34,29 @@ camera_t CameraFor(const ListedImage& image, const Reconstruction& model) {
 
 }  // namespace
 
-ImageRegistrationSummary ReregisterMissingImages(
-    const ImageRegistrationOptions& options, const std::vector<ListedImage>& images,
-    const std::function<std::vector<PairMatches>()>& load_matches, Reconstruction* model) {
-  std::map<std::string, image_t> id_of_name;
+std::vector<UnregisteredImage> ListMissingImages(const std::vector<ListedImage>& images,
+                                                 const Reconstruction& model) {
+  std::set<std::string> registered;
   image_t next_id = 1;
-  for (const auto& [id, image] : model->Images()) {
-    id_of_name[image.name] = id;
+  for (const auto& [id, image] : model.Images()) {
+    registered.insert(image.name);
     next_id = std::max(next_id, id + 1);
   }
   std::vector<UnregisteredImage> missing;
   for (const ListedImage& image : images) {
-    if (id_of_name.count(image.name) != 0) continue;
-    missing.push_back({next_id, image.name, CameraFor(image, *model)});
-    id_of_name[image.name] = next_id++;
+    if (!registered.insert(image.name).second) continue;
+    missing.push_back({next_id++, image.name, CameraFor(image, model)});
   }
+  return missing;
+}
+
+ImageRegistrationSummary ReregisterMissingImages(
+    const ImageRegistrationOptions& options, const std::vector<ListedImage>& images,
+    const std::function<std::vector<PairMatches>()>& load_matches, Reconstruction* model) {
+  const std::vector<UnregisteredImage> missing = ListMissingImages(images, *model);
+  std::map<std::string, image_t> id_of_name;
+  for (const auto& [id, image] : model->Images()) id_of_name[image.name] = id;
+  for (const UnregisteredImage& image : missing) id_of_name[image.name] = image.image_id;
   if (missing.empty()) return {};
   // Only pairs with a missing image can link one.
   std::set<std::string> missing_names;

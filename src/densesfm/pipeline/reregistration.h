@@ -12,6 +12,11 @@
 
 namespace densesfm {
 
+// The listed images the model lacks, with fresh ids after the model's largest
+// and the camera each would take (see ReregisterMissingImages).
+std::vector<UnregisteredImage> ListMissingImages(const std::vector<ListedImage>& images,
+                                                 const Reconstruction& model);
+
 // Each missing image takes the camera of a registered image in the same
 // folder with the same size, else the model's only camera when the sizes
 // agree; otherwise it has no intrinsics and fails. New images get ids after

@@ -176,7 +176,7 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
         const BundleAdjustmentSummary& last = summary.bundle_adjustment.back();
         ++iteration.num_refiner_rounds;
         iteration.bundle_adjustment_seconds += last.total_seconds;
-        spdlog::debug("refinement iteration {} BA round {}: {}", i + 1, round + 1, last.Report());
+        spdlog::info("refinement iteration {} BA round {}: {}", i + 1, round + 1, last.Report());
         const double changed = static_cast<double>(last.filter.num_observations_removed);
         if (observations == 0 ||
             changed <= options.refiner_stop_ratio * static_cast<double>(observations)) {

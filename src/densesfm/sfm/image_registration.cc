@@ -111,67 +111,15 @@ std::string RegisterOne(const ImageRegistrationOptions& options, const Unregiste
   if (camera == nullptr) return "its camera has no intrinsics in the model";
   const std::vector<Correspondence> matches = CollectCorrespondences(
       candidate.image_id, pairs, *reconstruction, options.max_keypoint_distance_px);
-  if (static_cast<int>(matches.size()) < options.min_num_inliers) {
-    return fmt::format("{} 2D-3D correspondences (need {})", matches.size(),
-                       options.min_num_inliers);
-  }
-  // PnP on normalised (undistorted) coordinates with K = I.
-  std::vector<cv::Point3d> object;
-  std::vector<cv::Point2d> normalised;
+  std::vector<Eigen::Vector2d> xy;
+  std::vector<Eigen::Vector3d> xyz;
   for (const Correspondence& c : matches) {
-    const Eigen::Vector3d& X = reconstruction->GetPoint3D(c.point3D_id).xyz;
-    const Eigen::Vector2d n = camera->CamFromImg(c.xy);
-    object.emplace_back(X.x(), X.y(), X.z());
-    normalised.emplace_back(n.x(), n.y());
+    xy.push_back(c.xy);
+    xyz.push_back(reconstruction->GetPoint3D(c.point3D_id).xyz);
   }
-  const double threshold = options.max_error_px / camera->MeanFocalLength();
-  cv::Mat rvec, tvec;
-  std::vector<int> inliers;
-  const bool found = cv::solvePnPRansac(object, normalised, cv::Mat::eye(3, 3, CV_64F),
-                                        cv::noArray(), rvec, tvec, false,
-                                        options.ransac_iterations, static_cast<float>(threshold),
-                                        options.ransac_confidence, inliers, cv::SOLVEPNP_AP3P);
-  const double ratio = static_cast<double>(inliers.size()) / static_cast<double>(matches.size());
-  if (!found || static_cast<int>(inliers.size()) < options.min_num_inliers ||
-      ratio < options.min_inlier_ratio) {
-    return fmt::format("{} of {} correspondences are PnP inliers (need {} and {:.0f} %)",
-                       inliers.size(), matches.size(), options.min_num_inliers,
-                       100.0 * options.min_inlier_ratio);
-  }
-  // Refine on the RANSAC inliers, then once more on the correspondences
-  // within the observation threshold of that pose.
-  auto refine = [&](const std::vector<int>& subset) {
-    std::vector<cv::Point3d> object_in;
-    std::vector<cv::Point2d> normalised_in;
-    for (const int i : subset) {
-      object_in.push_back(object[static_cast<size_t>(i)]);
-      normalised_in.push_back(normalised[static_cast<size_t>(i)]);
-    }
-    cv::solvePnPRefineLM(object_in, normalised_in, cv::Mat::eye(3, 3, CV_64F), cv::noArray(),
-                         rvec, tvec);
-  };
-  auto pose = [&] {
-    cv::Mat rotation_cv;
-    cv::Rodrigues(rvec, rotation_cv);
-    Eigen::Matrix3d rotation;
-    Eigen::Vector3d translation;
-    cv::cv2eigen(rotation_cv, rotation);
-    cv::cv2eigen(tvec, translation);
-    return Rigid3d(Eigen::Quaterniond(rotation).normalized(), translation);
-  };
-  refine(inliers);
-  {
-    const Rigid3d first = pose();
-    std::vector<int> close;
-    for (size_t i = 0; i < matches.size(); ++i) {
-      const Eigen::Vector3d& X = reconstruction->GetPoint3D(matches[i].point3D_id).xyz;
-      if (ObservationError(*camera, first, X, matches[i].xy) <= options.max_observation_error_px) {
-        close.push_back(static_cast<int>(i));
-      }
-    }
-    if (static_cast<int>(close.size()) >= options.min_num_inliers) refine(close);
-  }
-  const Rigid3d cam_from_world = pose();
+  const AbsolutePose estimate = EstimateAbsolutePose(options, *camera, xy, xyz);
+  if (!estimate.ok()) return estimate.failure;
+  const Rigid3d& cam_from_world = estimate.cam_from_world;
 
   // One observation per point: the keypoint that reprojects best.
   std::map<point3D_t, std::pair<double, Eigen::Vector2d>> best;
@@ -215,6 +163,80 @@ std::string RegisterOne(const ImageRegistrationOptions& options, const Unregiste
 }
 
 }  // namespace
+
+AbsolutePose EstimateAbsolutePose(const ImageRegistrationOptions& options, const Camera& camera,
+                                  const std::vector<Eigen::Vector2d>& xy,
+                                  const std::vector<Eigen::Vector3d>& xyz) {
+  AbsolutePose result;
+  if (xy.size() != xyz.size()) ThrowError("absolute pose: {} pixels but {} points", xy.size(), xyz.size());
+  if (static_cast<int>(xy.size()) < options.min_num_inliers) {
+    result.failure =
+        fmt::format("{} 2D-3D correspondences (need {})", xy.size(), options.min_num_inliers);
+    return result;
+  }
+  // PnP on normalised (undistorted) coordinates with K = I.
+  std::vector<cv::Point3d> object;
+  std::vector<cv::Point2d> normalised;
+  for (size_t i = 0; i < xy.size(); ++i) {
+    const Eigen::Vector2d n = camera.CamFromImg(xy[i]);
+    object.emplace_back(xyz[i].x(), xyz[i].y(), xyz[i].z());
+    normalised.emplace_back(n.x(), n.y());
+  }
+  const double threshold = options.max_error_px / camera.MeanFocalLength();
+  cv::Mat rvec, tvec;
+  std::vector<int> ransac_inliers;
+  const bool found = cv::solvePnPRansac(object, normalised, cv::Mat::eye(3, 3, CV_64F),
+                                        cv::noArray(), rvec, tvec, false,
+                                        options.ransac_iterations, static_cast<float>(threshold),
+                                        options.ransac_confidence, ransac_inliers, cv::SOLVEPNP_AP3P);
+  result.num_ransac_inliers = ransac_inliers.size();
+  const double ratio =
+      static_cast<double>(ransac_inliers.size()) / static_cast<double>(xy.size());
+  if (!found || static_cast<int>(ransac_inliers.size()) < options.min_num_inliers ||
+      ratio < options.min_inlier_ratio) {
+    result.failure = fmt::format("{} of {} correspondences are PnP inliers (need {} and {:.0f} %)",
+                                 ransac_inliers.size(), xy.size(), options.min_num_inliers,
+                                 100.0 * options.min_inlier_ratio);
+    return result;
+  }
+  auto refine = [&](const std::vector<int>& subset) {
+    std::vector<cv::Point3d> object_in;
+    std::vector<cv::Point2d> normalised_in;
+    for (const int i : subset) {
+      object_in.push_back(object[static_cast<size_t>(i)]);
+      normalised_in.push_back(normalised[static_cast<size_t>(i)]);
+    }
+    cv::solvePnPRefineLM(object_in, normalised_in, cv::Mat::eye(3, 3, CV_64F), cv::noArray(),
+                         rvec, tvec);
+  };
+  auto pose = [&] {
+    cv::Mat rotation_cv;
+    cv::Rodrigues(rvec, rotation_cv);
+    Eigen::Matrix3d rotation;
+    Eigen::Vector3d translation;
+    cv::cv2eigen(rotation_cv, rotation);
+    cv::cv2eigen(tvec, translation);
+    return Rigid3d(Eigen::Quaterniond(rotation).normalized(), translation);
+  };
+  auto close_to = [&](const Rigid3d& cam_from_world) {
+    std::vector<int> close;
+    for (size_t i = 0; i < xy.size(); ++i) {
+      if (ObservationError(camera, cam_from_world, xyz[i], xy[i]) <=
+          options.max_observation_error_px) {
+        close.push_back(static_cast<int>(i));
+      }
+    }
+    return close;
+  };
+  // Refine on the RANSAC inliers, then once more on the correspondences
+  // within the observation threshold of that pose.
+  refine(ransac_inliers);
+  const std::vector<int> close = close_to(pose());
+  if (static_cast<int>(close.size()) >= options.min_num_inliers) refine(close);
+  result.cam_from_world = pose();
+  for (const int i : close_to(result.cam_from_world)) result.inliers.push_back(static_cast<size_t>(i));
+  return result;
+}
 
 void ImageRegistrationOptions::Check() const {
   DENSESFM_CHECK_OPTION("image registration", max_error_px > 0);

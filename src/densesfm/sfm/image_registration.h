@@ -47,6 +47,21 @@ struct ImageRegistrationSummary {
   std::string Report() const;
 };
 
+// Camera pose from 2D-3D correspondences (pixels of `camera`, world points):
+// OpenCV PnP RANSAC (AP3P) on undistorted coordinates at max_error_px, LM
+// refinement on the RANSAC inliers and again on every correspondence within
+// max_observation_error_px of that pose. `inliers` lists those last ones.
+struct AbsolutePose {
+  std::string failure;  // Empty on success.
+  Rigid3d cam_from_world;
+  std::vector<size_t> inliers;
+  size_t num_ransac_inliers = 0;
+  bool ok() const { return failure.empty(); }
+};
+AbsolutePose EstimateAbsolutePose(const ImageRegistrationOptions& options, const Camera& camera,
+                                  const std::vector<Eigen::Vector2d>& xy,
+                                  const std::vector<Eigen::Vector3d>& xyz);
+
 // pairs: matches in original pixels between any images (pairs without a
 // candidate, or without a registered partner, are ignored).
 ImageRegistrationSummary RegisterImages(const ImageRegistrationOptions& options,

@@ -1,0 +1,273 @@
+#include "densesfm/pipeline/sparse_rescue.h"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <optional>
+#include <unordered_map>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "densesfm/matching/image_loader.h"
+#include "densesfm/matching/sparse_geometry.h"
+#include "densesfm/pipeline/reregistration.h"
+#include "densesfm/sfm/image_registration.h"
+#include "densesfm/sfm/triangulation.h"
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+namespace {
+
+// SIFT keypoints of one image in its original pixels, and the image at the
+// matching resolution (for point colours).
+struct ImageFeatures {
+  SiftFeatures sift;
+  std::vector<Eigen::Vector2d> xy;  // Original pixels.
+  cv::Mat pixels;                   // Matching resolution, BGR.
+  double scale = 1.0;               // Original pixels per matching pixel.
+};
+
+std::optional<ImageFeatures> LoadFeatures(const std::filesystem::path& image_dir,
+                                          const std::string& name,
+                                          const MatchingOptions& matching) {
+  std::optional<MatchImage> image = LoadMatchImage(image_dir, name, matching.max_image_size);
+  if (!image) return std::nullopt;
+  ImageFeatures features;
+  features.sift = ExtractSiftFeatures(image->image, matching);
+  features.pixels = image->image;
+  features.scale = static_cast<double>(image->OriginalSize().width) / image->image.cols;
+  for (const Eigen::Vector2f& xy : features.sift.xy) {
+    features.xy.push_back(xy.cast<double>() * features.scale);
+  }
+  return features;
+}
+
+// Depths of a registered image's observations, hashed on a grid of the
+// neighbourhood radius.
+class DepthLifter {
+ public:
+  DepthLifter(const Reconstruction& model, const Image& image, double radius)
+      : model_(model), image_(image), radius_(radius) {
+    for (size_t i = 0; i < image.points2D.size(); ++i) {
+      const Point2D& p = image.points2D[i];
+      if (!p.HasPoint3D()) continue;
+      const double depth = (image.cam_from_world * model.GetPoint3D(p.point3D_id).xyz).z();
+      if (depth > 0.0) cells_[Key(p.xy)].push_back({p.xy, depth});
+    }
+  }
+
+  // The world point on the ray of xy at the median depth of its neighbours.
+  std::optional<Eigen::Vector3d> Lift(const Eigen::Vector2d& xy, int min_neighbours,
+                                      double max_spread) const {
+    std::vector<double> depths;
+    const auto [cx, cy] = Cell(xy);
+    for (int64_t dy = -1; dy <= 1; ++dy) {
+      for (int64_t dx = -1; dx <= 1; ++dx) {
+        const auto it = cells_.find(Combine(cx + dx, cy + dy));
+        if (it == cells_.end()) continue;
+        for (const Sample& s : it->second) {
+          if ((s.xy - xy).squaredNorm() <= radius_ * radius_) depths.push_back(s.depth);
+        }
+      }
+    }
+    if (static_cast<int>(depths.size()) < min_neighbours) return std::nullopt;
+    std::sort(depths.begin(), depths.end());
+    const double median = depths[depths.size() / 2];
+    if ((depths.back() - depths.front()) > max_spread * median) return std::nullopt;
+    const Eigen::Vector3d in_cam = median * model_.CameraOf(image_).CamFromImg(xy).homogeneous().eval();
+    return image_.cam_from_world.Inverse() * in_cam;
+  }
+
+ private:
+  struct Sample {
+    Eigen::Vector2d xy;
+    double depth;
+  };
+  std::pair<int64_t, int64_t> Cell(const Eigen::Vector2d& xy) const {
+    return {static_cast<int64_t>(std::floor(xy.x() / radius_)),
+            static_cast<int64_t>(std::floor(xy.y() / radius_))};
+  }
+  int64_t Key(const Eigen::Vector2d& xy) const {
+    const auto [x, y] = Cell(xy);
+    return Combine(x, y);
+  }
+  static int64_t Combine(int64_t x, int64_t y) { return x * 1000003 + y; }
+
+  const Reconstruction& model_;
+  const Image& image_;
+  double radius_;
+  std::unordered_map<int64_t, std::vector<Sample>> cells_;
+};
+
+// A SIFT match of the new image lifted through one registered image.
+struct Lifted {
+  size_t keypoint = 0;  // In the new image.
+  image_t partner = kInvalidImageId;
+  Eigen::Vector2d partner_xy;
+  Eigen::Vector3d xyz;
+};
+
+Vector3ub ColourAt(const ImageFeatures& features, const Eigen::Vector2d& xy) {
+  const int x = std::clamp(static_cast<int>(xy.x() / features.scale), 0, features.pixels.cols - 1);
+  const int y = std::clamp(static_cast<int>(xy.y() / features.scale), 0, features.pixels.rows - 1);
+  const cv::Vec3b bgr = features.pixels.at<cv::Vec3b>(y, x);
+  return {bgr[2], bgr[1], bgr[0]};
+}
+
+// Adds the image with one point per inlier keypoint (tracks through every
+// partner it was an inlier with); returns the number of points.
+size_t AddRescuedImage(const UnregisteredImage& candidate, const Rigid3d& cam_from_world,
+                       const ImageFeatures& features, const std::vector<Lifted>& lifted,
+                       const std::vector<size_t>& inliers, Reconstruction* model) {
+  std::map<size_t, std::vector<const Lifted*>> by_keypoint;
+  for (const size_t i : inliers) by_keypoint[lifted[i].keypoint].push_back(&lifted[i]);
+  Image image;
+  image.image_id = candidate.image_id;
+  image.name = candidate.name;
+  image.camera_id = candidate.camera_id;
+  image.cam_from_world = cam_from_world;
+  for (const auto& [keypoint, links] : by_keypoint) {
+    Point2D p;
+    p.xy = features.xy[keypoint];
+    image.points2D.push_back(p);
+  }
+  model->AddImage(std::move(image));
+  const Camera& camera = model->GetCamera(candidate.camera_id);
+  point2D_t index = 0;
+  size_t added = 0;
+  for (const auto& [keypoint, links] : by_keypoint) {
+    std::vector<TrackElement> track = {{candidate.image_id, index++}};
+    std::vector<Rigid3d> poses = {cam_from_world};
+    std::vector<Eigen::Vector2d> normalised = {camera.CamFromImg(features.xy[keypoint])};
+    for (const Lifted* link : links) {
+      Image& partner = model->GetImage(link->partner);
+      Point2D p;
+      p.xy = link->partner_xy;
+      partner.points2D.push_back(p);
+      track.push_back({link->partner, static_cast<point2D_t>(partner.points2D.size() - 1)});
+      poses.push_back(partner.cam_from_world);
+      normalised.push_back(model->CameraOf(partner).CamFromImg(link->partner_xy));
+    }
+    Eigen::Vector3d xyz;
+    if (!TriangulateDlt(poses, normalised, &xyz)) xyz = links.front()->xyz;
+    model->AddPoint3D(xyz, std::move(track), ColourAt(features, features.xy[keypoint]));
+    ++added;
+  }
+  return added;
+}
+
+}  // namespace
+
+void SparseRescueOptions::Check() const {
+  DENSESFM_CHECK_OPTION("sparse rescue", neighbour_radius_fraction > 0.0);
+  DENSESFM_CHECK_OPTION("sparse rescue", min_neighbours >= 1);
+  DENSESFM_CHECK_OPTION("sparse rescue", max_depth_spread >= 0.0);
+  DENSESFM_CHECK_OPTION("sparse rescue", max_error_px > 0.0);
+  DENSESFM_CHECK_OPTION("sparse rescue", max_observation_error_px > 0.0);
+  DENSESFM_CHECK_OPTION("sparse rescue", min_num_inliers >= 4);
+  DENSESFM_CHECK_OPTION("sparse rescue", min_inlier_ratio >= 0.0 && min_inlier_ratio <= 1.0);
+  DENSESFM_CHECK_OPTION("sparse rescue", ransac_iterations > 0);
+}
+
+std::string SparseRescueSummary::Report() const {
+  std::string text = fmt::format("sparse rescue: {} of {} unregistered images registered, {} points "
+                                 "added, {:.1f} s",
+                                 registered.size(), num_candidates, num_points_added, seconds);
+  for (const std::string& r : registered) text += "; " + r;
+  for (const std::string& f : failed) text += "; " + f;
+  return text;
+}
+
+SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
+                                             const MatchingOptions& matching,
+                                             const std::filesystem::path& image_dir,
+                                             const std::vector<ListedImage>& images,
+                                             Reconstruction* model) {
+  options.Check();
+  if (model == nullptr) ThrowError("sparse rescue: no model given");
+  const auto start = std::chrono::steady_clock::now();
+  SparseRescueSummary summary;
+  const std::vector<UnregisteredImage> missing = ListMissingImages(images, *model);
+  summary.num_candidates = missing.size();
+  if (missing.empty()) return summary;
+
+  std::vector<image_t> registered_ids;
+  for (const auto& [id, image] : model->Images()) {
+    if (image.NumPoints3D() > 0) registered_ids.push_back(id);
+  }
+  // Features of every image involved, two threads over images.
+  std::vector<std::string> names;
+  for (const image_t id : registered_ids) names.push_back(model->GetImage(id).name);
+  for (const UnregisteredImage& candidate : missing) names.push_back(candidate.name);
+  std::vector<std::optional<ImageFeatures>> features(names.size());
+#pragma omp parallel for schedule(dynamic, 1) num_threads(std::max(1, matching.num_threads))
+  for (size_t k = 0; k < names.size(); ++k) features[k] = LoadFeatures(image_dir, names[k], matching);
+
+  for (size_t m = 0; m < missing.size(); ++m) {
+    const UnregisteredImage& candidate = missing[m];
+    const std::optional<ImageFeatures>& mine = features[registered_ids.size() + m];
+    const Camera* camera = model->Cameras().find(candidate.camera_id);
+    if (camera == nullptr || !mine) {
+      summary.failed.push_back(candidate.name + (mine ? ": its camera has no intrinsics in the model"
+                                                      : ": cannot read the image"));
+      continue;
+    }
+    std::vector<Lifted> lifted;
+    for (size_t r = 0; r < registered_ids.size(); ++r) {
+      if (!features[r]) continue;
+      const Image& partner = model->GetImage(registered_ids[r]);
+      const Camera& partner_camera = model->CameraOf(partner);
+      const double radius = std::max(
+          3.0, options.neighbour_radius_fraction *
+                   static_cast<double>(std::max(partner_camera.width, partner_camera.height)));
+      const DepthLifter lifter(*model, partner, radius);
+      for (const auto& [i, j] : MatchSiftFeatures(mine->sift, features[r]->sift, matching.sift_ratio)) {
+        const Eigen::Vector2d& partner_xy = features[r]->xy[static_cast<size_t>(j)];
+        const std::optional<Eigen::Vector3d> xyz =
+            lifter.Lift(partner_xy, options.min_neighbours, options.max_depth_spread);
+        if (xyz) lifted.push_back({static_cast<size_t>(i), partner.image_id, partner_xy, *xyz});
+      }
+    }
+    ImageRegistrationOptions pnp;
+    pnp.max_error_px = options.max_error_px * mine->scale;
+    pnp.max_observation_error_px = options.max_observation_error_px * mine->scale;
+    pnp.min_num_inliers = options.min_num_inliers;
+    pnp.min_inlier_ratio = options.min_inlier_ratio;
+    pnp.ransac_iterations = options.ransac_iterations;
+    std::vector<Eigen::Vector2d> xy;
+    std::vector<Eigen::Vector3d> xyz;
+    for (const Lifted& l : lifted) {
+      xy.push_back(mine->xy[l.keypoint]);
+      xyz.push_back(l.xyz);
+    }
+    AbsolutePose pose;
+    try {
+      pose = EstimateAbsolutePose(pnp, *camera, xy, xyz);
+    } catch (const cv::Exception& e) {
+      pose.failure = std::string("OpenCV: ") + e.what();
+    }
+    if (pose.ok() && static_cast<int>(pose.inliers.size()) < options.min_num_inliers) {
+      pose.failure = fmt::format("{} correspondences within {:.1f} px after refinement (need {})",
+                                 pose.inliers.size(), pnp.max_observation_error_px,
+                                 options.min_num_inliers);
+    }
+    if (!pose.ok()) {
+      summary.failed.push_back(candidate.name + ": " + pose.failure);
+      continue;
+    }
+    const size_t added =
+        AddRescuedImage(candidate, pose.cam_from_world, *mine, lifted, pose.inliers, model);
+    summary.num_points_added += added;
+    summary.registered.push_back(fmt::format("{}: {} PnP inliers of {} lifted SIFT matches",
+                                             candidate.name, pose.inliers.size(), lifted.size()));
+  }
+  summary.seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return summary;
+}
+
+}  // namespace densesfm

@@ -1,0 +1,61 @@
+#pragma once
+// Registration of images whose every pair failed two-view verification
+// (too few spread-out SIFT inliers for a trusted F: texture-poor views, wide
+// baselines), before the track extension. The image's SIFT matches to every
+// registered image are lifted to 3D through the model's depth around the
+// matched keypoint, pooled over all partners, and one PnP RANSAC gives the
+// pose: with known intrinsics a pose needs 3 correspondences instead of F's 7,
+// and weak pairs add up. The PnP inliers become points; the Gaussian-splatting
+// visibility then gives the image its dense observations, which the
+// refinement matches and bundle-adjusts like every other view.
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "densesfm/matching/matching_options.h"
+#include "densesfm/pipeline/image_list.h"
+#include "densesfm/scene/reconstruction.h"
+
+namespace densesfm {
+
+struct SparseRescueOptions {
+  // Lifting a registered image's keypoint to 3D: the model observations within
+  // this fraction of the image's longer side (at least 3 px) must number
+  // min_neighbours and agree in depth within max_depth_spread (relative, so a
+  // keypoint on a depth edge is not lifted); the median depth is used.
+  double neighbour_radius_fraction = 0.01;
+  int min_neighbours = 3;
+  double max_depth_spread = 0.03;
+  // PnP thresholds in pixels at the matching resolution (scaled to the image).
+  double max_error_px = 4.0;
+  double max_observation_error_px = 2.0;
+  // Raw SIFT matches are mostly wrong on the views that need this, so both
+  // guards matter. Measured (unknown intrinsics): dino 0006 40 inliers of 693
+  // lifted matches and pavilion 001 22 of 297, both correct poses; temple
+  // views put among the dino images gather 9 of 375 and 10 of 425 by chance.
+  int min_num_inliers = 20;
+  double min_inlier_ratio = 0.05;
+  int ransac_iterations = 20000;
+  void Check() const;
+};
+
+struct SparseRescueSummary {
+  size_t num_candidates = 0;
+  std::vector<std::string> registered;  // "NAME: N inliers of M".
+  std::vector<std::string> failed;      // "NAME: reason".
+  size_t num_points_added = 0;
+  double seconds = 0.0;
+  std::string Report() const;
+};
+
+// Registers the listed images the model lacks. SIFT settings (and the
+// matching resolution) come from `matching`, as in the matching stage.
+// Images without intrinsics in the model (see ListMissingImages) fail.
+SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
+                                             const MatchingOptions& matching,
+                                             const std::filesystem::path& image_dir,
+                                             const std::vector<ListedImage>& images,
+                                             Reconstruction* model);
+
+}  // namespace densesfm

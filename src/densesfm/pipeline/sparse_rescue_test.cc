@@ -1,0 +1,142 @@
+#include "densesfm/pipeline/sparse_rescue.h"
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "densesfm/synth/synthetic_scene.h"
+#include "densesfm/testing/testing.h"
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A rendered orbit written to disk, and a model of every view but the last
+// with GT poses and dense points: a 3 px grid of surface points cast from the
+// first view, observed in each registered view that sees them.
+struct RescueScene {
+  SyntheticScene scene;
+  fs::path image_dir;
+  Reconstruction model;
+  std::vector<ListedImage> listed;
+  image_t missing_id = kInvalidImageId;
+};
+
+RescueScene MakeRescueScene(uint64_t seed, const fs::path& dir) {
+  SyntheticSceneOptions options;
+  options.num_images = 4;
+  options.width = 320;
+  options.height = 240;
+  options.supersampling = 1;
+  options.num_gt_points = 100;
+  options.orbit_arc_degrees = 45.0;
+  options.seed = seed;
+  RescueScene r{GenerateSyntheticScene(options), {}, {}, {}, {}};
+  r.scene.Write(dir);
+  r.image_dir = dir / "images";
+  const Reconstruction& gt = r.scene.model();
+  for (const auto& [id, camera] : gt.Cameras()) r.model.AddCamera(camera);
+  std::vector<image_t> ids;
+  for (const auto& [id, image] : gt.Images()) {
+    ids.push_back(id);
+    r.listed.push_back({image.name, "", gt.CameraOf(image).width, gt.CameraOf(image).height});
+  }
+  r.missing_id = ids.back();
+  ids.pop_back();
+  for (const image_t id : ids) {
+    Image image = gt.GetImage(id);
+    image.points2D.clear();
+    r.model.AddImage(image);
+  }
+  const image_t first = ids.front();
+  for (int y = 2; y < options.height; y += 3) {
+    for (int x = 2; x < options.width; x += 3) {
+      const Eigen::Vector2d xy(x + 0.5, y + 0.5);
+      const std::optional<Eigen::Vector3d> xyz = r.scene.CastRay(first, xy);
+      if (!xyz) continue;
+      std::vector<TrackElement> track;
+      for (const image_t id : ids) {
+        Image& image = r.model.GetImage(id);
+        Eigen::Vector2d projected;
+        if (!r.scene.IsVisible(id, *xyz) ||
+            !r.model.CameraOf(image).ProjectPoint(image.cam_from_world * *xyz, &projected)) {
+          continue;
+        }
+        Point2D p;
+        p.xy = projected;
+        image.points2D.push_back(p);
+        track.push_back({id, static_cast<point2D_t>(image.points2D.size() - 1)});
+      }
+      if (track.size() >= 2) r.model.AddPoint3D(*xyz, track);
+    }
+  }
+  return r;
+}
+
+MatchingOptions MatchingAt320() {
+  MatchingOptions matching;
+  matching.max_image_size = 320;
+  return matching;
+}
+
+TEST(SparseRescue, RegistersAnImageWithoutVerifiedPairsFromLiftedSiftMatches) {
+  RescueScene r = MakeRescueScene(11, testing::MakeScratchDir() / "scene");
+  const size_t points_before = r.model.Points3D().size();
+  const SparseRescueSummary summary =
+      RescueUnregisteredImages({}, MatchingAt320(), r.image_dir, r.listed, &r.model);
+  ASSERT_EQ(summary.num_candidates, 1u);
+  ASSERT_EQ(summary.registered.size(), 1u) << summary.Report();
+  EXPECT_TRUE(summary.failed.empty());
+  const Image* rescued = r.model.FindImageWithName(r.listed.back().name);
+  ASSERT_NE(rescued, nullptr);
+  const Image& truth = r.scene.model().GetImage(r.missing_id);
+  const Eigen::Quaterniond error = rescued->cam_from_world.rotation * truth.cam_from_world.rotation.inverse();
+  EXPECT_LT(Eigen::AngleAxisd(error).angle() * 180.0 / M_PI, 0.2);
+  const Eigen::Vector3d centre = rescued->cam_from_world.Inverse().translation;
+  const Eigen::Vector3d true_centre = truth.cam_from_world.Inverse().translation;
+  EXPECT_LT((centre - true_centre).norm(), 0.01 * true_centre.norm());
+  // Every PnP inlier became a point seen by the new image and a partner.
+  EXPECT_GE(summary.num_points_added, 30u);
+  EXPECT_EQ(r.model.Points3D().size(), points_before + summary.num_points_added);
+  EXPECT_EQ(rescued->NumPoints3D(), summary.num_points_added);
+  EXPECT_LT(r.model.ComputeMeanReprojectionError(), 1.0);
+  EXPECT_NO_THROW(r.model.Validate("rescued model"));
+  // Nothing left to rescue.
+  EXPECT_EQ(RescueUnregisteredImages({}, MatchingAt320(), r.image_dir, r.listed, &r.model)
+                .num_candidates,
+            0u);
+}
+
+TEST(SparseRescue, LeavesTheModelAloneWhenTheImageShowsSomethingElse) {
+  RescueScene r = MakeRescueScene(11, testing::MakeScratchDir() / "scene");
+  // Another scene's view under the missing image's name.
+  const RescueScene other = MakeRescueScene(12345, r.image_dir.parent_path().parent_path() / "other");
+  const cv::Mat foreign = cv::imread((other.image_dir / other.listed.back().name).string());
+  ASSERT_FALSE(foreign.empty());
+  ASSERT_TRUE(cv::imwrite((r.image_dir / r.listed.back().name).string(), foreign));
+  const size_t points_before = r.model.Points3D().size();
+  const SparseRescueSummary summary =
+      RescueUnregisteredImages({}, MatchingAt320(), r.image_dir, r.listed, &r.model);
+  EXPECT_TRUE(summary.registered.empty());
+  ASSERT_EQ(summary.failed.size(), 1u);
+  EXPECT_NE(summary.failed[0].find(r.listed.back().name + ": "), std::string::npos);
+  EXPECT_EQ(r.model.Images().size(), 3u);
+  EXPECT_EQ(r.model.Points3D().size(), points_before);
+}
+
+TEST(SparseRescue, UnreadableImageFailsWithItsName) {
+  RescueScene r = MakeRescueScene(11, testing::MakeScratchDir() / "scene");
+  fs::remove(r.image_dir / r.listed.back().name);
+  const SparseRescueSummary summary =
+      RescueUnregisteredImages({}, MatchingAt320(), r.image_dir, r.listed, &r.model);
+  ASSERT_EQ(summary.failed.size(), 1u);
+  EXPECT_EQ(summary.failed[0], r.listed.back().name + ": cannot read the image");
+  SparseRescueOptions bad;
+  bad.min_num_inliers = 2;
+  EXPECT_THROW(RescueUnregisteredImages(bad, MatchingAt320(), r.image_dir, r.listed, &r.model),
+               Error);
+}
+
+}  // namespace
+}  // namespace densesfm
