@@ -3,7 +3,7 @@
 # views in data/pavilion-chair-sample (CC-BY 2.0) with `densesfm reconstruct`,
 # imports their ground-truth cameras and scores the estimated poses.
 #
-# Like bench/compare_colmap.sh it trains the Gaussians for 600 instead of the
+# Like bench/compare_colmap.sh it trains the Gaussians for 200 instead of the
 # paper's 6000 iterations (bench/compare_config.json, densification schedule
 # scaled to match; the visibility comes mostly from the fixed SfM Gaussians,
 # docs/BENCHMARKS.md); the images are 640x360, so --max-image-size 640 matches

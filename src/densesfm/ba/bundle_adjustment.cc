@@ -4,10 +4,13 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <exception>
 #include <memory>
 #include <thread>
 #include <unordered_map>
 #include <vector>
+
+#include <omp.h>
 
 #include <Eigen/Geometry>
 #include <ceres/ceres.h>
@@ -467,35 +470,117 @@ size_t CountObservations(const Reconstruction& rec, const std::vector<point3D_t>
   return count;
 }
 
-// Consecutive runs of `point_ids` with at most `budget` observations each
-// (a longer track gets a run of its own).
-std::vector<std::vector<point3D_t>> SplitByObservations(const Reconstruction& rec,
-                                                         const std::vector<point3D_t>& point_ids,
-                                                         size_t budget) {
-  std::vector<std::vector<point3D_t>> chunks;
-  size_t in_chunk = 0;
-  for (const point3D_t id : point_ids) {
-    const size_t length = rec.GetPoint3D(id).track.size();
-    if (chunks.empty() || (in_chunk > 0 && in_chunk + length > budget)) {
-      chunks.emplace_back();
-      in_chunk = 0;
+// Points-only (cameras fixed): every point is its own 3-parameter problem.
+// Solving them one by one lets each stop when it converges, instead of a
+// 200k-residual problem iterating until its worst point does (Herz-Jesus
+// refinement: 12.6 s of a 19 s BA round went to the chunked points-only
+// problems). Poses and intrinsics are copied per thread and held constant,
+// so the threads share nothing they write. The result does not depend on
+// the thread count.
+void SolvePointsIndependently(const BundleAdjustmentOptions& options,
+                              const std::vector<point3D_t>& point_ids, Reconstruction* rec,
+                              std::set<image_t>* images, BundleAdjustmentSummary* summary) {
+  const auto start = std::chrono::steady_clock::now();
+  std::unique_ptr<ceres::LossFunction> loss(MakeLoss(options));
+  ceres::Solver::Options solver_options;
+  solver_options.max_num_iterations = options.max_num_iterations;
+  solver_options.function_tolerance = options.function_tolerance;
+  solver_options.gradient_tolerance = options.gradient_tolerance;
+  solver_options.parameter_tolerance = options.parameter_tolerance;
+  solver_options.linear_solver_type = ceres::DENSE_QR;
+  solver_options.num_threads = 1;
+  solver_options.logging_type = ceres::SILENT;
+  const int num_threads = options.num_threads > 0
+                              ? options.num_threads
+                              : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  struct ThreadState {
+    std::unordered_map<image_t, PoseBlock> poses;
+    std::unordered_map<camera_t, std::vector<double>> cameras;
+    std::set<image_t> images;
+    size_t residuals = 0, skipped_behind = 0, solved = 0, not_converged = 0;
+    double initial_cost = 0.0, final_cost = 0.0;
+    std::string termination;  // Of the first point that did not converge.
+  };
+  std::vector<ThreadState> states(static_cast<size_t>(num_threads));
+  std::exception_ptr failure;
+#pragma omp parallel for schedule(dynamic, 256) num_threads(num_threads)
+  for (size_t k = 0; k < point_ids.size(); ++k) {
+    ThreadState& state = states[static_cast<size_t>(omp_get_thread_num())];
+    if (options.constant_point_ids.count(point_ids[k]) > 0) continue;
+    try {
+      Point3D& point = rec->GetPoint3D(point_ids[k]);
+      ceres::Problem::Options problem_options;
+      problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+      ceres::Problem problem(problem_options);
+      size_t residuals = 0;
+      for (const TrackElement& el : point.track) {
+        const Image& image = rec->GetImage(el.image_id);
+        if (el.point2D_idx >= image.points2D.size()) {
+          ThrowError("bundle adjustment: point {} refers to missing observation {} of image {}",
+                     point_ids[k], el.point2D_idx, el.image_id);
+        }
+        if (!((image.cam_from_world * point.xyz).z() > 0.0)) {
+          ++state.skipped_behind;
+          continue;
+        }
+        auto pose = state.poses.find(el.image_id);
+        if (pose == state.poses.end()) {
+          pose = state.poses.emplace(el.image_id, ToPoseBlock(image.cam_from_world)).first;
+        }
+        const Camera& camera = rec->CameraOf(image);
+        auto params = state.cameras.find(camera.camera_id);
+        if (params == state.cameras.end()) {
+          params = state.cameras.emplace(camera.camera_id, camera.params).first;
+        }
+        ceres::CostFunction* cost = VisitCameraModel(camera.model_id, [&](auto model) {
+          return ReprojectionCost<decltype(model)>::Create(image.points2D[el.point2D_idx].xy);
+        });
+        problem.AddResidualBlock(cost, loss.get(), pose->second.data(), point.xyz.data(),
+                                 params->second.data());
+        problem.SetParameterBlockConstant(pose->second.data());
+        problem.SetParameterBlockConstant(params->second.data());
+        state.images.insert(el.image_id);
+        ++residuals;
+      }
+      if (residuals == 0) continue;
+      state.residuals += residuals;
+      ceres::Solver::Summary ceres_summary;
+      ceres::Solve(solver_options, &problem, &ceres_summary);
+      state.initial_cost += ceres_summary.initial_cost;
+      state.final_cost += ceres_summary.final_cost;
+      ++state.solved;
+      if (ceres_summary.termination_type != ceres::CONVERGENCE && state.not_converged++ == 0) {
+        state.termination =
+            fmt::format("{}: {}", ceres::TerminationTypeToString(ceres_summary.termination_type),
+                        ceres_summary.message);
+      }
+    } catch (...) {
+#pragma omp critical(densesfm_ba_points_failure)
+      if (!failure) failure = std::current_exception();
     }
-    chunks.back().push_back(id);
-    in_chunk += length;
   }
-  return chunks;
-}
-
-// Adds a points-only sub-problem's counts to the summary of the whole.
-void MergePointProblem(const BundleAdjustmentSummary& part, BundleAdjustmentSummary* whole) {
-  whole->num_residuals += part.num_residuals;
-  whole->num_skipped_behind += part.num_skipped_behind;
-  whole->initial_cost += part.initial_cost;
-  whole->final_cost += part.final_cost;
-  whole->solve_seconds += part.solve_seconds;
-  whole->points_only_seconds += part.solve_seconds;
-  whole->converged = whole->converged && part.converged;
-  ++whole->num_point_problems;
+  if (failure) std::rethrow_exception(failure);
+  size_t not_converged = 0;
+  std::string termination;
+  for (ThreadState& state : states) {
+    images->merge(state.images);
+    summary->num_residuals += state.residuals;
+    summary->num_skipped_behind += state.skipped_behind;
+    summary->initial_cost += state.initial_cost;
+    summary->final_cost += state.final_cost;
+    summary->num_point_problems += static_cast<int>(state.solved);
+    if (state.not_converged > 0 && not_converged == 0) termination = state.termination;
+    not_converged += state.not_converged;
+  }
+  if (not_converged > 0) {
+    summary->converged = false;
+    summary->termination += fmt::format("; {} of {} points-only problems did not converge ({})",
+                                        not_converged, summary->num_point_problems, termination);
+  }
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary->solve_seconds += seconds;
+  summary->points_only_seconds += seconds;
 }
 
 }  // namespace
@@ -521,10 +606,10 @@ BundleAdjustmentSummary RunBundleAdjustment(const BundleAdjustmentOptions& optio
     images = SolveProblem(options, point_ids, rec, &summary);
   } else {
     // Too large for one problem (Ceres needs about 1 KB per observation).
-    // With the cameras fixed, points are independent, so solving them in
-    // chunks is exact. Otherwise the cameras are adjusted jointly with an
-    // evenly spread subset of the points, and the remaining points are then
-    // solved in chunks against the adjusted cameras.
+    // With the cameras fixed, points are independent, so solving them one by
+    // one is exact. Otherwise the cameras are adjusted jointly with an evenly
+    // spread subset of the points, and the remaining points are then solved
+    // one by one against the adjusted cameras.
     std::sort(point_ids.begin(), point_ids.end());  // A split independent of hashing.
     std::vector<point3D_t> rest;
     if (options.AdjustsCameras()) {
@@ -539,15 +624,9 @@ BundleAdjustmentSummary RunBundleAdjustment(const BundleAdjustmentOptions& optio
       rest = point_ids;
       summary.converged = true;
     }
-    BundleAdjustmentOptions points_only = options;
-    points_only.FixCameras();
-    for (const std::vector<point3D_t>& chunk : SplitByObservations(*rec, rest, budget)) {
-      BundleAdjustmentSummary part;
-      images.merge(SolveProblem(points_only, chunk, rec, &part));
-      MergePointProblem(part, &summary);
-      if (summary.linear_solver.empty()) summary.linear_solver = part.linear_solver;
-      if (summary.termination.empty()) summary.termination = part.termination;
-    }
+    if (summary.linear_solver.empty()) summary.linear_solver = "DENSE_QR per point";
+    if (summary.termination.empty()) summary.termination = "CONVERGENCE: points only";
+    if (options.refine_points) SolvePointsIndependently(options, rest, rec, &images, &summary);
     summary.num_points = point_ids.size();
   }
   summary.num_images = images.size();

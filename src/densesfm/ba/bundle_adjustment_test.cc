@@ -362,6 +362,41 @@ TEST(BundleAdjustment, SplitProblemAdjustsCamerasOnASubsetAndSolvesEveryPoint) {
   EXPECT_NO_THROW(rec.Validate("split ba result"));
 }
 
+// Points-only problems are solved one point at a time, so the thread count
+// cannot change the result (bit for bit), and points kept constant stay.
+TEST(BundleAdjustment, PointsOnlySolvesDoNotDependOnTheThreadCount) {
+  RingSceneOptions scene;
+  scene.num_points = 800;
+  const Reconstruction gt = MakeRingScene(scene);
+  Reconstruction one = gt;
+  Perturb(&one, 0.0, 0.0, 0.05, 23);
+  Reconstruction two = one;
+  BundleAdjustmentOptions options = TestOptions();
+  options.refine_poses = false;
+  options.refine_focal_length = false;
+  options.refine_extra_params = false;
+  options.max_problem_observations = 1;  // Every point on its own.
+  options.filter_max_reproj_error = 0.0;  // Keep the perturbed constant point.
+  const point3D_t kept = one.Points3D().begin()->first;
+  options.constant_point_ids = {kept};
+  options.num_threads = 1;
+  const BundleAdjustmentSummary s1 = RunBundleAdjustment(options, &one);
+  options.num_threads = 2;
+  const BundleAdjustmentSummary s2 = RunBundleAdjustment(options, &two);
+  SCOPED_TRACE(s2.Report());
+  EXPECT_EQ(s1.num_point_problems, static_cast<int>(gt.Points3D().size()) - 1);
+  EXPECT_EQ(s2.num_point_problems, s1.num_point_problems);
+  EXPECT_TRUE(s2.converged);
+  EXPECT_GT(s2.points_only_seconds, 0.0);
+  for (const auto& [id, point] : two.Points3D()) {
+    EXPECT_EQ(point.xyz, one.GetPoint3D(id).xyz);
+    if (id != kept) {
+      EXPECT_LT((point.xyz - gt.GetPoint3D(id).xyz).norm(), 1e-9);
+    }
+  }
+  EXPECT_GT((two.GetPoint3D(kept).xyz - gt.GetPoint3D(kept).xyz).norm(), 1e-6);
+}
+
 TEST(BundleAdjustment, CauchyBeatsTrivialLossAndFilterRemovesExactlyTheOutliers) {
   RingSceneOptions scene;
   scene.num_points = 400;

@@ -15,7 +15,10 @@
 
 #include "densesfm/cli/commands.h"
 #include "densesfm/io/colmap_model.h"
+#include "densesfm/pipeline/image_list.h"
 #include "densesfm/pipeline/initial_sfm.h"
+#include "densesfm/pipeline/reconstruct.h"
+#include "densesfm/pipeline/sparse_rescue.h"
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
 #include "densesfm/util/string_util.h"
@@ -34,6 +37,7 @@ struct MapArgs {
   std::string camera_params;
   bool single_camera = false;
   bool camera_per_image = false;
+  bool rescue = true;
   InitialSfmOptions options;
 };
 
@@ -110,7 +114,17 @@ void RunMap(MapArgs& args) {
   const fs::path output = fs::absolute(args.output).lexically_normal();
   const bool own_work_dir = args.work_dir.empty();
   const fs::path work_dir = own_work_dir ? fs::path(output.string() + ".work") : fs::path(args.work_dir);
-  const InitialSfmResult result = RunInitialSfm(options, args.images, matches, known, work_dir);
+  InitialSfmResult result = RunInitialSfm(options, args.images, matches, known, work_dir);
+  nlohmann::json summary = SummaryJson(result.summary);
+  if (args.rescue && !known && !result.summary.unregistered_images.empty()) {
+    MatchingOptions matching;  // SIFT as the matching stage's defaults.
+    matching.max_image_size = options.matching_max_image_size;
+    if (options.num_threads > 0) matching.num_threads = options.num_threads;
+    const SparseRescueSummary rescue = RescueInitialModel(
+        {}, matching, args.images, ListInputImages(args.images).images, &result);
+    summary = SummaryJson(result.summary);
+    summary["rescue"] = SparseRescueJson(rescue);
+  }
 
   const fs::path temp = output.string() + fmt::format(".tmp-{}", ::getpid());
   fs::remove_all(temp);
@@ -118,7 +132,7 @@ void RunMap(MapArgs& args) {
   try {
     WriteColmapModel(result.model, temp, ModelFormat::kBinary);
     WriteColmapModel(result.coarse_model, temp / "coarse", ModelFormat::kBinary);
-    WriteFileAtomically(temp / "summary.json", SummaryJson(result.summary).dump(2) + "\n");
+    WriteFileAtomically(temp / "summary.json", summary.dump(2) + "\n");
     if (fs::exists(work_dir / "colmap.log")) {
       CreateDirectories(temp / "logs");
       fs::copy_file(work_dir / "colmap.log", temp / "logs" / "colmap.log");
@@ -182,6 +196,10 @@ void RegisterMapCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--principal-point-prior", o.ba.principal_point_prior_px,
                   "Std. dev. (px) of its prior toward the image centre (0: none)")
+      ->capture_default_str();
+  cmd->add_option("--rescue", args->rescue,
+                  "Unknown poses: register images the mapper left out by PnP on their SIFT "
+                  "matches lifted through the model (1/0)")
       ->capture_default_str();
   cmd->add_option("--threads", o.num_threads, "Threads for COLMAP and Ceres (-1: all)")
       ->capture_default_str();

@@ -224,6 +224,18 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
   const int workers =
       learned ? 1 : std::max(1, std::min<int>(options.num_threads, static_cast<int>(todo.size())));
   const int inner_threads = std::max(1, options.num_threads / workers);
+  // With pairs in parallel OpenCV's own threads add little, and they make
+  // results depend on scheduling: a parallel_for_ entered while another
+  // worker is inside one runs inline, and the edge-aware interpolator's
+  // smoothing rounds differently with another stripe split (2 of 28
+  // Herz-Jesus pairs differed between two runs at --threads 2).
+  struct OpenCvThreads {
+    int saved = cv::getNumThreads();
+    explicit OpenCvThreads(bool sequential) {
+      if (sequential) cv::setNumThreads(0);
+    }
+    ~OpenCvThreads() { cv::setNumThreads(saved); }
+  } opencv_threads(workers > 1);
   ImageCache images(image_dir, options.max_image_size);
   ImageCache fine_images(image_dir, options.subpixel_max_image_size);
   SubpixelOptions subpixel;

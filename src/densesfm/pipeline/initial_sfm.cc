@@ -113,6 +113,10 @@ BundleAdjustmentOptions InitialSfmOptions::DefaultBundleAdjustmentOptions() {
   // not. Fixed or known intrinsics switch it off with the rest.
   ba.refine_principal_point = true;
   ba.principal_point_prior_px = 10.0;
+  // Cameras adjusted with every other or third point, the rest solved one by
+  // one against them: Herz-Jesus BA 32 -> 24 s (initial AUC@1 94.13 -> 94.35),
+  // dinoSparseRing 36 -> 18 s (AUC@1/3 31.65/73.30 -> 29.91/75.58).
+  ba.max_problem_observations = 150000;
   return ba;
 }
 

@@ -258,26 +258,13 @@ json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& co
   InitialSfmOptions sfm_options = config.initial_sfm;
   if (known) sfm_options.fix_intrinsics = false;
   InitialSfmResult result = RunInitialSfm(sfm_options, options.image_dir, matches, known, work);
-  InitialSfmSummary& s = result.summary;
   json rescue;
-  if (!known && config.rescue_images && !s.unregistered_images.empty()) {
-    const SparseRescueSummary r = RescueUnregisteredImages(config.rescue, config.matching,
-                                                           options.image_dir, images, &result.model);
-    spdlog::info("{}", r.Report());
-    rescue = {{"candidates", r.num_candidates},
-              {"registered", r.registered},
-              {"failed", r.failed},
-              {"points_added", r.num_points_added},
-              {"seconds", r.seconds}};
-    std::erase_if(s.unregistered_images, [&](const std::string& name) {
-      return result.model.FindImageWithName(name) != nullptr;
-    });
-    s.num_registered_images = result.model.Images().size();
-    s.num_points = result.model.Points3D().size();
-    s.num_observations = result.model.NumObservations();
-    s.mean_track_length = result.model.MeanTrackLength();
-    s.mean_reprojection_error = result.model.ComputeMeanReprojectionError();
+  if (config.rescue_images) {
+    const SparseRescueSummary r = RescueInitialModel(config.rescue, config.matching,
+                                                     options.image_dir, images, &result);
+    if (r.num_candidates > 0) rescue = SparseRescueJson(r);
   }
+  const InitialSfmSummary& s = result.summary;
   const fs::path temp = stage.BeginTemp();
   WriteColmapModel(result.model, temp / "model", ModelFormat::kBinary);
   WriteColmapModel(result.coarse_model, temp / "coarse", ModelFormat::kBinary);
@@ -522,6 +509,14 @@ std::string ReconstructResult::Report() const {
                       ProgressBar::FormatDuration(summary.at("total_seconds").get<double>()),
                       summary.at("peak_rss_mb").get<double>());
   return text;
+}
+
+json SparseRescueJson(const SparseRescueSummary& summary) {
+  return {{"candidates", summary.num_candidates},
+          {"registered", summary.registered},
+          {"failed", summary.failed},
+          {"points_added", summary.num_points_added},
+          {"seconds", summary.seconds}};
 }
 
 json ReregistrationJson(const ReregistrationResult& result) {

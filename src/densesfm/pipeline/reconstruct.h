@@ -53,6 +53,8 @@ ReconstructResult RunReconstruct(const ReconstructOptions& options);
 // What stage.json (refined-1) and refine_summary.json say of a re-registration;
 // null when no image was missing.
 nlohmann::json ReregistrationJson(const ReregistrationResult& result);
+// What stage.json (initial) and `densesfm map`'s summary.json say of a sparse rescue.
+nlohmann::json SparseRescueJson(const SparseRescueSummary& summary);
 
 // Checks the output folder and creates it; returns true if a previous run
 // is being resumed. Exposed for tests.

@@ -22,23 +22,24 @@
 namespace densesfm {
 namespace {
 
-// SIFT keypoints of one image in its original pixels, and the image at the
-// matching resolution (for point colours).
+// SIFT keypoints of one image in its original pixels, and (for the images
+// to register, whose new points need colours) the image at the matching
+// resolution.
 struct ImageFeatures {
   SiftFeatures sift;
   std::vector<Eigen::Vector2d> xy;  // Original pixels.
-  cv::Mat pixels;                   // Matching resolution, BGR.
+  cv::Mat pixels;                   // Matching resolution, BGR; may be empty.
   double scale = 1.0;               // Original pixels per matching pixel.
 };
 
 std::optional<ImageFeatures> LoadFeatures(const std::filesystem::path& image_dir,
                                           const std::string& name,
-                                          const MatchingOptions& matching) {
+                                          const MatchingOptions& matching, bool keep_pixels) {
   std::optional<MatchImage> image = LoadMatchImage(image_dir, name, matching.max_image_size);
   if (!image) return std::nullopt;
   ImageFeatures features;
   features.sift = ExtractSiftFeatures(image->image, matching);
-  features.pixels = image->image;
+  if (keep_pixels) features.pixels = image->image;
   features.scale = static_cast<double>(image->OriginalSize().width) / image->image.cols;
   for (const Eigen::Vector2f& xy : features.sift.xy) {
     features.xy.push_back(xy.cast<double>() * features.scale);
@@ -205,7 +206,9 @@ SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
   for (const UnregisteredImage& candidate : missing) names.push_back(candidate.name);
   std::vector<std::optional<ImageFeatures>> features(names.size());
 #pragma omp parallel for schedule(dynamic, 1) num_threads(std::max(1, matching.num_threads))
-  for (size_t k = 0; k < names.size(); ++k) features[k] = LoadFeatures(image_dir, names[k], matching);
+  for (size_t k = 0; k < names.size(); ++k) {
+    features[k] = LoadFeatures(image_dir, names[k], matching, k >= registered_ids.size());
+  }
 
   for (size_t m = 0; m < missing.size(); ++m) {
     const UnregisteredImage& candidate = missing[m];
@@ -268,6 +271,27 @@ SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
   summary.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
+}
+
+SparseRescueSummary RescueInitialModel(const SparseRescueOptions& options,
+                                       const MatchingOptions& matching,
+                                       const std::filesystem::path& image_dir,
+                                       const std::vector<ListedImage>& images,
+                                       InitialSfmResult* result) {
+  InitialSfmSummary& s = result->summary;
+  if (s.known_poses || s.unregistered_images.empty()) return {};
+  const SparseRescueSummary rescue =
+      RescueUnregisteredImages(options, matching, image_dir, images, &result->model);
+  spdlog::info("{}", rescue.Report());
+  const Reconstruction& model = result->model;
+  std::erase_if(s.unregistered_images,
+                [&](const std::string& name) { return model.FindImageWithName(name) != nullptr; });
+  s.num_registered_images = model.Images().size();
+  s.num_points = model.Points3D().size();
+  s.num_observations = model.NumObservations();
+  s.mean_track_length = model.MeanTrackLength();
+  s.mean_reprojection_error = model.ComputeMeanReprojectionError();
+  return rescue;
 }
 
 }  // namespace densesfm

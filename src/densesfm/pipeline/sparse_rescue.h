@@ -15,6 +15,7 @@
 
 #include "densesfm/matching/matching_options.h"
 #include "densesfm/pipeline/image_list.h"
+#include "densesfm/pipeline/initial_sfm.h"
 #include "densesfm/scene/reconstruction.h"
 
 namespace densesfm {
@@ -57,5 +58,14 @@ SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
                                              const std::filesystem::path& image_dir,
                                              const std::vector<ListedImage>& images,
                                              Reconstruction* model);
+
+// RescueUnregisteredImages on an unknown-pose initial SfM result (nothing to
+// do when every image registered), keeping its summary's registration and
+// model counts current. Used by `reconstruct` and `map`.
+SparseRescueSummary RescueInitialModel(const SparseRescueOptions& options,
+                                       const MatchingOptions& matching,
+                                       const std::filesystem::path& image_dir,
+                                       const std::vector<ListedImage>& images,
+                                       InitialSfmResult* result);
 
 }  // namespace densesfm
