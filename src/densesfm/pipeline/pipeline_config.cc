@@ -242,6 +242,7 @@ void Visit(V& v, IterativeRefinementOptions& o) {
   v("reference_windows", o.reference_windows);
   v("filter_max_reproj_errors", o.filter_max_reproj_errors);
   v("refine_tracks", o.refine_tracks);
+  v("keep_matched_keypoints", o.keep_matched_keypoints);
   v("run_bundle_adjustment", o.run_bundle_adjustment);
   v("retriangulate", o.retriangulate);
   v("max_refiner_rounds", o.max_refiner_rounds);

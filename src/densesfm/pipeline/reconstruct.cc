@@ -361,6 +361,17 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
   IterativeRefinementOptions one = all;
   one.num_iterations = 1;
   one.refinement = all.RefinementForIteration(iteration);
+  if (all.keep_matched_keypoints) {
+    // The extension appends its keypoints, so an image's first keypoints
+    // are the ones the initial SfM matched.
+    const Reconstruction initial = ReadColmapModel(matches_dir.parent_path() / "initial" / "model");
+    for (const auto& [id, image] : model->Images()) {
+      const Image* before = initial.FindImageWithName(image.name);
+      if (before != nullptr) {
+        one.refinement.fixed_keypoints_below[id] = static_cast<point2D_t>(before->points2D.size());
+      }
+    }
+  }
   one.search_windows = {one.refinement.matcher.search_window};
   one.reference_windows = {one.refinement.matcher.reference_window};
   one.filter_max_reproj_errors = {all.FilterThresholdForIteration(iteration)};

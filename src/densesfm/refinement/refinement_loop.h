@@ -34,6 +34,11 @@ struct IterativeRefinementOptions {
   // After the matcher, align each query photometrically to the track's
   // reference (photometric_polish.h); also without refine_tracks.
   bool photometric_polish = false;
+  // Only keypoints the track extension added are matched; the initial SfM's
+  // (sub-pixel refined two-view matches) keep their position. The caller
+  // fills refinement.fixed_keypoints_below (reconstruct: from the initial
+  // stage's model).
+  bool keep_matched_keypoints = false;
   PhotometricPolishOptions polish;
   bool run_bundle_adjustment = true;
   // Triangulation task: poses and intrinsics stay fixed, only points move.

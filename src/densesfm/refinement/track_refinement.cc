@@ -261,13 +261,21 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
       ++result.num_rejected_far;
       return false;
     };
+    const auto is_fixed = [&](size_t k) {
+      if (options.fixed_keypoints_below.empty()) return false;
+      const auto it = options.fixed_keypoints_below.find(point.track[k].image_id);
+      return it != options.fixed_keypoints_below.end() && point.track[k].point2D_idx < it->second;
+    };
     const size_t reference = SelectReferenceElement(model, point);
     result.observations[reference].is_reference = true;
     MatchView reference_view = views[reference];
-    bool reference_moved = false;
+    // A kept reference is matched as if an earlier bag had moved it.
+    bool reference_moved = is_fixed(reference);
     std::vector<MatchView> query_views;
-    for (const std::vector<size_t>& bag :
+    for (std::vector<size_t> bag :
          MakeTrackBags(model, point, reference, options.max_bag_size)) {
+      std::erase_if(bag, is_fixed);
+      if (bag.empty()) continue;
       query_views.clear();
       for (const size_t k : bag) {
         query_views.push_back(views[k]);

@@ -41,6 +41,10 @@ struct TrackRefinementOptions {
   // Correct refinements agree on one 3D point; feature mismatches do not.
   double max_track_inconsistency_px = 1.5;
   int num_threads = -1;  // -1: all OpenMP threads.
+  // Keypoints of an image with an index below its bound here keep their
+  // position (a kept reference is matched as fixed). Set by the caller, not
+  // from JSON (see IterativeRefinementOptions::keep_matched_keypoints).
+  std::unordered_map<image_t, point2D_t> fixed_keypoints_below;
 
   void Check() const;
 };

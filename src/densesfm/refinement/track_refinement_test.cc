@@ -178,6 +178,43 @@ TEST(TrackRefinement, WritesModelAndReportsProgress) {
   EXPECT_EQ(model.NumObservations(), before.NumObservations());
 }
 
+// Keypoints below an image's bound keep their xy; the rest are refined as
+// before (the same noisy tracks, one image's first half fixed, one image
+// fixed entirely).
+TEST(TrackRefinement, FixedKeypointsKeepTheirPosition) {
+  const Reconstruction gt = refinement_test::MakeGtTracks(Scene(), 120, 3, 5, 7);
+  Reconstruction model = gt;
+  refinement_test::PerturbKeypoints(1.0, 11, &model);
+  const Reconstruction before = model;
+  TrackRefinementOptions options;
+  std::vector<image_t> ids;
+  for (const auto& [id, image] : model.Images()) ids.push_back(id);
+  ASSERT_GE(ids.size(), 3u);
+  const auto half = static_cast<point2D_t>(model.GetImage(ids[0]).points2D.size() / 2);
+  options.fixed_keypoints_below[ids[0]] = half;
+  options.fixed_keypoints_below[ids[1]] =
+      static_cast<point2D_t>(model.GetImage(ids[1]).points2D.size());
+  const TrackRefinementStats stats =
+      RefineTracks(options, Maps(options.features, model), &model, {}, nullptr);
+  size_t moved_free = 0, free = 0;
+  for (const auto& [point_id, point] : model.Points3D()) {
+    for (const TrackElement& element : point.track) {
+      const Eigen::Vector2d a = before.GetImage(element.image_id).points2D[element.point2D_idx].xy;
+      const Eigen::Vector2d b = model.GetImage(element.image_id).points2D[element.point2D_idx].xy;
+      const bool fixed = (element.image_id == ids[0] && element.point2D_idx < half) ||
+                         element.image_id == ids[1];
+      if (fixed) {
+        EXPECT_EQ(a, b) << "image " << element.image_id << " keypoint " << element.point2D_idx;
+      } else {
+        ++free;
+        moved_free += (a != b) ? 1 : 0;
+      }
+    }
+  }
+  EXPECT_GT(moved_free, free / 2);
+  EXPECT_EQ(moved_free, stats.num_observations_moved);
+}
+
 TEST(TrackRefinement, GatesKeepKeypointsWhenFeaturesDisagree) {
   // Exact tracks, but every view is described by another view's image, so
   // the features cannot agree: ungated moves land anywhere in the window;
