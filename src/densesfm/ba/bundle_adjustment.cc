@@ -239,6 +239,41 @@ std::string BundleAdjustmentSummary::Report() const {
 
 namespace {
 
+int ThreadCount(const BundleAdjustmentOptions& options) {
+  return options.num_threads > 0
+             ? options.num_threads
+             : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+}
+
+// Settings shared by the joint problem and the points-only ones.
+ceres::Solver::Options BaseSolverOptions(const BundleAdjustmentOptions& options) {
+  ceres::Solver::Options solver_options;
+  solver_options.max_num_iterations = options.max_num_iterations;
+  solver_options.function_tolerance = options.function_tolerance;
+  solver_options.gradient_tolerance = options.gradient_tolerance;
+  solver_options.parameter_tolerance = options.parameter_tolerance;
+  solver_options.num_threads = ThreadCount(options);
+  solver_options.minimizer_progress_to_stdout = options.print_progress;
+  solver_options.logging_type = options.print_progress ? ceres::PER_MINIMIZER_ITERATION
+                                                       : ceres::SILENT;
+  return solver_options;
+}
+
+void CheckObservation(point3D_t point_id, const TrackElement& el, const Image& image) {
+  if (el.point2D_idx >= image.points2D.size()) {
+    ThrowError("bundle adjustment: point {} refers to missing observation {} of image {}",
+               point_id, el.point2D_idx, el.image_id);
+  }
+}
+
+// The reprojection residual of one (checked) track element.
+ceres::CostFunction* ObservationCost(const TrackElement& el, const Image& image,
+                                     const Camera& camera) {
+  return VisitCameraModel(camera.model_id, [&](auto model) {
+    return ReprojectionCost<decltype(model)>::Create(image.points2D[el.point2D_idx].xy);
+  });
+}
+
 // One Ceres problem over the observations of `point_ids`: fills the
 // problem-size, cost, solver and gauge fields of *summary and returns the
 // images that received residuals.
@@ -262,10 +297,7 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
     for (const TrackElement& el : point.track) {
       Image& image = rec->GetImage(el.image_id);
       Camera& camera = rec->GetCamera(image.camera_id);
-      if (el.point2D_idx >= image.points2D.size()) {
-        ThrowError("bundle adjustment: point {} refers to missing observation {} of image {}",
-                   point_id, el.point2D_idx, el.image_id);
-      }
+      CheckObservation(point_id, el, image);
       if (!camera.VerifyParams()) {
         ThrowError("bundle adjustment: camera {} has invalid parameters", camera.camera_id);
       }
@@ -279,10 +311,7 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
         ++summary.num_skipped_behind;
         continue;
       }
-      ceres::CostFunction* cost = VisitCameraModel(camera.model_id, [&](auto model) {
-        return ReprojectionCost<decltype(model)>::Create(image.points2D[el.point2D_idx].xy);
-      });
-      problem.AddResidualBlock(cost, loss.get(), poses.at(el.image_id).data(), point.xyz.data(),
+      problem.AddResidualBlock(ObservationCost(el, image, camera), loss.get(), poses.at(el.image_id).data(), point.xyz.data(),
                                camera.params.data());
       ++image_residuals[el.image_id];
       cameras_used[image.camera_id] = true;
@@ -406,17 +435,7 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
     }
   }
 
-  ceres::Solver::Options solver_options;
-  solver_options.max_num_iterations = options.max_num_iterations;
-  solver_options.function_tolerance = options.function_tolerance;
-  solver_options.gradient_tolerance = options.gradient_tolerance;
-  solver_options.parameter_tolerance = options.parameter_tolerance;
-  solver_options.num_threads = options.num_threads > 0
-                                   ? options.num_threads
-                                   : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  solver_options.minimizer_progress_to_stdout = options.print_progress;
-  solver_options.logging_type = options.print_progress ? ceres::PER_MINIMIZER_ITERATION
-                                                       : ceres::SILENT;
+  ceres::Solver::Options solver_options = BaseSolverOptions(options);
   const size_t num_variable_frames = variable_images.size() + num_variable_cameras;
   const bool sparse_available =
       ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE);
@@ -482,17 +501,12 @@ void SolvePointsIndependently(const BundleAdjustmentOptions& options,
                               std::set<image_t>* images, BundleAdjustmentSummary* summary) {
   const auto start = std::chrono::steady_clock::now();
   std::unique_ptr<ceres::LossFunction> loss(MakeLoss(options));
-  ceres::Solver::Options solver_options;
-  solver_options.max_num_iterations = options.max_num_iterations;
-  solver_options.function_tolerance = options.function_tolerance;
-  solver_options.gradient_tolerance = options.gradient_tolerance;
-  solver_options.parameter_tolerance = options.parameter_tolerance;
+  ceres::Solver::Options solver_options = BaseSolverOptions(options);
   solver_options.linear_solver_type = ceres::DENSE_QR;
   solver_options.num_threads = 1;
+  solver_options.minimizer_progress_to_stdout = false;  // Per point would flood the log.
   solver_options.logging_type = ceres::SILENT;
-  const int num_threads = options.num_threads > 0
-                              ? options.num_threads
-                              : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int num_threads = ThreadCount(options);
   struct ThreadState {
     std::unordered_map<image_t, PoseBlock> poses;
     std::unordered_map<camera_t, std::vector<double>> cameras;
@@ -515,10 +529,7 @@ void SolvePointsIndependently(const BundleAdjustmentOptions& options,
       size_t residuals = 0;
       for (const TrackElement& el : point.track) {
         const Image& image = rec->GetImage(el.image_id);
-        if (el.point2D_idx >= image.points2D.size()) {
-          ThrowError("bundle adjustment: point {} refers to missing observation {} of image {}",
-                     point_ids[k], el.point2D_idx, el.image_id);
-        }
+        CheckObservation(point_ids[k], el, image);
         if (!((image.cam_from_world * point.xyz).z() > 0.0)) {
           ++state.skipped_behind;
           continue;
@@ -532,11 +543,8 @@ void SolvePointsIndependently(const BundleAdjustmentOptions& options,
         if (params == state.cameras.end()) {
           params = state.cameras.emplace(camera.camera_id, camera.params).first;
         }
-        ceres::CostFunction* cost = VisitCameraModel(camera.model_id, [&](auto model) {
-          return ReprojectionCost<decltype(model)>::Create(image.points2D[el.point2D_idx].xy);
-        });
-        problem.AddResidualBlock(cost, loss.get(), pose->second.data(), point.xyz.data(),
-                                 params->second.data());
+        problem.AddResidualBlock(ObservationCost(el, image, camera), loss.get(),
+                                 pose->second.data(), point.xyz.data(), params->second.data());
         problem.SetParameterBlockConstant(pose->second.data());
         problem.SetParameterBlockConstant(params->second.data());
         state.images.insert(el.image_id);

@@ -7,7 +7,6 @@
 #include <cmath>
 #include <map>
 #include <optional>
-#include <unordered_map>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -16,6 +15,7 @@
 #include "densesfm/matching/sparse_geometry.h"
 #include "densesfm/pipeline/reregistration.h"
 #include "densesfm/sfm/image_registration.h"
+#include "densesfm/sfm/keypoint_grid.h"
 #include "densesfm/sfm/triangulation.h"
 #include "densesfm/util/error.h"
 
@@ -47,61 +47,34 @@ std::optional<ImageFeatures> LoadFeatures(const std::filesystem::path& image_dir
   return features;
 }
 
-// Depths of a registered image's observations, hashed on a grid of the
-// neighbourhood radius.
+// World points on the rays of a registered image's pixels, at the depth of
+// the model around them.
 class DepthLifter {
  public:
   DepthLifter(const Reconstruction& model, const Image& image, double radius)
-      : model_(model), image_(image), radius_(radius) {
-    for (size_t i = 0; i < image.points2D.size(); ++i) {
-      const Point2D& p = image.points2D[i];
-      if (!p.HasPoint3D()) continue;
-      const double depth = (image.cam_from_world * model.GetPoint3D(p.point3D_id).xyz).z();
-      if (depth > 0.0) cells_[Key(p.xy)].push_back({p.xy, depth});
-    }
-  }
+      : model_(model), image_(image), grid_(image, radius) {}
 
   // The world point on the ray of xy at the median depth of its neighbours.
   std::optional<Eigen::Vector3d> Lift(const Eigen::Vector2d& xy, int min_neighbours,
                                       double max_spread) const {
     std::vector<double> depths;
-    const auto [cx, cy] = Cell(xy);
-    for (int64_t dy = -1; dy <= 1; ++dy) {
-      for (int64_t dx = -1; dx <= 1; ++dx) {
-        const auto it = cells_.find(Combine(cx + dx, cy + dy));
-        if (it == cells_.end()) continue;
-        for (const Sample& s : it->second) {
-          if ((s.xy - xy).squaredNorm() <= radius_ * radius_) depths.push_back(s.depth);
-        }
-      }
-    }
+    grid_.ForEachWithin(xy, [&](const Point2D& p, double) {
+      const double depth = (image_.cam_from_world * model_.GetPoint3D(p.point3D_id).xyz).z();
+      if (depth > 0.0) depths.push_back(depth);
+    });
     if (static_cast<int>(depths.size()) < min_neighbours) return std::nullopt;
     std::sort(depths.begin(), depths.end());
     const double median = depths[depths.size() / 2];
     if ((depths.back() - depths.front()) > max_spread * median) return std::nullopt;
-    const Eigen::Vector3d in_cam = median * model_.CameraOf(image_).CamFromImg(xy).homogeneous().eval();
+    const Eigen::Vector3d in_cam =
+        median * model_.CameraOf(image_).CamFromImg(xy).homogeneous().eval();
     return image_.cam_from_world.Inverse() * in_cam;
   }
 
  private:
-  struct Sample {
-    Eigen::Vector2d xy;
-    double depth;
-  };
-  std::pair<int64_t, int64_t> Cell(const Eigen::Vector2d& xy) const {
-    return {static_cast<int64_t>(std::floor(xy.x() / radius_)),
-            static_cast<int64_t>(std::floor(xy.y() / radius_))};
-  }
-  int64_t Key(const Eigen::Vector2d& xy) const {
-    const auto [x, y] = Cell(xy);
-    return Combine(x, y);
-  }
-  static int64_t Combine(int64_t x, int64_t y) { return x * 1000003 + y; }
-
   const Reconstruction& model_;
   const Image& image_;
-  double radius_;
-  std::unordered_map<int64_t, std::vector<Sample>> cells_;
+  ObservedKeypointGrid grid_;
 };
 
 // A SIFT match of the new image lifted through one registered image.

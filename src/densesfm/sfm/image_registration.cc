@@ -5,62 +5,29 @@
 #include <limits>
 #include <map>
 #include <set>
-#include <unordered_map>
 
 #include <fmt/format.h>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
 
+#include "densesfm/sfm/keypoint_grid.h"
 #include "densesfm/util/error.h"
 
 namespace densesfm {
 namespace {
 
-// Keypoints of one registered image that observe a 3D point, hashed on a
-// grid of the search radius so a lookup reads nine cells.
-class KeypointGrid {
- public:
-  KeypointGrid(const Image& image, double radius) : image_(&image), cell_(radius) {
-    for (size_t i = 0; i < image.points2D.size(); ++i) {
-      if (image.points2D[i].HasPoint3D()) cells_[Key(CellOf(image.points2D[i].xy))].push_back(i);
+// The 3D point of the nearest linked keypoint within the grid's radius.
+point3D_t FindNearestPoint(const ObservedKeypointGrid& grid, const Eigen::Vector2d& xy) {
+  double best = std::numeric_limits<double>::infinity();
+  point3D_t found = kInvalidPoint3DId;
+  grid.ForEachWithin(xy, [&](const Point2D& p, double d2) {
+    if (d2 <= best) {
+      best = d2;
+      found = p.point3D_id;
     }
-  }
-
-  // The 3D point of the nearest linked keypoint within the radius, if any.
-  point3D_t Find(const Eigen::Vector2d& xy) const {
-    const auto [cx, cy] = CellOf(xy);
-    double best = cell_ * cell_;
-    point3D_t found = kInvalidPoint3DId;
-    for (int64_t dy = -1; dy <= 1; ++dy) {
-      for (int64_t dx = -1; dx <= 1; ++dx) {
-        const auto it = cells_.find(Key({cx + dx, cy + dy}));
-        if (it == cells_.end()) continue;
-        for (const size_t i : it->second) {
-          const Point2D& p = image_->points2D[i];
-          const double d2 = (p.xy - xy).squaredNorm();
-          if (d2 <= best) {
-            best = d2;
-            found = p.point3D_id;
-          }
-        }
-      }
-    }
-    return found;
-  }
-
- private:
-  std::pair<int64_t, int64_t> CellOf(const Eigen::Vector2d& xy) const {
-    return {static_cast<int64_t>(std::floor(xy.x() / cell_)),
-            static_cast<int64_t>(std::floor(xy.y() / cell_))};
-  }
-  static int64_t Key(std::pair<int64_t, int64_t> cell) {
-    return cell.first * 1000003 + cell.second;
-  }
-
-  const Image* image_;
-  double cell_;
-  std::unordered_map<int64_t, std::vector<size_t>> cells_;
-};
+  });
+  return found;
+}
 
 struct Correspondence {
   Eigen::Vector2d xy;  // In the new image, pixels.
@@ -71,7 +38,7 @@ struct Correspondence {
 std::vector<Correspondence> CollectCorrespondences(
     image_t image_id, const std::vector<ImagePairCoordinateMatches>& pairs,
     const Reconstruction& model, double radius) {
-  std::map<image_t, KeypointGrid> grids;
+  std::map<image_t, ObservedKeypointGrid> grids;
   std::set<std::tuple<double, double, point3D_t>> seen;
   std::vector<Correspondence> out;
   for (const ImagePairCoordinateMatches& pair : pairs) {
@@ -83,7 +50,7 @@ std::vector<Correspondence> CollectCorrespondences(
     auto grid = grids.try_emplace(other, *registered, radius).first;
     for (const CoordinateMatch& m : pair.matches) {
       const Eigen::Vector2d& mine = first ? m.xy1 : m.xy2;
-      const point3D_t id = grid->second.Find(first ? m.xy2 : m.xy1);
+      const point3D_t id = FindNearestPoint(grid->second, first ? m.xy2 : m.xy1);
       if (id == kInvalidPoint3DId || !seen.emplace(mine.x(), mine.y(), id).second) continue;
       out.push_back({mine, id});
     }
