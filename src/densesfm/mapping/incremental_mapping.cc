@@ -91,6 +91,8 @@ void IncrementalMappingOptions::Check() const {
   DENSESFM_CHECK_OPTION("mapping", abs_pose_max_error > 0);
   DENSESFM_CHECK_OPTION("mapping", filter_max_reproj_error > 0);
   DENSESFM_CHECK_OPTION("mapping", min_model_size >= 2);
+  DENSESFM_CHECK_OPTION("mapping", ba_global_ratio >= 1.0);
+  DENSESFM_CHECK_OPTION("mapping", ba_global_max_refinements >= 1);
   DENSESFM_CHECK_OPTION("mapping", num_threads == -1 || num_threads > 0);
 }
 
@@ -190,6 +192,9 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
                "--Mapper.filter_max_reproj_error", Arg(options.filter_max_reproj_error),
                "--Mapper.tri_ignore_two_view_tracks", options.ignore_two_view_tracks ? "1" : "0",
                "--Mapper.min_model_size", Arg(options.min_model_size),
+               "--Mapper.ba_global_images_ratio", Arg(options.ba_global_ratio),
+               "--Mapper.ba_global_points_ratio", Arg(options.ba_global_ratio),
+               "--Mapper.ba_global_max_refinements", Arg(options.ba_global_max_refinements),
                "--Mapper.ba_refine_focal_length", refine, "--Mapper.ba_refine_principal_point",
                "0", "--Mapper.ba_refine_extra_params", refine, "--Mapper.extract_colors", "0"},
               log_file);

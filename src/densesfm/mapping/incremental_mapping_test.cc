@@ -155,6 +155,16 @@ TEST(IncrementalMapping, FailsClearlyWhenNothingMatches) {
   }
 }
 
+TEST(IncrementalMapping, RejectsGlobalBundleAdjustmentSettingsColmapCannotUse) {
+  IncrementalMappingOptions options;
+  EXPECT_NO_THROW(options.Check());
+  options.ba_global_ratio = 0.9;  // Would ask for a global BA after every image and more.
+  EXPECT_THROW(options.Check(), Error);
+  options = {};
+  options.ba_global_max_refinements = 0;
+  EXPECT_THROW(options.Check(), Error);
+}
+
 TEST(ColmapProcess, ReportsVersion) {
   if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
   EXPECT_EQ(FindColmap().version.substr(0, 3), "3.8");

@@ -105,6 +105,8 @@ void Visit(V& v, IncrementalMappingOptions& o) {
   v("filter_max_reproj_error", o.filter_max_reproj_error);
   v("ignore_two_view_tracks", o.ignore_two_view_tracks);
   v("min_model_size", o.min_model_size);
+  v("ba_global_ratio", o.ba_global_ratio);
+  v("ba_global_max_refinements", o.ba_global_max_refinements);
   v("refine_intrinsics", o.refine_intrinsics);
   v("retry_with_fixed_intrinsics", o.retry_with_fixed_intrinsics);
 }
