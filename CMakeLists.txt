@@ -39,6 +39,7 @@ if(DENSESFM_BUILD_TESTS)
   find_package(GTest REQUIRED)
   include(GoogleTest)
 endif()
+densesfm_add_pch_hosts()
 
 add_subdirectory(src/densesfm)
 if(DENSESFM_FUZZ)

@@ -19,6 +19,7 @@ target_link_libraries(densesfm PRIVATE
   densesfm_matching densesfm_pipeline densesfm_refinement
   densesfm_splatting densesfm_reconstruct
   CLI11::CLI11 ${OpenCV_LIBS})
+densesfm_reuse_pch(densesfm densesfm_pch_lib)
 # The README promises the program at build/densesfm.
 set_target_properties(densesfm PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 
@@ -30,5 +31,10 @@ if(DENSESFM_BUILD_TESTS)
     add_test(NAME cli.${test_name}
       COMMAND bash ${script} $<TARGET_FILE:densesfm>
       WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+    # The end-to-end scripts take 5-70 s each; without CTest's timing history
+    # (a fresh build folder) a high cost starts them first, so the short unit
+    # tests fill the other core instead of all waiting for the last script.
+    set_tests_properties(cli.${test_name} PROPERTIES COST 100)
   endforeach()
+  set_tests_properties(cli.reconstruct PROPERTIES COST 1000)
 endif()

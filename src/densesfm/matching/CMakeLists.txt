@@ -13,12 +13,15 @@ densesfm_add_library(NAME densesfm_matching
   PRIVATE_DEPS OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json)
 if(DENSESFM_WITH_TORCH)
   target_link_libraries(densesfm_matching PRIVATE torch)
+  # LibTorch defines _GLIBCXX_USE_CXX11_ABI, which voids the shared header.
+  set_target_properties(densesfm_matching PROPERTIES DISABLE_PRECOMPILE_HEADERS ON)
 endif()
 # SIFT matching's dot products also get an AVX2/FMA build, chosen at run time.
 target_link_libraries(densesfm_matching PRIVATE Eigen3::Eigen)
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   target_sources(densesfm_matching PRIVATE descriptor_dots_avx2.cc)
-  set_source_files_properties(descriptor_dots_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+  set_source_files_properties(descriptor_dots_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma"
+    SKIP_PRECOMPILE_HEADERS ON)
   set_source_files_properties(descriptor_dots.cc PROPERTIES COMPILE_DEFINITIONS DENSESFM_DOTS_AVX2)
 endif()
 
@@ -32,6 +35,7 @@ densesfm_add_test(NAME matching_test
 if(DENSESFM_WITH_TORCH)
   densesfm_add_test(NAME matching_torch_test SRCS torch_matcher_test.cc
     DEPS densesfm_matching torch)
+  set_target_properties(matching_torch_test PROPERTIES DISABLE_PRECOMPILE_HEADERS ON)
 endif()
 
 if(DENSESFM_BUILD_BENCHMARKS)

@@ -273,6 +273,10 @@ void Visit(V& v, SparseRescueOptions& o) {
   v("max_observation_error_px", o.max_observation_error_px);
   v("min_num_inliers", o.min_num_inliers);
   v("min_inlier_ratio", o.min_inlier_ratio);
+  v("min_photometric_inliers", o.min_photometric_inliers);
+  v("min_photometric_inlier_ratio", o.min_photometric_inlier_ratio);
+  v("min_photometric_correlation", o.min_photometric_correlation);
+  v("min_photometric_contrast", o.min_photometric_contrast);
   v("ransac_iterations", o.ransac_iterations);
 }
 

@@ -37,6 +37,20 @@ struct SparseRescueOptions {
   // views put among the dino images gather 9 of 375 and 10 of 425 by chance.
   int min_num_inliers = 20;
   double min_inlier_ratio = 0.05;
+  // Fewer inliers (down to these) are accepted when the model's points, seen
+  // from the pose, look like the image: the Pearson correlation of the
+  // points' grey values with the blurred image at their projections reaches
+  // min_photometric_correlation, and beats the mean correlation with the
+  // image shifted by 16 px (at the matching resolution) by
+  // min_photometric_contrast; a chance pose scores alike either way.
+  // Measured (correlation/contrast): correct poses pavilion 001 0.31/0.08,
+  // 009 0.46/0.08 and 0.64/0.11 (about 1.3 deg off), dino 0006 0.60/0.15;
+  // wrong poses with 10-14 inliers: the demo's 001 (118 deg off) 0.22/-0.00,
+  // temple views among the dino images 0.08/0.02 and -0.13/-0.00.
+  int min_photometric_inliers = 10;
+  double min_photometric_inlier_ratio = 0.02;
+  double min_photometric_correlation = 0.25;
+  double min_photometric_contrast = 0.05;
   int ransac_iterations = 20000;
   void Check() const;
 };

@@ -50,6 +50,8 @@ RescueScene MakeRescueScene(uint64_t seed, const fs::path& dir) {
     r.model.AddImage(image);
   }
   const image_t first = ids.front();
+  // Point colours from the first view, as the initial SfM extracts them.
+  const cv::Mat first_pixels = cv::imread((r.image_dir / gt.GetImage(first).name).string());
   for (int y = 2; y < options.height; y += 3) {
     for (int x = 2; x < options.width; x += 3) {
       const Eigen::Vector2d xy(x + 0.5, y + 0.5);
@@ -68,7 +70,8 @@ RescueScene MakeRescueScene(uint64_t seed, const fs::path& dir) {
         image.points2D.push_back(p);
         track.push_back({id, static_cast<point2D_t>(image.points2D.size() - 1)});
       }
-      if (track.size() >= 2) r.model.AddPoint3D(*xyz, track);
+      const cv::Vec3b bgr = first_pixels.at<cv::Vec3b>(y, x);
+      if (track.size() >= 2) r.model.AddPoint3D(*xyz, track, Vector3ub(bgr[2], bgr[1], bgr[0]));
     }
   }
   return r;
@@ -123,6 +126,45 @@ TEST(SparseRescue, LeavesTheModelAloneWhenTheImageShowsSomethingElse) {
   EXPECT_NE(summary.failed[0].find(r.listed.back().name + ": "), std::string::npos);
   EXPECT_EQ(r.model.Images().size(), 3u);
   EXPECT_EQ(r.model.Points3D().size(), points_before);
+}
+
+// Only the photometric check can accept a pose with these options.
+SparseRescueOptions PhotometricOnly() {
+  SparseRescueOptions options;
+  options.min_num_inliers = 1000000;
+  return options;
+}
+
+TEST(SparseRescue, AcceptsFewerInliersWhenTheModelLooksLikeTheImage) {
+  RescueScene r = MakeRescueScene(11, testing::MakeScratchDir() / "scene");
+  const SparseRescueSummary summary =
+      RescueUnregisteredImages(PhotometricOnly(), MatchingAt320(), r.image_dir, r.listed, &r.model);
+  ASSERT_EQ(summary.registered.size(), 1u) << summary.Report();
+  EXPECT_NE(summary.registered[0].find("photometric correlation"), std::string::npos);
+  const Image* rescued = r.model.FindImageWithName(r.listed.back().name);
+  ASSERT_NE(rescued, nullptr);
+  const Eigen::Quaterniond error = rescued->cam_from_world.rotation *
+                                   r.scene.model().GetImage(r.missing_id).cam_from_world.rotation.inverse();
+  EXPECT_LT(Eigen::AngleAxisd(error).angle() * 180.0 / M_PI, 0.2);
+}
+
+TEST(SparseRescue, RejectsFewerInliersWhenThePointsDoNotLookLikeTheImage) {
+  RescueScene r = MakeRescueScene(11, testing::MakeScratchDir() / "scene");
+  // The same geometry with colours unrelated to the pixels.
+  uint32_t state = 12345;
+  for (const auto& [id, point] : r.model.Points3D()) {
+    state = state * 1664525u + 1013904223u;
+    const auto grey = static_cast<uint8_t>(state >> 24);
+    r.model.GetPoint3D(id).color = Vector3ub(grey, grey, grey);
+  }
+  const SparseRescueSummary summary =
+      RescueUnregisteredImages(PhotometricOnly(), MatchingAt320(), r.image_dir, r.listed, &r.model);
+  EXPECT_TRUE(summary.registered.empty());
+  ASSERT_EQ(summary.failed.size(), 1u);
+  EXPECT_NE(summary.failed[0].find("photometric correlation >= 0.25 and contrast >= 0.05: they are"),
+            std::string::npos)
+      << summary.failed[0];
+  EXPECT_EQ(r.model.Images().size(), 3u);
 }
 
 TEST(SparseRescue, UnreadableImageFailsWithItsName) {

@@ -7,7 +7,8 @@ densesfm_add_library(NAME densesfm_refinement
 # build, chosen at run time; see gp_solve.h.
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   target_sources(densesfm_refinement PRIVATE gp_solve_avx2.cc)
-  set_source_files_properties(gp_solve_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+  set_source_files_properties(gp_solve_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma"
+    SKIP_PRECOMPILE_HEADERS ON)
   set_source_files_properties(gp_solve.cc PROPERTIES COMPILE_DEFINITIONS DENSESFM_GP_AVX2)
 endif()
 

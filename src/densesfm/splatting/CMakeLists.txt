@@ -4,7 +4,8 @@ densesfm_add_library(NAME densesfm_splatting
   PRIVATE_DEPS nanoflann::nanoflann)
 # Only the kernels get AVX2/FMA; the rest stays portable and dispatches at run time.
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|i.86")
-  set_source_files_properties(raster_avx2.cc loss_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+  set_source_files_properties(raster_avx2.cc loss_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma"
+    SKIP_PRECOMPILE_HEADERS ON)
 endif()
 
 densesfm_add_test(NAME splatting_test

@@ -1,0 +1,1 @@
+// Compiles nothing: the precompiled-header host targets need one source.
