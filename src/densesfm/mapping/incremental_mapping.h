@@ -34,13 +34,13 @@ struct IncrementalMappingOptions {
   bool ignore_two_view_tracks = true;
   int min_model_size = 3;
   // COLMAP runs a global BA whenever the model grew by this factor in images
-  // or points since the last one (its default 1.1), repeated up to
-  // ba_global_max_refinements times (its default 5). The mapper's poses only
-  // start densesfm's own BA on the raw matches. Measured on the five shared
-  // scenes' databases (2 threads): mapper 33-64 s -> 20-40 s (fountain
-  // 64 -> 40 s), the same images registered, coarse AUC@1 within 1.4.
-  double ba_global_ratio = 2.0;
-  int ba_global_max_refinements = 1;
+  // or points since the last one, repeated up to ba_global_max_refinements
+  // times; the defaults are COLMAP's. 2.0 and 1 take the mapper from 33-64 s
+  // to 20-40 s on the five shared scenes with the same images registered,
+  // but dinoSparseRing's initial model then varies from 21 to 26 AUC@1
+  // (one run 15/16) against 23-31 with these (docs/BENCHMARKS.md).
+  double ba_global_ratio = 1.1;
+  int ba_global_max_refinements = 5;
   bool refine_intrinsics = true;  // False keeps user-given intrinsics fixed.
   // When the mapper refined intrinsics and left images that have verified
   // pairs unregistered, map again with the intrinsics fixed at the first
