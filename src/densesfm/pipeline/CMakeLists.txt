@@ -5,7 +5,7 @@ densesfm_add_library(NAME densesfm_pipeline
 
 densesfm_add_test(NAME pipeline_test
   SRCS image_list_test.cc reregistration_test.cc sparse_rescue_test.cc
-  DEPS densesfm_pipeline densesfm_synth ${OpenCV_LIBS})
+  DEPS densesfm_pipeline densesfm_synth densesfm_eval ${OpenCV_LIBS})
 
 # Separate binary: it renders scenes and runs COLMAP (seconds, not milliseconds).
 densesfm_add_test(NAME initial_sfm_test

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "densesfm/eval/pose_auc.h"
 #include "densesfm/synth/synthetic_scene.h"
 #include "densesfm/testing/testing.h"
 #include "densesfm/util/error.h"
@@ -77,6 +78,12 @@ RescueScene MakeRescueScene(uint64_t seed, const fs::path& dir) {
   return r;
 }
 
+// Degrees between the rescued view's rotation and its ground truth.
+double RescuedRotationErrorDeg(const RescueScene& r, const Image& rescued) {
+  return RotationErrorDeg(rescued.cam_from_world.rotation,
+                          r.scene.model().GetImage(r.missing_id).cam_from_world.rotation);
+}
+
 MatchingOptions MatchingAt320() {
   MatchingOptions matching;
   matching.max_image_size = 320;
@@ -94,8 +101,7 @@ TEST(SparseRescue, RegistersAnImageWithoutVerifiedPairsFromLiftedSiftMatches) {
   const Image* rescued = r.model.FindImageWithName(r.listed.back().name);
   ASSERT_NE(rescued, nullptr);
   const Image& truth = r.scene.model().GetImage(r.missing_id);
-  const Eigen::Quaterniond error = rescued->cam_from_world.rotation * truth.cam_from_world.rotation.inverse();
-  EXPECT_LT(Eigen::AngleAxisd(error).angle() * 180.0 / M_PI, 0.2);
+  EXPECT_LT(RescuedRotationErrorDeg(r, *rescued), 0.2);
   const Eigen::Vector3d centre = rescued->cam_from_world.Inverse().translation;
   const Eigen::Vector3d true_centre = truth.cam_from_world.Inverse().translation;
   EXPECT_LT((centre - true_centre).norm(), 0.01 * true_centre.norm());
@@ -143,9 +149,7 @@ TEST(SparseRescue, AcceptsFewerInliersWhenTheModelLooksLikeTheImage) {
   EXPECT_NE(summary.registered[0].find("photometric correlation"), std::string::npos);
   const Image* rescued = r.model.FindImageWithName(r.listed.back().name);
   ASSERT_NE(rescued, nullptr);
-  const Eigen::Quaterniond error = rescued->cam_from_world.rotation *
-                                   r.scene.model().GetImage(r.missing_id).cam_from_world.rotation.inverse();
-  EXPECT_LT(Eigen::AngleAxisd(error).angle() * 180.0 / M_PI, 0.2);
+  EXPECT_LT(RescuedRotationErrorDeg(r, *rescued), 0.2);
 }
 
 TEST(SparseRescue, RejectsFewerInliersWhenThePointsDoNotLookLikeTheImage) {
