@@ -22,3 +22,9 @@ densesfm_add_library(NAME densesfm_reconstruct
 densesfm_add_test(NAME reconstruct_test
   SRCS pipeline_config_test.cc reconstruct_test.cc
   DEPS densesfm_reconstruct densesfm_synth densesfm_io densesfm_eval)
+
+if(DENSESFM_BUILD_BENCHMARKS)
+  add_executable(rescue_probe ${PROJECT_SOURCE_DIR}/bench/rescue_probe.cc)
+  target_compile_options(rescue_probe PRIVATE ${DENSESFM_WARNING_FLAGS})
+  target_link_libraries(rescue_probe PRIVATE densesfm_pipeline densesfm_io)
+endif()
