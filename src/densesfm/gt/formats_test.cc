@@ -19,6 +19,7 @@
 namespace densesfm {
 namespace {
 
+using gt_test::PutLE;
 using gt_test::WritePngHeader;
 using gt_test::WriteText;
 
@@ -126,10 +127,6 @@ std::string NpyBytes(const std::vector<double>& values, const std::string& shape
     }
   }
   return bytes;
-}
-
-void PutLE(std::string* out, uint64_t value, int num_bytes) {
-  for (int i = 0; i < num_bytes; ++i) out->push_back(static_cast<char>((value >> (8 * i)) & 0xFF));
 }
 
 // A zip archive with stored (or raw-deflate) entries, as numpy.savez writes.

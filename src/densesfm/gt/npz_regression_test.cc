@@ -16,9 +16,7 @@
 namespace densesfm {
 namespace {
 
-void PutLE(std::string* out, uint64_t value, int num_bytes) {
-  for (int i = 0; i < num_bytes; ++i) out->push_back(static_cast<char>((value >> (8 * i)) & 0xFF));
-}
+using gt_test::PutLE;
 
 std::string Npy(const std::string& shape, const std::string& data) {
   std::string header = "{'descr': '<f8', 'fortran_order': False, 'shape': " + shape + ", }\n";

@@ -30,6 +30,11 @@ struct TextModel {
   std::map<std::string, TextImage> images;  // By name.
 };
 
+// Appends the num_bytes low bytes of value, least significant first (npy, zip).
+inline void PutLE(std::string* out, uint64_t value, int num_bytes) {
+  for (int i = 0; i < num_bytes; ++i) out->push_back(static_cast<char>((value >> (8 * i)) & 0xFF));
+}
+
 inline TextModel ReadTextModel(const std::filesystem::path& dir) {
   TextModel model;
   std::ifstream cameras(dir / "cameras.txt");

@@ -70,7 +70,7 @@ class LineReader {
   size_t line_number_ = 0;
 };
 
-void ReadCameras(const std::filesystem::path& path, Reconstruction* rec) {
+void ReadCamerasText(const std::filesystem::path& path, Reconstruction* rec) {
   LineReader in(path);
   std::string_view line;
   while (in.NextDataLine(&line)) {
@@ -102,7 +102,7 @@ void ReadCameras(const std::filesystem::path& path, Reconstruction* rec) {
   }
 }
 
-void ReadImages(const std::filesystem::path& path, Reconstruction* rec) {
+void ReadImagesText(const std::filesystem::path& path, Reconstruction* rec) {
   LineReader in(path);
   std::string_view line;
   while (in.NextDataLine(&line)) {
@@ -141,7 +141,7 @@ void ReadImages(const std::filesystem::path& path, Reconstruction* rec) {
   }
 }
 
-void ReadPoints3D(const std::filesystem::path& path, Reconstruction* rec) {
+void ReadPoints3DText(const std::filesystem::path& path, Reconstruction* rec) {
   LineReader in(path);
   std::string_view line;
   while (in.NextDataLine(&line)) {
@@ -167,7 +167,7 @@ void ReadPoints3D(const std::filesystem::path& path, Reconstruction* rec) {
   }
 }
 
-std::string SerializeCameras(const Reconstruction& rec, const std::filesystem::path& path) {
+std::string SerializeCamerasText(const Reconstruction& rec, const std::filesystem::path& path) {
   fmt::memory_buffer out;
   fmt::format_to(std::back_inserter(out),
                  "# Camera list with one line of data per camera:\n"
@@ -189,7 +189,7 @@ std::string SerializeCameras(const Reconstruction& rec, const std::filesystem::p
   return fmt::to_string(out);
 }
 
-std::string SerializeImages(const Reconstruction& rec, const std::filesystem::path& path) {
+std::string SerializeImagesText(const Reconstruction& rec, const std::filesystem::path& path) {
   size_t num_observations = 0;
   for (const auto& [id, image] : rec.Images()) num_observations += image.NumPoints3D();
   const double mean_observations =
@@ -230,7 +230,7 @@ std::string SerializeImages(const Reconstruction& rec, const std::filesystem::pa
   return fmt::to_string(out);
 }
 
-std::string SerializePoints3D(const Reconstruction& rec) {
+std::string SerializePoints3DText(const Reconstruction& rec) {
   fmt::memory_buffer out;
   fmt::format_to(std::back_inserter(out),
                  "# 3D point list with one line of data per point:\n"
@@ -253,9 +253,9 @@ std::string SerializePoints3D(const Reconstruction& rec) {
 
 Reconstruction ReadColmapModelText(const std::filesystem::path& dir) {
   Reconstruction rec;
-  ReadCameras(dir / "cameras.txt", &rec);
-  ReadImages(dir / "images.txt", &rec);
-  ReadPoints3D(dir / "points3D.txt", &rec);
+  ReadCamerasText(dir / "cameras.txt", &rec);
+  ReadImagesText(dir / "images.txt", &rec);
+  ReadPoints3DText(dir / "points3D.txt", &rec);
   rec.Validate(dir.string());
   return rec;
 }
@@ -263,9 +263,9 @@ Reconstruction ReadColmapModelText(const std::filesystem::path& dir) {
 void WriteColmapModelText(const Reconstruction& reconstruction,
                           const std::filesystem::path& dir) {
   // Serialise everything first so a bad model throws before any file changes.
-  const std::string cameras = SerializeCameras(reconstruction, dir / "cameras.txt");
-  const std::string images = SerializeImages(reconstruction, dir / "images.txt");
-  const std::string points = SerializePoints3D(reconstruction);
+  const std::string cameras = SerializeCamerasText(reconstruction, dir / "cameras.txt");
+  const std::string images = SerializeImagesText(reconstruction, dir / "images.txt");
+  const std::string points = SerializePoints3DText(reconstruction);
   CreateDirectories(dir);
   WriteFileAtomically(dir / "cameras.txt", cameras);
   WriteFileAtomically(dir / "images.txt", images);
