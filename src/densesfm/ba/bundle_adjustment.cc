@@ -483,6 +483,43 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
   return images;
 }
 
+// Robust cost 0.5 * sum rho(|r|^2) of the observations of `point_ids` at the
+// current parameters, as Ceres would report it (points behind a camera have
+// no residual). The split solve needs it: the points-only problems start
+// after the joint problem moved the cameras, so their initial costs are not
+// the cost the bundle adjustment started from.
+double EvaluateCost(const BundleAdjustmentOptions& options,
+                    const std::vector<point3D_t>& point_ids, const Reconstruction& rec) {
+  const std::unique_ptr<ceres::LossFunction> loss(MakeLoss(options));
+  const int num_threads = ThreadCount(options);
+  std::vector<double> partial(static_cast<size_t>(num_threads), 0.0);
+#pragma omp parallel for schedule(static) num_threads(num_threads)
+  for (size_t k = 0; k < point_ids.size(); ++k) {
+    // Constant points get no points-only problem, so no cost either.
+    if (options.constant_point_ids.count(point_ids[k]) > 0) continue;
+    const Point3D& point = rec.GetPoint3D(point_ids[k]);
+    double point_cost = 0.0;
+    for (const TrackElement& el : point.track) {
+      const Image& image = rec.GetImage(el.image_id);
+      if (!((image.cam_from_world * point.xyz).z() > 0.0)) continue;
+      const Camera& camera = rec.CameraOf(image);
+      const PoseBlock pose = ToPoseBlock(image.cam_from_world);
+      const std::unique_ptr<ceres::CostFunction> cost(ObservationCost(el, image, camera));
+      const double* parameters[] = {pose.data(), point.xyz.data(), camera.params.data()};
+      std::array<double, 2> residual{};
+      if (!cost->Evaluate(parameters, residual.data(), nullptr)) continue;
+      const double squared = residual[0] * residual[0] + residual[1] * residual[1];
+      std::array<double, 3> rho{squared, 1.0, 0.0};
+      if (loss) loss->Evaluate(squared, rho.data());
+      point_cost += 0.5 * rho[0];
+    }
+    partial[static_cast<size_t>(omp_get_thread_num())] += point_cost;
+  }
+  double total = 0.0;
+  for (const double value : partial) total += value;
+  return total;
+}
+
 size_t CountObservations(const Reconstruction& rec, const std::vector<point3D_t>& point_ids) {
   size_t count = 0;
   for (const point3D_t id : point_ids) count += rec.GetPoint3D(id).track.size();
@@ -626,15 +663,21 @@ BundleAdjustmentSummary RunBundleAdjustment(const BundleAdjustmentOptions& optio
       for (size_t k = 0; k < point_ids.size(); ++k) {
         (k % stride == 0 ? joint : rest).push_back(point_ids[k]);
       }
+      const double rest_initial_cost = EvaluateCost(options, rest, *rec);
       images = SolveProblem(options, joint, rec, &summary);
       summary.num_joint_points = joint.size();
+      summary.initial_cost += rest_initial_cost;
     } else {
       rest = point_ids;
       summary.converged = true;
     }
     if (summary.linear_solver.empty()) summary.linear_solver = "DENSE_QR per point";
     if (summary.termination.empty()) summary.termination = "CONVERGENCE: points only";
+    const double initial_cost = summary.initial_cost;
     if (options.refine_points) SolvePointsIndependently(options, rest, rec, &images, &summary);
+    // The points-only problems start after the joint one moved the cameras;
+    // the cost the adjustment started from was taken before.
+    if (options.AdjustsCameras()) summary.initial_cost = initial_cost;
     summary.num_points = point_ids.size();
   }
   summary.num_images = images.size();

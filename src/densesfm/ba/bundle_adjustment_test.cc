@@ -342,10 +342,18 @@ TEST(BundleAdjustment, SplitProblemAdjustsCamerasOnASubsetAndSolvesEveryPoint) {
   BundleAdjustmentOptions options = TestOptions();
   options.refine_focal_length = false;
   options.refine_extra_params = false;
+  // One problem over the same start, only to read the cost it starts from.
+  Reconstruction whole_start = rec;
+  BundleAdjustmentOptions one_iteration = options;
+  one_iteration.max_num_iterations = 1;
+  const double start_cost = RunBundleAdjustment(one_iteration, &whole_start).initial_cost;
   options.max_problem_observations = gt.NumObservations() / 4;
   const BundleAdjustmentSummary summary = RunBundleAdjustment(options, &rec);
   SCOPED_TRACE(summary.Report());
   EXPECT_TRUE(summary.converged);
+  // The reported start is the whole model's cost before the cameras moved,
+  // not the points-only problems' costs after.
+  EXPECT_NEAR(summary.initial_cost, start_cost, 1e-9 * start_cost);
   EXPECT_NE(summary.gauge_image_id1, kInvalidImageId);
   EXPECT_GT(summary.num_joint_points, 0u);
   EXPECT_LT(summary.num_joint_points, rec.Points3D().size() / 3);
