@@ -13,6 +13,6 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
 endif()
 
 densesfm_add_test(NAME refinement_test
-  SRCS feature_map_test.cc kernel_matcher_test.cc track_refinement_test.cc refinement_loop_test.cc
+  SRCS feature_map_test.cc gp_solve_test.cc kernel_matcher_test.cc track_refinement_test.cc refinement_loop_test.cc
        photometric_polish_test.cc
   DEPS densesfm_refinement densesfm_synth OpenMP::OpenMP_CXX)
