@@ -16,3 +16,10 @@ densesfm_add_test(NAME refinement_test
   SRCS feature_map_test.cc gp_solve_test.cc kernel_matcher_test.cc track_refinement_test.cc refinement_loop_test.cc
        photometric_polish_test.cc
   DEPS densesfm_refinement densesfm_synth OpenMP::OpenMP_CXX)
+
+if(DENSESFM_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_executable(gp_solve_bench ${PROJECT_SOURCE_DIR}/bench/gp_solve_bench.cc)
+  target_compile_options(gp_solve_bench PRIVATE ${DENSESFM_WARNING_FLAGS})
+  target_link_libraries(gp_solve_bench PRIVATE densesfm_refinement benchmark::benchmark)
+endif()
