@@ -140,6 +140,23 @@ void SolveRows(const float* L, int n, int ld, float* rows, int stride) {
   }
 }
 
+// out[r] = sum over the n rows of rows(i, r) (or of its square), r < count:
+// a fixed order of additions (Eigen's column sums of this row-major map gave
+// results that depended on the calls made before on the thread).
+template <bool kSquared>
+void SumRows(const float* rows, int n, int stride, int count, float* out) {
+  thread_local std::vector<float, Eigen::aligned_allocator<float>> sums;
+  sums.assign(static_cast<size_t>(stride), 0.0f);
+  for (int i = 0; i < n; ++i) {
+    const float* row = rows + static_cast<size_t>(i) * stride;
+    for (int v = 0; v < stride; v += kLanes) {
+      const Vec x = Load(row + v);
+      Store(sums.data() + v, Load(sums.data() + v) + (kSquared ? x * x : x));
+    }
+  }
+  std::copy_n(sums.data(), count, out);
+}
+
 }  // namespace
 
 void GP_SOLVE_NAME(const GpInput& in, const GpOutput& out) {
@@ -159,8 +176,11 @@ void GP_SOLVE_NAME(const GpInput& in, const GpOutput& out) {
   const int stride = RoundUpToLanes(in.num_test);
   const float inv_temperature = in.inv_temperature;
   // Scratch kept per thread: sizes repeat from call to call. Zeroed, so the
-  // padding the vector loops read is finite.
-  thread_local std::vector<float> gram, rows;
+  // padding the vector loops read is finite. Aligned, because Eigen's
+  // vectorised exp peels scalar iterations up to the first aligned address:
+  // with malloc's alignment the same input gave slightly different results
+  // on different threads and runs.
+  thread_local std::vector<float, Eigen::aligned_allocator<float>> gram, rows;
   gram.assign(static_cast<size_t>(ld) * static_cast<size_t>(n), 0.0f);
   rows.assign(static_cast<size_t>(n) * static_cast<size_t>(stride), 0.0f);
 
@@ -178,10 +198,11 @@ void GP_SOLVE_NAME(const GpInput& in, const GpOutput& out) {
   k_qr.noalias() = train.transpose() * test;
   k_qr = ((k_qr.array() - 1.0f) * inv_temperature).exp().matrix();
   SolveRows<true>(gram.data(), n, ld, rows.data(), stride);
-  variance = (1.0f - k_qr.colwise().squaredNorm().array()).matrix().transpose();
+  SumRows<true>(rows.data(), n, stride, in.num_test, out.variance);
+  variance = (1.0f - variance.array()).matrix();
   SolveRows<false>(gram.data(), n, ld, rows.data(), stride);
   scores.noalias() = anchor_kernel.transpose() * k_qr;
-  mass = k_qr.colwise().sum().transpose();
+  SumRows<false>(rows.data(), n, stride, in.num_test, out.mass);
 }
 
 }  // namespace densesfm::gp

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <random>
+#include <thread>
 #include <vector>
 
 #include <Eigen/Cholesky>
@@ -105,6 +106,69 @@ TEST(GpSolve, BothBuildsMatchADoublePrecisionSolve) {
       EXPECT_LT((variance.cast<double>() - ref.variance).cwiseAbs().maxCoeff(), 2e-4);
       EXPECT_LT((mass.cast<double>() - ref.mass).cwiseAbs().maxCoeff(),
                 2e-4 * std::max(1.0, ref.mass.cwiseAbs().maxCoeff()));
+    }
+  }
+}
+
+struct Problem {
+  Eigen::MatrixXf train, test, anchor_kernel;
+};
+
+Problem MakeProblem(int num_train, int num_test, unsigned seed) {
+  Problem p;
+  p.train = SmoothUnitColumns(40, num_train, seed);
+  p.test = SmoothUnitColumns(40, num_test, seed + 1);
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> uniform(0.0f, 1.0f);
+  p.anchor_kernel = Eigen::MatrixXf::NullaryExpr(num_train, 49, [&] { return uniform(rng); });
+  return p;
+}
+
+// Scores, variance and mass side by side.
+std::vector<float> Solve(const Problem& p, bool avx2) {
+  GpInput input;
+  input.train = p.train.data();
+  input.test = p.test.data();
+  input.anchor_kernel = p.anchor_kernel.data();
+  input.channels = static_cast<int>(p.train.rows());
+  input.num_train = static_cast<int>(p.train.cols());
+  input.num_test = static_cast<int>(p.test.cols());
+  input.num_anchors = static_cast<int>(p.anchor_kernel.cols());
+  const auto m = static_cast<size_t>(input.num_test);
+  std::vector<float> out(static_cast<size_t>(input.num_anchors) * m + 2 * m);
+  const GpOutput output{out.data(), out.data() + out.size() - 2 * m, out.data() + out.size() - m};
+  if (avx2) {
+    SolveGpAvx2(input, output);
+  } else {
+    SolveGpPortable(input, output);
+  }
+  return out;
+}
+
+// The refinement runs the solve on every thread with per-thread scratch
+// space: the result must not depend on the thread or on the calls made on it
+// before (an Eigen reduction once made it vary in the last bit, and with it
+// the refined model from run to run).
+TEST(GpSolve, ResultDoesNotDependOnThreadOrEarlierCalls) {
+  const Problem coarse = MakeProblem(64, 49, 11);
+  const Problem fine = MakeProblem(49, 1, 12);
+  for (const bool avx2 : {false, true}) {
+    if (avx2 && !GpAvx2Available()) continue;
+    SCOPED_TRACE(avx2 ? "AVX2 build" : "portable build");
+    std::vector<float> first;
+    std::thread([&] { first = Solve(coarse, avx2); }).join();
+    std::thread([&] {
+      Solve(fine, avx2);
+      EXPECT_EQ(Solve(coarse, avx2), first) << "after a fine-stage solve";
+    }).join();
+    // Scratch space left by other sizes (it is reallocated or reused).
+    for (const int num_train : {1, 10, 33, 64, 100}) {
+      for (const int num_test : {1, 9, 26, 49, 70}) {
+        std::thread([&] {
+          Solve(MakeProblem(num_train, num_test, 13), avx2);
+          EXPECT_EQ(Solve(coarse, avx2), first) << "after " << num_train << " x " << num_test;
+        }).join();
+      }
     }
   }
 }
