@@ -16,16 +16,14 @@
 #include <ceres/ceres.h>
 #include <fmt/format.h>
 
+#include "densesfm/ba/reprojection_cost.h"
 #include "densesfm/util/error.h"
 
 namespace densesfm {
 namespace {
 
-// One parameter block per pose: the quaternion (Eigen order x, y, z, w) then
-// the translation. Ceres' Schur eliminator updates (and locks) one cell per
-// pair of camera-side blocks a point sees; a single pose block instead of
-// rotation + translation cuts those pairs about 3x on long tracks.
-constexpr int kPoseSize = 7;
+// The quaternion (Eigen order x, y, z, w) then the translation.
+using ba_internal::kPoseSize;
 using PoseBlock = std::array<double, kPoseSize>;
 
 PoseBlock ToPoseBlock(const Rigid3d& cam_from_world) {
@@ -40,33 +38,6 @@ void FromPoseBlock(const PoseBlock& pose, Rigid3d* cam_from_world) {
   cam_from_world->rotation.normalize();
   std::copy_n(pose.begin() + 4, 3, cam_from_world->translation.data());
 }
-
-// Pixel residual of one observation; parameter blocks are the pose (see
-// PoseBlock), point and camera parameters.
-template <typename Model>
-struct ReprojectionCost {
-  explicit ReprojectionCost(const Eigen::Vector2d& observed) : observed(observed) {}
-
-  template <typename T>
-  bool operator()(const T* pose, const T* point, const T* params, T* residual) const {
-    const Eigen::Map<const Eigen::Quaternion<T>> rotation(pose);
-    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> translation(pose + 4);
-    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> xyz(point);
-    const Eigen::Matrix<T, 3, 1> in_cam = rotation * xyz + translation;
-    T x, y;
-    ImgFromCam<Model>(params, in_cam[0] / in_cam[2], in_cam[1] / in_cam[2], &x, &y);
-    residual[0] = x - T(observed.x());
-    residual[1] = y - T(observed.y());
-    return true;
-  }
-
-  static ceres::CostFunction* Create(const Eigen::Vector2d& observed) {
-    return new ceres::AutoDiffCostFunction<ReprojectionCost, 2, kPoseSize, 3, Model::kNumParams>(
-        new ReprojectionCost(observed));
-  }
-
-  Eigen::Vector2d observed;
-};
 
 ceres::LossFunction* MakeLoss(const BundleAdjustmentOptions& options) {
   using Loss = BundleAdjustmentOptions::Loss;
@@ -270,7 +241,8 @@ void CheckObservation(point3D_t point_id, const TrackElement& el, const Image& i
 ceres::CostFunction* ObservationCost(const TrackElement& el, const Image& image,
                                      const Camera& camera) {
   return VisitCameraModel(camera.model_id, [&](auto model) {
-    return ReprojectionCost<decltype(model)>::Create(image.points2D[el.point2D_idx].xy);
+    return ba_internal::ReprojectionCost<decltype(model)>::Create(
+        image.points2D[el.point2D_idx].xy);
   });
 }
 
