@@ -94,6 +94,7 @@ void IncrementalMappingOptions::Check() const {
   DENSESFM_CHECK_OPTION("mapping", ba_global_ratio >= 1.0);
   DENSESFM_CHECK_OPTION("mapping", ba_global_max_refinements >= 1);
   DENSESFM_CHECK_OPTION("mapping", num_threads == -1 || num_threads > 0);
+  DENSESFM_CHECK_OPTION("mapping", colmap_num_threads >= 0);
 }
 
 IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& options,
@@ -152,7 +153,9 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
     db.CommitTransaction();
   }
 
-  const std::string threads = Arg(ResolveThreads(options.num_threads));
+  const std::string threads = options.colmap_num_threads > 0
+                                  ? Arg(options.colmap_num_threads)
+                                  : Arg(ResolveThreads(options.num_threads));
   if (options.colmap_verification) {
     const std::filesystem::path pairs_file = work_dir / "pairs.txt";
     std::string text;

@@ -49,6 +49,12 @@ struct IncrementalMappingOptions {
   // 6 -> 15 of 16 images); densesfm's own BA refines the intrinsics afterwards.
   bool retry_with_fixed_intrinsics = true;
   int num_threads = -1;           // -1: all cores.
+  // Threads of the COLMAP steps (two-view verification and mapper). With 2,
+  // their RANSAC and mapping differ from run to run, and with them densesfm's
+  // initial SfM (pavilion-chair: 38-47 AUC@1 in six runs, 48.61 in every
+  // 1-thread run), while the mapper's bundle adjustments gain nothing from a
+  // second core (temple: 32 s with 1 or 2; docs/BENCHMARKS.md). 0: num_threads.
+  int colmap_num_threads = 1;
 
   void Check() const;
 };

@@ -1,7 +1,10 @@
 #include "densesfm/mapping/incremental_mapping.h"
 
 #include <cmath>
+#include <fstream>
+#include <iterator>
 #include <random>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -106,6 +109,30 @@ TEST(IncrementalMapping, RegistersSyntheticSceneWithUnknownFocalLength) {
     }
   }
   EXPECT_TRUE(std::filesystem::exists(dir / "work" / "colmap.log"));
+}
+
+// COLMAP's steps run on one thread even when more are given, so the same
+// matches give the same model (with 2 they did not, on real scenes).
+TEST(IncrementalMapping, SameMatchesGiveTheSameModel) {
+  if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
+  const SyntheticProblem problem = MakeProblem(4, 600, 0.3);
+  std::vector<MappingImage> images;
+  for (const auto& [id, image] : problem.gt.Images()) images.push_back({id, image.name, 1, 1.0});
+  const auto dir1 = testing::MakeScratchDir();
+  const auto dir2 = testing::MakeScratchDir();
+  const IncrementalMappingResult first = MapFromDefaultGuess(problem, images, dir1);
+  const IncrementalMappingResult second = MapFromDefaultGuess(problem, images, dir2);
+  ASSERT_EQ(first.model.Images().size(), second.model.Images().size());
+  for (const auto& [id, image] : first.model.Images()) {
+    const Rigid3d& other = second.model.GetImage(id).cam_from_world;
+    EXPECT_EQ(image.cam_from_world.rotation.coeffs(), other.rotation.coeffs()) << image.name;
+    EXPECT_EQ(image.cam_from_world.translation, other.translation) << image.name;
+  }
+  EXPECT_EQ(first.model.GetCamera(1).params, second.model.GetCamera(1).params);
+  std::ifstream log(dir1 / "work" / "colmap.log");
+  const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("--Mapper.num_threads 1 "), std::string::npos);
+  EXPECT_NE(text.find("--SiftMatching.num_threads 1 "), std::string::npos);
 }
 
 TEST(IncrementalMapping, RetryIntrinsicsTakeTheFirstModelsFocalLengthWithoutDistortion) {

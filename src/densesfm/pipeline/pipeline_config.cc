@@ -109,6 +109,7 @@ void Visit(V& v, IncrementalMappingOptions& o) {
   v("ba_global_max_refinements", o.ba_global_max_refinements);
   v("refine_intrinsics", o.refine_intrinsics);
   v("retry_with_fixed_intrinsics", o.retry_with_fixed_intrinsics);
+  v("colmap_num_threads", o.colmap_num_threads);
 }
 
 template <typename V>
