@@ -8,7 +8,6 @@ densesfm_add_test(NAME ba_test
   DEPS densesfm_ba Ceres::ceres)
 
 if(DENSESFM_BUILD_BENCHMARKS)
-  find_package(benchmark REQUIRED)
   add_executable(reprojection_cost_bench ${PROJECT_SOURCE_DIR}/bench/reprojection_cost_bench.cc)
   target_compile_options(reprojection_cost_bench PRIVATE ${DENSESFM_WARNING_FLAGS})
   target_link_libraries(reprojection_cost_bench PRIVATE densesfm_scene Ceres::ceres benchmark::benchmark)

@@ -18,7 +18,6 @@ densesfm_add_test(NAME refinement_test
   DEPS densesfm_refinement densesfm_synth OpenMP::OpenMP_CXX)
 
 if(DENSESFM_BUILD_BENCHMARKS)
-  find_package(benchmark REQUIRED)
   add_executable(gp_solve_bench ${PROJECT_SOURCE_DIR}/bench/gp_solve_bench.cc)
   target_compile_options(gp_solve_bench PRIVATE ${DENSESFM_WARNING_FLAGS})
   target_link_libraries(gp_solve_bench PRIVATE densesfm_refinement benchmark::benchmark)
