@@ -47,19 +47,22 @@ for c in $cases; do echo "view_000.png $c"; done >pairs.txt
 touch out err
 before="$(ls -A | sort | tr '\n' ' ')"
 
-"$prog" match --images im --output store --pairs pairs.txt --threads 2 >out 2>err ||
-  fail "match failed: $(cat err)"
+"$prog" --log-level debug match --images im --output store --pairs pairs.txt --threads 2 \
+  >out 2>err || fail "match failed: $(cat err)"
 grep -q "^11 pairs: 6 matched, 0 already stored, 5 failed; [0-9]* matches$" out ||
   fail "summary: $(cat out)"
 for c in truncated.png garbage.png empty.jpg; do
   grep -q "warning im/$c: missing, unreadable or corrupt image; its pairs are skipped" err ||
     fail "no warning naming $c: $(cat err)"
-  grep -q "warning view_000.png - $c: pair failed: image '$c' could not be read" err ||
+  grep -q "debug view_000.png - $c: pair failed: image '$c' could not be read" err ||
     fail "pair with $c not failed: $(cat err)"
 done
-grep -q "warning view_000.png - black.png: pair failed: only 0 SIFT matches" err ||
+grep -q "debug view_000.png - black.png: pair failed: only 0 SIFT matches" err ||
   fail "black image: $(cat err)"
-grep -q "warning view_000.png - other_scene.png: pair failed: " err || fail "no overlap: $(cat err)"
+grep -q "debug view_000.png - other_scene.png: pair failed: " err || fail "no overlap: $(cat err)"
+# One summary line counts the failures by reason (numbers and names masked).
+grep -q "info matching: 5 of 11 pairs failed (3: image '...' could not be read; .*only N SIFT matches" err ||
+  fail "no failure summary: $(cat err)"
 # Exactly one file per pair (failures included, so they are not retried), no temporaries.
 [ "$(ls -A store | wc -l)" -eq 11 ] || fail "store holds: $(ls -A store)"
 [ "$(ls store | grep -c '\.dsfm-matches$')" -eq 11 ] || fail "store holds: $(ls -A store)"

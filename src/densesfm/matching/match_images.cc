@@ -6,10 +6,12 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <regex>
 #include <set>
 #include <thread>
 #include <unordered_set>
 
+#include <fmt/ranges.h>
 #include <opencv2/core.hpp>
 #include <spdlog/spdlog.h>
 
@@ -26,6 +28,15 @@
 
 namespace densesfm {
 namespace {
+
+// A failure message with its numbers and quoted names masked, so that pairs
+// failing for the same reason are counted together: "only N F inliers (need N)".
+std::string FailureKind(const std::string& failure) {
+  static const std::string kPrefix = "pair failed: ";
+  std::string text = StartsWith(failure, kPrefix) ? failure.substr(kPrefix.size()) : failure;
+  text = std::regex_replace(text, std::regex("'[^']*'"), "'...'");
+  return std::regex_replace(text, std::regex("[0-9]+(\\.[0-9]+)?"), "N");
+}
 
 // Loads each image once, on first use; failures are remembered (one warning).
 class ImageCache {
@@ -253,6 +264,8 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
   std::atomic<size_t> next{0};
   std::atomic<int> failed{0};
   std::atomic<size_t> total_matches{0};
+  std::mutex reasons_mutex;
+  std::map<std::string, int> failure_reasons;
   std::mutex error_mutex;
   std::string first_error;
   std::atomic<int> next_matcher{0};
@@ -293,8 +306,12 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
           }
         }
         if (!result.ok()) {
-          spdlog::warn("{} - {}: {}", name_a, name_b, result.failure);
+          // Exhaustive pairs of a wide-baseline set fail by the dozen; each
+          // goes to the debug log, a summary by reason follows at the end.
+          spdlog::debug("{} - {}: {}", name_a, name_b, result.failure);
           ++failed;
+          std::lock_guard lock(reasons_mutex);
+          ++failure_reasons[FailureKind(result.failure)];
         }
         total_matches += result.matches.size();
         store.Write(result);
@@ -322,6 +339,16 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
         subpixel_counts[0].load(), subpixel_total, options.subpixel_max_image_size,
         subpixel_counts[1].load(), subpixel_counts[2].load(), subpixel_counts[3].load(),
         subpixel_counts[4].load());
+  }
+  if (failed > 0) {
+    std::vector<std::pair<int, std::string>> by_count;
+    for (const auto& [reason, count] : failure_reasons) by_count.emplace_back(count, reason);
+    std::stable_sort(by_count.begin(), by_count.end(),
+                     [](const auto& a, const auto& b) { return a.first > b.first; });
+    std::vector<std::string> parts;
+    for (const auto& [count, reason] : by_count) parts.push_back(fmt::format("{}: {}", count, reason));
+    spdlog::info("matching: {} of {} pairs failed ({}); --log-level debug lists each pair",
+                 failed.load(), todo.size(), fmt::join(parts, "; "));
   }
   summary.num_computed = static_cast<int>(todo.size());
   summary.num_failed = failed;

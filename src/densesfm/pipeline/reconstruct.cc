@@ -153,8 +153,9 @@ class StageClock {
   std::chrono::steady_clock::time_point start_;
 };
 
-// Sends the run's log lines to OUTPUT/logs/reconstruct.log as well, at info
-// level or finer, whatever --log-level shows on the terminal.
+// Sends the run's log lines to OUTPUT/logs/reconstruct.log as well, at debug
+// level or finer (each failed pair, for one), whatever --log-level shows on
+// the terminal.
 class RunLog {
  public:
   explicit RunLog(const fs::path& file) {
@@ -165,9 +166,9 @@ class RunLog {
       sink->set_level(old_level_);
     }
     sink_ = std::make_shared<spdlog::sinks::basic_file_sink_mt>(file.string(), false);
-    sink_->set_level(spdlog::level::info);
+    sink_->set_level(spdlog::level::debug);
     logger_->sinks().push_back(sink_);
-    logger_->set_level(std::min(old_level_, spdlog::level::info));
+    logger_->set_level(std::min(old_level_, spdlog::level::debug));
   }
   ~RunLog() {
     auto& sinks = logger_->sinks();
