@@ -60,9 +60,10 @@ done
 grep -q "debug view_000.png - black.png: pair failed: only 0 SIFT matches" err ||
   fail "black image: $(cat err)"
 grep -q "debug view_000.png - other_scene.png: pair failed: " err || fail "no overlap: $(cat err)"
-# One summary line counts the failures by reason (numbers and names masked).
-grep -q "info matching: 5 of 11 pairs failed (3: image '...' could not be read; .*only N SIFT matches" err ||
+# One summary line counts the failures by reason (names masked, number ranges).
+grep -q "info matching: 5 of 11 pairs failed (3: image '...' could not be read; .*only [0-9-]* SIFT matches (need 30)" err ||
   fail "no failure summary: $(cat err)"
+grep -q "warning.*pair failed" err && fail "failed pairs printed as warnings: $(cat err)"
 # Exactly one file per pair (failures included, so they are not retried), no temporaries.
 [ "$(ls -A store | wc -l)" -eq 11 ] || fail "store holds: $(ls -A store)"
 [ "$(ls store | grep -c '\.dsfm-matches$')" -eq 11 ] || fail "store holds: $(ls -A store)"

@@ -50,7 +50,24 @@ expect_error "invalid gaussian trainer option" --images scene/images --output ou
   <(echo '{"gaussians": {"resolution_scale": 3}}')
 expect_error "--camera-params 'a,b': expected comma-separated numbers" --images scene/images \
   --output out8 --camera-params a,b
-for d in out1 out2 out3 out4 out5 out6 out7 out8 scene/images/out; do
+# A model that is not readable, or does not name these photos, fails before matching.
+mkdir garbled
+printf 'garbage\n' >garbled/cameras.txt
+: >garbled/images.txt
+: >garbled/points3D.txt
+expect_error "garbled/cameras.txt:1: expected CAMERA_ID" --images scene/images --output out9 \
+  --known-poses garbled
+mkdir renamed
+cp scene/images/view_000.png renamed/other_000.png
+cp scene/images/view_001.png renamed/other_001.png
+expect_error "scene/sparse: only 0 of its 2 images are among the 2 photos of renamed" \
+  --images renamed --output out10 --known-poses scene/sparse
+# Usage errors are one line and exit 1 too (not the parser's own codes).
+expect_error "seed" --images scene/images --output out11 --seed -1
+expect_error "could not be converted\|Could not convert" --images scene/images --output out12 \
+  --max-image-size abc
+expect_error "not expected: --bogus" --images scene/images --output out13 --bogus
+for d in out1 out2 out3 out4 out5 out6 out7 out8 out9 out10 out11 out12 out13 scene/images/out; do
   [ -e "$d" ] && fail "$d was created by a failed run"
 done
 
@@ -60,7 +77,7 @@ echo "chapter 1" >thesis/draft.tex
 expect_error "is not a densesfm output (it holds 'draft.tex')" --images scene/images \
   --output thesis
 [ "$(ls -A thesis)" = "draft.tex" ] || fail "refused folder was modified: $(ls -A thesis)"
-[ "$(ls -A "$tmp" | sort | tr '\n' ' ')" = "empty err mixed one out scene thesis " ] ||
+[ "$(ls -A "$tmp" | sort | tr '\n' ' ')" = "empty err garbled mixed one out renamed scene thesis " ] ||
   fail "files written outside --output: $(ls -A "$tmp")"
 
 # The mixed folder. GT poses do not depend on the image size, so big/ holds view 1
@@ -75,15 +92,19 @@ cp s4/images/view_001.png "mix/vüe 001.png"
 cp s4/images/view_002.png mix/copy_of_002.png
 cp b4/images/view_001.png mix/big/
 python3 "$images_py" rot90exif s4/images/view_003.png mix/view_003.jpg
+# A JPEG cut short: libjpeg would decode it, grey where the data is missing.
+head -c "$(( $(stat -c %s mix/view_003.jpg) * 3 / 4 ))" mix/view_003.jpg >mix/view_cut.jpg
 echo "notes" >mix/notes.txt
 printf 'garbage' >mix/broken.jpg
 (cd mix && find . -type f | sort >../mix-before.txt)
 before="$(ls -A | sort | tr '\n' ' ')"
 "$prog" reconstruct --images mix --output recon --threads 2 --seed 3 --refine-iterations 0 \
   --skip-extension >out 2>err || fail "mixed folder: $(cat err)"
-for w in "broken.jpg: unreadable or corrupt image, skipped" "notes.txt: not an image file, skipped" \
-  "view_002.png: identical to copy_of_002.png, skipped as a duplicate"; do
-  grep -q "warning $w" err || fail "no warning '$w': $(cat err)"
+for w in "broken.jpg: JPEG not a JPEG stream (no start-of-image marker), skipped" \
+  "notes.txt: not an image file, skipped" \
+  "copy_of_002.png: identical to view_002.png, skipped as a duplicate" \
+  "view_cut.jpg: JPEG truncated: ends inside compressed data, skipped"; do
+  [ "$(grep -c "warning $w" err)" -eq 1 ] || fail "not one warning '$w': $(cat err)"
 done
 grep -q "^registered 5 of 5 images" out || fail "not all registered: $(cat out err)"
 [ "$(ls -A | grep -vx recon | sort | tr '\n' ' ')" = "$before" ] ||
@@ -129,7 +150,7 @@ def relative(p, name):
             w1*y2 - x1*z2 + y1*w2 + z1*x2, w1*z2 + x1*y2 - y1*x2 + z1*w2]
 est, gt = poses(sys.argv[1]), poses(sys.argv[2])
 for name, gt_name in [("vüe 001.png", "view_001.png"), ("big/view_001.png", "view_001.png"),
-                      ("copy_of_002.png", "view_002.png"), ("view_003.jpg", "view_003.png")]:
+                      ("view_002.png", "view_002.png"), ("view_003.jpg", "view_003.png")]:
     dot = abs(sum(a * b for a, b in zip(relative(est, name), relative(gt, gt_name))))
     print(f"{name}\t{math.degrees(2 * math.acos(min(1.0, dot))):.2f}")
 PY

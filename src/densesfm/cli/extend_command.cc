@@ -188,7 +188,9 @@ void RegisterExtendCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--threads", args->threads, "OpenMP threads (0: all cores)")
       ->capture_default_str();
-  cmd->add_option("--seed", o.seed, "Random seed (view order, splits)")->capture_default_str();
+  cmd->add_option("--seed", o.seed, "Random seed (view order, splits)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->add_option("--max-sampson-error", args->extension.max_sampson_error_px,
                   "Geometric check against the original observations (px)")
       ->capture_default_str();

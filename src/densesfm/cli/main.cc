@@ -38,7 +38,11 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help and --version are "errors" with exit code 0 that print the text.
+    if (e.get_exit_code() == 0) return app.exit(e);
+    // Usage errors follow the rule of every other error: one line, exit 1.
+    std::fprintf(stderr, "densesfm: error: %s (see --help)\n", e.what());
+    return 1;
   } catch (const densesfm::Error& e) {
     std::fprintf(stderr, "densesfm: error: %s\n", e.what());
     return 1;

@@ -112,7 +112,8 @@ void RegisterReconstructCommand(CLI::App& app) {
   given->max_image_size = cmd->add_option("--max-image-size", args->max_image_size,
                                           "Longest side at matching resolution (default 840)");
   given->threads = cmd->add_option("--threads", args->threads, "Threads (default: all cores)");
-  given->seed = cmd->add_option("--seed", args->seed, "Random seed (default 0)");
+  given->seed = cmd->add_option("--seed", args->seed, "Random seed (default 0)")
+                   ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--skip-extension", args->skip_extension,
                 "Leave out track extension (ablation; no gaussians.ply)");
   given->refine_iterations = cmd->add_option("--refine-iterations", args->refine_iterations,

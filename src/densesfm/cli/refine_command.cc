@@ -58,7 +58,9 @@ void RunRefine(RefineArgs& args) {
     if (!fs::is_directory(args.matches)) {
       ThrowError("{}: match store directory does not exist", args.matches);
     }
-    listed_images = ListInputImages(args.images).images;
+    const ImageListResult listing = ListInputImages(args.images);
+    for (const std::string& warning : listing.warnings) spdlog::warn("{}", warning);
+    listed_images = listing.images;
   }
   const fs::path images_dir(args.images);
   const ImageLoader loader = [&](image_t image_id) {

@@ -44,7 +44,9 @@ void RegisterSynthCommand(CLI::App& app) {
       ->capture_default_str();
   command->add_option("--num-gt-points", o.num_gt_points, "GT surface samples")
       ->capture_default_str();
-  command->add_option("--seed", o.seed, "Random seed")->capture_default_str();
+  command->add_option("--seed", o.seed, "Random seed")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
 
   command->callback([args] {
     SyntheticSceneOptions options = args->options;

@@ -1,5 +1,6 @@
 #include "densesfm/mapping/colmap_process.h"
 
+#include <algorithm>
 #include <cstdlib>
 #include <deque>
 #include <fstream>
@@ -49,23 +50,46 @@ std::filesystem::path FindOnPath(const std::string& name) {
 
 }  // namespace
 
-int RunProcess(const std::vector<std::string>& argv, const std::filesystem::path& log_file) {
-  if (argv.empty()) return -1;
-  const int fd = ::open(log_file.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
-  if (fd < 0) ThrowError("{}: cannot open log file", log_file.string());
+namespace {
+
+// The parent's environment with `extra` ("NAME=value") replacing or adding.
+std::vector<std::string> ChildEnvironment(const std::vector<std::string>& extra) {
+  std::vector<std::string> env;
+  for (char** e = environ; *e != nullptr; ++e) {
+    const std::string entry(*e);
+    const std::string name = entry.substr(0, entry.find('='));
+    const bool replaced = std::any_of(extra.begin(), extra.end(), [&](const std::string& x) {
+      return x.substr(0, x.find('=')) == name;
+    });
+    if (!replaced) env.push_back(entry);
+  }
+  env.insert(env.end(), extra.begin(), extra.end());
+  return env;
+}
+
+std::vector<char*> CStrings(const std::vector<std::string>& strings) {
+  std::vector<char*> pointers;
+  for (const std::string& s : strings) pointers.push_back(const_cast<char*>(s.c_str()));
+  pointers.push_back(nullptr);
+  return pointers;
+}
+
+// Spawns argv with stdout and stderr on `fd` and stdin on /dev/null.
+pid_t Spawn(const std::vector<std::string>& argv, int fd, const std::vector<std::string>& env) {
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
   posix_spawn_file_actions_adddup2(&actions, fd, STDOUT_FILENO);
   posix_spawn_file_actions_adddup2(&actions, fd, STDERR_FILENO);
   posix_spawn_file_actions_addopen(&actions, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
-  std::vector<char*> args;
-  for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-  args.push_back(nullptr);
+  std::vector<char*> args = CStrings(argv);
+  std::vector<char*> envp = CStrings(env);
   pid_t pid = 0;
-  const int rc = ::posix_spawnp(&pid, args[0], &actions, nullptr, args.data(), environ);
+  const int rc = ::posix_spawnp(&pid, args[0], &actions, nullptr, args.data(), envp.data());
   posix_spawn_file_actions_destroy(&actions);
-  ::close(fd);
-  if (rc != 0) return -1;
+  return rc == 0 ? pid : -1;
+}
+
+int WaitForExit(pid_t pid) {
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0) {
     if (errno != EINTR) return -1;
@@ -73,6 +97,42 @@ int RunProcess(const std::vector<std::string>& argv, const std::filesystem::path
   if (WIFEXITED(status)) return WEXITSTATUS(status);
   if (WIFSIGNALED(status)) return 128 + WTERMSIG(status);
   return -1;
+}
+
+// Runs argv and returns its exit code and everything it printed, through a
+// pipe, so that nothing is written to disk.
+int CaptureProcess(const std::vector<std::string>& argv, std::string* output) {
+  int fds[2];
+  if (::pipe2(fds, O_CLOEXEC) != 0) return -1;
+  const pid_t pid = Spawn(argv, fds[1], ChildEnvironment({}));
+  ::close(fds[1]);
+  if (pid < 0) {
+    ::close(fds[0]);
+    return -1;
+  }
+  char buffer[4096];
+  for (;;) {
+    const ssize_t n = ::read(fds[0], buffer, sizeof(buffer));
+    if (n > 0) {
+      output->append(buffer, static_cast<size_t>(n));
+    } else if (n == 0 || errno != EINTR) {
+      break;
+    }
+  }
+  ::close(fds[0]);
+  return WaitForExit(pid);
+}
+
+}  // namespace
+
+int RunProcess(const std::vector<std::string>& argv, const std::filesystem::path& log_file,
+               const std::vector<std::string>& extra_env) {
+  if (argv.empty()) return -1;
+  const int fd = ::open(log_file.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+  if (fd < 0) ThrowError("{}: cannot open log file", log_file.string());
+  const pid_t pid = Spawn(argv, fd, ChildEnvironment(extra_env));
+  ::close(fd);
+  return pid < 0 ? -1 : WaitForExit(pid);
 }
 
 ColmapExecutable FindColmap() {
@@ -83,16 +143,8 @@ ColmapExecutable FindColmap() {
     colmap.path = FindOnPath("colmap");
   }
   if (colmap.path.empty()) ThrowError("COLMAP was not found on PATH; {}", kInstallHint);
-  const std::filesystem::path log =
-      std::filesystem::temp_directory_path() / fmt::format("densesfm-colmap-help-{}.log", ::getpid());
-  std::filesystem::remove(log);
-  const int rc = RunProcess({colmap.path.string(), "help"}, log);
   std::string text;
-  {
-    std::ifstream in(log);
-    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-  }
-  std::filesystem::remove(log);
+  const int rc = CaptureProcess({colmap.path.string(), "help"}, &text);
   if (rc != 0) {
     ThrowError("'{} help' failed (exit {}); {}", colmap.path.string(), rc, kInstallHint);
   }
@@ -115,7 +167,11 @@ void RunColmap(const ColmapExecutable& colmap, const std::vector<std::string>& a
     for (const std::string& a : argv) log << ' ' << a;
     log << '\n';
   }
-  const int rc = RunProcess(argv, log_file);
+  // glog would otherwise leave a log file per run in /tmp; it goes next to
+  // log_file instead (COLMAP's own settings override GLOG_logtostderr).
+  const std::filesystem::path glog_dir = log_file.parent_path() / "glog";
+  std::filesystem::create_directories(glog_dir);
+  const int rc = RunProcess(argv, log_file, {"GLOG_log_dir=" + glog_dir.string()});
   if (rc != 0) {
     ThrowError("colmap {} failed (exit {}); see {}: {}", args.empty() ? "" : args[0], rc,
                log_file.string(), LastLines(log_file, 3));

@@ -19,13 +19,16 @@ struct ColmapExecutable {
 // does not start.
 ColmapExecutable FindColmap();
 
-// Runs `colmap <args...>` with output appended to log_file. Throws Error with
-// the command, exit status and the last log lines on failure.
+// Runs `colmap <args...>` with output appended to log_file and glog's files
+// in log_file's folder / "glog". Throws Error with the command, exit status
+// and the last log lines on failure.
 void RunColmap(const ColmapExecutable& colmap, const std::vector<std::string>& args,
                const std::filesystem::path& log_file);
 
 // Runs a program, appending stdout+stderr to log_file; returns the exit code
-// (128 + signal when killed, -1 when it could not be started).
-int RunProcess(const std::vector<std::string>& argv, const std::filesystem::path& log_file);
+// (128 + signal when killed, -1 when it could not be started). extra_env
+// entries ("NAME=value") are added to or replace the inherited environment.
+int RunProcess(const std::vector<std::string>& argv, const std::filesystem::path& log_file,
+               const std::vector<std::string>& extra_env = {});
 
 }  // namespace densesfm

@@ -109,6 +109,8 @@ TEST(IncrementalMapping, RegistersSyntheticSceneWithUnknownFocalLength) {
     }
   }
   EXPECT_TRUE(std::filesystem::exists(dir / "work" / "colmap.log"));
+  // glog's own log files land in the work folder, not in /tmp.
+  EXPECT_TRUE(std::filesystem::exists(dir / "work" / "glog" / "colmap.INFO"));
 }
 
 // COLMAP's steps run on one thread even when more are given, so the same

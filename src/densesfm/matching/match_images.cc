@@ -11,7 +11,6 @@
 #include <thread>
 #include <unordered_set>
 
-#include <fmt/ranges.h>
 #include <opencv2/core.hpp>
 #include <spdlog/spdlog.h>
 
@@ -29,14 +28,61 @@
 namespace densesfm {
 namespace {
 
-// A failure message with its numbers and quoted names masked, so that pairs
-// failing for the same reason are counted together: "only N F inliers (need N)".
-std::string FailureKind(const std::string& failure) {
-  static const std::string kPrefix = "pair failed: ";
-  std::string text = StartsWith(failure, kPrefix) ? failure.substr(kPrefix.size()) : failure;
-  text = std::regex_replace(text, std::regex("'[^']*'"), "'...'");
-  return std::regex_replace(text, std::regex("[0-9]+(\\.[0-9]+)?"), "N");
-}
+// Failed pairs counted by reason: messages that differ only in their numbers
+// and quoted names are one reason, shown with the range of each number:
+// "12: only 9-29 F inliers (need 30)".
+class FailureTally {
+ public:
+  void Add(const std::string& failure) {
+    static const std::string kPrefix = "pair failed: ";
+    static const std::regex kNumber("[0-9]+(\\.[0-9]+)?");
+    std::string text = StartsWith(failure, kPrefix) ? failure.substr(kPrefix.size()) : failure;
+    text = std::regex_replace(text, std::regex("'[^']*'"), "'...'");
+    std::vector<double> numbers;
+    for (auto it = std::sregex_iterator(text.begin(), text.end(), kNumber);
+         it != std::sregex_iterator(); ++it) {
+      numbers.push_back(std::stod(it->str()));
+    }
+    Reason& reason = reasons_[std::regex_replace(text, kNumber, "#")];
+    ++reason.count;
+    if (reason.low.empty()) reason.low = reason.high = numbers;
+    for (size_t i = 0; i < numbers.size() && i < reason.low.size(); ++i) {
+      reason.low[i] = std::min(reason.low[i], numbers[i]);
+      reason.high[i] = std::max(reason.high[i], numbers[i]);
+    }
+  }
+
+  // Most frequent first, e.g. "30: only 9-29 F inliers (need 30); 2: ...".
+  std::string Summary() const {
+    std::vector<std::pair<int, std::string>> lines;
+    for (const auto& [pattern, reason] : reasons_) {
+      std::string line;
+      size_t number = 0;
+      for (const char c : pattern) {
+        if (c != '#' || number >= reason.low.size()) {
+          line += c;
+          continue;
+        }
+        const double low = reason.low[number], high = reason.high[number];
+        line += low == high ? fmt::format("{:g}", low) : fmt::format("{:g}-{:g}", low, high);
+        ++number;
+      }
+      lines.emplace_back(reason.count, fmt::format("{}: {}", reason.count, line));
+    }
+    std::stable_sort(lines.begin(), lines.end(),
+                     [](const auto& a, const auto& b) { return a.first > b.first; });
+    std::string summary;
+    for (const auto& [count, line] : lines) summary += (summary.empty() ? "" : "; ") + line;
+    return summary;
+  }
+
+ private:
+  struct Reason {
+    int count = 0;
+    std::vector<double> low, high;
+  };
+  std::map<std::string, Reason> reasons_;
+};
 
 // Loads each image once, on first use; failures are remembered (one warning).
 class ImageCache {
@@ -265,7 +311,7 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
   std::atomic<int> failed{0};
   std::atomic<size_t> total_matches{0};
   std::mutex reasons_mutex;
-  std::map<std::string, int> failure_reasons;
+  FailureTally failure_tally;
   std::mutex error_mutex;
   std::string first_error;
   std::atomic<int> next_matcher{0};
@@ -311,7 +357,7 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
           spdlog::debug("{} - {}: {}", name_a, name_b, result.failure);
           ++failed;
           std::lock_guard lock(reasons_mutex);
-          ++failure_reasons[FailureKind(result.failure)];
+          failure_tally.Add(result.failure);
         }
         total_matches += result.matches.size();
         store.Write(result);
@@ -341,14 +387,8 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
         subpixel_counts[4].load());
   }
   if (failed > 0) {
-    std::vector<std::pair<int, std::string>> by_count;
-    for (const auto& [reason, count] : failure_reasons) by_count.emplace_back(count, reason);
-    std::stable_sort(by_count.begin(), by_count.end(),
-                     [](const auto& a, const auto& b) { return a.first > b.first; });
-    std::vector<std::string> parts;
-    for (const auto& [count, reason] : by_count) parts.push_back(fmt::format("{}: {}", count, reason));
     spdlog::info("matching: {} of {} pairs failed ({}); --log-level debug lists each pair",
-                 failed.load(), todo.size(), fmt::join(parts, "; "));
+                 failed.load(), todo.size(), failure_tally.Summary());
   }
   summary.num_computed = static_cast<int>(todo.size());
   summary.num_failed = failed;

@@ -1,8 +1,9 @@
 #pragma once
 // Lists the input photos of a folder the way a careful user expects: every
-// readable image below it (sorted by relative path), non-image and corrupt
-// files skipped with a warning, byte-identical duplicates skipped with a
-// warning, clear errors for a missing folder or fewer than two images.
+// readable image below it (sorted by relative path); non-image, corrupt and
+// truncated files skipped with a warning; of byte-identical copies the one
+// with the shortest name kept, the others skipped with a warning; clear
+// errors for a missing folder or fewer than two images.
 
 #include <filesystem>
 #include <string>
@@ -17,6 +18,7 @@ struct ListedImage {
   std::string folder;  // Relative sub-folder ("" for the top level).
   uint64_t width = 0;  // After EXIF orientation, as the image is decoded.
   uint64_t height = 0;
+  uint64_t content_hash = 0;  // 64-bit FNV-1a of the file's bytes.
 };
 
 struct ImageListResult {
@@ -25,7 +27,7 @@ struct ImageListResult {
 };
 
 // Throws Error when the folder is missing or holds fewer than `min_images`
-// usable images.
+// usable images. Logs nothing: the caller reports the warnings once.
 ImageListResult ListInputImages(const std::filesystem::path& dir, size_t min_images = 2);
 
 // Case-insensitive check of the file extension against the formats OpenCV reads.

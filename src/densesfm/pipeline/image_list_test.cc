@@ -7,6 +7,7 @@
 
 #include "densesfm/pipeline/camera_setup.h"
 #include "densesfm/testing/testing.h"
+#include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
 
 namespace densesfm {
@@ -37,6 +38,65 @@ TEST(ImageList, SkipsNonImagesCorruptFilesAndDuplicates) {
   EXPECT_EQ(result.images[2].width, 20u);
   EXPECT_EQ(result.images[3].name, "ünïcode name.png");
   EXPECT_EQ(result.warnings.size(), 3u);  // Copy, text file, corrupt PNG.
+}
+
+// Overwrites the first SOF0 segment's size fields of a baseline JPEG.
+void SetJpegSize(std::string* jpeg, int width, int height) {
+  const size_t sof = jpeg->find("\xFF\xC0");
+  ASSERT_NE(sof, std::string::npos);
+  (*jpeg)[sof + 5] = static_cast<char>(height >> 8);
+  (*jpeg)[sof + 6] = static_cast<char>(height & 0xFF);
+  (*jpeg)[sof + 7] = static_cast<char>(width >> 8);
+  (*jpeg)[sof + 8] = static_cast<char>(width & 0xFF);
+}
+
+TEST(ImageList, SkipsTruncatedAndOversizedJpegsNamingThem) {
+  const auto dir = testing::MakeScratchDir();
+  WriteImage(dir / "good.jpg", 64, 48, 1);
+  WriteImage(dir / "other.jpg", 64, 48, 2);
+  const std::string jpeg = ReadFileToString(dir / "good.jpg");
+  // libjpeg decodes a truncated file without an error (the rest turns grey).
+  WriteFileAtomically(dir / "cut.jpg", jpeg.substr(0, jpeg.size() * 85 / 100));
+  // A header claiming 60000 x 60000 pixels makes OpenCV throw, not fail.
+  std::string huge = jpeg;
+  SetJpegSize(&huge, 60000, 60000);
+  WriteFileAtomically(dir / "huge.jpg", huge);
+  const ImageListResult result = ListInputImages(dir);
+  ASSERT_EQ(result.images.size(), 2u);
+  EXPECT_EQ(result.images[0].name, "good.jpg");
+  EXPECT_NE(result.images[0].content_hash, result.images[1].content_hash);
+  ASSERT_EQ(result.warnings.size(), 2u);
+  EXPECT_EQ(result.warnings[0], "cut.jpg: JPEG truncated: ends inside compressed data, skipped");
+  EXPECT_EQ(result.warnings[1].rfind("huge.jpg: cannot decode (", 0), 0u) << result.warnings[1];
+}
+
+TEST(ImageList, KeepsTheShortestNameOfIdenticalCopies) {
+  const auto dir = testing::MakeScratchDir();
+  WriteImage(dir / "017.png", 40, 30, 1);
+  WriteImage(dir / "018.png", 40, 30, 2);
+  // Sorted before the original (' ' < '.'), but the original keeps its place.
+  std::filesystem::copy_file(dir / "017.png", dir / "017 copy.png");
+  const ImageListResult result = ListInputImages(dir);
+  ASSERT_EQ(result.images.size(), 2u);
+  EXPECT_EQ(result.images[0].name, "017.png");
+  ASSERT_EQ(result.warnings.size(), 1u);
+  EXPECT_EQ(result.warnings[0], "017 copy.png: identical to 017.png, skipped as a duplicate");
+}
+
+TEST(ImageList, TooFewImagesErrorNamesWhatWasSkipped) {
+  const auto dir = testing::MakeScratchDir();
+  WriteImage(dir / "a.png", 40, 30, 1);
+  WriteFileAtomically(dir / "b.png", "garbage");
+  try {
+    ListInputImages(dir);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("found 1 usable image(s), need at least 2 (1 file(s) "
+                                         "skipped; first: b.png: unreadable or corrupt image, "
+                                         "skipped)"),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(ImageList, SymlinkedFilesKeepTheirNamesInTheFolder) {

@@ -165,15 +165,21 @@ InitialSfmResult RunInitialSfm(const InitialSfmOptions& options, const fs::path&
                                const std::vector<PairMatches>& matches,
                                const std::optional<Reconstruction>& known_poses,
                                const fs::path& work_dir) {
+  const ImageListResult listing = ListInputImages(image_dir);
+  for (const std::string& warning : listing.warnings) spdlog::warn("{}", warning);
+  return RunInitialSfm(options, image_dir, listing.images, matches, known_poses, work_dir);
+}
+
+InitialSfmResult RunInitialSfm(const InitialSfmOptions& options, const fs::path& image_dir,
+                               const std::vector<ListedImage>& images,
+                               const std::vector<PairMatches>& matches,
+                               const std::optional<Reconstruction>& known_poses,
+                               const fs::path& work_dir) {
   options.Check();
   Stopwatch clock;
   InitialSfmResult result;
   InitialSfmSummary& summary = result.summary;
   summary.known_poses = known_poses.has_value();
-
-  const ImageListResult listing = ListInputImages(image_dir);
-  for (const std::string& warning : listing.warnings) spdlog::warn("{}", warning);
-  const std::vector<ListedImage>& images = listing.images;
   summary.num_input_images = images.size();
   std::set<std::string> folder_names;
   for (const ListedImage& image : images) folder_names.insert(image.name);

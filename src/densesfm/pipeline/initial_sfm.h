@@ -106,5 +106,12 @@ InitialSfmResult RunInitialSfm(const InitialSfmOptions& options,
                                const std::vector<PairMatches>& matches,
                                const std::optional<Reconstruction>& known_poses,
                                const std::filesystem::path& work_dir);
+// The same on images already listed by ListInputImages(image_dir).
+InitialSfmResult RunInitialSfm(const InitialSfmOptions& options,
+                               const std::filesystem::path& image_dir,
+                               const std::vector<ListedImage>& images,
+                               const std::vector<PairMatches>& matches,
+                               const std::optional<Reconstruction>& known_poses,
+                               const std::filesystem::path& work_dir);
 
 }  // namespace densesfm

@@ -17,6 +17,7 @@
 
 #include "densesfm/io/colmap_model.h"
 #include "densesfm/io/ply.h"
+#include "densesfm/matching/learned_matcher.h"
 #include "densesfm/matching/match_images.h"
 #include "densesfm/matching/match_store.h"
 #include "densesfm/pipeline/image_list.h"
@@ -196,15 +197,57 @@ bool IsInside(const fs::path& child, const fs::path& parent) {
 
 // What must match for a resumed run to continue the same computation
 // (thread counts do not change results).
-json RunIdentity(const ReconstructOptions& options, const std::vector<std::string>& names) {
+json RunIdentity(const ReconstructOptions& options, const std::vector<ListedImage>& images) {
   json config = PipelineConfigToJson(options.config);
   config.erase("threads");
+  json names = json::array();
+  json hashes = json::object();
+  for (const ListedImage& image : images) {
+    names.push_back(image.name);
+    hashes[image.name] = fmt::format("{:016x}", image.content_hash);
+  }
   return {{"images", fs::weakly_canonical(options.image_dir).string()},
-          {"image_names", names},
+          {"image_names", std::move(names)},
+          {"image_hashes", std::move(hashes)},
           {"known_poses", options.known_poses.empty()
                               ? std::string()
                               : fs::weakly_canonical(options.known_poses).string()},
           {"config", config}};
+}
+
+// Why a run cannot be resumed by one with `current` identity, in the user's
+// terms; empty when they match. The parts are checked from the most to the
+// least fundamental, so a new photo is reported as a new photo, not as an
+// unknown image hash.
+std::optional<std::string> IdentityDifference(const json& previous, const json& current) {
+  const auto part = [](const json& identity, const char* key) {
+    return identity.contains(key) ? identity.at(key) : json();
+  };
+  if (part(previous, "images") != part(current, "images")) return "the image folder is another one";
+  if (part(previous, "known_poses") != part(current, "known_poses")) {
+    return "--known-poses names another model";
+  }
+  const json names = part(current, "image_names");
+  if (part(previous, "image_names") != names) {
+    return fmt::format("the image set differs ({} images now, {} in that run)", names.size(),
+                       part(previous, "image_names").size());
+  }
+  const json hashes = part(current, "image_hashes");
+  const json old_hashes = part(previous, "image_hashes");
+  if (old_hashes.is_null()) return "that run did not record the images' contents (an older densesfm)";
+  for (const auto& [name, hash] : hashes.items()) {
+    if (!old_hashes.contains(name) || old_hashes.at(name) != hash) {
+      return fmt::format("image '{}' changed since that run", name);
+    }
+  }
+  const json diff = json::diff(part(previous, "config"), part(current, "config"));
+  if (!diff.empty()) {
+    std::string key = diff[0].value("path", std::string());
+    std::replace(key.begin(), key.end(), '/', '.');
+    return fmt::format("option '{}' differs", key.empty() ? "config" : key.substr(1));
+  }
+  if (previous != current) return "its recorded inputs differ";
+  return std::nullopt;
 }
 
 cv::Mat LoadImageOrThrow(const fs::path& image_dir, const Image& image, const Camera& camera) {
@@ -258,7 +301,8 @@ json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& co
   RemoveAll(work);
   InitialSfmOptions sfm_options = config.initial_sfm;
   if (known) sfm_options.fix_intrinsics = false;
-  InitialSfmResult result = RunInitialSfm(sfm_options, options.image_dir, matches, known, work);
+  InitialSfmResult result =
+      RunInitialSfm(sfm_options, options.image_dir, images, matches, known, work);
   json rescue;
   if (config.rescue_images) {
     const SparseRescueSummary r = RescueInitialModel(config.rescue, config.matching,
@@ -542,6 +586,39 @@ json ReregistrationJson(const ReregistrationResult& result) {
   return info;
 }
 
+namespace {
+
+// Inputs that would otherwise fail only after matching, when the output
+// folder already holds a half-made run: the known-pose model (readable and
+// naming the photos) and the learned matcher.
+void CheckInputsBeforeWriting(const ReconstructOptions& options, const PipelineConfig& config,
+                              const std::vector<ListedImage>& images) {
+  if (!options.known_poses.empty()) {
+    const Reconstruction known = ReadColmapModel(options.known_poses);
+    size_t found = 0;
+    for (const ListedImage& image : images) found += known.FindImageWithName(image.name) != nullptr;
+    if (found < 2) {
+      ThrowError("{}: only {} of its {} images are among the {} photos of {} (do the names "
+                 "match?)",
+                 options.known_poses.string(), found, known.Images().size(), images.size(),
+                 options.image_dir.string());
+    }
+  }
+  const MatcherName matcher = ParseMatcherName(config.matching.matcher);
+  if (matcher.kind == MatcherName::Kind::kTorchScript) {
+    if (!HaveTorchMatcher()) {
+      ThrowError("--matcher {}: this densesfm was built without LibTorch (configure with "
+                 "-DDENSESFM_WITH_TORCH=ON)",
+                 config.matching.matcher);
+    }
+    if (!fs::is_regular_file(matcher.path)) {
+      ThrowError("{}: matcher model file does not exist", matcher.path);
+    }
+  }
+}
+
+}  // namespace
+
 ReconstructResult RunReconstruct(const ReconstructOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   PipelineConfig config = options.config;
@@ -560,8 +637,9 @@ ReconstructResult RunReconstruct(const ReconstructOptions& options) {
                  options.known_poses.string());
     }
   }
-  // Validates the image folder before anything is written.
+  // Validates the inputs before anything is written.
   const ImageListResult listing = ListInputImages(options.image_dir);
+  CheckInputsBeforeWriting(options, config, listing.images);
   const fs::path output = fs::absolute(options.output_dir).lexically_normal();
   if (IsInside(output, options.image_dir)) {
     ThrowError("{}: output folder must not be inside the image folder {}", output.string(),
@@ -577,15 +655,13 @@ ReconstructResult RunReconstruct(const ReconstructOptions& options) {
   for (const ListedImage& image : listing.images) names.push_back(image.name);
   const fs::path stages_dir = output / "stages";
   CreateDirectories(stages_dir);
-  const json identity = RunIdentity(options, names);
+  const json identity = RunIdentity(options, listing.images);
   const fs::path identity_file = stages_dir / "inputs.json";
   if (resumed_run && fs::exists(identity_file)) {
     const json previous = ReadJsonFile(identity_file);
-    const json diff = json::diff(previous, identity);
-    if (!diff.empty()) {
-      ThrowError("{}: cannot resume: '{}' differs from the run being resumed; pass --overwrite "
-                 "to start again",
-                 output.string(), diff[0].value("path", std::string("?")));
+    if (const auto difference = IdentityDifference(previous, identity)) {
+      ThrowError("{}: cannot resume: {}; pass --overwrite to start again", output.string(),
+                 *difference);
     }
   } else {
     WriteFileAtomically(identity_file, identity.dump(2) + "\n");

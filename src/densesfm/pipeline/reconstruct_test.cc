@@ -183,8 +183,18 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
   EXPECT_EQ(ReadFileToString(out / "sparse" / "points3D.bin"), bytes);
   // Resuming with other options is refused.
   options.config.gaussians.num_iterations = 41;
-  EXPECT_TRUE(Contains(ErrorOf([&] { RunReconstruct(options); }),
-                       "cannot resume: '/config/gaussians/num_iterations' differs"));
+  std::string message = ErrorOf([&] { RunReconstruct(options); });
+  EXPECT_TRUE(Contains(message, "cannot resume: option 'gaussians.num_iterations' differs"))
+      << message;
+  options.config.gaussians.num_iterations = 40;
+  // So is resuming after a photo was replaced under the same name.
+  const fs::path photo = options.image_dir / "view_003.png";
+  cv::Mat pixels = cv::imread(photo.string());
+  pixels.at<cv::Vec3b>(0, 0)[0] ^= 1;
+  ASSERT_TRUE(cv::imwrite(photo.string(), pixels));
+  message = ErrorOf([&] { RunReconstruct(options); });
+  EXPECT_TRUE(Contains(message, "cannot resume: image 'view_003.png' changed since that run"))
+      << message;
 }
 
 }  // namespace
