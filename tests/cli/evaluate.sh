@@ -43,6 +43,13 @@ for t in 1 3 5 10 20; do
   grep -q "AUC@$t deg (%) *100.00$" "$scratch/table" || fail "AUC@$t is not 100"
 done
 
+# A model whose image names are not in the GT (.jpg against .png) is an error, not 0 %.
+mkdir "$scratch/renamed"
+cp "$gt"/*.txt "$scratch/renamed/"
+sed -i 's/\.png$/.jpg/' "$scratch/renamed/images.txt"
+expect_error "none of its 16 image names is in the ground truth" evaluate poses --gt "$gt" \
+  --model "$scratch/renamed"
+
 "$prog" evaluate poses --gt "$gt" --model "$gt" --json >"$scratch/json" ||
   fail "evaluate poses --json failed"
 python3 - "$scratch/json" <<'PY' || fail "JSON check failed"

@@ -1,6 +1,7 @@
 // `densesfm evaluate poses|points|model`: the paper's metrics on models and
 // point clouds, as an aligned table on stdout or as JSON (--json).
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <memory>
@@ -70,6 +71,16 @@ void RunPoses(const EvaluateArgs& args) {
   const Reconstruction gt = ReadModelDir(args.gt);
   if (gt.Images().size() < 2) ThrowError("{}: needs at least 2 images for pose AUC", args.gt);
   const Reconstruction estimate = ReadModelDir(args.model);
+  // Scores of 0 because the names differ (a .jpg model against .png ground
+  // truth) would look like a failed reconstruction.
+  if (!estimate.Images().empty() &&
+      std::none_of(estimate.Images().begin(), estimate.Images().end(), [&](const auto& entry) {
+        return gt.FindImageWithName(entry.second.name) != nullptr;
+      })) {
+    ThrowError("{}: none of its {} image names is in the ground truth {} (e.g. '{}' against '{}')",
+               args.model, estimate.Images().size(), args.gt,
+               estimate.Images().begin()->second.name, gt.Images().begin()->second.name);
+  }
   const PoseEvaluation eval = EvaluatePoses(gt, estimate, options);
   if (args.json) {
     fmt::print("{}\n", ToJson(eval, gt).dump(2));

@@ -466,8 +466,24 @@ void ApplyPipelineConfigJson(const nlohmann::json& json, const std::string& sour
 void ApplyPipelineConfigFile(const std::filesystem::path& path, PipelineConfig* config) {
   const std::string text = ReadFileToString(path);
   json parsed;
+  // JSON allows a key twice and keeps the last; in a config file that is a
+  // mistake (two edits of one option), so it is refused.
+  std::vector<std::set<std::string>> keys_per_object;
+  std::string duplicate_key;
+  const json::parser_callback_t check_keys = [&](int /*depth*/, json::parse_event_t event,
+                                                 json& value) {
+    if (event == json::parse_event_t::object_start) keys_per_object.emplace_back();
+    if (event == json::parse_event_t::object_end && !keys_per_object.empty()) {
+      keys_per_object.pop_back();
+    }
+    if (event == json::parse_event_t::key && !keys_per_object.empty() &&
+        !keys_per_object.back().insert(value.get<std::string>()).second && duplicate_key.empty()) {
+      duplicate_key = value.get<std::string>();
+    }
+    return true;
+  };
   try {
-    parsed = json::parse(text);
+    parsed = json::parse(text, check_keys);
   } catch (const json::exception& e) {
     // parse_error, or out_of_range for a number that overflows a double (found
     // by fuzz_pipeline_config). nlohmann reports "[json.exception.parse_error.101] parse error at line L, column C: ...".
@@ -476,7 +492,16 @@ void ApplyPipelineConfigFile(const std::filesystem::path& path, PipelineConfig* 
     ThrowError("{}: invalid JSON: {}", path.string(),
                pos == std::string::npos ? what : what.substr(pos + 2));
   }
+  if (!duplicate_key.empty()) {
+    ThrowError("{}: key '{}' appears twice in one object", path.string(), duplicate_key);
+  }
   ApplyPipelineConfigJson(parsed, path.string(), config);
+  try {
+    config->Check();
+  } catch (const Error& e) {
+    // The option checks name the option, not where its value came from.
+    ThrowError("{}: {}", path.string(), e.what());
+  }
 }
 
 }  // namespace densesfm

@@ -115,6 +115,33 @@ TEST(PipelineConfig, FileErrorsNameTheFile) {
   // Invalid values are caught by Check, naming the stage.
   config.gaussians.resolution_scale = 2.0;
   EXPECT_THROW(config.Check(), Error);
+  // From a file, they name the file too.
+  PipelineConfig fresh;
+  WriteFileAtomically(dir / "range.json", R"({"gaussians": {"lambda_dssim": 7}})");
+  try {
+    ApplyPipelineConfigFile(dir / "range.json", &fresh);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("range.json: invalid gaussian trainer option: lambda_dssim"),
+              std::string::npos)
+        << e.what();
+  }
+  // A key given twice in one object is a mistake, not "the last one wins";
+  // the same key in two objects is fine.
+  WriteFileAtomically(dir / "twice.json",
+                      R"({"seed": 1, "gaussians": {"num_iterations": 5, "num_iterations": 6}})");
+  try {
+    ApplyPipelineConfigFile(dir / "twice.json", &fresh);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("twice.json: key 'num_iterations' appears twice"),
+              std::string::npos)
+        << e.what();
+  }
+  WriteFileAtomically(dir / "nested.json",
+                      R"({"gaussians": {"max_image_size": 800}, "matching": {"max_image_size": 800}})");
+  PipelineConfig other;
+  EXPECT_NO_THROW(ApplyPipelineConfigFile(dir / "nested.json", &other));
 }
 
 }  // namespace

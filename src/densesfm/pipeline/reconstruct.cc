@@ -405,6 +405,7 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
   const IterativeRefinementOptions& all = config.refinement;
   IterativeRefinementOptions one = all;
   one.num_iterations = 1;
+  one.first_iteration_number = iteration + 1;
   one.refinement = all.RefinementForIteration(iteration);
   if (all.keep_matched_keypoints) {
     // The extension appends its keypoints, so an image's first keypoints
@@ -435,6 +436,8 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
         const std::lock_guard<std::mutex> lock(bar_mutex);
         if (!bar) bar = std::make_unique<ProgressBar>(fmt::format("refinement {}", iteration + 1), total);
         if (done > bar->done()) bar->Tick(done - bar->done());
+        // Finished with the matching, before the bundle adjustment logs.
+        if (done >= total) bar->Finish();
       });
   if (bar) bar->Finish();
   // Unknown-pose runs, after the first iteration (as the release does).
@@ -473,7 +476,6 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
                          {"aperture", p.num_aperture},     {"low_zncc", p.num_low_zncc},
                          {"mean_shift_px", p.mean_shift_px}, {"seconds", p.seconds}};
     }
-    spdlog::info("{}", it.Report());
   }
   if (!s.bundle_adjustment.empty()) {
     // Every refiner round {BA, filter}: error before the first, after the last.

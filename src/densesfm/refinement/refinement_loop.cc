@@ -162,7 +162,8 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
     }
     if (options.photometric_polish) {
       iteration.polish = PolishTracks(options.polish, loader, reconstruction);
-      spdlog::info("refinement iteration {}: {}", i + 1, iteration.polish.Report());
+      spdlog::info("refinement iteration {}: {}", options.first_iteration_number + i,
+                   iteration.polish.Report());
     }
     if ((options.refine_tracks || options.photometric_polish) && options.retriangulate) {
       iteration.num_retriangulated = RetriangulatePoints(reconstruction);
@@ -176,7 +177,8 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
         const BundleAdjustmentSummary& last = summary.bundle_adjustment.back();
         ++iteration.num_refiner_rounds;
         iteration.bundle_adjustment_seconds += last.total_seconds;
-        spdlog::info("refinement iteration {} BA round {}: {}", i + 1, round + 1, last.Report());
+        spdlog::info("refinement iteration {} BA round {}: {}", options.first_iteration_number + i,
+                     round + 1, last.Report());
         const double changed = static_cast<double>(last.filter.num_observations_removed);
         if (observations == 0 ||
             changed <= options.refiner_stop_ratio * static_cast<double>(observations)) {
@@ -187,7 +189,8 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
       reconstruction->UpdatePoint3DErrors();
     }
     iteration.after = ComputeLoopStatistics(*reconstruction);
-    spdlog::info("refinement iteration {}: {}", i + 1, iteration.Report());
+    spdlog::info("refinement iteration {}: {}", options.first_iteration_number + i,
+                 iteration.Report());
     if (on_iteration) on_iteration(i, iteration);
     summary.iterations.push_back(iteration);
     if (options.refine_tracks &&

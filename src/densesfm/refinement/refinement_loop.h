@@ -51,6 +51,9 @@ struct IterativeRefinementOptions {
   // Stops the outer loop early when an iteration moved the keypoints less
   // than this on average (0: always run num_iterations).
   double min_mean_movement_px = 0.0;
+  // Number of the first iteration in log lines; a caller that runs the
+  // iterations one at a time (reconstruct's stages) sets it.
+  int first_iteration_number = 1;
   // Its filter threshold is replaced by filter_max_reproj_errors[i].
   BundleAdjustmentOptions bundle_adjustment = DefaultBundleAdjustment();
 

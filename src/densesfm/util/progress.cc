@@ -7,6 +7,23 @@
 #include <unistd.h>
 
 namespace densesfm {
+namespace {
+
+// The stream of the terminal bar whose line is drawn without a newline, if any.
+std::atomic<std::FILE*> open_terminal_line{nullptr};
+
+// Rates over the first instants are noise (a first batch of work done in
+// microseconds shows as millions per second).
+constexpr double kMinSecondsForRate = 0.5;
+
+}  // namespace
+
+void ProgressBar::ClearTerminalLine() {
+  if (std::FILE* out = open_terminal_line.exchange(nullptr)) {
+    std::fputs("\r\x1b[K", out);
+    std::fflush(out);
+  }
+}
 
 ProgressBar::ProgressBar(std::string label, size_t total, std::FILE* out)
     : label_(std::move(label)),
@@ -58,16 +75,18 @@ void ProgressBar::Print(bool final_line) {
   const size_t done = std::min(done_.load(), total_ > 0 ? total_ : done_.load());
   const double elapsed =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-  const double rate = elapsed > 0 ? static_cast<double>(done) / elapsed : 0.0;
+  const bool rate_known = final_line || elapsed >= kMinSecondsForRate;
+  const double rate = rate_known && elapsed > 0 ? static_cast<double>(done) / elapsed : 0.0;
   const double eta = rate > 0 ? static_cast<double>(total_ - done) / rate : -1.0;
+  const std::string rate_text = rate_known ? fmt::format("{:.1f}/s", rate) : std::string("-/s");
   std::string line;
   if (is_terminal_) {
     constexpr int kWidth = 24;
     const int filled = total_ > 0 ? static_cast<int>(kWidth * done / total_) : kWidth;
-    line = fmt::format("\r{} [{}{}] {}/{} {:.1f}/s ", label_, std::string(filled, '#'),
-                       std::string(kWidth - filled, '.'), done, total_, rate);
+    line = fmt::format("\r{} [{}{}] {}/{} {} ", label_, std::string(filled, '#'),
+                       std::string(kWidth - filled, '.'), done, total_, rate_text);
   } else {
-    line = fmt::format("{}: {}/{} {:.1f}/s ", label_, done, total_, rate);
+    line = fmt::format("{}: {}/{} {} ", label_, done, total_, rate_text);
   }
   line += final_line ? fmt::format("done in {}", FormatDuration(elapsed))
                      : fmt::format("ETA {}", FormatDuration(eta));
@@ -76,6 +95,7 @@ void ProgressBar::Print(bool final_line) {
   if (final_line || !is_terminal_) line += '\n';
   std::fputs(line.c_str(), out_);
   std::fflush(out_);
+  if (is_terminal_) open_terminal_line = final_line ? nullptr : out_;
 }
 
 }  // namespace densesfm

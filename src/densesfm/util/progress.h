@@ -27,6 +27,10 @@ class ProgressBar {
   size_t done() const { return done_.load(); }
   // Formats seconds as "1h02m", "3m05s" or "12.3s".
   static std::string FormatDuration(double seconds);
+  // Erases a bar's unfinished line on the terminal, if one is shown, so that
+  // a log line printed now starts at the left margin (the bar redraws on its
+  // next tick). The console log sink calls it before every line.
+  static void ClearTerminalLine();
 
  private:
   void Print(bool final_line);

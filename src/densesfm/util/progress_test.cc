@@ -25,6 +25,10 @@ TEST(ProgressBar, PlainLinesWhenNotATerminal) {
   EXPECT_NE(text.find("matching: 20/20"), std::string::npos);
   EXPECT_NE(text.find("done in"), std::string::npos);
   EXPECT_NE(text.find("3 failed"), std::string::npos);
+  // Lines within the first half second show no rate (it would be noise: the
+  // twenty ticks take microseconds), the final line does.
+  EXPECT_NE(text.find("matching: 2/20 -/s ETA ?"), std::string::npos) << text;
+  EXPECT_EQ(text.find("-/s done"), std::string::npos) << text;
 }
 
 TEST(ProgressBar, FormatDuration) {
