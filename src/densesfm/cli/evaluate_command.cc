@@ -46,9 +46,7 @@ std::vector<double> ParsePositiveList(const std::string& text, const std::string
 
 Reconstruction ReadModelDir(const std::string& path) {
   if (!fs::is_directory(path)) ThrowError("{}: not a directory (expected a COLMAP model)", path);
-  if (!IsColmapModelDir(path)) {
-    ThrowError("{}: no cameras/images/points3D .bin or .txt files (not a COLMAP model)", path);
-  }
+  CheckColmapModelDir(path);
   return ReadColmapModel(path);
 }
 

@@ -62,9 +62,7 @@ void RunExtend(ExtendArgs& args) {
   if (args.threads < 0) ThrowError("--threads {}: must be >= 0 (0: all cores)", args.threads);
   if (args.threads > 0) omp_set_num_threads(args.threads);
   if (!fs::is_directory(args.images)) ThrowError("{}: image directory does not exist", args.images);
-  if (!IsColmapModelDir(args.model)) {
-    ThrowError("{}: not a COLMAP model (no cameras/images/points3D .bin or .txt)", args.model);
-  }
+  CheckColmapModelDir(args.model);
   const auto t_start = std::chrono::steady_clock::now();
   Reconstruction model = ReadColmapModel(args.model);
   if (model.Points3D().empty()) ThrowError("{}: the model has no 3D points", args.model);

@@ -1,8 +1,11 @@
 // densesfm command-line entry point: a thin layer over the stage libraries.
 
+#include <csignal>
 #include <cstdio>
 #include <exception>
 #include <string>
+
+#include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <opencv2/core/utils/logger.hpp>
@@ -12,7 +15,27 @@
 #include "densesfm/util/logging.h"
 #include "densesfm/version.h"
 
+namespace {
+
+// Ctrl-C: say what survives, then die of the signal as usual (exit status
+// 130). Every stage writes its result atomically, so nothing half-written
+// is left, and `reconstruct --resume` continues from the last finished stage.
+extern "C" void OnInterrupt(int signal_number) {
+  static const char kMessage[] =
+      "\ndensesfm: interrupted; finished stages are kept (run the same reconstruct command "
+      "with --resume to continue)\n";
+  if (::write(STDERR_FILENO, kMessage, sizeof(kMessage) - 1) < 0) {
+    // Nothing else can be done from a signal handler.
+  }
+  std::signal(signal_number, SIG_DFL);
+  std::raise(signal_number);
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
+  // A shell starts background jobs with SIGINT ignored; that stays so.
+  if (std::signal(SIGINT, OnInterrupt) == SIG_IGN) std::signal(SIGINT, SIG_IGN);
   // Our own messages name the file and the problem; OpenCV's decoder warnings
   // would add a second, differently formatted line for the same failure.
   cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_ERROR);

@@ -102,10 +102,7 @@ void RunMap(MapArgs& args) {
   if (!fs::is_directory(args.matches)) ThrowError("{}: match directory does not exist", args.matches);
   std::optional<Reconstruction> known;
   if (!args.known_poses.empty()) {
-    if (!IsColmapModelDir(args.known_poses)) {
-      ThrowError("{}: not a COLMAP model (no cameras/images/points3D .bin or .txt)",
-                 args.known_poses);
-    }
+    CheckColmapModelDir(args.known_poses);
     known = ReadColmapModel(args.known_poses);
   }
   const std::vector<PairMatches> matches = ReadStoredMatches(MatchStore(args.matches));

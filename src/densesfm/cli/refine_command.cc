@@ -48,9 +48,7 @@ void RunRefine(RefineArgs& args) {
   options.bundle_adjustment.num_threads = options.refinement.num_threads;
   options.Check();
   if (!fs::is_directory(args.images)) ThrowError("{}: image directory does not exist", args.images);
-  if (!IsColmapModelDir(args.model)) {
-    ThrowError("{}: not a COLMAP model (no cameras/images/points3D .bin or .txt)", args.model);
-  }
+  CheckColmapModelDir(args.model);
   Reconstruction model = ReadColmapModel(args.model);
   // Checked before the long first iteration; the store is read after it.
   std::vector<ListedImage> listed_images;

@@ -1,7 +1,11 @@
 #include "densesfm/io/colmap_model.h"
 
 #include <array>
+#include <string>
 #include <system_error>
+#include <vector>
+
+#include <fmt/ranges.h>
 
 #include "densesfm/util/error.h"
 
@@ -47,6 +51,22 @@ void WriteColmapModel(const Reconstruction& reconstruction, const std::filesyste
 
 bool IsColmapModelDir(const std::filesystem::path& dir) {
   return CountFiles(dir, ".bin") == 3 || CountFiles(dir, ".txt") == 3;
+}
+
+void CheckColmapModelDir(const std::filesystem::path& dir) {
+  if (IsColmapModelDir(dir)) return;
+  std::error_code ec;
+  if (!std::filesystem::exists(dir, ec)) ThrowError("{}: model folder does not exist", dir.string());
+  for (const char* ext : {".bin", ".txt"}) {
+    if (CountFiles(dir, ext) == 0) continue;
+    std::vector<std::string> present, missing;
+    for (const char* stem : kStems) {
+      (Exists(dir / (std::string(stem) + ext)) ? present : missing).push_back(stem + std::string(ext));
+    }
+    ThrowError("{}: incomplete COLMAP model: has {} but not {}", dir.string(),
+               fmt::join(present, ", "), fmt::join(missing, ", "));
+  }
+  ThrowError("{}: not a COLMAP model (no cameras/images/points3D .bin or .txt)", dir.string());
 }
 
 }  // namespace densesfm

@@ -27,5 +27,9 @@ void WriteColmapModelBinary(const Reconstruction& reconstruction,
 
 // True if DIR holds a text or binary model.
 bool IsColmapModelDir(const std::filesystem::path& dir);
+// Throws Error unless IsColmapModelDir(dir); the message names the missing
+// files when some of a model's are there ("has cameras.txt but not
+// images.txt, points3D.txt").
+void CheckColmapModelDir(const std::filesystem::path& dir);
 
 }  // namespace densesfm

@@ -634,10 +634,7 @@ ReconstructResult RunReconstruct(const ReconstructOptions& options) {
     if (!fs::exists(options.known_poses)) {
       ThrowError("{}: known-pose model does not exist", options.known_poses.string());
     }
-    if (!IsColmapModelDir(options.known_poses)) {
-      ThrowError("{}: not a COLMAP model (no cameras/images/points3D .bin or .txt)",
-                 options.known_poses.string());
-    }
+    CheckColmapModelDir(options.known_poses);
   }
   // Validates the inputs before anything is written.
   const ImageListResult listing = ListInputImages(options.image_dir);
