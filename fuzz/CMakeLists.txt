@@ -45,6 +45,7 @@ densesfm_add_fuzzer(fuzz_gt_nerf densesfm_gt)
 densesfm_add_fuzzer(fuzz_gt_npz densesfm_gt)
 if(DENSESFM_FUZZ_HAVE_CONFIG)
   densesfm_add_fuzzer(fuzz_pipeline_config densesfm_reconstruct)
+  densesfm_add_fuzzer(fuzz_jpeg_structure densesfm_pipeline)
 endif()
 
 # Regenerates the seed corpora: make_seeds <source>/fuzz/corpus (the config seeds
@@ -53,7 +54,7 @@ add_executable(make_seeds make_seeds.cc)
 target_compile_options(make_seeds PRIVATE ${DENSESFM_WARNING_FLAGS} ${DENSESFM_FUZZ_SANITIZERS})
 target_link_options(make_seeds PRIVATE ${DENSESFM_FUZZ_SANITIZERS})
 target_link_libraries(make_seeds PRIVATE densesfm_fuzz_util densesfm_io densesfm_matching
-                      ZLIB::ZLIB)
+                      ZLIB::ZLIB ${OpenCV_LIBS})
 set_target_properties(make_seeds PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 
 # The cheap fuzzers (no reconstruct stack) as one target: ninja fuzzers-core

@@ -9,6 +9,8 @@
 #include <vector>
 
 #include <fmt/format.h>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "densesfm/io/colmap_model.h"
 #include "densesfm/io/ply.h"
@@ -26,6 +28,18 @@ void Seed(const fs::path& root, const std::string& target, const std::string& na
           const std::string& bytes) {
   fs::create_directories(root / target);
   WriteBytes(root / target / name, bytes);
+}
+
+// A small JPEG stream as OpenCV writes it: baseline or progressive, with
+// restart markers.
+std::string Jpeg(bool progressive) {
+  cv::Mat image(16, 24, CV_8UC3);
+  cv::randu(image, cv::Scalar::all(0), cv::Scalar::all(255));
+  std::vector<int> params = {cv::IMWRITE_JPEG_QUALITY, 50, cv::IMWRITE_JPEG_RST_INTERVAL, 1};
+  if (progressive) params.insert(params.end(), {cv::IMWRITE_JPEG_PROGRESSIVE, 1});
+  std::vector<uchar> bytes;
+  cv::imencode(".jpg", image, bytes, params);
+  return std::string(bytes.begin(), bytes.end());
 }
 
 // Selector byte + content, the input layout of the multi-file targets.
@@ -157,6 +171,9 @@ int main(int argc, char** argv) {
   Seed(root, "fuzz_gt_npz", "npy", Sel(0, Npy4x4(world)));
   Seed(root, "fuzz_gt_npz", "dtu",
        Sel(1, StoredZip({{"world_mat_0.npy", Npy4x4(world)}, {"scale_mat_0.npy", Npy4x4(scale)}})));
+
+  Seed(root, "fuzz_jpeg_structure", "baseline", Jpeg(false));
+  Seed(root, "fuzz_jpeg_structure", "progressive", Jpeg(true));
 
   return 0;
 }

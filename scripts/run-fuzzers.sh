@@ -18,9 +18,11 @@ if [ "${FUZZ_BUILD:-1}" != 0 ]; then
     -DDENSESFM_BUILD_TESTS=OFF -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" >/dev/null || exit 2
   targets="fuzzers-core"
-  if ninja -C "$build_dir" -t targets all 2>/dev/null | grep -q '^fuzz_pipeline_config:'; then
-    targets="$targets fuzz_pipeline_config"
-  fi
+  for extra in fuzz_pipeline_config fuzz_jpeg_structure; do
+    if ninja -C "$build_dir" -t targets all 2>/dev/null | grep -q "^$extra:"; then
+      targets="$targets $extra"
+    fi
+  done
   # shellcheck disable=SC2086
   cmake --build "$build_dir" -j "${JOBS:-$(nproc)}" --target $targets || exit 2
 fi
