@@ -46,7 +46,7 @@ expect_error "must not be inside the image folder" --images scene/images \
 expect_error "not a COLMAP model" --images scene/images --output out5 --known-poses empty
 expect_error "known-pose model does not exist" --images scene/images --output out6 \
   --known-poses nowhere
-expect_error "invalid gaussian trainer option" --images scene/images --output out7 --config \
+expect_error "invalid gaussian trainer option: .* (options from .* and the command line)" --images scene/images --output out7 --config \
   <(echo '{"gaussians": {"resolution_scale": 3}}')
 expect_error "--camera-params 'a,b': expected comma-separated numbers" --images scene/images \
   --output out8 --camera-params a,b

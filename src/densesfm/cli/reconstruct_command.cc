@@ -67,7 +67,13 @@ void Run(const ReconstructArgs& args, const Given& given) {
   if (given.seed->count() > 0) config.seed = args.seed;
   if (args.skip_extension) config.skip_extension = true;
   if (given.refine_iterations->count() > 0) config.refinement.num_iterations = args.refine_iterations;
-  config.Check();
+  try {
+    config.Check();
+  } catch (const Error& e) {
+    // The checks name the option, not where its value came from.
+    if (args.config_file.empty()) throw;
+    ThrowError("{} (options from {} and the command line)", e.what(), args.config_file);
+  }
   if (args.print_config) {
     fmt::print("{}\n", PipelineConfigToJson(config).dump(2));
     return;

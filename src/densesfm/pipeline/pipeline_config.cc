@@ -495,13 +495,10 @@ void ApplyPipelineConfigFile(const std::filesystem::path& path, PipelineConfig* 
   if (!duplicate_key.empty()) {
     ThrowError("{}: key '{}' appears twice in one object", path.string(), duplicate_key);
   }
+  // Not Check()ed here: a file may rely on command-line options applied
+  // after it (fix_intrinsics with --camera-params); the caller checks the
+  // result.
   ApplyPipelineConfigJson(parsed, path.string(), config);
-  try {
-    config->Check();
-  } catch (const Error& e) {
-    // The option checks name the option, not where its value came from.
-    ThrowError("{}: {}", path.string(), e.what());
-  }
 }
 
 }  // namespace densesfm

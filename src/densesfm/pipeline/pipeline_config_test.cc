@@ -115,17 +115,15 @@ TEST(PipelineConfig, FileErrorsNameTheFile) {
   // Invalid values are caught by Check, naming the stage.
   config.gaussians.resolution_scale = 2.0;
   EXPECT_THROW(config.Check(), Error);
-  // From a file, they name the file too.
+  // A file is applied before the command line, so it is not checked alone:
+  // fixed intrinsics are valid once --camera-params gives them (regression:
+  // the compare script's GT-intrinsics config was refused).
   PipelineConfig fresh;
-  WriteFileAtomically(dir / "range.json", R"({"gaussians": {"lambda_dssim": 7}})");
-  try {
-    ApplyPipelineConfigFile(dir / "range.json", &fresh);
-    FAIL() << "no error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("range.json: invalid gaussian trainer option: lambda_dssim"),
-              std::string::npos)
-        << e.what();
-  }
+  WriteFileAtomically(dir / "fixed.json", R"({"initial_sfm": {"fix_intrinsics": true}})");
+  ApplyPipelineConfigFile(dir / "fixed.json", &fresh);
+  EXPECT_THROW(fresh.Check(), Error);
+  fresh.initial_sfm.camera.camera_params = {500, 320, 240};
+  EXPECT_NO_THROW(fresh.Check());
   // A key given twice in one object is a mistake, not "the last one wins";
   // the same key in two objects is fine.
   WriteFileAtomically(dir / "twice.json",
