@@ -198,7 +198,8 @@ void RegisterMapCommand(CLI::App& app) {
                   "Unknown poses: register images the mapper left out by PnP on their SIFT "
                   "matches lifted through the model (1/0)")
       ->capture_default_str();
-  cmd->add_option("--threads", o.num_threads, "Threads for COLMAP and Ceres (-1: all)")
+  cmd->add_option("--threads", o.num_threads,
+                  "Threads of Ceres and the rescue (-1: all; COLMAP runs on one)")
       ->capture_default_str();
   cmd->callback([args] { RunMap(*args); });
 }
