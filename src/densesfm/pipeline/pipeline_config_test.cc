@@ -122,7 +122,7 @@ TEST(PipelineConfig, FileErrorsNameTheFile) {
   WriteFileAtomically(dir / "fixed.json", R"({"initial_sfm": {"fix_intrinsics": true}})");
   ApplyPipelineConfigFile(dir / "fixed.json", &fresh);
   EXPECT_THROW(fresh.Check(), Error);
-  fresh.initial_sfm.camera.camera_params = {500, 320, 240};
+  fresh.initial_sfm.camera.camera_params = {500, 320, 240, 0};  // SIMPLE_RADIAL
   EXPECT_NO_THROW(fresh.Check());
   // A key given twice in one object is a mistake, not "the last one wins";
   // the same key in two objects is fine.
