@@ -1,9 +1,11 @@
 // `densesfm match`: dense two-view matching (EpiPM or a TorchScript plug-in)
 // of an image folder into a match store; `densesfm export-matches`: the store as plain text.
 
+#include <algorithm>
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <thread>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -22,10 +24,16 @@ struct MatchArgs {
   std::string images;
   std::string output;
   std::string pairs;
+  int threads = -1;  // -1: all cores, as the other commands.
   MatchingOptions options;
 };
 
-void RunMatch(const MatchArgs& args) {
+void RunMatch(MatchArgs args) {
+  if (args.threads > 0) {
+    args.options.num_threads = args.threads;
+  } else {
+    args.options.num_threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  }
   args.options.Check();
   const auto names = ListImages(args.images);
   if (names.size() < 2) ThrowError("{}: need at least two images, found {}", args.images, names.size());
@@ -74,7 +82,8 @@ void RegisterMatchCommand(CLI::App& app) {
   cmd->add_option("--subpixel-min-zncc", o.subpixel_min_zncc,
                   "Keep the dense position where the refined window correlates less")
       ->capture_default_str();
-  cmd->add_option("--threads", o.num_threads, "Worker threads")->capture_default_str();
+  cmd->add_option("--threads", args->threads, "Worker threads (-1: all cores)")
+      ->capture_default_str();
   cmd->add_option("--top-k", o.pair_top_k, "Partners per image above 40 images")
       ->capture_default_str();
   cmd->callback([args] { RunMatch(*args); });
