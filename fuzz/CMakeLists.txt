@@ -43,9 +43,9 @@ densesfm_add_fuzzer(fuzz_match_store densesfm_matching)
 densesfm_add_fuzzer(fuzz_gt_text densesfm_gt)
 densesfm_add_fuzzer(fuzz_gt_nerf densesfm_gt)
 densesfm_add_fuzzer(fuzz_gt_npz densesfm_gt)
+densesfm_add_fuzzer(fuzz_jpeg_structure densesfm_util)
 if(DENSESFM_FUZZ_HAVE_CONFIG)
   densesfm_add_fuzzer(fuzz_pipeline_config densesfm_reconstruct)
-  densesfm_add_fuzzer(fuzz_jpeg_structure densesfm_pipeline)
 endif()
 
 # Regenerates the seed corpora: make_seeds <source>/fuzz/corpus (the config seeds
@@ -59,4 +59,4 @@ set_target_properties(make_seeds PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_CUR
 
 # The cheap fuzzers (no reconstruct stack) as one target: ninja fuzzers-core
 add_custom_target(fuzzers-core DEPENDS fuzz_colmap_text fuzz_colmap_binary fuzz_ply
-                  fuzz_match_store fuzz_gt_text fuzz_gt_nerf fuzz_gt_npz)
+                  fuzz_match_store fuzz_gt_text fuzz_gt_nerf fuzz_gt_npz fuzz_jpeg_structure)

@@ -5,7 +5,7 @@
 #include <cstdlib>
 #include <string>
 
-#include "densesfm/pipeline/jpeg_structure.h"
+#include "densesfm/util/jpeg_structure.h"
 #include "fuzz_util.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

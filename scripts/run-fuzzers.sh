@@ -18,7 +18,7 @@ if [ "${FUZZ_BUILD:-1}" != 0 ]; then
     -DDENSESFM_BUILD_TESTS=OFF -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" >/dev/null || exit 2
   targets="fuzzers-core"
-  for extra in fuzz_pipeline_config fuzz_jpeg_structure; do
+  for extra in fuzz_pipeline_config; do
     if ninja -C "$build_dir" -t targets all 2>/dev/null | grep -q "^$extra:"; then
       targets="$targets $extra"
     fi

@@ -41,19 +41,25 @@ done
 python3 "$images_py" rot90exif scene/images/view_001.png im/exif.jpg
 printf 'garbage' >im/garbage.png
 : >im/empty.jpg
+# A JPEG cut short, which libjpeg would decode with grey filler.
+head -c "$(( $(stat -c %s im/exif.jpg) * 3 / 4 ))" im/exif.jpg >im/cut.jpg
 cases="view_001.png gray.png rgba.png rgb16.png big.png exif.jpg black.png other_scene.png
-  truncated.png garbage.png empty.jpg"
+  truncated.png garbage.png empty.jpg cut.jpg"
 for c in $cases; do echo "view_000.png $c"; done >pairs.txt
 touch out err
 before="$(ls -A | sort | tr '\n' ' ')"
 
 "$prog" --log-level debug match --images im --output store --pairs pairs.txt --threads 2 \
   >out 2>err || fail "match failed: $(cat err)"
-grep -q "^11 pairs: 6 matched, 0 already stored, 5 failed; [0-9]* matches$" out ||
+grep -q "^12 pairs: 6 matched, 0 already stored, 6 failed; [0-9]* matches$" out ||
   fail "summary: $(cat out)"
-for c in truncated.png garbage.png empty.jpg; do
-  grep -q "warning im/$c: missing, unreadable or corrupt image; its pairs are skipped" err ||
-    fail "no warning naming $c: $(cat err)"
+for warning in "truncated.png: missing, unreadable or corrupt image" \
+  "garbage.png: missing, unreadable or corrupt image" \
+  "empty.jpg: JPEG not a JPEG stream (no start-of-image marker)" \
+  "cut.jpg: JPEG truncated: ends inside compressed data"; do
+  grep -q "warning im/$warning; its pairs are skipped" err || fail "no warning '$warning': $(cat err)"
+done
+for c in truncated.png garbage.png empty.jpg cut.jpg; do
   grep -q "debug view_000.png - $c: pair failed: image '$c' could not be read" err ||
     fail "pair with $c not failed: $(cat err)"
 done
@@ -61,19 +67,19 @@ grep -q "debug view_000.png - black.png: pair failed: only 0 SIFT matches" err |
   fail "black image: $(cat err)"
 grep -q "debug view_000.png - other_scene.png: pair failed: " err || fail "no overlap: $(cat err)"
 # One summary line counts the failures by reason (names masked, number ranges).
-grep -q "info matching: 5 of 11 pairs failed (3: image '...' could not be read; .*only [0-9-]* SIFT matches (need 30)" err ||
+grep -q "info matching: 6 of 12 pairs failed (4: image '...' could not be read; .*only [0-9-]* SIFT matches (need 30)" err ||
   fail "no failure summary: $(cat err)"
 grep -q "warning.*pair failed" err && fail "failed pairs printed as warnings: $(cat err)"
 # Exactly one file per pair (failures included, so they are not retried), no temporaries.
-[ "$(ls -A store | wc -l)" -eq 11 ] || fail "store holds: $(ls -A store)"
-[ "$(ls store | grep -c '\.dsfm-matches$')" -eq 11 ] || fail "store holds: $(ls -A store)"
+[ "$(ls -A store | wc -l)" -eq 12 ] || fail "store holds: $(ls -A store)"
+[ "$(ls store | grep -c '\.dsfm-matches$')" -eq 12 ] || fail "store holds: $(ls -A store)"
 grep -q -a "pair failed: image 'garbage.png' could not be read" store/view_000.png__garbage.png.* ||
   fail "failure reason not stored"
 [ "$(ls -A | grep -vx store | sort | tr "\n" " ")" = "$before" ] ||
   fail "files written outside --output: $(ls -A)"
 
 "$prog" export-matches --matches store --output matches.txt
-for c in black.png other_scene.png truncated.png garbage.png empty.jpg; do
+for c in black.png other_scene.png truncated.png garbage.png empty.jpg cut.jpg; do
   grep -qx "view_000.png $c 0" matches.txt || fail "$c: $(grep "$c" matches.txt)"
 done
 # RGBA (opaque) and 16-bit (v * 257) decode to exactly the 8-bit colour image, so
@@ -107,7 +113,7 @@ fi
 
 # A second run recomputes nothing; a corrupt stored pair is named when read.
 "$prog" match --images im --output store --pairs pairs.txt --threads 2 >out 2>err
-grep -q "^11 pairs: 0 matched, 11 already stored, 0 failed; 0 matches$" out || fail "rerun: $(cat out)"
+grep -q "^12 pairs: 0 matched, 12 already stored, 0 failed; 0 matches$" out || fail "rerun: $(cat out)"
 f="$(ls store/view_000.png__view_001.png.*)"
 head -c 50 "$f" >cut && mv cut "$f"
 expect_error "$f: truncated match file" export-matches --matches store --output x.txt

@@ -56,7 +56,9 @@ bool IsColmapModelDir(const std::filesystem::path& dir) {
 void CheckColmapModelDir(const std::filesystem::path& dir) {
   if (IsColmapModelDir(dir)) return;
   std::error_code ec;
-  if (!std::filesystem::exists(dir, ec)) ThrowError("{}: model folder does not exist", dir.string());
+  if (!std::filesystem::exists(dir, ec)) {
+    ThrowError("{}: not a COLMAP model (the folder does not exist)", dir.string());
+  }
   for (const char* ext : {".bin", ".txt"}) {
     if (CountFiles(dir, ext) == 0) continue;
     std::vector<std::string> present, missing;

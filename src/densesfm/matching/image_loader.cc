@@ -5,6 +5,8 @@
 #include <spdlog/spdlog.h>
 
 #include "densesfm/matching/epipm.h"
+#include "densesfm/util/atomic_file.h"
+#include "densesfm/util/jpeg_structure.h"
 
 namespace densesfm {
 
@@ -36,13 +38,23 @@ cv::Mat ToBgr8(const cv::Mat& image) {
 std::optional<MatchImage> LoadMatchImage(const std::filesystem::path& image_dir,
                                          const std::string& name, int max_image_size) {
   const std::filesystem::path path = image_dir / name;
+  // libjpeg decodes a truncated JPEG with grey filler and no error.
+  if (HasJpegExtension(name)) {
+    std::error_code ec;
+    if (std::filesystem::is_regular_file(path, ec)) {
+      if (const auto problem = JpegStructureProblem(ReadFileToString(path))) {
+        spdlog::warn("{}: JPEG {}; its pairs are skipped", path.string(), *problem);
+        return std::nullopt;
+      }
+    }
+  }
   cv::Mat raw;
   try {
     // Not IMREAD_UNCHANGED: that ignores the EXIF orientation, which every
     // other reader of the image (listing, colours, splatting) applies.
     raw = cv::imread(path.string(), cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
   } catch (const cv::Exception& e) {
-    spdlog::warn("{}: cannot decode image ({})", path.string(), e.what());
+    spdlog::warn("{}: cannot decode image ({})", path.string(), e.err);
     return std::nullopt;
   }
   if (raw.empty()) {

@@ -1,10 +1,10 @@
 densesfm_add_library(NAME densesfm_pipeline
-  SRCS image_list.cc jpeg_structure.cc camera_setup.cc initial_sfm.cc reregistration.cc sparse_rescue.cc
+  SRCS image_list.cc camera_setup.cc initial_sfm.cc reregistration.cc sparse_rescue.cc
   PUBLIC_DEPS densesfm_scene densesfm_matching densesfm_mapping densesfm_sfm densesfm_ba
   PRIVATE_DEPS ${OpenCV_LIBS} OpenMP::OpenMP_CXX)
 
 densesfm_add_test(NAME pipeline_test
-  SRCS image_list_test.cc jpeg_structure_test.cc reregistration_test.cc sparse_rescue_test.cc
+  SRCS image_list_test.cc reregistration_test.cc sparse_rescue_test.cc
   DEPS densesfm_pipeline densesfm_synth densesfm_eval ${OpenCV_LIBS})
 
 # Separate binary: it renders scenes and runs COLMAP (seconds, not milliseconds).

@@ -9,7 +9,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "densesfm/pipeline/jpeg_structure.h"
+#include "densesfm/util/jpeg_structure.h"
 #include "densesfm/util/error.h"
 #include "densesfm/util/string_util.h"
 

@@ -1,4 +1,4 @@
-#include "densesfm/pipeline/jpeg_structure.h"
+#include "densesfm/util/jpeg_structure.h"
 
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
