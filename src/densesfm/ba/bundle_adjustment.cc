@@ -6,7 +6,6 @@
 #include <cmath>
 #include <exception>
 #include <memory>
-#include <thread>
 #include <unordered_map>
 #include <vector>
 
@@ -18,6 +17,7 @@
 
 #include "densesfm/ba/reprojection_cost.h"
 #include "densesfm/util/error.h"
+#include "densesfm/util/threads.h"
 
 namespace densesfm {
 namespace {
@@ -211,9 +211,7 @@ std::string BundleAdjustmentSummary::Report() const {
 namespace {
 
 int ThreadCount(const BundleAdjustmentOptions& options) {
-  return options.num_threads > 0
-             ? options.num_threads
-             : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  return ResolveThreadCount(options.num_threads);
 }
 
 // Settings shared by the joint problem and the points-only ones.

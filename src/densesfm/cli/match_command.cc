@@ -1,11 +1,9 @@
 // `densesfm match`: dense two-view matching (EpiPM or a TorchScript plug-in)
 // of an image folder into a match store; `densesfm export-matches`: the store as plain text.
 
-#include <algorithm>
 #include <filesystem>
 #include <memory>
 #include <string>
-#include <thread>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -14,6 +12,7 @@
 #include "densesfm/matching/match_images.h"
 #include "densesfm/matching/match_store.h"
 #include "densesfm/util/error.h"
+#include "densesfm/util/threads.h"
 
 namespace densesfm::cli {
 namespace {
@@ -29,11 +28,7 @@ struct MatchArgs {
 };
 
 void RunMatch(MatchArgs args) {
-  if (args.threads > 0) {
-    args.options.num_threads = args.threads;
-  } else {
-    args.options.num_threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  }
+  args.options.num_threads = ResolveThreadCount(args.threads);
   args.options.Check();
   const auto names = ListImages(args.images);
   if (names.size() < 2) ThrowError("{}: need at least two images, found {}", args.images, names.size());

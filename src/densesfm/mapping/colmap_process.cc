@@ -48,10 +48,6 @@ std::filesystem::path FindOnPath(const std::string& name) {
   return {};
 }
 
-}  // namespace
-
-namespace {
-
 // The parent's environment with `extra` ("NAME=value") replacing or adding.
 std::vector<std::string> ChildEnvironment(const std::vector<std::string>& extra) {
   std::vector<std::string> env;

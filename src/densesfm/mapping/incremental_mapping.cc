@@ -4,7 +4,6 @@
 #include <fstream>
 #include <map>
 #include <set>
-#include <thread>
 
 #include <spdlog/spdlog.h>
 
@@ -14,17 +13,13 @@
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
 #include "densesfm/util/string_util.h"
+#include "densesfm/util/threads.h"
 
 namespace densesfm {
 namespace {
 
 std::string Arg(double value) { return fmt::format("{}", value); }
 std::string Arg(int value) { return std::to_string(value); }
-
-int ResolveThreads(int num_threads) {
-  if (num_threads > 0) return num_threads;
-  return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-}
 
 // Keeps the model folder with the most registered images.
 Reconstruction ReadLargestModel(const std::filesystem::path& sparse_dir, size_t* num_models) {
@@ -155,7 +150,7 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
 
   const std::string threads = options.colmap_num_threads > 0
                                   ? Arg(options.colmap_num_threads)
-                                  : Arg(ResolveThreads(options.num_threads));
+                                  : Arg(ResolveThreadCount(options.num_threads));
   if (options.colmap_verification) {
     const std::filesystem::path pairs_file = work_dir / "pairs.txt";
     std::string text;

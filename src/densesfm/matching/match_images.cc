@@ -36,8 +36,9 @@ class FailureTally {
   void Add(const std::string& failure) {
     static const std::string kPrefix = "pair failed: ";
     static const std::regex kNumber("[0-9]+(\\.[0-9]+)?");
+    static const std::regex kQuoted("'[^']*'");
     std::string text = StartsWith(failure, kPrefix) ? failure.substr(kPrefix.size()) : failure;
-    text = std::regex_replace(text, std::regex("'[^']*'"), "'...'");
+    text = std::regex_replace(text, kQuoted, "'...'");
     std::vector<double> numbers;
     for (auto it = std::sregex_iterator(text.begin(), text.end(), kNumber);
          it != std::sregex_iterator(); ++it) {

@@ -4,13 +4,13 @@
 #include <array>
 #include <limits>
 #include <set>
-#include <thread>
 #include <type_traits>
 #include <utility>
 #include <vector>
 
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
+#include "densesfm/util/threads.h"
 
 namespace densesfm {
 namespace {
@@ -421,9 +421,7 @@ class JsonReader {
 }  // namespace
 
 void PipelineConfig::Propagate() {
-  const int threads =
-      num_threads > 0 ? num_threads
-                      : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int threads = ResolveThreadCount(num_threads);
   matching.num_threads = threads;
   initial_sfm.num_threads = threads;
   initial_sfm.mapping.num_threads = threads;
