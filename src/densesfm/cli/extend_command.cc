@@ -23,6 +23,7 @@
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
 #include "densesfm/util/progress.h"
+#include "densesfm/util/threads.h"
 
 namespace densesfm::cli {
 namespace {
@@ -34,7 +35,7 @@ struct ExtendArgs {
   std::string model;
   std::string output;
   std::string gaussians_ply;
-  int threads = 0;
+  int threads = -1;
   GaussianTrainerOptions trainer;
   TrackExtensionOptions extension;
 };
@@ -59,8 +60,10 @@ void RunExtend(ExtendArgs& args) {
   args.trainer.position_lr_max_steps = std::max(1, args.trainer.num_iterations);
   args.trainer.Check();
   args.extension.Check();
-  if (args.threads < 0) ThrowError("--threads {}: must be >= 0 (0: all cores)", args.threads);
-  if (args.threads > 0) omp_set_num_threads(args.threads);
+  if (args.threads != -1 && args.threads < 1) {
+    ThrowError("--threads {}: must be >= 1 (-1: all cores)", args.threads);
+  }
+  omp_set_num_threads(ResolveThreadCount(args.threads));
   if (!fs::is_directory(args.images)) ThrowError("{}: image directory does not exist", args.images);
   CheckColmapModelDir(args.model);
   const auto t_start = std::chrono::steady_clock::now();
@@ -184,7 +187,7 @@ void RegisterExtendCommand(CLI::App& app) {
   cmd->add_option("--gaussians-ply", args->gaussians_ply, "Also write the trained 3DGS .ply");
   cmd->add_option("--max-gaussians", o.max_gaussians, "Cap on the number of Gaussians")
       ->capture_default_str();
-  cmd->add_option("--threads", args->threads, "OpenMP threads (0: all cores)")
+  cmd->add_option("--threads", args->threads, "OpenMP threads (-1: all cores)")
       ->capture_default_str();
   cmd->add_option("--seed", o.seed, "Random seed (view order, splits)")
       ->check(CLI::NonNegativeNumber)

@@ -32,7 +32,7 @@ struct ReconstructArgs {
   bool single_camera = false;
   std::string matcher;
   int max_image_size = 0;
-  int threads = 0;
+  int threads = -1;
   uint64_t seed = 0;
   bool skip_extension = false;
   int refine_iterations = 0;

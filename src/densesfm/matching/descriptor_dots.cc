@@ -2,6 +2,7 @@
 
 #define DESCRIPTOR_DOTS_NAME DotsPortable
 #include "densesfm/matching/descriptor_dots_impl.h"
+#include "densesfm/util/cpu_features.h"
 
 namespace densesfm::descriptor_dots {
 
@@ -13,8 +14,7 @@ void DotsAvx2(const float* a, int rows, const float* b, int cols, int dim, float
 
 bool Avx2Available() {
 #if defined(DENSESFM_DOTS_AVX2)
-  static const bool available = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  return available;
+  return CpuHasAvx2Fma();
 #else
   return false;
 #endif

@@ -17,6 +17,9 @@
 #include <opencv2/ximgproc.hpp>
 #include <spdlog/spdlog.h>
 
+#include "densesfm/util/cpu_features.h"
+#include "densesfm/util/threads.h"
+
 namespace densesfm {
 namespace {
 
@@ -193,9 +196,9 @@ __attribute__((target("avx2,fma"))) WindowSums SumWindowAvx2(const float* a, siz
   return {hsum(sa), hsum(saa), hsum(sb), hsum(sbb), hsum(sab), n};
 }
 
-bool CpuHasAvx2Fma() { return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"); }
+constexpr bool kAvx2KernelCompiled = true;
 #else
-bool CpuHasAvx2Fma() { return false; }
+constexpr bool kAvx2KernelCompiled = false;
 #endif
 
 class DirectionSolver {
@@ -942,7 +945,7 @@ cv::Mat ResizeForMatching(const cv::Mat& image, int max_size) {
 EpiPMMatcher::EpiPMMatcher(MatchingOptions options, std::shared_ptr<FeatureCache> cache)
     : options_(std::move(options)),
       cache_(cache ? std::move(cache) : std::make_shared<FeatureCache>()),
-      num_threads_(options_.num_threads) {
+      num_threads_(ResolveThreadCount(options_.num_threads)) {
   options_.Check();
 }
 
@@ -1004,7 +1007,7 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
   pb.resize(levels);
 
   cv::Mat warp[2], zncc[2], jacobian[2];
-  const bool simd = simd_ && CpuHasAvx2Fma();
+  const bool simd = simd_ && kAvx2KernelCompiled && CpuHasAvx2Fma();
   DirectionSolver ab(pa, pb, model_ab, num_threads_, 0x1234u, simd);
   ab.Solve(ia, ib);
   ab.Outputs(&warp[0], &zncc[0], &jacobian[0]);

@@ -24,6 +24,7 @@
 #include "densesfm/util/error.h"
 #include "densesfm/util/progress.h"
 #include "densesfm/util/string_util.h"
+#include "densesfm/util/threads.h"
 
 namespace densesfm {
 namespace {
@@ -181,6 +182,7 @@ std::vector<ImagePair> SelectPairs(const std::filesystem::path& image_dir,
     return ExhaustivePairs(names);
   }
   const int n = static_cast<int>(names.size());
+  const int num_threads = ResolveThreadCount(options.num_threads);
   std::vector<SiftFeatures> features(n);
   {
     ProgressBar bar("retrieval features", n);
@@ -194,7 +196,7 @@ std::vector<ImagePair> SelectPairs(const std::filesystem::path& image_dir,
       }
     };
     std::vector<std::thread> threads;
-    for (int t = 0; t < options.num_threads; ++t) threads.emplace_back(work);
+    for (int t = 0; t < num_threads; ++t) threads.emplace_back(work);
     for (auto& t : threads) t.join();
   }
   // Inlier counts for all pairs of the small feature sets.
@@ -225,7 +227,7 @@ std::vector<ImagePair> SelectPairs(const std::filesystem::path& image_dir,
       }
     };
     std::vector<std::thread> threads;
-    for (int t = 0; t < options.num_threads; ++t) threads.emplace_back(work);
+    for (int t = 0; t < num_threads; ++t) threads.emplace_back(work);
     for (auto& t : threads) t.join();
   }
   std::set<std::pair<int, int>> chosen;
@@ -279,9 +281,10 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
   // learned matcher runs one pair at a time with all threads in LibTorch (one
   // model in memory).
   const bool learned = ParseMatcherName(options.matcher).kind != MatcherName::Kind::kEpiPM;
+  const int num_threads = ResolveThreadCount(options.num_threads);
   const int workers =
-      learned ? 1 : std::max(1, std::min<int>(options.num_threads, static_cast<int>(todo.size())));
-  const int inner_threads = std::max(1, options.num_threads / workers);
+      learned ? 1 : std::max(1, std::min<int>(num_threads, static_cast<int>(todo.size())));
+  const int inner_threads = std::max(1, num_threads / workers);
   // With pairs in parallel OpenCV's own threads add little, and they make
   // results depend on scheduling: a parallel_for_ entered while another
   // worker is inside one runs inline, and the edge-aware interpolator's

@@ -33,7 +33,7 @@ void MatchingOptions::Check() const {
   DENSESFM_CHECK_OPTION("matching", subpixel_max_image_size >= 0);
   DENSESFM_CHECK_OPTION("matching", subpixel_window_radius >= 1 && subpixel_window_radius <= 32);
   DENSESFM_CHECK_OPTION("matching", subpixel_min_zncc >= -1.0 && subpixel_min_zncc <= 1.0);
-  DENSESFM_CHECK_OPTION("matching", num_threads >= 1);
+  DENSESFM_CHECK_OPTION("matching", num_threads == -1 || num_threads >= 1);
   DENSESFM_CHECK_OPTION("matching", sift_max_features >= 100);
   DENSESFM_CHECK_OPTION("matching", sift_contrast_threshold > 0.0);
   DENSESFM_CHECK_OPTION("matching", sift_min_keypoints >= 0);

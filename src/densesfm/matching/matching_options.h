@@ -42,8 +42,8 @@ struct MatchingOptions {
   // A refined window must correlate at least this well (ZNCC), else the match
   // keeps the dense stage's position.
   double subpixel_min_zncc = 0.6;
-  // Worker threads (pairs in parallel, OpenMP inside a pair).
-  int num_threads = 2;
+  // Worker threads (pairs in parallel, OpenMP inside a pair); -1: all cores.
+  int num_threads = -1;
 
   // Sparse geometry (SIFT + MAGSAC) and its failure gates.
   int sift_max_features = 8000;

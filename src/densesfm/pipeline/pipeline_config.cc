@@ -434,7 +434,7 @@ void PipelineConfig::Propagate() {
 }
 
 void PipelineConfig::Check() const {
-  DENSESFM_CHECK_OPTION("pipeline", num_threads >= 0);
+  DENSESFM_CHECK_OPTION("pipeline", num_threads == -1 || num_threads >= 1);
   PipelineConfig copy = *this;
   copy.Propagate();
   copy.matching.Check();

@@ -36,7 +36,7 @@ struct PipelineConfig {
   bool reregister_images = true;
   ImageRegistrationOptions reregistration;
   bool skip_extension = false;
-  int num_threads = 0;  // 0: all hardware threads.
+  int num_threads = -1;  // -1: all hardware threads.
   uint64_t seed = 0;
 
   // Copies num_threads, seed and matching.max_image_size into the stages.

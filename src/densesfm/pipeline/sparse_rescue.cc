@@ -20,6 +20,7 @@
 #include "densesfm/sfm/keypoint_grid.h"
 #include "densesfm/sfm/triangulation.h"
 #include "densesfm/util/error.h"
+#include "densesfm/util/threads.h"
 
 namespace densesfm {
 namespace {
@@ -258,7 +259,7 @@ SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
   for (const image_t id : registered_ids) names.push_back(model->GetImage(id).name);
   for (const UnregisteredImage& candidate : missing) names.push_back(candidate.name);
   std::vector<std::optional<ImageFeatures>> features(names.size());
-#pragma omp parallel for schedule(dynamic, 1) num_threads(std::max(1, matching.num_threads))
+#pragma omp parallel for schedule(dynamic, 1) num_threads(ResolveThreadCount(matching.num_threads))
   for (size_t k = 0; k < names.size(); ++k) {
     features[k] = LoadFeatures(image_dir, names[k], matching, k >= registered_ids.size());
   }

@@ -2,6 +2,7 @@
 
 #define GP_SOLVE_NAME SolveGpPortable
 #include "densesfm/refinement/gp_solve_impl.h"
+#include "densesfm/util/cpu_features.h"
 
 namespace densesfm::gp {
 
@@ -11,9 +12,7 @@ void SolveGpAvx2(const GpInput& input, const GpOutput& output) { SolveGpPortable
 
 bool GpAvx2Available() {
 #if defined(DENSESFM_GP_AVX2)
-  static const bool available =
-      __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  return available;
+  return CpuHasAvx2Fma();
 #else
   return false;
 #endif

@@ -14,6 +14,7 @@
 
 #include "densesfm/matching/epipm.h"
 #include "densesfm/util/error.h"
+#include "densesfm/util/threads.h"
 
 namespace densesfm {
 namespace {
@@ -82,7 +83,7 @@ PhotometricPolishStats PolishTracks(const PhotometricPolishOptions& options,
   if (reconstruction == nullptr) ThrowError("photometric polish: no reconstruction given");
   const auto start = std::chrono::steady_clock::now();
   const Reconstruction& model = *reconstruction;
-  const int num_threads = options.num_threads > 0 ? options.num_threads : omp_get_max_threads();
+  const int num_threads = ResolveThreadCount(options.num_threads);
 
   // Images at the alignment resolution, with their observed points.
   std::unordered_map<image_t, PolishImage> images;

@@ -35,7 +35,7 @@ struct PhotometricPolishOptions {
   double neighbour_radius_px = 24.0;
   int min_neighbours = 6;
   double max_affine_residual_px = 1.0;
-  int num_threads = -1;  // -1: all OpenMP threads.
+  int num_threads = -1;  // -1: all cores.
 
   void Check() const;
 };

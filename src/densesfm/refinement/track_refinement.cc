@@ -9,11 +9,13 @@
 #include <exception>
 #include <memory>
 #include <mutex>
+#include <span>
 
 #include <fmt/format.h>
 
 #include "densesfm/sfm/triangulation.h"
 #include "densesfm/util/error.h"
+#include "densesfm/util/threads.h"
 
 namespace densesfm {
 namespace {
@@ -21,8 +23,6 @@ namespace {
 double SecondsSince(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
-
-int ThreadCount(int num_threads) { return num_threads > 0 ? num_threads : omp_get_max_threads(); }
 
 // f / depth of each track element; <= 0 when the point is behind the camera.
 std::vector<double> TrackScales(const Reconstruction& reconstruction, const Point3D& point) {
@@ -87,6 +87,227 @@ void ApplyConsistencyGate(const Reconstruction& model, const Point3D& point, dou
   }
 }
 
+
+// Refinement of one track: its observations matched bag by bag
+// against a reference view, in feature-map pixels (maps may be downscaled),
+// gated by the distance to the point's projection and by the consistency of
+// the refined track.
+class TrackRefiner {
+ public:
+  TrackRefiner(const TrackRefinementOptions& options, const FeatureMapSet& feature_maps,
+               const Reconstruction& model, point3D_t point_id, TrackResult* result)
+      : options_(options), model_(model), point_(model.GetPoint3D(point_id)), result_(*result) {
+    StartObservations(feature_maps, point_id);
+  }
+
+  void Run(MultiViewKernelMatcher& matcher) {
+    const size_t reference = SelectReferenceElement(model_, point_);
+    result_.observations[reference].is_reference = true;
+    reference_ = reference;
+    reference_view_ = views_[reference];
+    // A kept reference is matched as if an earlier bag had moved it.
+    reference_moved_ = IsFixed(reference);
+    for (std::vector<size_t> bag :
+         MakeTrackBags(model_, point_, reference, options_.max_bag_size)) {
+      std::erase_if(bag, [this](size_t k) { return IsFixed(k); });
+      if (!bag.empty()) MatchBag(matcher, bag);
+    }
+    if (result_.refined && options_.max_track_inconsistency_px > 0.0) {
+      ApplyConsistencyGate(model_, point_, options_.max_track_inconsistency_px, &result_);
+    }
+  }
+
+ private:
+  // Every observation starts unmoved; views_ holds its map and map position.
+  void StartObservations(const FeatureMapSet& feature_maps, point3D_t point_id) {
+    result_.observations.resize(point_.track.size());
+    views_.resize(point_.track.size());
+    for (size_t k = 0; k < point_.track.size(); ++k) {
+      const TrackElement& element = point_.track[k];
+      ObservationRefinement& observation = result_.observations[k];
+      observation.point3D_id = point_id;
+      observation.image_id = element.image_id;
+      observation.point2D_idx = element.point2D_idx;
+      observation.old_xy = model_.GetImage(element.image_id).points2D.at(element.point2D_idx).xy;
+      observation.new_xy = observation.old_xy;
+      const auto it = feature_maps.find(element.image_id);
+      const FeatureMap* map = it == feature_maps.end() ? nullptr : &it->second;
+      const Eigen::Vector2d& xy = observation.old_xy;
+      views_[k] = {map, map == nullptr
+                            ? xy
+                            : Eigen::Vector2d(map->ToMapX(xy.x()), map->ToMapY(xy.y()))};
+    }
+  }
+
+  // Back to image pixels; an unmoved position gives exactly its old xy.
+  Eigen::Vector2d ToImage(size_t k, const Eigen::Vector2d& map_xy) const {
+    const FeatureMap* map = views_[k].features;
+    if (map_xy == views_[k].xy) return result_.observations[k].old_xy;
+    if (map == nullptr) return map_xy;
+    return {map->FromMapX(map_xy.x()), map->FromMapY(map_xy.y())};
+  }
+
+  // Projection gate (see max_distance_to_projection_px).
+  bool NearProjection(size_t k, const Eigen::Vector2d& xy) {
+    if (options_.max_distance_to_projection_px <= 0.0) return true;
+    Eigen::Vector2d projected;
+    if (!ProjectInto(model_, point_.track[k], point_.xyz, &projected)) return false;
+    if ((projected - xy).norm() <= options_.max_distance_to_projection_px) return true;
+    ++result_.num_rejected_far;
+    return false;
+  }
+
+  bool IsFixed(size_t k) const {
+    if (options_.fixed_keypoints_below.empty()) return false;
+    const auto it = options_.fixed_keypoints_below.find(point_.track[k].image_id);
+    return it != options_.fixed_keypoints_below.end() && point_.track[k].point2D_idx < it->second;
+  }
+
+  void MatchBag(MultiViewKernelMatcher& matcher, const std::vector<size_t>& bag) {
+    query_views_.clear();
+    for (const size_t k : bag) query_views_.push_back(views_[k]);
+    // Once a bag moved the reference, later bags match against that position.
+    MultiViewMatch match = matcher.Match(reference_view_, query_views_, reference_moved_);
+    if (!reference_moved_ && match.reference_xy != reference_view_.xy &&
+        !NearProjection(reference_, ToImage(reference_, match.reference_xy))) {
+      // The queries were matched to a reference position the gate rejects:
+      // match them again to the reference as it is.
+      match = matcher.Match(reference_view_, query_views_, true);
+    }
+    const bool accepted = AcceptQueries(bag, match);
+    if (accepted && !reference_moved_) {
+      reference_view_.xy = match.reference_xy;
+      ObservationRefinement& reference = result_.observations[reference_];
+      reference.new_xy = ToImage(reference_, match.reference_xy);
+      reference.confidence = match.reference_score;
+      reference_moved_ = true;
+    }
+    result_.refined = result_.refined || accepted;
+  }
+
+  // Moves the bag's confident queries that pass the projection gate; true if any moved.
+  bool AcceptQueries(const std::vector<size_t>& bag, const MultiViewMatch& match) {
+    bool accepted = false;
+    for (size_t i = 0; i < bag.size(); ++i) {
+      if (match.confidence[i] <= 0.0 || match.confidence[i] < options_.min_confidence) continue;
+      const Eigen::Vector2d query_xy = ToImage(bag[i], match.query_xy[i]);
+      if (!NearProjection(bag[i], query_xy)) continue;
+      ObservationRefinement& observation = result_.observations[bag[i]];
+      observation.new_xy = query_xy;
+      observation.confidence = match.confidence[i];
+      accepted = true;
+    }
+    return accepted;
+  }
+
+  const TrackRefinementOptions& options_;
+  const Reconstruction& model_;
+  const Point3D& point_;
+  TrackResult& result_;
+  std::vector<MatchView> views_;
+  size_t reference_ = 0;
+  MatchView reference_view_;
+  bool reference_moved_ = false;
+  std::vector<MatchView> query_views_;
+};
+
+// Refines chunks of tracks in parallel, one kernel matcher per thread. Tracks
+// are matched against the model as it was before RefineTracks (each track
+// reads only its own keypoints, so writing results back per chunk gives the
+// same model as writing them all at the end).
+class ChunkRefiner {
+ public:
+  ChunkRefiner(const TrackRefinementOptions& options, const FeatureMapSet& feature_maps,
+               const Reconstruction& model, size_t num_tracks, const RefinementProgress& progress)
+      : options_(options),
+        feature_maps_(feature_maps),
+        model_(model),
+        num_tracks_(num_tracks),
+        progress_(progress),
+        num_threads_(ResolveThreadCount(options.num_threads)),
+        matchers_(static_cast<size_t>(num_threads_)) {}
+
+  void Refine(std::span<const point3D_t> point_ids, std::vector<TrackResult>* results) {
+    results->assign(point_ids.size(), TrackResult());
+    std::exception_ptr failure;
+#pragma omp parallel for schedule(dynamic, 64) num_threads(num_threads_)
+    for (size_t t = 0; t < point_ids.size(); ++t) {
+      try {
+        auto& matcher = matchers_[static_cast<size_t>(omp_get_thread_num())];
+        if (!matcher) matcher = std::make_unique<MultiViewKernelMatcher>(options_.matcher);
+        TrackRefiner(options_, feature_maps_, model_, point_ids[t], &(*results)[t]).Run(*matcher);
+        ReportProgress();
+      } catch (...) {
+        const std::lock_guard<std::mutex> lock(mutex_);
+        if (!failure) failure = std::current_exception();
+      }
+    }
+    if (failure) std::rethrow_exception(failure);
+  }
+
+ private:
+  void ReportProgress() {
+    const size_t count = done_.fetch_add(1) + 1;
+    if (progress_ && (count % 1024 == 0 || count == num_tracks_)) {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      progress_(count, num_tracks_);
+    }
+  }
+
+  const TrackRefinementOptions& options_;
+  const FeatureMapSet& feature_maps_;
+  const Reconstruction& model_;
+  const size_t num_tracks_;
+  const RefinementProgress& progress_;
+  const int num_threads_;
+  std::vector<std::unique_ptr<MultiViewKernelMatcher>> matchers_;
+  std::atomic<size_t> done_{0};
+  std::mutex mutex_;
+};
+
+// Writes refined positions back into the model and sums the statistics.
+struct RefinementTotals {
+  TrackRefinementStats stats;
+  double movement_sum = 0.0;
+  double confidence_sum = 0.0;
+  size_t num_confident = 0;
+
+  void Apply(const std::vector<TrackResult>& results, Reconstruction* reconstruction,
+             std::vector<ObservationRefinement>* details) {
+    for (const TrackResult& result : results) {
+      stats.num_tracks_refined += result.refined ? 1 : 0;
+      stats.num_rejected_far += result.num_rejected_far;
+      stats.num_rejected_inconsistent += result.num_rejected_inconsistent;
+      for (const ObservationRefinement& observation : result.observations) {
+        ++stats.num_observations;
+        if (!observation.is_reference && observation.confidence > 0.0) {
+          confidence_sum += observation.confidence;
+          ++num_confident;
+        }
+        if (observation.new_xy == observation.old_xy) continue;
+        reconstruction->GetImage(observation.image_id).points2D[observation.point2D_idx].xy =
+            observation.new_xy;
+        ++stats.num_observations_moved;
+        movement_sum += (observation.new_xy - observation.old_xy).norm();
+      }
+      if (details != nullptr) {
+        details->insert(details->end(), result.observations.begin(), result.observations.end());
+      }
+    }
+  }
+
+  TrackRefinementStats Finish() const {
+    TrackRefinementStats result = stats;
+    if (result.num_observations_moved > 0) {
+      result.mean_movement_px = movement_sum / static_cast<double>(result.num_observations_moved);
+    }
+    if (num_confident > 0) {
+      result.mean_confidence = confidence_sum / static_cast<double>(num_confident);
+    }
+    return result;
+  }
+};
+
 }  // namespace
 
 void TrackRefinementOptions::Check() const {
@@ -115,7 +336,7 @@ void ForEachLoadedImage(const ImageLoader& loader, const Reconstruction& reconst
                         const std::function<void(size_t, const Image&, const cv::Mat&)>& use) {
   std::exception_ptr failure;
   std::mutex mutex;
-#pragma omp parallel for schedule(dynamic, 1) num_threads(ThreadCount(num_threads))
+#pragma omp parallel for schedule(dynamic, 1) num_threads(ResolveThreadCount(num_threads))
   for (size_t k = 0; k < image_ids.size(); ++k) {
     try {
       const Image& image = reconstruction.GetImage(image_ids[k]);
@@ -212,161 +433,19 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
   for (const auto& [point_id, point] : reconstruction->Points3D()) {
     if (point.track.size() >= 2) point_ids.push_back(point_id);
   }
-
-  const int num_threads = ThreadCount(options.num_threads);
-  std::vector<std::unique_ptr<MultiViewKernelMatcher>> matchers(static_cast<size_t>(num_threads));
-  std::atomic<size_t> done{0};
-  std::mutex progress_mutex;
-  std::exception_ptr failure;
-  const Reconstruction& model = *reconstruction;
-  auto find_map = [&](image_t image_id) -> const FeatureMap* {
-    const auto it = feature_maps.find(image_id);
-    return it == feature_maps.end() ? nullptr : &it->second;
-  };
-  // Matches one track against the model as it was before this call (each
-  // track reads only its own keypoints, so writing results back per chunk
-  // gives the same model as writing them all at the end).
-  const auto refine_track = [&](point3D_t point_id, MultiViewKernelMatcher& matcher,
-                                TrackResult& result) {
-    const Point3D& point = model.GetPoint3D(point_id);
-    result.observations.resize(point.track.size());
-    // The matcher works in feature-map pixels (maps may be downscaled).
-    std::vector<MatchView> views(point.track.size());
-    for (size_t k = 0; k < point.track.size(); ++k) {
-      const TrackElement& element = point.track[k];
-      ObservationRefinement& observation = result.observations[k];
-      observation.point3D_id = point_id;
-      observation.image_id = element.image_id;
-      observation.point2D_idx = element.point2D_idx;
-      observation.old_xy = model.GetImage(element.image_id).points2D.at(element.point2D_idx).xy;
-      observation.new_xy = observation.old_xy;
-      const FeatureMap* map = find_map(element.image_id);
-      const Eigen::Vector2d& xy = observation.old_xy;
-      views[k] = {map, map == nullptr ? xy
-                                      : Eigen::Vector2d(map->ToMapX(xy.x()), map->ToMapY(xy.y()))};
-    }
-    // Back to image pixels; an unmoved position gives exactly its old xy.
-    const auto to_image = [&](size_t k, const Eigen::Vector2d& map_xy) -> Eigen::Vector2d {
-      const FeatureMap* map = views[k].features;
-      if (map_xy == views[k].xy) return result.observations[k].old_xy;
-      if (map == nullptr) return map_xy;
-      return {map->FromMapX(map_xy.x()), map->FromMapY(map_xy.y())};
-    };
-    // Projection gate (see max_distance_to_projection_px).
-    const auto near_projection = [&](size_t k, const Eigen::Vector2d& xy) {
-      if (options.max_distance_to_projection_px <= 0.0) return true;
-      Eigen::Vector2d projected;
-      if (!ProjectInto(model, point.track[k], point.xyz, &projected)) return false;
-      if ((projected - xy).norm() <= options.max_distance_to_projection_px) return true;
-      ++result.num_rejected_far;
-      return false;
-    };
-    const auto is_fixed = [&](size_t k) {
-      if (options.fixed_keypoints_below.empty()) return false;
-      const auto it = options.fixed_keypoints_below.find(point.track[k].image_id);
-      return it != options.fixed_keypoints_below.end() && point.track[k].point2D_idx < it->second;
-    };
-    const size_t reference = SelectReferenceElement(model, point);
-    result.observations[reference].is_reference = true;
-    MatchView reference_view = views[reference];
-    // A kept reference is matched as if an earlier bag had moved it.
-    bool reference_moved = is_fixed(reference);
-    std::vector<MatchView> query_views;
-    for (std::vector<size_t> bag :
-         MakeTrackBags(model, point, reference, options.max_bag_size)) {
-      std::erase_if(bag, is_fixed);
-      if (bag.empty()) continue;
-      query_views.clear();
-      for (const size_t k : bag) {
-        query_views.push_back(views[k]);
-      }
-      // Once a bag moved the reference, later bags match against that position.
-      MultiViewMatch match = matcher.Match(reference_view, query_views, reference_moved);
-      if (!reference_moved && match.reference_xy != reference_view.xy &&
-          !near_projection(reference, to_image(reference, match.reference_xy))) {
-        // The queries were matched to a reference position the gate
-        // rejects: match them again to the reference as it is.
-        match = matcher.Match(reference_view, query_views, true);
-      }
-      bool accepted = false;
-      for (size_t i = 0; i < bag.size(); ++i) {
-        if (match.confidence[i] <= 0.0 || match.confidence[i] < options.min_confidence) continue;
-        ObservationRefinement& observation = result.observations[bag[i]];
-        const Eigen::Vector2d query_xy = to_image(bag[i], match.query_xy[i]);
-        if (!near_projection(bag[i], query_xy)) continue;
-        observation.new_xy = query_xy;
-        observation.confidence = match.confidence[i];
-        accepted = true;
-      }
-      if (accepted && !reference_moved) {
-        reference_view.xy = match.reference_xy;
-        result.observations[reference].new_xy = to_image(reference, match.reference_xy);
-        result.observations[reference].confidence = match.reference_score;
-        reference_moved = true;
-      }
-      result.refined = result.refined || accepted;
-    }
-    if (result.refined && options.max_track_inconsistency_px > 0.0) {
-      ApplyConsistencyGate(model, point, options.max_track_inconsistency_px, &result);
-    }
-  };
-
-  TrackRefinementStats stats;
-  stats.num_tracks = point_ids.size();
-  double movement_sum = 0.0, confidence_sum = 0.0;
-  size_t num_confident = 0;
+  ChunkRefiner refiner(options, feature_maps, *reconstruction, point_ids.size(), progress);
+  RefinementTotals totals;
+  totals.stats.num_tracks = point_ids.size();
   // Chunks bound the per-observation results held at once (64 B each; 10 M
   // observations would need 640 MB).
   constexpr size_t kChunkTracks = size_t{1} << 16;
   std::vector<TrackResult> results;
   for (size_t chunk = 0; chunk < point_ids.size(); chunk += kChunkTracks) {
     const size_t chunk_end = std::min(point_ids.size(), chunk + kChunkTracks);
-    results.assign(chunk_end - chunk, TrackResult());
-#pragma omp parallel for schedule(dynamic, 64) num_threads(num_threads)
-    for (size_t t = chunk; t < chunk_end; ++t) {
-      try {
-        auto& matcher = matchers[static_cast<size_t>(omp_get_thread_num())];
-        if (!matcher) matcher = std::make_unique<MultiViewKernelMatcher>(options.matcher);
-        refine_track(point_ids[t], *matcher, results[t - chunk]);
-        const size_t count = done.fetch_add(1) + 1;
-        if (progress && (count % 1024 == 0 || count == point_ids.size())) {
-          const std::lock_guard<std::mutex> lock(progress_mutex);
-          progress(count, point_ids.size());
-        }
-      } catch (...) {
-        const std::lock_guard<std::mutex> lock(progress_mutex);
-        if (!failure) failure = std::current_exception();
-      }
-    }
-    if (failure) std::rethrow_exception(failure);
-
-    for (const TrackResult& result : results) {
-      stats.num_tracks_refined += result.refined ? 1 : 0;
-      stats.num_rejected_far += result.num_rejected_far;
-      stats.num_rejected_inconsistent += result.num_rejected_inconsistent;
-      for (const ObservationRefinement& observation : result.observations) {
-        ++stats.num_observations;
-        if (!observation.is_reference && observation.confidence > 0.0) {
-          confidence_sum += observation.confidence;
-          ++num_confident;
-        }
-        if (observation.new_xy == observation.old_xy) continue;
-        reconstruction->GetImage(observation.image_id).points2D[observation.point2D_idx].xy =
-            observation.new_xy;
-        ++stats.num_observations_moved;
-        movement_sum += (observation.new_xy - observation.old_xy).norm();
-      }
-      if (details != nullptr) {
-        details->insert(details->end(), result.observations.begin(), result.observations.end());
-      }
-    }
+    refiner.Refine(std::span(point_ids).subspan(chunk, chunk_end - chunk), &results);
+    totals.Apply(results, reconstruction, details);
   }
-  if (stats.num_observations_moved > 0) {
-    stats.mean_movement_px = movement_sum / static_cast<double>(stats.num_observations_moved);
-  }
-  if (num_confident > 0) {
-    stats.mean_confidence = confidence_sum / static_cast<double>(num_confident);
-  }
+  TrackRefinementStats stats = totals.Finish();
   stats.match_seconds = SecondsSince(start);
   return stats;
 }

@@ -40,7 +40,7 @@ struct TrackRefinementOptions {
   // previous xy, and all do when the reference is among them (0: off).
   // Correct refinements agree on one 3D point; feature mismatches do not.
   double max_track_inconsistency_px = 1.5;
-  int num_threads = -1;  // -1: all OpenMP threads.
+  int num_threads = -1;  // -1: all cores.
   // Keypoints of an image with an index below its bound here keep their
   // position (a kept reference is matched as fixed). Set by the caller, not
   // from JSON (see IterativeRefinementOptions::keep_matched_keypoints).

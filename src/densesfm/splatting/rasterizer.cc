@@ -9,6 +9,7 @@
 
 #include "densesfm/splatting/projection.h"
 #include "densesfm/splatting/raster_kernels.h"
+#include "densesfm/util/cpu_features.h"
 
 namespace densesfm {
 
@@ -50,13 +51,7 @@ void GaussianGradients<T>::Zero() {
 }
 
 bool RasterizerHasAvx2() {
-#if defined(__x86_64__) || defined(__i386__)
-  static const bool has = Avx2Compiled() && __builtin_cpu_supports("avx2") &&
-                          __builtin_cpu_supports("fma");
-  return has;
-#else
-  return false;
-#endif
+  return Avx2Compiled() && CpuHasAvx2Fma();
 }
 
 namespace {
