@@ -181,7 +181,6 @@ void Visit(V& v, VisibilityOptions& o) {
   v("stop_transmittance", o.stop_transmittance);
   v("occluder_depth_margin", o.occluder_depth_margin);
   v("min_sigma_px", o.min_sigma_px);
-  v("deterministic", o.deterministic);
 }
 
 template <typename V>

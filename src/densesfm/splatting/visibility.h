@@ -28,7 +28,6 @@ struct VisibilityOptions {
   double stop_transmittance = 0.5;     // Per-pixel early exit (must be <= threshold / 0.99).
   double occluder_depth_margin = 0.03; // Relative; 0 = plain 3DGS compositing order.
   double min_sigma_px = 0.5;           // 0 = SfM Gaussians as trained.
-  bool deterministic = true;           // Always: the per-thread maxima merge is order-free.
   void Check() const;
 };
 
