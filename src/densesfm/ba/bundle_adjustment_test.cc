@@ -15,7 +15,6 @@
 namespace densesfm {
 namespace {
 
-using testing::LookAt;
 
 struct RingSceneOptions {
   int num_images = 8;

@@ -5,4 +5,4 @@ densesfm_add_library(NAME densesfm_io
 densesfm_add_test(NAME io_test
   SRCS colmap_binary_test.cc colmap_text_test.cc colmap_cli_roundtrip_test.cc ply_test.cc
        io_test_util.cc
-  DEPS densesfm_io)
+  DEPS densesfm_io densesfm_mapping)

@@ -8,6 +8,7 @@
 
 #include "densesfm/io/colmap_model.h"
 #include "densesfm/io/io_test_util.h"
+#include "densesfm/mapping/colmap_process.h"
 #include "densesfm/testing/testing.h"
 
 namespace densesfm {
@@ -15,11 +16,11 @@ namespace {
 
 using io_testing::ReadBytes;
 
-bool HaveColmap() { return std::system("command -v colmap > /dev/null 2>&1") == 0; }
 
 // Runs colmap with its output in `log`; returns the exit status.
 int RunColmap(const std::string& args, const std::filesystem::path& log) {
-  const std::string command = fmt::format("colmap {} > '{}' 2>&1", args, log.string());
+  const std::string command =
+      fmt::format("'{}' {} > '{}' 2>&1", FindColmap().path.string(), args, log.string());
   return std::system(command.c_str());
 }
 
@@ -32,7 +33,7 @@ std::string Converter(const std::filesystem::path& in, const std::filesystem::pa
 }
 
 #define REQUIRE_COLMAP() \
-  if (!HaveColmap()) GTEST_SKIP() << "colmap is not on PATH; skipping COLMAP interop test"
+  if (!testing::HaveColmap()) GTEST_SKIP() << "COLMAP not found; skipping COLMAP interop test"
 
 // COLMAP normalises quaternions on reading, which may move the last bit.
 constexpr double kQuatTolerance = 1e-15;

@@ -15,15 +15,6 @@
 namespace densesfm {
 namespace {
 
-bool HaveColmap() {
-  try {
-    FindColmap();
-    return true;
-  } catch (const Error&) {
-    return false;
-  }
-}
-
 // Cameras on a 70-degree arc looking at random points around the origin.
 struct SyntheticProblem {
   Reconstruction gt;
@@ -91,7 +82,7 @@ IncrementalMappingResult MapFromDefaultGuess(const SyntheticProblem& problem,
 }
 
 TEST(IncrementalMapping, RegistersSyntheticSceneWithUnknownFocalLength) {
-  if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
+  if (!testing::HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
   const SyntheticProblem problem = MakeProblem(6, 1500, 0.3);
   // Start from a wrong focal length (1.2 x width, COLMAP's default guess).
   std::vector<MappingImage> images;
@@ -116,7 +107,7 @@ TEST(IncrementalMapping, RegistersSyntheticSceneWithUnknownFocalLength) {
 // COLMAP's steps run on one thread even when more are given, so the same
 // matches give the same model (with 2 they did not, on real scenes).
 TEST(IncrementalMapping, SameMatchesGiveTheSameModel) {
-  if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
+  if (!testing::HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
   const SyntheticProblem problem = MakeProblem(4, 600, 0.3);
   std::vector<MappingImage> images;
   for (const auto& [id, image] : problem.gt.Images()) images.push_back({id, image.name, 1, 1.0});
@@ -156,7 +147,7 @@ TEST(IncrementalMapping, RetryIntrinsicsTakeTheFirstModelsFocalLengthWithoutDist
 
 // COLMAP's pair list splits at whitespace; such names used to never register.
 TEST(IncrementalMapping, RegistersImagesWithSpacesInTheirNames) {
-  if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
+  if (!testing::HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
   const SyntheticProblem problem = MakeProblem(4, 800, 0.3);
   std::vector<MappingImage> images;
   for (const auto& [id, image] : problem.gt.Images()) {
@@ -172,7 +163,7 @@ TEST(IncrementalMapping, RegistersImagesWithSpacesInTheirNames) {
 }
 
 TEST(IncrementalMapping, FailsClearlyWhenNothingMatches) {
-  if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
+  if (!testing::HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
   const Camera guess = Camera::Create(1, CameraModelId::kSimpleRadial, 768, 640, 480);
   std::vector<MappingImage> images{{1, "a.png", 1, 1.0}, {2, "b.png", 1, 1.0}};
   const auto dir = testing::MakeScratchDir();
@@ -195,7 +186,7 @@ TEST(IncrementalMapping, RejectsGlobalBundleAdjustmentSettingsColmapCannotUse) {
 }
 
 TEST(ColmapProcess, ReportsVersion) {
-  if (!HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
+  if (!testing::HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
   EXPECT_EQ(FindColmap().version.substr(0, 3), "3.8");
 }
 

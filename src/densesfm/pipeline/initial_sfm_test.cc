@@ -18,15 +18,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-bool HaveColmap() {
-  try {
-    FindColmap();
-    return true;
-  } catch (const Error&) {
-    return false;
-  }
-}
-
 // A rendered 6-view scene on disk and exact matches: every GT surface sample
 // projected into each pair of images that see it (so tracks span many views).
 struct Fixture {
@@ -99,7 +90,7 @@ InitialSfmOptions TestOptions() {
 }
 
 TEST(InitialSfm, UnknownPosesRegisterAllImagesAccurately) {
-  if (!HaveColmap()) GTEST_SKIP() << "colmap not installed";
+  if (!testing::HaveColmap()) GTEST_SKIP() << "colmap not installed";
   const Fixture& f = SharedFixture();
   const fs::path work = testing::MakeScratchDir() / "work";
   const InitialSfmResult result =

@@ -28,6 +28,18 @@ Rigid3d operator*(const Rigid3d& a, const Rigid3d& b) {
   return Rigid3d((a.rotation * b.rotation).normalized(), a.rotation * b.translation + a.translation);
 }
 
+Rigid3d LookAt(const Eigen::Vector3d& centre, const Eigen::Vector3d& target) {
+  const Eigen::Vector3d z = (target - centre).normalized();
+  const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ()).normalized();
+  const Eigen::Vector3d y = z.cross(x);
+  Eigen::Matrix3d cam_from_world;
+  cam_from_world.row(0) = x;
+  cam_from_world.row(1) = y;
+  cam_from_world.row(2) = z;
+  const Eigen::Quaterniond rotation = Eigen::Quaterniond(cam_from_world).normalized();
+  return Rigid3d(rotation, -(rotation * centre));
+}
+
 Rigid3d Sim3d::TransformPose(const Rigid3d& cam_from_source) const {
   // x_cam = R_c x_src + t_c, x_src = (R^T (x_tgt - t)) / s
   // => x_cam = R_c R^T x_tgt / s - R_c R^T t / s + t_c; scale the camera frame by s.

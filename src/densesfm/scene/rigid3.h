@@ -27,6 +27,10 @@ struct Rigid3d {
 // Composition: (a * b)(x) = a(b(x)).
 Rigid3d operator*(const Rigid3d& a, const Rigid3d& b);
 
+// cam_from_world of a camera at `centre` looking at `target`: camera +z toward
+// the target, +x to the right, +y down (world z up).
+Rigid3d LookAt(const Eigen::Vector3d& centre, const Eigen::Vector3d& target);
+
 // Similarity transform target_from_source: x_target = scale * R * x_source + t.
 struct Sim3d {
   double scale = 1.0;

@@ -13,7 +13,6 @@
 namespace densesfm {
 namespace {
 
-using testing::LookAt;
 
 constexpr image_t kNewImage = 4;
 

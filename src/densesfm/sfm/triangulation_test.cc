@@ -12,7 +12,6 @@
 namespace densesfm {
 namespace {
 
-using testing::LookAt;
 
 // Cameras on an arc of `arc` radians at radius 6 around the origin.
 Reconstruction MakeCameras(int num_images, double arc, CameraModelId model, double k1) {

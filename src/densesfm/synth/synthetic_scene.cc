@@ -483,19 +483,6 @@ void BuildGeometry(const SyntheticSceneOptions& options, SceneGeometry* geometry
   }
 }
 
-// Look-at pose: camera +z toward the target, +x to the right, +y down.
-Rigid3d LookAt(const Vector3d& center, const Vector3d& target) {
-  const Vector3d z = (target - center).normalized();
-  const Vector3d x = z.cross(Vector3d::UnitZ()).normalized();
-  const Vector3d y = z.cross(x);
-  Matrix3d cam_from_world;
-  cam_from_world.row(0) = x;
-  cam_from_world.row(1) = y;
-  cam_from_world.row(2) = z;
-  const Eigen::Quaterniond rotation = Eigen::Quaterniond(cam_from_world).normalized();
-  return Rigid3d(rotation, -(rotation * center));
-}
-
 void Render(const SceneGeometry& geometry, const RayFrame& frame,
             const SyntheticSceneOptions& options, uint64_t noise_key, SyntheticView* view) {
   const int ss = options.supersampling;

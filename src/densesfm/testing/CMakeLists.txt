@@ -4,5 +4,5 @@ if(DENSESFM_BUILD_TESTS)
   target_compile_definitions(densesfm_testing PRIVATE
     DENSESFM_DEFAULT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_compile_options(densesfm_testing PRIVATE ${DENSESFM_WARNING_FLAGS})
-  target_link_libraries(densesfm_testing PUBLIC GTest::gtest densesfm_scene)
+  target_link_libraries(densesfm_testing PUBLIC GTest::gtest densesfm_scene PRIVATE densesfm_mapping)
 endif()

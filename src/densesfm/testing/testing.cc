@@ -4,6 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include "densesfm/mapping/colmap_process.h"
+#include "densesfm/util/error.h"
+
 namespace densesfm::testing {
 
 std::filesystem::path SourceDir() {
@@ -48,16 +51,16 @@ std::filesystem::path MakeScratchDir() {
   return dir;
 }
 
-Rigid3d LookAt(const Eigen::Vector3d& centre, const Eigen::Vector3d& target) {
-  const Eigen::Vector3d z = (target - centre).normalized();
-  const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ()).normalized();
-  const Eigen::Vector3d y = z.cross(x);
-  Eigen::Matrix3d r;
-  r.row(0) = x;
-  r.row(1) = y;
-  r.row(2) = z;
-  const Eigen::Quaterniond q(r);
-  return Rigid3d(q, -(q * centre));
+bool HaveColmap() {
+  static const bool found = [] {
+    try {
+      FindColmap();
+      return true;
+    } catch (const Error&) {
+      return false;
+    }
+  }();
+  return found;
 }
 
 }  // namespace densesfm::testing

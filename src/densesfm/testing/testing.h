@@ -6,7 +6,6 @@
 #include <optional>
 #include <string>
 
-#include "densesfm/scene/rigid3.h"
 
 namespace densesfm::testing {
 
@@ -22,9 +21,8 @@ std::optional<std::filesystem::path> SharedDataDir();
 std::optional<std::filesystem::path> SharedDataset(const std::string& name);
 // A fresh, empty directory unique to the running test.
 std::filesystem::path MakeScratchDir();
-// cam_from_world of a camera at `centre` looking at `target` (world z up,
-// image y pointing down), for hand-made test scenes.
-Rigid3d LookAt(const Eigen::Vector3d& centre, const Eigen::Vector3d& target);
+// True when COLMAP runs (FindColmap: $DENSESFM_COLMAP or PATH).
+bool HaveColmap();
 
 }  // namespace densesfm::testing
 
