@@ -6,6 +6,7 @@
 #include <cmath>
 #include <exception>
 #include <memory>
+#include <set>
 #include <unordered_map>
 #include <vector>
 
@@ -244,213 +245,290 @@ ceres::CostFunction* ObservationCost(const TrackElement& el, const Image& image,
   });
 }
 
-// One Ceres problem over the observations of `point_ids`: fills the
-// problem-size, cost, solver and gauge fields of *summary and returns the
-// images that received residuals.
-std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
-                               const std::vector<point3D_t>& point_ids, Reconstruction* rec,
-                               BundleAdjustmentSummary* out) {
-  BundleAdjustmentSummary& summary = *out;
+// The 7-dof gauge of a similarity (see ChooseGauge).
+struct Gauge {
+  image_t fixed_image = kInvalidImageId;  // Whole pose constant (unless already constant).
+  image_t scale_image = kInvalidImageId;  // One translation coordinate constant.
+  int scale_coord = 0;
+};
 
-  ceres::Problem::Options problem_options;
-  // One shared loss object; the problem must not delete it per residual.
-  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  ceres::Problem problem(problem_options);
-  std::unique_ptr<ceres::LossFunction> loss(MakeLoss(options));
-
-  std::unordered_map<image_t, size_t> image_residuals;
-  // Node-based: the blocks keep their addresses while images are added.
-  std::unordered_map<image_t, PoseBlock> poses;
-  std::unordered_map<camera_t, bool> cameras_used;
-  for (const point3D_t point_id : point_ids) {
-    Point3D& point = rec->GetPoint3D(point_id);
-    for (const TrackElement& el : point.track) {
-      Image& image = rec->GetImage(el.image_id);
-      Camera& camera = rec->GetCamera(image.camera_id);
-      CheckObservation(point_id, el, image);
-      if (!camera.VerifyParams()) {
-        ThrowError("bundle adjustment: camera {} has invalid parameters", camera.camera_id);
-      }
-      if (image_residuals.count(el.image_id) == 0) {
-        image.cam_from_world.rotation.normalize();
-        poses.emplace(el.image_id, ToPoseBlock(image.cam_from_world));
-      }
-      // A point behind the camera has no meaningful residual (and z = 0 would
-      // poison the cost); the filter removes such observations afterwards.
-      if (!((image.cam_from_world * point.xyz).z() > 0.0)) {
-        ++summary.num_skipped_behind;
-        continue;
-      }
-      problem.AddResidualBlock(ObservationCost(el, image, camera), loss.get(), poses.at(el.image_id).data(), point.xyz.data(),
-                               camera.params.data());
-      ++image_residuals[el.image_id];
-      cameras_used[image.camera_id] = true;
-      ++summary.num_residuals;
+// Like the DFSfM refiner: the pose of one image and, for scale, one
+// translation coordinate of the image farthest from it. With one constant
+// image it is the fixed one; `variable_images` is sorted, so the choice is
+// deterministic.
+Gauge ChooseGauge(const Reconstruction& rec, const std::vector<image_t>& variable_images,
+                  const std::vector<image_t>& constant_images) {
+  Gauge gauge;
+  double best = -1.0;
+  const auto consider = [&](image_t a, image_t b) {
+    const double d =
+        (rec.GetImage(a).ProjectionCenter() - rec.GetImage(b).ProjectionCenter()).norm();
+    if (d > best) {
+      best = d;
+      gauge.fixed_image = a;
+      gauge.scale_image = b;
     }
-  }
-  summary.num_points = point_ids.size();
-
-  // Poses: unit quaternions on their manifold; constant ones fixed. The
-  // manifold is set below, once the gauge is known.
-  std::vector<image_t> variable_images, constant_images;
-  std::unordered_map<image_t, int> fixed_translation_coord;  // The gauge's scale.
-  for (const auto& [image_id, count] : image_residuals) {
-    if (!options.refine_poses || options.constant_image_ids.count(image_id) > 0) {
-      problem.SetParameterBlockConstant(poses.at(image_id).data());
-      constant_images.push_back(image_id);
-    } else {
-      variable_images.push_back(image_id);
-    }
-  }
-  std::sort(variable_images.begin(), variable_images.end());  // Deterministic gauge.
-
-  // Gauge (7 dof of a similarity) when points are free: like the DFSfM
-  // refiner, fix the pose of one image and, for scale, one translation
-  // coordinate of the image farthest from it.
-  const bool points_free = options.refine_points && options.constant_point_ids.empty();
-  if (options.refine_poses && points_free && constant_images.size() < 2 &&
-      !variable_images.empty()) {
-    image_t first = kInvalidImageId, second = kInvalidImageId;
-    double best = -1.0;
-    const auto consider = [&](image_t a, image_t b) {
-      const double d =
-          (rec->GetImage(a).ProjectionCenter() - rec->GetImage(b).ProjectionCenter()).norm();
-      if (d > best) {
-        best = d;
-        first = a;
-        second = b;
-      }
-    };
-    if (constant_images.size() == 1) {
-      for (const image_t b : variable_images) consider(constant_images[0], b);
-    } else {
-      for (size_t i = 0; i < variable_images.size(); ++i) {
-        for (size_t j = i + 1; j < variable_images.size(); ++j) {
-          consider(variable_images[i], variable_images[j]);
-        }
-      }
-      if (first == kInvalidImageId) first = variable_images[0];  // A single image.
-      problem.SetParameterBlockConstant(poses.at(first).data());
-      std::erase(variable_images, first);
-    }
-    summary.gauge_image_id1 = first;
-    if (second != kInvalidImageId) {
-      // The scale acts on the baseline seen from the second camera, so fix
-      // its largest coordinate.
-      const Image& image1 = rec->GetImage(first);
-      const Image& image2 = rec->GetImage(second);
-      const Eigen::Vector3d baseline =
-          image2.cam_from_world.rotation * (image1.ProjectionCenter() - image2.ProjectionCenter());
-      int coord = 0;
-      baseline.cwiseAbs().maxCoeff(&coord);
-      fixed_translation_coord[second] = coord;
-      summary.gauge_image_id2 = second;
-      summary.gauge_translation_coord = coord;
-    }
-  }
-
-  for (const auto& [image_id, count] : image_residuals) {
-    double* pose = poses.at(image_id).data();
-    const auto fixed = fixed_translation_coord.find(image_id);
-    if (fixed == fixed_translation_coord.end()) {
-      problem.SetManifold(pose, new ceres::ProductManifold(ceres::EigenQuaternionManifold{},
-                                                           ceres::EuclideanManifold<3>{}));
-    } else {
-      problem.SetManifold(pose,
-                          new ceres::ProductManifold(ceres::EigenQuaternionManifold{},
-                                                     ceres::SubsetManifold(3, {fixed->second})));
-    }
-  }
-
-  // Intrinsics: all, none or a subset fixed.
-  size_t num_variable_cameras = 0;
-  for (const auto& [camera_id, used] : cameras_used) {
-    Camera& camera = rec->GetCamera(camera_id);
-    const std::vector<int> constant = ConstantCameraParams(options, camera);
-    const std::vector<int> focal = camera.FocalLengthIdxs();
-    if (constant.size() == camera.params.size()) {
-      problem.SetParameterBlockConstant(camera.params.data());
-    } else if (options.refine_focal_length && focal.size() == 2 &&
-               camera.params[static_cast<size_t>(focal[0])] > 0.0) {
-      ++num_variable_cameras;
-      problem.SetManifold(camera.params.data(),
-                          new CoupledFocalManifold(static_cast<int>(camera.params.size()),
-                                                   focal[0], focal[1], constant));
-    } else {
-      ++num_variable_cameras;
-      if (!constant.empty()) {
-        problem.SetManifold(camera.params.data(),
-                            new ceres::SubsetManifold(static_cast<int>(camera.params.size()),
-                                                      constant));
+  };
+  if (constant_images.size() == 1) {
+    for (const image_t b : variable_images) consider(constant_images[0], b);
+  } else {
+    for (size_t i = 0; i < variable_images.size(); ++i) {
+      for (size_t j = i + 1; j < variable_images.size(); ++j) {
+        consider(variable_images[i], variable_images[j]);
       }
     }
-    const std::vector<int> principal = camera.PrincipalPointIdxs();
-    if (options.refine_principal_point && options.principal_point_prior_px > 0.0 &&
-        principal.size() == 2 && constant.size() < camera.params.size()) {
-      problem.AddResidualBlock(
-          new PrincipalPointPrior(static_cast<int>(camera.params.size()), principal,
-                                  {0.5 * static_cast<double>(camera.width),
-                                   0.5 * static_cast<double>(camera.height)},
-                                  options.principal_point_prior_px),
-          nullptr, camera.params.data());
-    }
+    if (gauge.fixed_image == kInvalidImageId) gauge.fixed_image = variable_images[0];
   }
-
-  size_t num_variable_points = 0;
-  for (const point3D_t point_id : point_ids) {
-    if (!options.refine_points || options.constant_point_ids.count(point_id) > 0) {
-      problem.SetParameterBlockConstant(rec->GetPoint3D(point_id).xyz.data());
-    } else {
-      ++num_variable_points;
-    }
+  if (gauge.scale_image != kInvalidImageId) {
+    // The scale acts on the baseline seen from the second camera, so fix its
+    // largest coordinate.
+    const Image& image1 = rec.GetImage(gauge.fixed_image);
+    const Image& image2 = rec.GetImage(gauge.scale_image);
+    const Eigen::Vector3d baseline =
+        image2.cam_from_world.rotation * (image1.ProjectionCenter() - image2.ProjectionCenter());
+    baseline.cwiseAbs().maxCoeff(&gauge.scale_coord);
   }
+  return gauge;
+}
 
-  ceres::Solver::Options solver_options = BaseSolverOptions(options);
-  const size_t num_variable_frames = variable_images.size() + num_variable_cameras;
+// The linear solver for the problem's size (variable images and cameras,
+// variable points), as COLMAP's bundle adjuster chooses it.
+void ChooseLinearSolver(const BundleAdjustmentOptions& options, size_t num_variable_frames,
+                        size_t num_variable_points, ceres::Solver::Options* solver_options) {
   const bool sparse_available =
       ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE);
   if (num_variable_frames == 0) {
     // Points only: the normal equations are block diagonal.
-    solver_options.linear_solver_type = sparse_available ? ceres::SPARSE_NORMAL_CHOLESKY
-                                                         : ceres::CGNR;
+    solver_options->linear_solver_type = sparse_available ? ceres::SPARSE_NORMAL_CHOLESKY
+                                                          : ceres::CGNR;
   } else if (num_variable_frames <= 50 || num_variable_points == 0) {
-    solver_options.linear_solver_type = ceres::DENSE_SCHUR;
+    solver_options->linear_solver_type = ceres::DENSE_SCHUR;
   } else if (sparse_available && num_variable_frames <= 1000) {
-    solver_options.linear_solver_type = ceres::SPARSE_SCHUR;
+    solver_options->linear_solver_type = ceres::SPARSE_SCHUR;
   } else {
-    solver_options.linear_solver_type = ceres::ITERATIVE_SCHUR;
+    solver_options->linear_solver_type = ceres::ITERATIVE_SCHUR;
   }
-  if (solver_options.linear_solver_type == ceres::ITERATIVE_SCHUR) {
-    solver_options.preconditioner_type = ceres::SCHUR_JACOBI;
+  if (solver_options->linear_solver_type == ceres::ITERATIVE_SCHUR) {
+    solver_options->preconditioner_type = ceres::SCHUR_JACOBI;
   }
-  if (solver_options.linear_solver_type == ceres::DENSE_SCHUR && options.dense_schur_max_threads > 0) {
-    solver_options.num_threads = std::min(solver_options.num_threads, options.dense_schur_max_threads);
+  if (solver_options->linear_solver_type == ceres::DENSE_SCHUR &&
+      options.dense_schur_max_threads > 0) {
+    solver_options->num_threads =
+        std::min(solver_options->num_threads, options.dense_schur_max_threads);
   }
-  summary.linear_solver = ceres::LinearSolverTypeToString(solver_options.linear_solver_type);
+}
 
-  if (summary.num_residuals > 0 && (num_variable_frames > 0 || num_variable_points > 0)) {
+// One Ceres problem over the observations of a set of points, built in
+// named steps: residual blocks, pose parameterization with the gauge,
+// camera parameterization, point parameterization, then the solve. It fills
+// the problem-size, cost, solver and gauge fields of the summary.
+class BundleProblem {
+ public:
+  BundleProblem(const BundleAdjustmentOptions& options, Reconstruction* rec,
+                BundleAdjustmentSummary* summary)
+      : options_(options), rec_(*rec), summary_(*summary), loss_(MakeLoss(options)) {
+    ceres::Problem::Options problem_options;
+    // One shared loss object; the problem must not delete it per residual.
+    problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    problem_ = std::make_unique<ceres::Problem>(problem_options);
+  }
+
+  void AddResidualBlocks(const std::vector<point3D_t>& point_ids) {
+    for (const point3D_t point_id : point_ids) {
+      Point3D& point = rec_.GetPoint3D(point_id);
+      for (const TrackElement& el : point.track) AddObservation(point_id, el, &point);
+    }
+    summary_.num_points = point_ids.size();
+  }
+
+  // Unit quaternions on their manifold; constant poses and the gauge fixed.
+  void ParameterizePoses() {
+    for (const auto& [image_id, count] : image_residuals_) {
+      if (!options_.refine_poses || options_.constant_image_ids.count(image_id) > 0) {
+        problem_->SetParameterBlockConstant(poses_.at(image_id).data());
+        constant_images_.push_back(image_id);
+      } else {
+        variable_images_.push_back(image_id);
+      }
+    }
+    std::sort(variable_images_.begin(), variable_images_.end());  // Deterministic gauge.
+    const std::unordered_map<image_t, int> fixed_translation_coord = FixGauge();
+    for (const auto& [image_id, count] : image_residuals_) {
+      double* pose = poses_.at(image_id).data();
+      const auto fixed = fixed_translation_coord.find(image_id);
+      if (fixed == fixed_translation_coord.end()) {
+        problem_->SetManifold(pose, new ceres::ProductManifold(ceres::EigenQuaternionManifold{},
+                                                               ceres::EuclideanManifold<3>{}));
+      } else {
+        problem_->SetManifold(
+            pose, new ceres::ProductManifold(ceres::EigenQuaternionManifold{},
+                                             ceres::SubsetManifold(3, {fixed->second})));
+      }
+    }
+  }
+
+  // Intrinsics: all, none or a subset fixed; a coupled focal length where fx
+  // and fy are separate; the principal point prior.
+  void ParameterizeCameras() {
+    for (const auto& [camera_id, used] : cameras_used_) {
+      Camera& camera = rec_.GetCamera(camera_id);
+      const std::vector<int> constant = ConstantCameraParams(options_, camera);
+      SetCameraManifold(constant, &camera);
+      const std::vector<int> principal = camera.PrincipalPointIdxs();
+      if (options_.refine_principal_point && options_.principal_point_prior_px > 0.0 &&
+          principal.size() == 2 && constant.size() < camera.params.size()) {
+        problem_->AddResidualBlock(
+            new PrincipalPointPrior(static_cast<int>(camera.params.size()), principal,
+                                    {0.5 * static_cast<double>(camera.width),
+                                     0.5 * static_cast<double>(camera.height)},
+                                    options_.principal_point_prior_px),
+            nullptr, camera.params.data());
+      }
+    }
+  }
+
+  void ParameterizePoints(const std::vector<point3D_t>& point_ids) {
+    for (const point3D_t point_id : point_ids) {
+      if (!options_.refine_points || options_.constant_point_ids.count(point_id) > 0) {
+        problem_->SetParameterBlockConstant(rec_.GetPoint3D(point_id).xyz.data());
+      } else {
+        ++num_variable_points_;
+      }
+    }
+  }
+
+  ceres::Solver::Options CreateSolverOptions() const {
+    ceres::Solver::Options solver_options = BaseSolverOptions(options_);
+    ChooseLinearSolver(options_, NumVariableFrames(), num_variable_points_, &solver_options);
+    return solver_options;
+  }
+
+  // Solves (when anything is variable) and writes the poses back.
+  void Solve(const ceres::Solver::Options& solver_options) {
+    summary_.linear_solver = ceres::LinearSolverTypeToString(solver_options.linear_solver_type);
+    if (summary_.num_residuals == 0 || (NumVariableFrames() == 0 && num_variable_points_ == 0)) {
+      summary_.termination = "nothing to optimise";
+      summary_.converged = true;
+      return;
+    }
     std::string error;
     if (!solver_options.IsValid(&error)) ThrowError("bundle adjustment: {}", error);
     ceres::Solver::Summary ceres_summary;
-    ceres::Solve(solver_options, &problem, &ceres_summary);
-    summary.initial_cost = ceres_summary.initial_cost;
-    summary.final_cost = ceres_summary.final_cost;
-    summary.num_iterations = static_cast<int>(ceres_summary.iterations.size()) - 1;
-    summary.solve_seconds = ceres_summary.total_time_in_seconds;
-    summary.termination =
+    ceres::Solve(solver_options, problem_.get(), &ceres_summary);
+    summary_.initial_cost = ceres_summary.initial_cost;
+    summary_.final_cost = ceres_summary.final_cost;
+    summary_.num_iterations = static_cast<int>(ceres_summary.iterations.size()) - 1;
+    summary_.solve_seconds = ceres_summary.total_time_in_seconds;
+    summary_.termination =
         fmt::format("{}: {}", ceres::TerminationTypeToString(ceres_summary.termination_type),
                     ceres_summary.message);
-    summary.converged = ceres_summary.termination_type == ceres::CONVERGENCE;
-    for (const auto& [image_id, count] : image_residuals) {
-      FromPoseBlock(poses.at(image_id), &rec->GetImage(image_id).cam_from_world);
+    summary_.converged = ceres_summary.termination_type == ceres::CONVERGENCE;
+    for (const auto& [image_id, count] : image_residuals_) {
+      FromPoseBlock(poses_.at(image_id), &rec_.GetImage(image_id).cam_from_world);
     }
-  } else {
-    summary.termination = "nothing to optimise";
-    summary.converged = true;
   }
-  std::set<image_t> images;
-  for (const auto& [image_id, count] : image_residuals) images.insert(image_id);
-  return images;
+
+  // The images that received residuals.
+  std::set<image_t> Images() const {
+    std::set<image_t> images;
+    for (const auto& [image_id, count] : image_residuals_) images.insert(image_id);
+    return images;
+  }
+
+ private:
+  void AddObservation(point3D_t point_id, const TrackElement& el, Point3D* point) {
+    Image& image = rec_.GetImage(el.image_id);
+    Camera& camera = rec_.GetCamera(image.camera_id);
+    CheckObservation(point_id, el, image);
+    if (!camera.VerifyParams()) {
+      ThrowError("bundle adjustment: camera {} has invalid parameters", camera.camera_id);
+    }
+    if (image_residuals_.count(el.image_id) == 0) {
+      image.cam_from_world.rotation.normalize();
+      poses_.emplace(el.image_id, ToPoseBlock(image.cam_from_world));
+    }
+    // A point behind the camera has no meaningful residual (and z = 0 would
+    // poison the cost); the filter removes such observations afterwards.
+    if (!((image.cam_from_world * point->xyz).z() > 0.0)) {
+      ++summary_.num_skipped_behind;
+      return;
+    }
+    problem_->AddResidualBlock(ObservationCost(el, image, camera), loss_.get(),
+                               poses_.at(el.image_id).data(), point->xyz.data(),
+                               camera.params.data());
+    ++image_residuals_[el.image_id];
+    cameras_used_[image.camera_id] = true;
+    ++summary_.num_residuals;
+  }
+
+  // Fixes the gauge when the points are free and fewer than two poses are
+  // constant; returns the image whose translation coordinate holds the scale.
+  std::unordered_map<image_t, int> FixGauge() {
+    std::unordered_map<image_t, int> fixed_translation_coord;
+    const bool points_free = options_.refine_points && options_.constant_point_ids.empty();
+    if (!options_.refine_poses || !points_free || constant_images_.size() >= 2 ||
+        variable_images_.empty()) {
+      return fixed_translation_coord;
+    }
+    const Gauge gauge = ChooseGauge(rec_, variable_images_, constant_images_);
+    if (constant_images_.size() != 1) {
+      problem_->SetParameterBlockConstant(poses_.at(gauge.fixed_image).data());
+      std::erase(variable_images_, gauge.fixed_image);
+    }
+    summary_.gauge_image_id1 = gauge.fixed_image;
+    if (gauge.scale_image != kInvalidImageId) {
+      fixed_translation_coord[gauge.scale_image] = gauge.scale_coord;
+      summary_.gauge_image_id2 = gauge.scale_image;
+      summary_.gauge_translation_coord = gauge.scale_coord;
+    }
+    return fixed_translation_coord;
+  }
+
+  void SetCameraManifold(const std::vector<int>& constant, Camera* camera) {
+    const std::vector<int> focal = camera->FocalLengthIdxs();
+    const int size = static_cast<int>(camera->params.size());
+    if (constant.size() == camera->params.size()) {
+      problem_->SetParameterBlockConstant(camera->params.data());
+      return;
+    }
+    ++num_variable_cameras_;
+    if (options_.refine_focal_length && focal.size() == 2 &&
+        camera->params[static_cast<size_t>(focal[0])] > 0.0) {
+      problem_->SetManifold(camera->params.data(),
+                            new CoupledFocalManifold(size, focal[0], focal[1], constant));
+    } else if (!constant.empty()) {
+      problem_->SetManifold(camera->params.data(), new ceres::SubsetManifold(size, constant));
+    }
+  }
+
+  size_t NumVariableFrames() const { return variable_images_.size() + num_variable_cameras_; }
+
+  const BundleAdjustmentOptions& options_;
+  Reconstruction& rec_;
+  BundleAdjustmentSummary& summary_;
+  std::unique_ptr<ceres::LossFunction> loss_;
+  std::unique_ptr<ceres::Problem> problem_;  // After loss_: destroyed before it.
+  std::unordered_map<image_t, size_t> image_residuals_;
+  // Node-based: the blocks keep their addresses while images are added.
+  std::unordered_map<image_t, PoseBlock> poses_;
+  std::unordered_map<camera_t, bool> cameras_used_;
+  std::vector<image_t> variable_images_, constant_images_;
+  size_t num_variable_cameras_ = 0;
+  size_t num_variable_points_ = 0;
+};
+
+// One Ceres problem over the observations of `point_ids` (see BundleProblem);
+// returns the images that received residuals.
+std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
+                               const std::vector<point3D_t>& point_ids, Reconstruction* rec,
+                               BundleAdjustmentSummary* summary) {
+  BundleProblem problem(options, rec, summary);
+  problem.AddResidualBlocks(point_ids);
+  problem.ParameterizePoses();
+  problem.ParameterizeCameras();
+  problem.ParameterizePoints(point_ids);
+  problem.Solve(problem.CreateSolverOptions());
+  return problem.Images();
 }
 
 // Robust cost 0.5 * sum rho(|r|^2) of the observations of `point_ids` at the
