@@ -7,8 +7,6 @@
 #include <filesystem>
 #include <memory>
 #include <string>
-#include <system_error>
-#include <unistd.h>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -124,26 +122,10 @@ void RunExtend(ExtendArgs& args) {
       {"seconds", {{"load", load_s}, {"train", train_s}, {"extend", extend_s}}}};
   // Written into a temporary folder that replaces the output when complete.
   const fs::path output = fs::absolute(args.output).lexically_normal();
-  const fs::path temp = output.string() + fmt::format(".tmp-{}", ::getpid());
-  std::error_code ec;
-  fs::remove_all(temp, ec);
-  CreateDirectories(temp);
-  try {
+  WriteFolderAtomically(output, [&](const fs::path& temp) {
     WriteColmapModel(model, temp, ModelFormat::kBinary);
     WriteFileAtomically(temp / "extend.json", summary.dump(2) + "\n");
-    fs::path old;
-    if (fs::exists(output)) {
-      old = output.string() + fmt::format(".old-{}", ::getpid());
-      fs::rename(output, old, ec);
-      if (ec) ThrowError("{}: cannot replace the existing output: {}", output.string(), ec.message());
-    }
-    fs::rename(temp, output, ec);
-    if (ec) ThrowError("{}: cannot move the model into place: {}", output.string(), ec.message());
-    if (!old.empty()) fs::remove_all(old, ec);
-  } catch (...) {
-    fs::remove_all(temp, ec);
-    throw;
-  }
+  });
   if (!args.gaussians_ply.empty()) WriteGaussiansPly(args.gaussians_ply, trainer.gaussians());
   const double write_s = SecondsSince(t0);
 

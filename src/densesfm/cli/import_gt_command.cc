@@ -9,6 +9,7 @@
 #include "densesfm/cli/commands.h"
 #include "densesfm/gt/gt_import.h"
 #include "densesfm/io/colmap_model.h"
+#include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
 #include "densesfm/util/string_util.h"
 
@@ -46,8 +47,10 @@ void RunImportGt(const ImportGtArgs& args) {
   }
   options.Check();
   const Reconstruction reconstruction = ImportGroundTruth(format, args.input, options);
-  WriteColmapModel(reconstruction, args.output,
-                   type == "bin" ? ModelFormat::kBinary : ModelFormat::kText);
+  WriteFolderAtomically(args.output, [&](const std::filesystem::path& temp) {
+    WriteColmapModel(reconstruction, temp,
+                     type == "bin" ? ModelFormat::kBinary : ModelFormat::kText);
+  });
   spdlog::info("import-gt: {} images, {} cameras from {} ({}) -> {}",
                reconstruction.Images().size(), reconstruction.Cameras().size(), args.input,
                GtFormatName(format), args.output);

@@ -6,8 +6,6 @@
 #include <memory>
 #include <optional>
 #include <string>
-#include <system_error>
-#include <unistd.h>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -69,20 +67,6 @@ nlohmann::json SummaryJson(const InitialSfmSummary& s) {
             {"total", t.total_seconds}}}};
 }
 
-// Moves the finished temporary folder onto the output, replacing an old one.
-void ReplaceDirectory(const fs::path& temp, const fs::path& output) {
-  std::error_code ec;
-  fs::path old;
-  if (fs::exists(output)) {
-    old = output.string() + fmt::format(".old-{}", ::getpid());
-    fs::rename(output, old, ec);
-    if (ec) ThrowError("{}: cannot replace the existing output: {}", output.string(), ec.message());
-  }
-  fs::rename(temp, output, ec);
-  if (ec) ThrowError("{}: cannot move the model into place: {}", output.string(), ec.message());
-  if (!old.empty()) fs::remove_all(old, ec);
-}
-
 void RunMap(MapArgs& args) {
   InitialSfmOptions& options = args.options;
   if (!args.camera_params.empty()) {
@@ -123,10 +107,7 @@ void RunMap(MapArgs& args) {
     summary["rescue"] = SparseRescueJson(rescue);
   }
 
-  const fs::path temp = output.string() + fmt::format(".tmp-{}", ::getpid());
-  fs::remove_all(temp);
-  CreateDirectories(temp);
-  try {
+  WriteFolderAtomically(output, [&](const fs::path& temp) {
     WriteColmapModel(result.model, temp, ModelFormat::kBinary);
     WriteColmapModel(result.coarse_model, temp / "coarse", ModelFormat::kBinary);
     WriteFileAtomically(temp / "summary.json", summary.dump(2) + "\n");
@@ -134,12 +115,7 @@ void RunMap(MapArgs& args) {
       CreateDirectories(temp / "logs");
       fs::copy_file(work_dir / "colmap.log", temp / "logs" / "colmap.log");
     }
-    ReplaceDirectory(temp, output);
-  } catch (...) {
-    std::error_code ec;
-    fs::remove_all(temp, ec);
-    throw;
-  }
+  });
   // COLMAP's database can be large; its log was kept under logs/.
   if (own_work_dir) fs::remove_all(work_dir);
   fmt::print("{}\nwrote {} (coarse model in {})\n", result.summary.Report(), output.string(),

@@ -96,7 +96,6 @@ void RunRefine(RefineArgs& args) {
   const IterativeRefinementSummary summary =
       RunIterativeRefinement(options, loader, &model, progress, on_iteration);
 
-  WriteColmapModel(model, args.output, ModelFormat::kBinary);
   nlohmann::json iterations = nlohmann::json::array();
   for (const IterationSummary& it : summary.iterations) {
     iterations.push_back({{"model", StatsJson(it.after)},
@@ -118,7 +117,10 @@ void RunRefine(RefineArgs& args) {
                                {"before", StatsJson(summary.before)},
                                {"iterations", iterations},
                                {"reregistration", reregistration}};
-  WriteFileAtomically(fs::path(args.output) / "refine_summary.json", json.dump(2) + "\n");
+  WriteFolderAtomically(args.output, [&](const fs::path& temp) {
+    WriteColmapModel(model, temp, ModelFormat::kBinary);
+    WriteFileAtomically(temp / "refine_summary.json", json.dump(2) + "\n");
+  });
   fmt::print("wrote {}\n", args.output);
 }
 

@@ -3,11 +3,11 @@
 #include <algorithm>
 #include <chrono>
 #include <fstream>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <system_error>
-#include <unistd.h>
 #include <vector>
 
 #include <fmt/format.h>
@@ -67,33 +67,8 @@ json ReadJsonFile(const fs::path& path) {
   }
 }
 
-void RemoveAll(const fs::path& path) {
-  std::error_code ec;
-  fs::remove_all(path, ec);
-  if (ec) ThrowError("{}: cannot remove: {}", path.string(), ec.message());
-}
-
-// Renames `temp` onto `target`, replacing an old target.
-void ReplaceWith(const fs::path& temp, const fs::path& target) {
-  std::error_code ec;
-  if (fs::exists(target, ec)) RemoveAll(target);
-  fs::rename(temp, target, ec);
-  if (ec) ThrowError("{}: cannot move into place: {}", target.string(), ec.message());
-}
-
-void CopyFileAtomically(const fs::path& from, const fs::path& to) {
-  const fs::path temp = to.string() + fmt::format(".tmp.{}", ::getpid());
-  std::error_code ec;
-  fs::copy_file(from, temp, fs::copy_options::overwrite_existing, ec);
-  if (ec) ThrowError("{}: cannot copy to {}: {}", from.string(), to.string(), ec.message());
-  ReplaceWith(temp, to);
-}
-
 void WriteModelDir(const Reconstruction& model, const fs::path& dir, ModelFormat format) {
-  const fs::path temp = dir.string() + ".tmp";
-  RemoveAll(temp);
-  WriteColmapModel(model, temp, format);
-  ReplaceWith(temp, dir);
+  WriteFolderAtomically(dir, [&](const fs::path& temp) { WriteColmapModel(model, temp, format); });
 }
 
 json HistogramJson(const std::map<size_t, size_t>& histogram) {
@@ -131,7 +106,7 @@ class Stage {
   void Commit(const json& stage_json) const {
     WriteFileAtomically(temp_ / "stage.json", stage_json.dump(2) + "\n");
     WriteFileAtomically(temp_ / kDoneFile, "");
-    ReplaceWith(temp_, dir_);
+    ReplaceFolder(temp_, dir_);
   }
   json ReadStageJson() const { return ReadJsonFile(dir_ / "stage.json"); }
 
@@ -139,6 +114,33 @@ class Stage {
   std::string name_;
   fs::path dir_;
   fs::path temp_;
+};
+
+constexpr const char* kMatchesStage = "matches";
+constexpr const char* kInitialStage = "initial";
+constexpr const char* kExtendedStage = "extended";
+std::string RefinedStage(int iteration) { return fmt::format("refined-{}", iteration + 1); }
+
+// The stage folders under OUTPUT/stages. Stages find each other's results
+// here by stage name, never through paths built from another stage's folder.
+class StageStore {
+ public:
+  explicit StageStore(fs::path dir) : dir_(std::move(dir)) {}
+  Stage Get(const std::string& name) const { return Stage(dir_, name); }
+  // The match store is resumable pair by pair, so it lives in its stage
+  // folder directly.
+  MatchStore Matches() const { return MatchStore(dir_ / kMatchesStage); }
+  // The model a finished stage wrote.
+  Reconstruction ReadModel(const std::string& name) const {
+    return ReadColmapModel(dir_ / name / "model");
+  }
+  // Another file a finished stage wrote.
+  fs::path File(const std::string& name, const std::string& file) const {
+    return dir_ / name / file;
+  }
+
+ private:
+  fs::path dir_;
 };
 
 // Times a stage and records its peak memory.
@@ -286,13 +288,13 @@ json RunMatchingStage(const ReconstructOptions& options, const PipelineConfig& c
 }
 
 json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& config,
-                     const std::vector<ListedImage>& images, const fs::path& matches_dir,
+                     const std::vector<ListedImage>& images, const StageStore& store,
                      const Stage& stage) {
   spdlog::info("stage initial: {} mode", options.known_poses.empty() ? "unknown-pose" : "known-pose");
   StageClock clock;
   std::optional<Reconstruction> known;
   if (!options.known_poses.empty()) known = ReadColmapModel(options.known_poses);
-  const std::vector<PairMatches> matches = ReadStoredMatches(MatchStore(matches_dir));
+  const std::vector<PairMatches> matches = ReadStoredMatches(store.Matches());
   if (matches.empty()) {
     ThrowError("{}: no image pair could be matched; the photos may not overlap",
                options.image_dir.string());
@@ -397,7 +399,7 @@ json RunExtensionStage(const ReconstructOptions& options, const PipelineConfig& 
 
 json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig& config,
                         int iteration, const std::vector<ListedImage>& images,
-                        const fs::path& matches_dir, Reconstruction* model, const Stage& stage) {
+                        const StageStore& store, Reconstruction* model, const Stage& stage) {
   spdlog::info("stage {}: track refinement, bundle adjustment, filter", stage.name());
   StageClock clock;
   // One stage per iteration so that each is resumable; the per-iteration
@@ -410,7 +412,7 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
   if (all.keep_matched_keypoints) {
     // The extension appends its keypoints, so an image's first keypoints
     // are the ones the initial SfM matched.
-    const Reconstruction initial = ReadColmapModel(matches_dir.parent_path() / "initial" / "model");
+    const Reconstruction initial = store.ReadModel(kInitialStage);
     for (const auto& [id, image] : model->Images()) {
       const Image* before = initial.FindImageWithName(image.name);
       if (before != nullptr) {
@@ -446,7 +448,7 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
     const BundleAdjustmentOptions ba = one.BundleAdjustmentForIteration(0);
     reregistration = ReregistrationJson(ReregisterAndAdjust(
         config.reregistration, images,
-        [&matches_dir] { return ReadStoredMatches(MatchStore(matches_dir)); },
+        [&store] { return ReadStoredMatches(store.Matches()); },
         one.run_bundle_adjustment ? &ba : nullptr, model));
   }
   const fs::path temp = stage.BeginTemp();
@@ -619,185 +621,235 @@ void CheckInputsBeforeWriting(const ReconstructOptions& options, const PipelineC
   }
 }
 
-}  // namespace
-
-ReconstructResult RunReconstruct(const ReconstructOptions& options) {
-  const auto start = std::chrono::steady_clock::now();
-  PipelineConfig config = options.config;
-  config.Propagate();
-  config.Check();
+// One `reconstruct` run: its checked inputs, the output folder and stage
+// store, and the summary parts each stage adds.
+class ReconstructRun {
+ public:
+  // Checks every input, then prepares the output folder (nothing is written
+  // before the inputs are known to be usable).
+  explicit ReconstructRun(const ReconstructOptions& options)
+      : options_(options), config_(options.config) {
+    config_.Propagate();
+    config_.Check();
 #ifdef _OPENMP
-  // Splatting and refinement use OpenMP; --threads applies to them too.
-  omp_set_num_threads(config.matching.num_threads);
+    // Splatting and refinement use OpenMP; --threads applies to them too.
+    omp_set_num_threads(config_.matching.num_threads);
 #endif
-  if (!options.known_poses.empty()) {
-    if (!fs::exists(options.known_poses)) {
-      ThrowError("{}: known-pose model does not exist", options.known_poses.string());
+    if (!options.known_poses.empty()) {
+      if (!fs::exists(options.known_poses)) {
+        ThrowError("{}: known-pose model does not exist", options.known_poses.string());
+      }
+      CheckColmapModelDir(options.known_poses);
     }
-    CheckColmapModelDir(options.known_poses);
-  }
-  // Validates the inputs before anything is written.
-  const ImageListResult listing = ListInputImages(options.image_dir);
-  CheckInputsBeforeWriting(options, config, listing.images);
-  const fs::path output = fs::absolute(options.output_dir).lexically_normal();
-  if (IsInside(output, options.image_dir)) {
-    ThrowError("{}: output folder must not be inside the image folder {}", output.string(),
-               options.image_dir.string());
-  }
-  const bool resumed_run = PrepareOutputFolder(output, options.resume, options.overwrite);
-  CreateDirectories(output / "logs");
-  const RunLog run_log(output / "logs" / "reconstruct.log");
-  spdlog::info("densesfm {} reconstruct: {}", options.version, options.command_line);
-  for (const std::string& warning : listing.warnings) spdlog::warn("{}", warning);
-
-  std::vector<std::string> names;
-  for (const ListedImage& image : listing.images) names.push_back(image.name);
-  const fs::path stages_dir = output / "stages";
-  CreateDirectories(stages_dir);
-  const json identity = RunIdentity(options, listing.images);
-  const fs::path identity_file = stages_dir / "inputs.json";
-  if (resumed_run && fs::exists(identity_file)) {
-    const json previous = ReadJsonFile(identity_file);
-    if (const auto difference = IdentityDifference(previous, identity)) {
-      ThrowError("{}: cannot resume: {}; pass --overwrite to start again", output.string(),
-                 *difference);
+    listing_ = ListInputImages(options.image_dir);
+    CheckInputsBeforeWriting(options, config_, listing_.images);
+    output_ = fs::absolute(options.output_dir).lexically_normal();
+    if (IsInside(output_, options.image_dir)) {
+      ThrowError("{}: output folder must not be inside the image folder {}", output_.string(),
+                 options.image_dir.string());
     }
-  } else {
-    WriteFileAtomically(identity_file, identity.dump(2) + "\n");
+    PrepareOutput();
   }
 
-  json stages = json::array();
-  auto record = [&](const Stage& stage, json info, bool resumed) {
+  const PipelineConfig& config() const { return config_; }
+
+  void MatchImages() {
+    std::vector<std::string> names;
+    for (const ListedImage& image : listing_.images) names.push_back(image.name);
+    RunOrReuse(store_.Get(kMatchesStage),
+               [&](const Stage& stage) { return RunMatchingStage(options_, config_, names, stage); });
+  }
+
+  void BuildInitialModel() {
+    RunOrReuse(store_.Get(kInitialStage), [&](const Stage& stage) {
+      return RunInitialStage(options_, config_, listing_.images, store_, stage);
+    });
+    // Each later stage starts from the bytes of the previous stage folder.
+    model_ = store_.ReadModel(kInitialStage);
+    errors_.push_back({{"stage", kInitialStage}, {"mean_px", model_.ComputeMeanReprojectionError()}});
+    histograms_[kInitialStage] = HistogramJson(model_.TrackLengthHistogram());
+  }
+
+  void ExtendTracks() {
+    RunOrReuse(store_.Get(kExtendedStage), [&](const Stage& stage) {
+      return RunExtensionStage(options_, config_, &model_, stage);
+    });
+    model_ = store_.ReadModel(kExtendedStage);
+    histograms_[kExtendedStage] = HistogramJson(model_.TrackLengthHistogram());
+    errors_.push_back(
+        {{"stage", kExtendedStage}, {"mean_px", model_.ComputeMeanReprojectionError()}});
+  }
+
+  void RefineTracks(int iteration) {
+    const std::string name = RefinedStage(iteration);
+    RunOrReuse(store_.Get(name), [&](const Stage& stage) {
+      return RunRefinementStage(options_, config_, iteration, listing_.images, store_, &model_,
+                                stage);
+    });
+    model_ = store_.ReadModel(name);
+    const json& stats = stages_.back().at("stats");
+    json error = {{"stage", name}, {"mean_px", model_.ComputeMeanReprojectionError()}};
+    for (const char* key :
+         {"ba_initial_mean_reprojection_error_px", "ba_final_mean_reprojection_error_px"}) {
+      if (stats.contains(key)) error[key] = stats.at(key);
+    }
+    errors_.push_back(std::move(error));
+  }
+
+  // The final products, each replaced atomically.
+  void WriteProducts() {
+    histograms_["final"] = HistogramJson(model_.TrackLengthHistogram());
+    WriteModelDir(model_, output_ / "sparse", ModelFormat::kBinary);
+    WriteTextModel();
+    WritePly(output_ / "points.ply", PointCloudFromReconstruction(model_));
+    if (!config_.skip_extension) {
+      CopyFileAtomically(store_.File(kExtendedStage, "gaussians.ply"), output_ / "gaussians.ply");
+    } else {
+      RemoveAll(output_ / "gaussians.ply");
+    }
+    const fs::path colmap_log = store_.File(kInitialStage, "colmap.log");
+    if (fs::exists(colmap_log)) CopyFileAtomically(colmap_log, output_ / "logs" / "colmap.log");
+  }
+
+  // Writes summary.json and the report; returns the final model and summary.
+  ReconstructResult Finish() {
+    ReconstructResult result;
+    result.summary = Summary();
+    WriteFileAtomically(output_ / "summary.json", result.summary.dump(2) + "\n");
+#if DENSESFM_HAVE_REPORT
+    WriteReport(output_ / "summary.json", model_, output_ / "report.html");
+#else
+    spdlog::warn("report.html not written: this build has no report module");
+#endif
+    result.model = std::move(model_);
+    return result;
+  }
+
+ private:
+  // The output folder, the run log, and the recorded inputs a resumed run
+  // must match.
+  void PrepareOutput() {
+    resumed_run_ = PrepareOutputFolder(output_, options_.resume, options_.overwrite);
+    CreateDirectories(output_ / "logs");
+    run_log_ = std::make_unique<RunLog>(output_ / "logs" / "reconstruct.log");
+    spdlog::info("densesfm {} reconstruct: {}", options_.version, options_.command_line);
+    for (const std::string& warning : listing_.warnings) spdlog::warn("{}", warning);
+    const fs::path stages_dir = output_ / "stages";
+    CreateDirectories(stages_dir);
+    store_ = StageStore(stages_dir);
+    const json identity = RunIdentity(options_, listing_.images);
+    const fs::path identity_file = stages_dir / "inputs.json";
+    if (resumed_run_ && fs::exists(identity_file)) {
+      const json previous = ReadJsonFile(identity_file);
+      if (const auto difference = IdentityDifference(previous, identity)) {
+        ThrowError("{}: cannot resume: {}; pass --overwrite to start again", output_.string(),
+                   *difference);
+      }
+    } else {
+      WriteFileAtomically(identity_file, identity.dump(2) + "\n");
+    }
+  }
+
+  // Runs a stage unless an earlier run finished it, and records its stage.json.
+  void RunOrReuse(const Stage& stage, const std::function<json(const Stage&)>& run) {
+    const bool resumed = stage.Done();
+    json info;
+    if (resumed) {
+      spdlog::info("stage {}: finished in a previous run, reused", stage.name());
+      info = stage.ReadStageJson();
+    } else {
+      info = run(stage);
+    }
     info["name"] = stage.name();
     info["resumed"] = resumed;
-    stages.push_back(std::move(info));
-  };
-  auto reuse = [&](const Stage& stage) {
-    spdlog::info("stage {}: finished in a previous run, reused", stage.name());
-    record(stage, stage.ReadStageJson(), true);
-  };
-
-  const Stage matches_stage(stages_dir, "matches");
-  if (matches_stage.Done()) {
-    reuse(matches_stage);
-  } else {
-    record(matches_stage, RunMatchingStage(options, config, names, matches_stage), false);
+    stages_.push_back(std::move(info));
   }
 
-  const Stage initial_stage(stages_dir, "initial");
-  if (initial_stage.Done()) {
-    reuse(initial_stage);
-  } else {
-    record(initial_stage, RunInitialStage(options, config, listing.images, matches_stage.dir(), initial_stage),
-           false);
-  }
-  // Each later stage starts from the bytes of the previous stage folder.
-  Reconstruction model = ReadColmapModel(initial_stage.dir() / "model");
-  json errors = json::array();
-  errors.push_back({{"stage", "initial"}, {"mean_px", model.ComputeMeanReprojectionError()}});
-  json histograms = {{"initial", HistogramJson(model.TrackLengthHistogram())}};
-
-  const Stage extended_stage(stages_dir, "extended");
-  if (!config.skip_extension) {
-    if (extended_stage.Done()) {
-      reuse(extended_stage);
+  // COLMAP's text format splits images.txt at blanks, so a model with an
+  // image name holding whitespace exists only in binary (the run must not
+  // fail here).
+  void WriteTextModel() const {
+    std::string spaced_name;
+    for (const auto& [id, image] : model_.Images()) {
+      if (ContainsWhitespace(image.name)) spaced_name = image.name;
+    }
+    if (spaced_name.empty()) {
+      WriteModelDir(model_, output_ / "sparse-txt", ModelFormat::kText);
     } else {
-      record(extended_stage, RunExtensionStage(options, config, &model, extended_stage), false);
+      spdlog::warn("sparse-txt not written: the COLMAP text format cannot hold image names "
+                   "with whitespace such as '{}'; sparse/ has the model",
+                   spaced_name);
+      RemoveAll(output_ / "sparse-txt");
     }
-    model = ReadColmapModel(extended_stage.dir() / "model");
-    histograms["extended"] = HistogramJson(model.TrackLengthHistogram());
-    errors.push_back({{"stage", "extended"}, {"mean_px", model.ComputeMeanReprojectionError()}});
   }
 
-  for (int i = 0; i < config.refinement.num_iterations; ++i) {
-    const Stage stage(stages_dir, fmt::format("refined-{}", i + 1));
-    if (stage.Done()) {
-      reuse(stage);
-    } else {
-      record(stage,
-             RunRefinementStage(options, config, i, listing.images, matches_stage.dir(), &model,
-                                stage),
-             false);
+  json Summary() const {
+    double total_seconds = SecondsSince(start_);
+    double peak = PeakRssMegabytes();
+    for (const json& s : stages_) {
+      if (s.at("resumed").get<bool>()) total_seconds += s.at("wall_seconds").get<double>();
+      peak = std::max(peak, s.at("peak_rss_mb").get<double>());
     }
-    model = ReadColmapModel(stage.dir() / "model");
-    const json& st = stages.back().at("stats");
-    json e = {{"stage", stage.name()}, {"mean_px", model.ComputeMeanReprojectionError()}};
-    for (const char* key : {"ba_initial_mean_reprojection_error_px",
-                            "ba_final_mean_reprojection_error_px"}) {
-      if (st.contains(key)) e[key] = st.at(key);
-    }
-    errors.push_back(std::move(e));
-  }
-  histograms["final"] = HistogramJson(model.TrackLengthHistogram());
-
-  // Final products, each replaced atomically.
-  WriteModelDir(model, output / "sparse", ModelFormat::kBinary);
-  // COLMAP's text format splits images.txt at blanks, so a model with an image
-  // name holding whitespace exists only in binary (the run must not fail here).
-  std::string spaced_name;
-  for (const auto& [id, image] : model.Images()) {
-    if (ContainsWhitespace(image.name)) spaced_name = image.name;
-  }
-  if (spaced_name.empty()) {
-    WriteModelDir(model, output / "sparse-txt", ModelFormat::kText);
-  } else {
-    spdlog::warn("sparse-txt not written: the COLMAP text format cannot hold image names "
-                 "with whitespace such as '{}'; sparse/ has the model",
-                 spaced_name);
-    RemoveAll(output / "sparse-txt");
-  }
-  WritePly(output / "points.ply", PointCloudFromReconstruction(model));
-  if (!config.skip_extension) {
-    CopyFileAtomically(extended_stage.dir() / "gaussians.ply", output / "gaussians.ply");
-  } else {
-    RemoveAll(output / "gaussians.ply");
-  }
-  if (fs::exists(initial_stage.dir() / "colmap.log")) {
-    CopyFileAtomically(initial_stage.dir() / "colmap.log", output / "logs" / "colmap.log");
-  }
-
-  ReconstructResult result;
-  double total_seconds = SecondsSince(start);
-  double peak = PeakRssMegabytes();
-  for (const json& s : stages) {
-    if (s.at("resumed").get<bool>()) total_seconds += s.at("wall_seconds").get<double>();
-    peak = std::max(peak, s.at("peak_rss_mb").get<double>());
-  }
-  result.summary = {{"version", options.version},
-                    {"command", options.command_line},
-                    {"images", fs::weakly_canonical(options.image_dir).string()},
-                    {"known_poses", !options.known_poses.empty()},
-                    {"resumed", resumed_run},
-                    {"input", {{"images", names.size()}, {"warnings", listing.warnings}}},
-                    {"options", PipelineConfigToJson(config)},
-                    {"stages", stages},
-                    {"run_seconds", SecondsSince(start)},
+    const size_t num_images = listing_.images.size();
+    json summary = {{"version", options_.version},
+                    {"command", options_.command_line},
+                    {"images", fs::weakly_canonical(options_.image_dir).string()},
+                    {"known_poses", !options_.known_poses.empty()},
+                    {"resumed", resumed_run_},
+                    {"input", {{"images", num_images}, {"warnings", listing_.warnings}}},
+                    {"options", PipelineConfigToJson(config_)},
+                    {"stages", stages_},
+                    {"run_seconds", SecondsSince(start_)},
                     // This run plus the stages reused from earlier runs.
                     {"total_seconds", total_seconds},
                     {"peak_rss_mb", peak},
-                    {"model", ModelJson(model)},
-                    {"track_length_histograms", histograms},
-                    {"reprojection_error", errors}};
-  // The flat keys the HTML report reads (report/report.h).
-  json& sj = result.summary;
-  sj["num_images"] = names.size();
-  for (const char* key : {"registered_images", "points", "observations", "mean_track_length"}) {
-    sj[key] = sj["model"][key];
+                    {"model", ModelJson(model_)},
+                    {"track_length_histograms", histograms_},
+                    {"reprojection_error", errors_}};
+    AddReportKeys(num_images, &summary);
+    return summary;
   }
-  sj["track_length_histogram_before_extension"] = histograms["initial"];
-  sj["track_length_histogram_after_extension"] =
-      histograms.contains("extended") ? histograms["extended"] : histograms["initial"];
-  json per_iteration = json::array();
-  for (const json& e : errors) per_iteration.push_back(e["mean_px"]);
-  sj["reprojection_error_per_iteration"] = per_iteration;
-  WriteFileAtomically(output / "summary.json", result.summary.dump(2) + "\n");
-#if DENSESFM_HAVE_REPORT
-  WriteReport(output / "summary.json", model, output / "report.html");
-#else
-  spdlog::warn("report.html not written: this build has no report module");
-#endif
-  result.model = std::move(model);
-  return result;
+
+  // The flat keys the HTML report reads (report/report.h).
+  void AddReportKeys(size_t num_images, json* summary) const {
+    json& sj = *summary;
+    sj["num_images"] = num_images;
+    for (const char* key : {"registered_images", "points", "observations", "mean_track_length"}) {
+      sj[key] = sj["model"][key];
+    }
+    sj["track_length_histogram_before_extension"] = histograms_.at(kInitialStage);
+    sj["track_length_histogram_after_extension"] = histograms_.contains(kExtendedStage)
+                                                       ? histograms_.at(kExtendedStage)
+                                                       : histograms_.at(kInitialStage);
+    json per_iteration = json::array();
+    for (const json& e : errors_) per_iteration.push_back(e["mean_px"]);
+    sj["reprojection_error_per_iteration"] = per_iteration;
+  }
+
+  const std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+  const ReconstructOptions& options_;
+  PipelineConfig config_;
+  ImageListResult listing_;
+  fs::path output_;
+  bool resumed_run_ = false;
+  std::unique_ptr<RunLog> run_log_;
+  StageStore store_{fs::path()};
+  Reconstruction model_;
+  json stages_ = json::array();
+  json errors_ = json::array();
+  json histograms_ = json::object();
+};
+
+}  // namespace
+
+ReconstructResult RunReconstruct(const ReconstructOptions& options) {
+  ReconstructRun run(options);
+  run.MatchImages();
+  run.BuildInitialModel();
+  if (!run.config().skip_extension) run.ExtendTracks();
+  for (int i = 0; i < run.config().refinement.num_iterations; ++i) run.RefineTracks(i);
+  run.WriteProducts();
+  return run.Finish();
 }
 
 }  // namespace densesfm

@@ -65,4 +65,56 @@ void CreateDirectories(const std::filesystem::path& path) {
   if (ec) ThrowError("{}: cannot create directory: {}", path.string(), ec.message());
 }
 
+void RemoveAll(const std::filesystem::path& path) {
+  std::error_code ec;
+  std::filesystem::remove_all(path, ec);
+  if (ec) ThrowError("{}: cannot remove: {}", path.string(), ec.message());
+}
+
+void CopyFileAtomically(const std::filesystem::path& from, const std::filesystem::path& to) {
+  const std::filesystem::path temp = TempSibling(to);
+  std::error_code ec;
+  std::filesystem::copy_file(from, temp, std::filesystem::copy_options::overwrite_existing, ec);
+  if (ec) {
+    std::filesystem::remove(temp, ec);
+    ThrowError("{}: cannot copy to {}: {}", from.string(), to.string(), ec.message());
+  }
+  std::filesystem::rename(temp, to, ec);
+  if (ec) ThrowError("{}: cannot move into place: {}", to.string(), ec.message());
+}
+
+void ReplaceFolder(const std::filesystem::path& temp, const std::filesystem::path& target) {
+  std::error_code ec;
+  std::filesystem::path old;
+  if (std::filesystem::exists(target, ec)) {
+    old = target;
+    old += fmt::format(".old.{}", ::getpid());
+    RemoveAll(old);
+    std::filesystem::rename(target, old, ec);
+    if (ec) ThrowError("{}: cannot replace the existing output: {}", target.string(), ec.message());
+  }
+  std::filesystem::rename(temp, target, ec);
+  if (ec) {
+    const std::string reason = ec.message();
+    if (!old.empty()) std::filesystem::rename(old, target, ec);  // Put the old one back.
+    ThrowError("{}: cannot move into place: {}", target.string(), reason);
+  }
+  if (!old.empty()) std::filesystem::remove_all(old, ec);
+}
+
+void WriteFolderAtomically(const std::filesystem::path& target,
+                           const std::function<void(const std::filesystem::path& temp)>& write) {
+  const std::filesystem::path temp = TempSibling(target);
+  RemoveAll(temp);
+  CreateDirectories(temp);
+  try {
+    write(temp);
+    ReplaceFolder(temp, target);
+  } catch (...) {
+    std::error_code ec;
+    std::filesystem::remove_all(temp, ec);
+    throw;
+  }
+}
+
 }  // namespace densesfm

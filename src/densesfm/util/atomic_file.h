@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <string>
 
 namespace densesfm {
@@ -34,5 +35,22 @@ std::string ReadFileToString(const std::filesystem::path& path);
 
 // Creates the directory (and parents); throws Error naming it on failure.
 void CreateDirectories(const std::filesystem::path& path);
+
+// Removes a file or folder tree if it exists; throws Error naming it on failure.
+void RemoveAll(const std::filesystem::path& path);
+
+// Copies a file onto `to` through a temporary sibling.
+void CopyFileAtomically(const std::filesystem::path& from, const std::filesystem::path& to);
+
+// Renames the finished folder `temp` onto `target`. An old target is moved
+// aside first and removed only once the new folder is in place.
+void ReplaceFolder(const std::filesystem::path& temp, const std::filesystem::path& target);
+
+// The way every command puts an output folder in place: `write` fills a
+// fresh temporary sibling of `target`, which then replaces `target`
+// (ReplaceFolder). When `write` throws, the temporary folder is removed and
+// `target` is left as it was.
+void WriteFolderAtomically(const std::filesystem::path& target,
+                           const std::function<void(const std::filesystem::path& temp)>& write);
 
 }  // namespace densesfm
