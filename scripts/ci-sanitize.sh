@@ -44,7 +44,11 @@ export OMP_WAIT_POLICY=passive
 # - GeneratesDefaultSceneQuickly asserts a CPU-time budget (2 s); ASan's
 #   instrumentation makes it ~4x slower (9 s measured), which says nothing
 #   about memory safety. It still runs in the Release suite.
-exclude="${CTEST_EXCLUDE-SyntheticScene\.GeneratesDefaultSceneQuickly}"
+# - slurm.pipeline runs the program inside Slurm jobs; the sharding code it
+#   drives (pairs, match --shard, track chunks) runs under ASan in
+#   cli.match_shards and refinement_test, and the daemons and repeated
+#   reconstructions would add minutes. It runs in the Release suite.
+exclude="${CTEST_EXCLUDE-SyntheticScene\.GeneratesDefaultSceneQuickly|^slurm\.}"
 cd "$build_dir"
 # reconstruct_test takes ~440 s under ASan on 2 cores, so the per-test limit is
 # well above the Release suite's.

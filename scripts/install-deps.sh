@@ -13,6 +13,7 @@ packages=(
   libsqlite3-dev sqlite3 libcli11-dev libspdlog-dev libfmt-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev libtbb-dev libnanoflann-dev colmap
   zlib1g-dev chromium libjpeg-turbo-progs python3
+  slurm-wlm munge
 )
 for arg in "$@"; do
   case "$arg" in

@@ -37,4 +37,10 @@ if(DENSESFM_BUILD_TESTS)
     set_tests_properties(cli.${test_name} PROPERTIES COST 100)
   endforeach()
   set_tests_properties(cli.reconstruct PROPERTIES COST 1000)
+  # scripts/slurm/submit.sh on Slurm daemons the test starts itself; exit 77
+  # where they cannot start.
+  add_test(NAME slurm.pipeline
+    COMMAND bash ${PROJECT_SOURCE_DIR}/tests/slurm/pipeline.sh $<TARGET_FILE:densesfm>
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(slurm.pipeline PROPERTIES COST 1000 SKIP_RETURN_CODE 77)
 endif()

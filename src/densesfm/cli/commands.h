@@ -12,6 +12,7 @@ void RegisterEvaluateCommand(CLI::App& app);
 void RegisterSynthCommand(CLI::App& app);
 void RegisterModelConvertCommand(CLI::App& app);
 void RegisterMatchCommand(CLI::App& app);
+void RegisterPairsCommand(CLI::App& app);
 void RegisterExportMatchesCommand(CLI::App& app);
 void RegisterMapCommand(CLI::App& app);
 void RegisterReconstructCommand(CLI::App& app);

@@ -51,6 +51,7 @@ int main(int argc, char** argv) {
   densesfm::cli::RegisterEvaluateCommand(app);
   densesfm::cli::RegisterSynthCommand(app);
   densesfm::cli::RegisterModelConvertCommand(app);
+  densesfm::cli::RegisterPairsCommand(app);
   densesfm::cli::RegisterMatchCommand(app);
   densesfm::cli::RegisterExportMatchesCommand(app);
   densesfm::cli::RegisterMapCommand(app);

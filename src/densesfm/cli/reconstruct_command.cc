@@ -12,6 +12,7 @@
 #include "densesfm/pipeline/pipeline_config.h"
 #include "densesfm/pipeline/reconstruct.h"
 #include "densesfm/util/error.h"
+#include "densesfm/util/shard.h"
 #include "densesfm/util/string_util.h"
 #include "densesfm/version.h"
 
@@ -22,10 +23,13 @@ struct ReconstructArgs {
   std::string images;
   std::string output;
   std::string known_poses;
+  std::string match_store;
   std::string config_file;
   bool print_config = false;
   bool resume = false;
   bool overwrite = false;
+  std::string stop_after;
+  std::string refine_shard;
   // Overrides; applied only when given (CLI11 counts them).
   std::string camera_model;
   std::string camera_params;
@@ -85,12 +89,22 @@ void Run(const ReconstructArgs& args, const Given& given) {
   options.image_dir = args.images;
   options.output_dir = args.output;
   options.known_poses = args.known_poses;
+  options.match_store = args.match_store;
   options.config = config;
   options.resume = args.resume;
+  options.stop_after = args.stop_after;
+  if (!args.refine_shard.empty()) {
+    options.refine_shard = ParseShard(args.refine_shard, "--refine-shard");
+    if (!args.resume) ThrowError("--refine-shard continues a run: pass --resume as well");
+  }
   options.overwrite = args.overwrite;
   options.version = kVersion;
   options.command_line = args.command_line;
   const ReconstructResult result = RunReconstruct(options);
+  if (!result.stopped.empty()) {
+    fmt::print("{}: {}\n", args.output, result.stopped);
+    return;
+  }
   fmt::print("{}wrote {}\n", result.Report(), args.output);
 }
 
@@ -108,6 +122,9 @@ void RegisterReconstructCommand(CLI::App& app) {
                   "report.html, logs/, stages/");
   cmd->add_option("--known-poses", args->known_poses,
                   "COLMAP model with poses and intrinsics (triangulation task: poses stay fixed)");
+  cmd->add_option("--matches", args->match_store,
+                  "Match store filled beforehand by densesfm match (e.g. --shard tasks of a "
+                  "cluster job); pairs it lacks are matched into it");
   given->camera_model = cmd->add_option("--camera-model", args->camera_model,
                                         "COLMAP camera model for unknown intrinsics (SIMPLE_RADIAL)");
   given->camera_params = cmd->add_option("--camera-params", args->camera_params,
@@ -128,6 +145,11 @@ void RegisterReconstructCommand(CLI::App& app) {
   cmd->add_flag("--print-config", args->print_config,
                 "Print the options as JSON (defaults, --config and flags applied) and exit");
   cmd->add_flag("--resume", args->resume, "Continue an interrupted run in --output");
+  cmd->add_option("--stop-after", args->stop_after,
+                  "Stop once this stage is finished: matches, initial, extended, refined-N");
+  cmd->add_option("--refine-shard", args->refine_shard,
+                  "With --resume: match the I-th of N blocks of tracks of the next refinement "
+                  "stage, then stop (a later run applies the N chunks; I/N, 0-based)");
   cmd->add_flag("--overwrite", args->overwrite,
                 "Replace a previous densesfm output in --output (other files are kept)");
   cmd->callback([args, given, cmd] {

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <atomic>
+#include <chrono>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -274,6 +275,9 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
   if (summary.num_skipped > 0) {
     spdlog::info("matching: {} of {} pairs already stored, skipped", summary.num_skipped,
                  summary.num_pairs);
+  }
+  if (const size_t removed = store.RemoveAbandonedTemporaries(std::chrono::minutes(10))) {
+    spdlog::info("matching: removed {} temporary files of killed runs", removed);
   }
   if (todo.empty()) return summary;
 

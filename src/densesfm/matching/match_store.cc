@@ -188,6 +188,22 @@ std::vector<PairMatches> MatchStore::ReadAll() const {
   return pairs;
 }
 
+size_t MatchStore::RemoveAbandonedTemporaries(std::chrono::seconds min_age) const {
+  const std::string marker = std::string(kExtension) + kTemporarySuffix;
+  const auto now = std::filesystem::file_time_type::clock::now();
+  size_t removed = 0;
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(dir_, ec)) {
+    if (entry.path().filename().string().find(marker) == std::string::npos) continue;
+    std::error_code entry_ec;
+    const auto written = entry.last_write_time(entry_ec);
+    if (entry_ec || now - written < min_age) continue;
+    removed += std::filesystem::remove(entry.path(), entry_ec) ? 1 : 0;
+  }
+  if (ec) ThrowError("{}: cannot list match directory ({})", dir_.string(), ec.message());
+  return removed;
+}
+
 void ExportMatchesText(const MatchStore& store, const std::filesystem::path& output) {
   AtomicFileWriter writer(output);
   auto& out = writer.stream();

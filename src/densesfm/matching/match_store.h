@@ -7,6 +7,7 @@
 // reason, u64 count, count x 5 float32 (xa ya xb yb certainty, original pixels,
 // COLMAP convention), u64 FNV-1a checksum of everything before it.
 
+#include <chrono>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -38,6 +39,11 @@ class MatchStore {
   PairMatches Read(const std::string& name_a, const std::string& name_b) const;
   // Every pair file in the directory, sorted by (name_a, name_b).
   std::vector<PairMatches> ReadAll() const;
+  // Removes temporary files that killed writers left (older than min_age; a
+  // live writer holds its temporary for the moment of one write); returns
+  // how many. Several processes may write into one store at once, each pair
+  // being one atomic rename.
+  size_t RemoveAbandonedTemporaries(std::chrono::seconds min_age) const;
 
  private:
   std::filesystem::path dir_;

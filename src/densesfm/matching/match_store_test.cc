@@ -1,6 +1,10 @@
 #include "densesfm/matching/match_store.h"
 
 #include <fstream>
+#include <thread>
+#include <vector>
+
+#include <fmt/format.h>
 
 #include <gtest/gtest.h>
 
@@ -45,6 +49,37 @@ TEST(MatchStore, RoundTripAndContains) {
   EXPECT_EQ(ReadFileToString(text),
             "c.png d.png 0\n"
             "dir/a 1.jpg b.png 2\n1.5 2.5 3.25 4 0.9\n10 20 30 40 0.55\n");
+}
+
+// Processes that fill one store at once (the tasks of a sharded run) write
+// disjoint pairs, each file by one rename; readers see whole files only.
+TEST(MatchStore, ConcurrentWritersAndKilledWriters) {
+  MatchStore store(testing::MakeScratchDir() / "m");
+  std::vector<std::thread> writers;
+  for (int w = 0; w < 4; ++w) {
+    writers.emplace_back([&store, w] {
+      const MatchStore own(store.dir());
+      for (int i = 0; i < 25; ++i) {
+        PairMatches p = Sample();
+        p.name_a = fmt::format("w{}_{}.png", w, i);
+        own.Write(p);
+      }
+    });
+  }
+  for (auto& writer : writers) writer.join();
+  EXPECT_EQ(store.ReadAll().size(), 100u);
+
+  // What a writer killed in the middle of a write leaves behind.
+  const auto stale = store.PairPath("x.png", "y.png").string() + kTemporarySuffix + "node7.123.0";
+  WriteFileAtomically(stale, "partial");
+  EXPECT_FALSE(store.Contains("x.png", "y.png"));
+  EXPECT_EQ(store.ReadAll().size(), 100u);
+  EXPECT_EQ(store.RemoveAbandonedTemporaries(std::chrono::hours(1)), 0u);  // Could be live.
+  std::filesystem::last_write_time(
+      stale, std::filesystem::file_time_type::clock::now() - std::chrono::hours(2));
+  EXPECT_EQ(store.RemoveAbandonedTemporaries(std::chrono::hours(1)), 1u);
+  EXPECT_FALSE(std::filesystem::exists(stale));
+  EXPECT_EQ(store.ReadAll().size(), 100u);
 }
 
 void ExpectError(const std::filesystem::path& path, const std::string& part) {

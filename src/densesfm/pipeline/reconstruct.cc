@@ -11,6 +11,7 @@
 #include <vector>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <opencv2/imgcodecs.hpp>
 #include <spdlog/sinks/basic_file_sink.h>
 #include <spdlog/spdlog.h>
@@ -22,6 +23,7 @@
 #include "densesfm/matching/match_store.h"
 #include "densesfm/pipeline/image_list.h"
 #include "densesfm/pipeline/initial_sfm.h"
+#include "densesfm/refinement/track_shards.h"
 #include "densesfm/splatting/gaussians.h"
 #include "densesfm/splatting/track_extension.h"
 #include "densesfm/splatting/trainer.h"
@@ -125,11 +127,15 @@ std::string RefinedStage(int iteration) { return fmt::format("refined-{}", itera
 // here by stage name, never through paths built from another stage's folder.
 class StageStore {
  public:
-  explicit StageStore(fs::path dir) : dir_(std::move(dir)) {}
+  // match_store: one filled beforehand (ReconstructOptions::match_store).
+  explicit StageStore(fs::path dir, fs::path match_store = {})
+      : dir_(std::move(dir)), match_store_(std::move(match_store)) {}
   Stage Get(const std::string& name) const { return Stage(dir_, name); }
   // The match store is resumable pair by pair, so it lives in its stage
-  // folder directly.
-  MatchStore Matches() const { return MatchStore(dir_ / kMatchesStage); }
+  // folder directly, unless the run was given one.
+  MatchStore Matches() const {
+    return MatchStore(match_store_.empty() ? dir_ / kMatchesStage : match_store_);
+  }
   // The model a finished stage wrote.
   Reconstruction ReadModel(const std::string& name) const {
     return ReadColmapModel(dir_ / name / "model");
@@ -141,6 +147,7 @@ class StageStore {
 
  private:
   fs::path dir_;
+  fs::path match_store_;
 };
 
 // Times a stage and records its peak memory.
@@ -208,13 +215,17 @@ json RunIdentity(const ReconstructOptions& options, const std::vector<ListedImag
     names.push_back(image.name);
     hashes[image.name] = fmt::format("{:016x}", image.content_hash);
   }
-  return {{"images", fs::weakly_canonical(options.image_dir).string()},
+  json identity = {{"images", fs::weakly_canonical(options.image_dir).string()},
           {"image_names", std::move(names)},
           {"image_hashes", std::move(hashes)},
           {"known_poses", options.known_poses.empty()
                               ? std::string()
                               : fs::weakly_canonical(options.known_poses).string()},
           {"config", config}};
+  if (!options.match_store.empty()) {
+    identity["match_store"] = fs::weakly_canonical(options.match_store).string();
+  }
+  return identity;
 }
 
 // Why a run cannot be resumed by one with `current` identity, in the user's
@@ -228,6 +239,9 @@ std::optional<std::string> IdentityDifference(const json& previous, const json& 
   if (part(previous, "images") != part(current, "images")) return "the image folder is another one";
   if (part(previous, "known_poses") != part(current, "known_poses")) {
     return "--known-poses names another model";
+  }
+  if (part(previous, "match_store") != part(current, "match_store")) {
+    return "--matches names another match store";
   }
   const json names = part(current, "image_names");
   if (part(previous, "image_names") != names) {
@@ -266,13 +280,14 @@ cv::Mat LoadImageOrThrow(const fs::path& image_dir, const Image& image, const Ca
 }
 
 json RunMatchingStage(const ReconstructOptions& options, const PipelineConfig& config,
-                      const std::vector<std::string>& names, const Stage& stage) {
+                      const std::vector<std::string>& names, const MatchStore& store,
+                      const Stage& stage) {
   spdlog::info("stage matches: {} images, matcher {}, max image size {}", names.size(),
                config.matching.matcher, config.matching.max_image_size);
   StageClock clock;
   // The store itself is resumable pair by pair, so it lives in the stage
   // folder directly; DONE marks that every pair was attempted.
-  const MatchStore store(stage.dir());
+  CreateDirectories(stage.dir());
   const std::vector<ImagePair> pairs = SelectPairs(options.image_dir, names, config.matching);
   const MatchSummary s = MatchImages(options.image_dir, names, pairs, config.matching, store);
   json info = clock.Finish({{"pairs", s.num_pairs},
@@ -397,13 +412,13 @@ json RunExtensionStage(const ReconstructOptions& options, const PipelineConfig& 
   return info;
 }
 
-json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig& config,
-                        int iteration, const std::vector<ListedImage>& images,
-                        const StageStore& store, Reconstruction* model, const Stage& stage) {
-  spdlog::info("stage {}: track refinement, bundle adjustment, filter", stage.name());
-  StageClock clock;
-  // One stage per iteration so that each is resumable; the per-iteration
-  // windows and thresholds are picked here as the loop would.
+// The options of refinement iteration `iteration` alone: one stage per
+// iteration so that each is resumable; the per-iteration windows and
+// thresholds are picked here as the loop would.
+IterativeRefinementOptions RefinementStageOptions(const ReconstructOptions& options,
+                                                  const PipelineConfig& config, int iteration,
+                                                  const Reconstruction& model,
+                                                  const StageStore& store) {
   const IterativeRefinementOptions& all = config.refinement;
   IterativeRefinementOptions one = all;
   one.num_iterations = 1;
@@ -413,7 +428,7 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
     // The extension appends its keypoints, so an image's first keypoints
     // are the ones the initial SfM matched.
     const Reconstruction initial = store.ReadModel(kInitialStage);
-    for (const auto& [id, image] : model->Images()) {
+    for (const auto& [id, image] : model.Images()) {
       const Image* before = initial.FindImageWithName(image.name);
       if (before != nullptr) {
         one.refinement.fixed_keypoints_below[id] = static_cast<point2D_t>(before->points2D.size());
@@ -425,11 +440,82 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
   one.filter_max_reproj_errors = {all.FilterThresholdForIteration(iteration)};
   // Triangulation task: the given poses (and intrinsics) are ground truth.
   one.known_poses = !options.known_poses.empty();
-  const fs::path image_dir = options.image_dir;
-  const ImageLoader loader = [model, &image_dir](image_t id) {
+  return one;
+}
+
+ImageLoader ModelImageLoader(const fs::path& image_dir, const Reconstruction* model) {
+  return [model, image_dir](image_t id) {
     const Image& image = model->GetImage(id);
     return LoadImageOrThrow(image_dir, image, model->CameraOf(image));
   };
+}
+
+// Chunks of a sharded track matching of a refinement stage (--refine-shard),
+// beside the stage folder until the stage is finished.
+fs::path TrackShardDir(const Stage& stage) {
+  return stage.dir().parent_path() / (stage.name() + ".shards");
+}
+
+// Matches one shard of the stage's tracks into its chunk file.
+void RunRefinementShard(const ReconstructOptions& options, const PipelineConfig& config,
+                        int iteration, const Shard& shard, const StageStore& store,
+                        const Reconstruction& model, const Stage& stage) {
+  const fs::path path =
+      TrackShardDir(stage) / fmt::format("shard-{}-of-{}.dsfm-tracks", shard.index, shard.count);
+  if (fs::exists(path)) {
+    spdlog::info("stage {}: track shard {} finished in a previous run", stage.name(),
+                 shard.ToString());
+    return;
+  }
+  const IterativeRefinementOptions one =
+      RefinementStageOptions(options, config, iteration, model, store);
+  const RefinedTrackChunk chunk = MatchTrackShard(
+      one.refinement, ModelImageLoader(options.image_dir, &model), model, shard);
+  CreateDirectories(TrackShardDir(stage));
+  WriteRefinedTrackChunk(path, chunk);
+  spdlog::info("stage {}: track shard {}: {}", stage.name(), shard.ToString(),
+               chunk.stats.Report());
+}
+
+// A refinement stage's track matching from the chunks the shards stored,
+// matching the shards that are missing here; empty when no shard ran.
+TrackMatching ShardedTrackMatching(const Stage& stage, const Reconstruction* model,
+                                   const ImageLoader& loader, int* num_shards) {
+  std::vector<RefinedTrackChunk> chunks;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(TrackShardDir(stage), ec)) {
+    if (entry.path().extension() == ".dsfm-tracks") {
+      chunks.push_back(ReadRefinedTrackChunk(entry.path()));
+    }
+  }
+  if (chunks.empty()) return {};
+  *num_shards = chunks.front().shard.count;
+  const int count = *num_shards;
+  return [chunks, model, loader, count](const TrackRefinementOptions& refinement,
+                                        Reconstruction* target) mutable {
+    std::vector<bool> present(static_cast<size_t>(count), false);
+    for (const RefinedTrackChunk& chunk : chunks) {
+      if (chunk.shard.count == count) present[static_cast<size_t>(chunk.shard.index)] = true;
+    }
+    for (int i = 0; i < count; ++i) {
+      if (present[static_cast<size_t>(i)]) continue;
+      spdlog::info("track shard {}/{} not stored, matched here", i, count);
+      chunks.push_back(MatchTrackShard(refinement, loader, *model, Shard{i, count}));
+    }
+    return ApplyRefinedTrackChunks(chunks, target);
+  };
+}
+
+json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig& config,
+                        int iteration, const std::vector<ListedImage>& images,
+                        const StageStore& store, Reconstruction* model, const Stage& stage) {
+  spdlog::info("stage {}: track refinement, bundle adjustment, filter", stage.name());
+  StageClock clock;
+  const IterativeRefinementOptions one =
+      RefinementStageOptions(options, config, iteration, *model, store);
+  const ImageLoader loader = ModelImageLoader(options.image_dir, model);
+  int num_shards = 0;
+  const TrackMatching sharded = ShardedTrackMatching(stage, model, loader, &num_shards);
   const double error_before = model->ComputeMeanReprojectionError();
   std::unique_ptr<ProgressBar> bar;
   std::mutex bar_mutex;
@@ -440,7 +526,7 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
         if (done > bar->done()) bar->Tick(done - bar->done());
         // Finished with the matching, before the bundle adjustment logs.
         if (done >= total) bar->Finish();
-      });
+      }, {}, sharded);
   if (bar) bar->Finish();
   // Unknown-pose runs, after the first iteration (as the release does).
   json reregistration;
@@ -460,6 +546,7 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
                 {"mean_reprojection_error_before_px", error_before},
                 {"mean_reprojection_error_after_px", model->ComputeMeanReprojectionError()}};
   if (!reregistration.is_null()) stats["reregistration"] = std::move(reregistration);
+  if (num_shards > 0) stats["track_shards"] = num_shards;
   if (!s.iterations.empty()) {
     const IterationSummary& it = s.iterations[0];
     const TrackRefinementStats& r = it.refinement;
@@ -495,6 +582,7 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
   }
   const json info = clock.Finish(std::move(stats));
   stage.Commit(info);
+  RemoveAll(TrackShardDir(stage));
   return info;
 }
 
@@ -631,6 +719,7 @@ class ReconstructRun {
       : options_(options), config_(options.config) {
     config_.Propagate();
     config_.Check();
+    CheckStopAfter();
 #ifdef _OPENMP
     // Splatting and refinement use OpenMP; --threads applies to them too.
     omp_set_num_threads(config_.matching.num_threads);
@@ -652,12 +741,25 @@ class ReconstructRun {
   }
 
   const PipelineConfig& config() const { return config_; }
+  bool StopsAfter(const std::string& stage) const { return options_.stop_after == stage; }
+
+  // With --refine-shard, matches that shard of refinement stage `iteration`
+  // unless the stage is finished; true if it did.
+  bool RefineTrackShard(int iteration) {
+    const Stage stage = store_.Get(RefinedStage(iteration));
+    if (!options_.refine_shard || stage.Done()) return false;
+    RunRefinementShard(options_, config_, iteration, *options_.refine_shard, store_, model_,
+                       stage);
+    return true;
+  }
 
   void MatchImages() {
     std::vector<std::string> names;
     for (const ListedImage& image : listing_.images) names.push_back(image.name);
     RunOrReuse(store_.Get(kMatchesStage),
-               [&](const Stage& stage) { return RunMatchingStage(options_, config_, names, stage); });
+               [&](const Stage& stage) {
+      return RunMatchingStage(options_, config_, names, store_.Matches(), stage);
+    });
   }
 
   void BuildInitialModel() {
@@ -736,7 +838,9 @@ class ReconstructRun {
     for (const std::string& warning : listing_.warnings) spdlog::warn("{}", warning);
     const fs::path stages_dir = output_ / "stages";
     CreateDirectories(stages_dir);
-    store_ = StageStore(stages_dir);
+    store_ = StageStore(stages_dir, options_.match_store.empty()
+                                        ? fs::path()
+                                        : fs::absolute(options_.match_store));
     const json identity = RunIdentity(options_, listing_.images);
     const fs::path identity_file = stages_dir / "inputs.json";
     if (resumed_run_ && fs::exists(identity_file)) {
@@ -750,9 +854,27 @@ class ReconstructRun {
     }
   }
 
+  // --stop-after names a stage this run has (before anything is written).
+  void CheckStopAfter() const {
+    if (options_.stop_after.empty()) return;
+    std::vector<std::string> names = {kMatchesStage, kInitialStage};
+    if (!config_.skip_extension) names.push_back(kExtendedStage);
+    for (int i = 0; i < config_.refinement.num_iterations; ++i) names.push_back(RefinedStage(i));
+    if (std::find(names.begin(), names.end(), options_.stop_after) == names.end()) {
+      ThrowError("--stop-after '{}': not a stage of this run ({})", options_.stop_after,
+                 fmt::join(names, ", "));
+    }
+  }
+
   // Runs a stage unless an earlier run finished it, and records its stage.json.
   void RunOrReuse(const Stage& stage, const std::function<json(const Stage&)>& run) {
     const bool resumed = stage.Done();
+    if (options_.refine_shard && !resumed) {
+      ThrowError("{}: --refine-shard needs stage {} finished (run reconstruct --resume "
+                 "--stop-after {} first)",
+                 output_.string(), stage.name(),
+                 config_.skip_extension ? kInitialStage : kExtendedStage);
+    }
     json info;
     if (resumed) {
       spdlog::info("stage {}: finished in a previous run, reused", stage.name());
@@ -840,14 +962,37 @@ class ReconstructRun {
   json histograms_ = json::object();
 };
 
+ReconstructResult Stopped(std::string what) {
+  ReconstructResult result;
+  result.stopped = std::move(what);
+  return result;
+}
+
+ReconstructResult StoppedAfter(const std::string& stage) {
+  return Stopped(fmt::format("stopped after stage {}", stage));
+}
+
 }  // namespace
 
 ReconstructResult RunReconstruct(const ReconstructOptions& options) {
   ReconstructRun run(options);
   run.MatchImages();
+  if (run.StopsAfter(kMatchesStage)) return StoppedAfter(kMatchesStage);
   run.BuildInitialModel();
-  if (!run.config().skip_extension) run.ExtendTracks();
-  for (int i = 0; i < run.config().refinement.num_iterations; ++i) run.RefineTracks(i);
+  if (run.StopsAfter(kInitialStage)) return StoppedAfter(kInitialStage);
+  if (!run.config().skip_extension) {
+    run.ExtendTracks();
+    if (run.StopsAfter(kExtendedStage)) return StoppedAfter(kExtendedStage);
+  }
+  for (int i = 0; i < run.config().refinement.num_iterations; ++i) {
+    if (run.RefineTrackShard(i)) {
+      return Stopped(fmt::format("matched track shard {} of stage {}",
+                                 options.refine_shard->ToString(), RefinedStage(i)));
+    }
+    run.RefineTracks(i);
+    if (run.StopsAfter(RefinedStage(i))) return StoppedAfter(RefinedStage(i));
+  }
+  if (options.refine_shard) return Stopped("every refinement stage is finished");
   run.WriteProducts();
   return run.Finish();
 }

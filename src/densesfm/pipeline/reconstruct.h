@@ -7,6 +7,7 @@
 //   OUTPUT/stages/initial/      model/ (COLMAP binary), coarse/, stage.json, DONE
 //   OUTPUT/stages/extended/     model/, gaussians.ply, stage.json, DONE
 //   OUTPUT/stages/refined-N/    model/, stage.json, DONE
+//   OUTPUT/stages/refined-N.shards/  track chunks of --refine-shard runs, until N is done
 //   OUTPUT/sparse/ sparse-txt/ points.ply gaussians.ply summary.json report.html logs/
 //
 // Every stage but matching is built in "<stage>.tmp" and renamed into place
@@ -16,6 +17,7 @@
 // run used.
 
 #include <filesystem>
+#include <optional>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -23,6 +25,7 @@
 #include "densesfm/pipeline/pipeline_config.h"
 #include "densesfm/pipeline/reregistration.h"
 #include "densesfm/scene/reconstruction.h"
+#include "densesfm/util/shard.h"
 
 namespace densesfm {
 
@@ -30,7 +33,18 @@ struct ReconstructOptions {
   std::filesystem::path image_dir;
   std::filesystem::path output_dir;
   std::filesystem::path known_poses;  // COLMAP model; empty: unknown poses.
+  // Match store filled beforehand by `densesfm match` (e.g. one shard per
+  // cluster task); missing pairs are matched into it. Empty: stages/matches.
+  std::filesystem::path match_store;
   PipelineConfig config;
+  // Stop once this stage (matches, initial, extended, refined-N) is finished,
+  // without the final products; empty: run every stage.
+  std::string stop_after;
+  // Match only this shard of the tracks of the first unfinished refinement
+  // stage (into stages/refined-N.shards/) and stop; the earlier stages must
+  // be finished. A refinement stage applies the chunks it finds, matching
+  // the missing shards itself, so its model is the unsharded one.
+  std::optional<Shard> refine_shard;
   // Continue a previous run in output_dir (finished stages are kept).
   bool resume = false;
   // Replace a previous densesfm output (other files in the folder are kept).
@@ -40,6 +54,9 @@ struct ReconstructOptions {
 };
 
 struct ReconstructResult {
+  // What was done when the run stopped early (stop_after, refine_shard);
+  // then model and summary are empty.
+  std::string stopped;
   Reconstruction model;
   nlohmann::json summary;  // As written to summary.json.
   std::string Report() const;  // A few lines for the terminal.

@@ -139,7 +139,8 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
                                                   const ImageLoader& loader,
                                                   Reconstruction* reconstruction,
                                                   const RefinementProgress& progress,
-                                                  const IterationCallback& on_iteration) {
+                                                  const IterationCallback& on_iteration,
+                                                  const TrackMatching& match_tracks) {
   options.Check();
   if (reconstruction == nullptr) ThrowError("refinement: no reconstruction given");
   IterativeRefinementSummary summary;
@@ -153,7 +154,9 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
       // allocations (maps: 44 B per pixel; Ceres: ~0.75 KB per observation)
       // never coexist; the maps take seconds against minutes of matching.
       iteration.refinement =
-          RefineTracks(options.RefinementForIteration(i), loader, reconstruction, progress);
+          match_tracks
+              ? match_tracks(options.RefinementForIteration(i), reconstruction)
+              : RefineTracks(options.RefinementForIteration(i), loader, reconstruction, progress);
       const TrackRefinementStats& r = iteration.refinement;
       summary.feature_seconds += r.feature_seconds;
       summary.feature_bytes = std::max(summary.feature_bytes, r.feature_bytes);

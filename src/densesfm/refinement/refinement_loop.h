@@ -96,13 +96,19 @@ struct IterativeRefinementSummary {
 };
 
 using IterationCallback = std::function<void(int iteration, const IterationSummary&)>;
+// Moves the keypoints as RefineTracks(options, loader, ...) would, e.g. by
+// applying the chunks of a sharded matching (track_shards.h).
+using TrackMatching =
+    std::function<TrackRefinementStats(const TrackRefinementOptions&, Reconstruction*)>;
 
-// Feature maps are computed once and reused by every iteration.
+// Feature maps are computed once and reused by every iteration. match_tracks,
+// when given, replaces RefineTracks for the keypoint matching.
 IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptions& options,
                                                   const ImageLoader& loader,
                                                   Reconstruction* reconstruction,
                                                   const RefinementProgress& progress = {},
-                                                  const IterationCallback& on_iteration = {});
+                                                  const IterationCallback& on_iteration = {},
+                                                  const TrackMatching& match_tracks = {});
 
 // Re-triangulates each point from its current keypoints; returns how many
 // moved (those whose new position has a lower summed reprojection error).

@@ -11,10 +11,19 @@
 namespace densesfm {
 namespace {
 
+// Host, process and a counter: unique among the processes of every machine
+// that writes into one shared folder (the tasks of a cluster job).
 std::filesystem::path TempSibling(const std::filesystem::path& path) {
   static std::atomic<unsigned> counter{0};
+  static const std::string host = [] {
+    char name[256] = {};
+    if (::gethostname(name, sizeof(name) - 1) != 0) return std::string("host");
+    std::string safe;
+    for (const char* c = name; *c != '\0'; ++c) safe += (*c == '/' || *c == '.') ? '_' : *c;
+    return safe;
+  }();
   std::filesystem::path temp = path;
-  temp += fmt::format(".tmp.{}.{}", ::getpid(), counter++);
+  temp += fmt::format("{}{}.{}.{}", kTemporarySuffix, host, ::getpid(), counter++);
   return temp;
 }
 

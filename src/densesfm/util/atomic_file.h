@@ -9,6 +9,10 @@
 
 namespace densesfm {
 
+// A temporary sibling is named TARGET + kTemporarySuffix + "HOST.PID.N"; a
+// killed writer may leave one, which no reader takes for TARGET.
+inline constexpr const char* kTemporarySuffix = ".tmp.";
+
 class AtomicFileWriter {
  public:
   explicit AtomicFileWriter(std::filesystem::path path, bool binary = false);

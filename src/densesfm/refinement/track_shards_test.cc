@@ -1,0 +1,106 @@
+#include "densesfm/refinement/track_shards.h"
+
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "densesfm/refinement/refinement_test_util.h"
+#include "densesfm/testing/testing.h"
+#include "densesfm/util/atomic_file.h"
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+namespace {
+
+struct TrackShardFixture {
+  SyntheticScene scene = GenerateSyntheticScene(refinement_test::SceneOptions());
+  std::vector<cv::Mat> images = refinement_test::ImagesById(scene);
+  Reconstruction model;
+  ImageLoader loader = [this](image_t id) { return images[id]; };
+
+  TrackShardFixture() {
+    model = refinement_test::MakeGtTracks(scene, 60, 2, 6, 3);
+    refinement_test::PerturbKeypoints(1.0, 5, &model);
+  }
+};
+
+const TrackShardFixture& TrackShardScene() {
+  static const TrackShardFixture scene;
+  return scene;
+}
+
+void ExpectSameKeypoints(const Reconstruction& a, const Reconstruction& b) {
+  for (const auto& [id, image] : a.Images()) {
+    const Image& other = b.GetImage(id);
+    ASSERT_EQ(image.points2D.size(), other.points2D.size());
+    for (size_t k = 0; k < image.points2D.size(); ++k) {
+      EXPECT_EQ(image.points2D[k].xy, other.points2D[k].xy) << "image " << id << " keypoint " << k;
+    }
+  }
+}
+
+TEST(TrackShards, ChunksOfAllShardsGiveTheUnshardedKeypoints) {
+  const TrackShardFixture& s = TrackShardScene();
+  TrackRefinementOptions options;
+  Reconstruction whole = s.model;
+  const TrackRefinementStats expected = RefineTracks(options, s.loader, &whole);
+  ASSERT_GT(expected.num_observations_moved, 20u);
+
+  const auto dir = testing::MakeScratchDir();
+  std::vector<RefinedTrackChunk> chunks;
+  for (int i = 0; i < 3; ++i) {
+    const auto path = dir / fmt::format("shard-{}.dsfm-tracks", i);
+    WriteRefinedTrackChunk(path, MatchTrackShard(options, s.loader, s.model, Shard{i, 3}));
+    chunks.push_back(ReadRefinedTrackChunk(path));
+    EXPECT_EQ(chunks.back().shard.index, i);
+  }
+  // Any order of the chunks.
+  std::swap(chunks[0], chunks[2]);
+  Reconstruction merged = s.model;
+  const TrackRefinementStats stats = ApplyRefinedTrackChunks(chunks, &merged);
+  ExpectSameKeypoints(whole, merged);
+  EXPECT_EQ(stats.num_tracks, expected.num_tracks);
+  EXPECT_EQ(stats.num_tracks_refined, expected.num_tracks_refined);
+  EXPECT_EQ(stats.num_observations_moved, expected.num_observations_moved);
+  EXPECT_EQ(stats.num_rejected_far, expected.num_rejected_far);
+  EXPECT_EQ(stats.num_rejected_inconsistent, expected.num_rejected_inconsistent);
+  EXPECT_NEAR(stats.mean_movement_px, expected.mean_movement_px, 1e-12);
+  EXPECT_NEAR(stats.mean_confidence, expected.mean_confidence, 1e-12);
+}
+
+void ExpectShardError(const std::function<void()>& run, const std::string& part) {
+  try {
+    run();
+    ADD_FAILURE() << "no error with '" << part << "'";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(part), std::string::npos) << e.what();
+  }
+}
+
+TEST(TrackShards, IncompleteMixedForeignOrCorruptChunksAreRefused) {
+  const TrackShardFixture& s = TrackShardScene();
+  TrackRefinementOptions options;
+  const RefinedTrackChunk a = MatchTrackShard(options, s.loader, s.model, Shard{0, 2});
+  const RefinedTrackChunk b = MatchTrackShard(options, s.loader, s.model, Shard{1, 2});
+  Reconstruction model = s.model;
+  ExpectShardError([&] { ApplyRefinedTrackChunks({a}, &model); }, "shard 1/2 is missing");
+  ExpectShardError([&] { ApplyRefinedTrackChunks({a, a}, &model); }, "shard 0/2 given twice");
+  RefinedTrackChunk third = b;
+  third.shard = {1, 3};
+  ExpectShardError([&] { ApplyRefinedTrackChunks({a, third}, &model); }, "chunks of 2 and of 3");
+  Reconstruction moved = s.model;
+  moved.GetImage(moved.Images().begin()->first).cam_from_world.translation.x() += 1e-9;
+  ExpectShardError([&] { ApplyRefinedTrackChunks({a, b}, &moved); }, "matched on another model");
+
+  const auto path = testing::MakeScratchDir() / "a.dsfm-tracks";
+  WriteRefinedTrackChunk(path, a);
+  std::string bytes = ReadFileToString(path);
+  bytes[bytes.size() / 2] ^= 1;
+  WriteFileAtomically(path, bytes);
+  ExpectShardError([&] { ReadRefinedTrackChunk(path); }, "a.dsfm-tracks: corrupt refined-track chunk");
+  WriteFileAtomically(path, "nonsense");
+  ExpectShardError([&] { ReadRefinedTrackChunk(path); }, "not a densesfm refined-track chunk");
+}
+
+}  // namespace
+}  // namespace densesfm
