@@ -239,7 +239,29 @@ class DirectionSolver {
   void InitCoarsest(int level, const std::vector<Eigen::Vector2d>& inliers_a,
                     const std::vector<Eigen::Vector2d>& inliers_b);
   void Upsample(int from_level);
+  // PatchMatch at one level: per iteration, a red and a black pass over the
+  // pixels, each trying its neighbours' planes and random perturbations.
   void Iterate(int level, int iterations, float radius0, float slope0);
+  // What one pass of Iterate tries.
+  struct Pass {
+    int level = 0, iteration = 0;
+    int stamp = 0;  // 2 * iteration + colour (see changed_).
+    int num_offsets = 8, num_random = 3;
+    float radius = 0.f, slope = 0.f;  // Of the random perturbations, in level px.
+    uint32_t salt = 0;
+    float rho_tol = 0.f;  // Neighbour planes this close to the current one are skipped.
+  };
+  struct Candidate {
+    State state;
+    float cost;
+  };
+  Pass MakePass(int level, int it, int colour, float radius0, float slope0) const;
+  void UpdatePixel(const Pass& pass, int x, int y);
+  // Clamps the candidate; true (and *best replaced) when it costs less.
+  bool TryCandidate(int level, int x, int y, State candidate, Candidate* best) const;
+  bool PropagateNeighbours(const Pass& pass, int x, int y, int last_evaluated,
+                           Candidate* best) const;
+  bool TryRandomPerturbations(const Pass& pass, int x, int y, size_t idx, Candidate* best) const;
   float RhoFromTarget(const LevelGeometry& g, float px, float py, float tx, float ty,
                       float* tau) const;
   void Clamp(State* s) const;
@@ -506,94 +528,117 @@ void DirectionSolver::Upsample(int from_level) {
 }
 
 void DirectionSolver::Iterate(int level, int iterations, float radius0, float slope0) {
+  changed_.assign(states_.size(), -1);
+  evaluated_.assign(states_.size(), -1);
+  for (int it = 0; it < iterations; ++it) {
+    // Red-black: neighbours at odd offsets have the other colour, so one
+    // colour updates in parallel without races.
+    for (int colour = 0; colour < 2; ++colour) {
+      const Pass pass = MakePass(level, it, colour, radius0, slope0);
+#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
+      for (int y = kHalfWindow; y < height_ - kHalfWindow; ++y) {
+        const int x0 = kHalfWindow + ((kHalfWindow + y + colour) & 1);
+        for (int x = x0; x < width_ - kHalfWindow; x += 2) UpdatePixel(pass, x, y);
+      }
+    }
+  }
+}
+
+DirectionSolver::Pass DirectionSolver::MakePass(int level, int it, int colour, float radius0,
+                                                float slope0) const {
+  Pass pass;
+  pass.level = level;
+  pass.iteration = it;
+  pass.stamp = 2 * it + colour;
   // The finest level starts from the upsampled solution and only polishes it:
   // the far (+-5) neighbours and two of the three random kinds per iteration
   // (the kinds cycle over iterations) cost 40 % of the stage there for about
   // 1-2 % of the verified matches (measured on fountain, temple, Herz-Jesus).
-  const int num_offsets = level == 0 ? 4 : 8;
-  const int num_random = level == 0 ? 1 : 3;
+  pass.num_offsets = level == 0 ? 4 : 8;
+  pass.num_random = level == 0 ? 1 : 3;
+  pass.radius = std::max(radius0 * std::ldexp(1.f, -it), 0.25f);
+  pass.slope = std::max(slope0 * std::ldexp(1.f, -it), 0.02f);
+  pass.salt = static_cast<uint32_t>(level * 64 + it) * 16u + 7u;
+  pass.rho_tol = 1e-5f * (model_.rho_hi - model_.rho_lo + 1e-6f);
+  return pass;
+}
+
+void DirectionSolver::UpdatePixel(const Pass& pass, int x, int y) {
+  const size_t idx = static_cast<size_t>(y) * width_ + x;
+  Candidate best{states_[idx], costs_[idx]};
+  const int last_evaluated = evaluated_[idx];
+  evaluated_[idx] = pass.stamp;
+  bool improved = PropagateNeighbours(pass, x, y, last_evaluated, &best);
+  improved = TryRandomPerturbations(pass, x, y, idx, &best) || improved;
+  if (improved) {
+    states_[idx] = best.state;
+    costs_[idx] = best.cost;
+    changed_[idx] = pass.stamp;
+  }
+}
+
+bool DirectionSolver::TryCandidate(int level, int x, int y, State candidate,
+                                   Candidate* best) const {
+  Clamp(&candidate);
+  const float cost = Cost(level, x, y, candidate);
+  if (!(cost < best->cost)) return false;
+  *best = {candidate, cost};
+  return true;
+}
+
+bool DirectionSolver::PropagateNeighbours(const Pass& pass, int x, int y, int last_evaluated,
+                                          Candidate* best) const {
   static constexpr int kOffsets[8][2] = {{-1, 0}, {1, 0}, {0, -1}, {0, 1},
                                          {-5, 0}, {5, 0}, {0, -5}, {0, 5}};
-  const float rho_tol = 1e-5f * (model_.rho_hi - model_.rho_lo + 1e-6f);
-  const bool hmode = model_.homography_mode;
-  changed_.assign(states_.size(), -1);
-  evaluated_.assign(states_.size(), -1);
-  for (int it = 0; it < iterations; ++it) {
-    const float radius = std::max(radius0 * std::ldexp(1.f, -it), 0.25f);
-    const float slope = std::max(slope0 * std::ldexp(1.f, -it), 0.02f);
-    const uint32_t salt = static_cast<uint32_t>(level * 64 + it) * 16u + 7u;
-    // Red-black: neighbours at odd offsets have the other colour, so one
-    // colour updates in parallel without races.
-    for (int colour = 0; colour < 2; ++colour) {
-      const int pass = 2 * it + colour;
-#pragma omp parallel for num_threads(threads_) schedule(dynamic, 4)
-      for (int y = kHalfWindow; y < height_ - kHalfWindow; ++y) {
-        int x0 = kHalfWindow + ((kHalfWindow + y + colour) & 1);
-        for (int x = x0; x < width_ - kHalfWindow; x += 2) {
-          const size_t idx = static_cast<size_t>(y) * width_ + x;
-          State best = states_[idx];
-          float best_cost = costs_[idx];
-          const int last_evaluated = evaluated_[idx];
-          evaluated_[idx] = pass;
-          bool improved = false;
-          for (int oi = 0; oi < num_offsets; ++oi) {
-            const auto& o = kOffsets[oi];
-            const int nx = x + o[0], ny = y + o[1];
-            if (nx < 0 || ny < 0 || nx >= width_ || ny >= height_) continue;
-            const size_t nidx = static_cast<size_t>(ny) * width_ + nx;
-            if (changed_[nidx] < last_evaluated) continue;
-            const State& n = states_[nidx];
-            State cand = n;
-            cand.rho = n.rho - n.w1 * o[0] - n.w2 * o[1];
-            if (std::abs(cand.rho - best.rho) <= rho_tol && cand.w1 == best.w1 &&
-                cand.w2 == best.w2 && cand.tau == best.tau) {
-              continue;
-            }
-            Clamp(&cand);
-            const float c = Cost(level, x, y, cand);
-            if (c < best_cost) {
-              best = cand;
-              best_cost = c;
-              improved = true;
-            }
-          }
-          float j_rho, j_tau;
-          Jacobians(level, x, y, best, &j_rho, &j_tau);
-          for (int kk = 0; kk < num_random; ++kk) {
-            const int k = (kk + it) % 3;
-            const uint32_t key = salt + static_cast<uint32_t>(k) * 3u;
-            const float u0 = Uniform(seed_ ^ key, static_cast<uint32_t>(idx), 11);
-            const float u1 = Uniform(seed_ ^ key, static_cast<uint32_t>(idx), 12);
-            const float u2 = Uniform(seed_ ^ key, static_cast<uint32_t>(idx), 13);
-            State cand = best;
-            if (hmode) {
-              // Residual translation only; k selects x, y or both.
-              if (k != 2) cand.rho += u0 * radius / j_rho;
-              if (k != 1) cand.tau += u1 * radius / j_tau;
-            } else {
-              if (k != 1) cand.rho += u0 * radius / j_rho;
-              if (k != 0) {
-                cand.w1 = std::clamp(cand.w1 + u1 * slope / j_rho, -2.f / j_rho, 2.f / j_rho);
-                cand.w2 = std::clamp(cand.w2 + u2 * slope / j_rho, -2.f / j_rho, 2.f / j_rho);
-              }
-            }
-            Clamp(&cand);
-            const float c = Cost(level, x, y, cand);
-            if (c < best_cost) {
-              best = cand;
-              best_cost = c;
-              improved = true;
-            }
-          }
-          if (improved) {
-            states_[idx] = best;
-            costs_[idx] = best_cost;
-            changed_[idx] = pass;
-          }
-        }
+  bool improved = false;
+  for (int oi = 0; oi < pass.num_offsets; ++oi) {
+    const auto& o = kOffsets[oi];
+    const int nx = x + o[0], ny = y + o[1];
+    if (nx < 0 || ny < 0 || nx >= width_ || ny >= height_) continue;
+    const size_t nidx = static_cast<size_t>(ny) * width_ + nx;
+    if (changed_[nidx] < last_evaluated) continue;
+    // The neighbour's plane, moved to this pixel.
+    const State& n = states_[nidx];
+    State candidate = n;
+    candidate.rho = n.rho - n.w1 * o[0] - n.w2 * o[1];
+    const State& current = best->state;
+    if (std::abs(candidate.rho - current.rho) <= pass.rho_tol && candidate.w1 == current.w1 &&
+        candidate.w2 == current.w2 && candidate.tau == current.tau) {
+      continue;
+    }
+    improved = TryCandidate(pass.level, x, y, candidate, best) || improved;
+  }
+  return improved;
+}
+
+bool DirectionSolver::TryRandomPerturbations(const Pass& pass, int x, int y, size_t idx,
+                                             Candidate* best) const {
+  float j_rho, j_tau;
+  Jacobians(pass.level, x, y, best->state, &j_rho, &j_tau);
+  bool improved = false;
+  for (int kk = 0; kk < pass.num_random; ++kk) {
+    const int k = (kk + pass.iteration) % 3;
+    const uint32_t key = pass.salt + static_cast<uint32_t>(k) * 3u;
+    const float u0 = Uniform(seed_ ^ key, static_cast<uint32_t>(idx), 11);
+    const float u1 = Uniform(seed_ ^ key, static_cast<uint32_t>(idx), 12);
+    const float u2 = Uniform(seed_ ^ key, static_cast<uint32_t>(idx), 13);
+    State candidate = best->state;
+    if (model_.homography_mode) {
+      // Residual translation only; k selects x, y or both.
+      if (k != 2) candidate.rho += u0 * pass.radius / j_rho;
+      if (k != 1) candidate.tau += u1 * pass.radius / j_tau;
+    } else {
+      if (k != 1) candidate.rho += u0 * pass.radius / j_rho;
+      if (k != 0) {
+        candidate.w1 =
+            std::clamp(candidate.w1 + u1 * pass.slope / j_rho, -2.f / j_rho, 2.f / j_rho);
+        candidate.w2 =
+            std::clamp(candidate.w2 + u2 * pass.slope / j_rho, -2.f / j_rho, 2.f / j_rho);
       }
     }
+    improved = TryCandidate(pass.level, x, y, candidate, best) || improved;
   }
+  return improved;
 }
 
 void DirectionSolver::Solve(const std::vector<Eigen::Vector2d>& inliers_a,
