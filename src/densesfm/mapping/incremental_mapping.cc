@@ -92,29 +92,29 @@ void IncrementalMappingOptions::Check() const {
   DENSESFM_CHECK_OPTION("mapping", colmap_num_threads >= 0);
 }
 
-IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& options,
-                                               const std::vector<Camera>& cameras,
-                                               bool prior_focal_length,
-                                               const std::vector<MappingImage>& images,
-                                               const std::vector<ImagePairCoordinateMatches>& pairs,
-                                               const std::filesystem::path& image_dir,
-                                               const std::filesystem::path& work_dir) {
-  options.Check();
+namespace {
+
+// The COLMAP work folder of one mapping run and what its steps share.
+struct MappingRun {
+  MappingRun(const IncrementalMappingOptions& options, std::filesystem::path work_dir)
+      : options(options), work_dir(std::move(work_dir)) {}
+  const IncrementalMappingOptions& options;
   const ColmapExecutable colmap = FindColmap();
-  CreateDirectories(work_dir);
+  const std::filesystem::path work_dir;
   const std::filesystem::path database_path = work_dir / "database.db";
   const std::filesystem::path sparse_dir = work_dir / "sparse";
   const std::filesystem::path log_file = work_dir / "colmap.log";
-  std::filesystem::remove(database_path);
-  std::filesystem::remove_all(sparse_dir);
-  CreateDirectories(sparse_dir);
+  const std::string threads = options.colmap_num_threads > 0
+                                  ? Arg(options.colmap_num_threads)
+                                  : Arg(ResolveThreadCount(options.num_threads));
+};
 
+// The matches quantized to shared keypoints (and capped per pair if asked).
+QuantizedMatches QuantizeForMapping(const IncrementalMappingOptions& options,
+                                    const std::vector<MappingImage>& images,
+                                    const std::vector<ImagePairCoordinateMatches>& pairs) {
   std::map<image_t, double> scales;
-  std::map<image_t, const MappingImage*> by_id;
-  for (const MappingImage& image : images) {
-    scales[image.image_id] = image.matching_scale;
-    by_id[image.image_id] = &image;
-  }
+  for (const MappingImage& image : images) scales[image.image_id] = image.matching_scale;
   QuantizedMatches quantized = QuantizeMatches(pairs, scales, options.quantization_radius);
   if (options.max_matches_per_pair > 0) {
     size_t total = 0;
@@ -123,147 +123,198 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
     spdlog::info("mapping: {} of {} quantized matches given to COLMAP (at most ~{} per pair)",
                  total - removed, total, options.max_matches_per_pair);
   }
+  return quantized;
+}
 
-  IncrementalMappingResult result;
-  {
-    ColmapDatabase db = ColmapDatabase::Create(database_path);
-    db.BeginTransaction();
-    for (const Camera& camera : cameras) db.WriteCamera(camera, prior_focal_length);
-    for (const MappingImage& image : images) {
-      db.WriteImage(image.image_id, DatabaseName(image), image.camera_id);
-      const auto it = quantized.keypoints.find(image.image_id);
-      const std::vector<Eigen::Vector2f> empty;
-      const auto& keypoints = it == quantized.keypoints.end() ? empty : it->second;
-      db.WriteKeypoints(image.image_id, keypoints);
-      result.num_keypoints += keypoints.size();
+// Cameras, images, keypoints and matches (verified ones too, unless COLMAP
+// verifies them); returns the number of keypoints written.
+size_t WriteDatabase(const MappingRun& run, const std::vector<Camera>& cameras,
+                     bool prior_focal_length, const std::vector<MappingImage>& images,
+                     const std::vector<ImagePairCoordinateMatches>& pairs,
+                     const QuantizedMatches& quantized) {
+  size_t num_keypoints = 0;
+  ColmapDatabase db = ColmapDatabase::Create(run.database_path);
+  db.BeginTransaction();
+  for (const Camera& camera : cameras) db.WriteCamera(camera, prior_focal_length);
+  for (const MappingImage& image : images) {
+    db.WriteImage(image.image_id, DatabaseName(image), image.camera_id);
+    const auto it = quantized.keypoints.find(image.image_id);
+    const std::vector<Eigen::Vector2f> empty;
+    const auto& keypoints = it == quantized.keypoints.end() ? empty : it->second;
+    db.WriteKeypoints(image.image_id, keypoints);
+    num_keypoints += keypoints.size();
+  }
+  for (size_t p = 0; p < pairs.size(); ++p) {
+    const auto& matches = quantized.matches[p];
+    if (static_cast<int>(matches.size()) < run.options.min_num_matches) continue;
+    db.WriteMatches(pairs[p].image_id1, pairs[p].image_id2, matches);
+    if (!run.options.colmap_verification) {
+      db.WriteTwoViewGeometry(pairs[p].image_id1, pairs[p].image_id2, matches, /*config=*/3);
     }
-    for (size_t p = 0; p < pairs.size(); ++p) {
-      const auto& matches = quantized.matches[p];
-      if (static_cast<int>(matches.size()) < options.min_num_matches) continue;
-      db.WriteMatches(pairs[p].image_id1, pairs[p].image_id2, matches);
-      if (!options.colmap_verification) {
-        db.WriteTwoViewGeometry(pairs[p].image_id1, pairs[p].image_id2, matches, /*config=*/3);
+  }
+  db.CommitTransaction();
+  return num_keypoints;
+}
+
+// COLMAP's two-view verification (matches_importer) of the pairs written.
+void VerifyPairsWithColmap(const MappingRun& run,
+                           const std::map<image_t, const MappingImage*>& by_id,
+                           const std::vector<ImagePairCoordinateMatches>& pairs,
+                           const QuantizedMatches& quantized) {
+  const IncrementalMappingOptions& options = run.options;
+  const std::filesystem::path pairs_file = run.work_dir / "pairs.txt";
+  std::string text;
+  for (size_t p = 0; p < pairs.size(); ++p) {
+    if (static_cast<int>(quantized.matches[p].size()) < options.min_num_matches) continue;
+    text += DatabaseName(*by_id.at(pairs[p].image_id1)) + " " +
+            DatabaseName(*by_id.at(pairs[p].image_id2)) + "\n";
+  }
+  WriteFileAtomically(pairs_file, text);
+  spdlog::info("COLMAP two-view verification of {} pairs", std::count(text.begin(), text.end(), '\n'));
+  RunColmap(run.colmap,
+            {"matches_importer", "--database_path", run.database_path.string(),
+             "--match_list_path", pairs_file.string(), "--match_type", "pairs",
+             "--SiftMatching.use_gpu", "0", "--SiftMatching.num_threads", run.threads,
+             "--SiftMatching.max_error", Arg(options.verification_max_error),
+             "--SiftMatching.max_num_trials", Arg(options.verification_max_num_trials),
+             "--SiftMatching.min_inlier_ratio", Arg(options.verification_min_inlier_ratio),
+             "--SiftMatching.min_num_inliers", Arg(options.min_num_matches)},
+            run.log_file);
+}
+
+void RunMapper(const MappingRun& run, const std::filesystem::path& image_dir,
+               const std::filesystem::path& output, bool refine_intrinsics) {
+  const IncrementalMappingOptions& options = run.options;
+  const std::string refine = refine_intrinsics ? "1" : "0";
+  CreateDirectories(output);
+  RunColmap(run.colmap,
+            {"mapper", "--database_path", run.database_path.string(), "--image_path",
+             image_dir.string(), "--output_path", output.string(), "--Mapper.num_threads",
+             run.threads, "--Mapper.min_num_matches", Arg(options.min_num_matches),
+             "--Mapper.init_max_error", Arg(options.init_max_error),
+             "--Mapper.abs_pose_max_error", Arg(options.abs_pose_max_error),
+             "--Mapper.filter_max_reproj_error", Arg(options.filter_max_reproj_error),
+             "--Mapper.tri_ignore_two_view_tracks", options.ignore_two_view_tracks ? "1" : "0",
+             "--Mapper.min_model_size", Arg(options.min_model_size),
+             "--Mapper.ba_global_images_ratio", Arg(options.ba_global_ratio),
+             "--Mapper.ba_global_points_ratio", Arg(options.ba_global_ratio),
+             "--Mapper.ba_global_max_refinements", Arg(options.ba_global_max_refinements),
+             "--Mapper.ba_refine_focal_length", refine, "--Mapper.ba_refine_principal_point",
+             "0", "--Mapper.ba_refine_extra_params", refine, "--Mapper.extract_colors", "0"},
+            run.log_file);
+}
+
+// Maps again with the intrinsics fixed at the first model's focal length
+// when unregistered images have verified pairs with registered ones; the
+// larger model is kept, and the first one stands if the retry fails.
+void RetryWithFixedIntrinsics(const MappingRun& run, const std::vector<Camera>& cameras,
+                              const std::filesystem::path& image_dir,
+                              const std::vector<std::pair<image_t, image_t>>& verified_pairs,
+                              IncrementalMappingResult* result) {
+  // Only images verified against a registered image can join the model.
+  std::set<image_t> registrable_ids;
+  for (const auto& [a, b] : verified_pairs) {
+    const bool has_a = result->model.Images().contains(a), has_b = result->model.Images().contains(b);
+    if (has_a != has_b) registrable_ids.insert(has_a ? b : a);
+  }
+  const size_t registrable = registrable_ids.size();
+  if (registrable == 0) return;
+  spdlog::info("mapping: {} unregistered images have verified pairs with registered ones; "
+               "mapping again with the intrinsics fixed at the first model's focal length",
+               registrable);
+  try {
+    {
+      ColmapDatabase db = ColmapDatabase::Open(run.database_path);
+      for (const Camera& camera : CamerasForFixedIntrinsicsRetry(cameras, result->model)) {
+        db.UpdateCamera(camera, /*prior_focal_length=*/true);
       }
     }
-    db.CommitTransaction();
-  }
-
-  const std::string threads = options.colmap_num_threads > 0
-                                  ? Arg(options.colmap_num_threads)
-                                  : Arg(ResolveThreadCount(options.num_threads));
-  if (options.colmap_verification) {
-    const std::filesystem::path pairs_file = work_dir / "pairs.txt";
-    std::string text;
-    for (size_t p = 0; p < pairs.size(); ++p) {
-      if (static_cast<int>(quantized.matches[p].size()) < options.min_num_matches) continue;
-      text += DatabaseName(*by_id.at(pairs[p].image_id1)) + " " +
-              DatabaseName(*by_id.at(pairs[p].image_id2)) + "\n";
+    const std::filesystem::path retry_dir = run.work_dir / "sparse-fixed-intrinsics";
+    std::filesystem::remove_all(retry_dir);
+    RunMapper(run, image_dir, retry_dir, /*refine_intrinsics=*/false);
+    size_t retry_models = 0;
+    Reconstruction retry = ReadLargestModel(retry_dir, &retry_models);
+    spdlog::info("mapping: {} images registered with intrinsics refined, {} with them fixed",
+                 result->first_pass_registered, retry.Images().size());
+    if (retry.Images().size() > result->model.Images().size()) {
+      result->model = std::move(retry);
+      result->num_models = retry_models;
+      result->fixed_intrinsics_pass = true;
     }
-    WriteFileAtomically(pairs_file, text);
-    spdlog::info("COLMAP two-view verification of {} pairs", std::count(text.begin(), text.end(), '\n'));
-    RunColmap(colmap,
-              {"matches_importer", "--database_path", database_path.string(), "--match_list_path",
-               pairs_file.string(), "--match_type", "pairs", "--SiftMatching.use_gpu", "0",
-               "--SiftMatching.num_threads", threads, "--SiftMatching.max_error",
-               Arg(options.verification_max_error), "--SiftMatching.max_num_trials",
-               Arg(options.verification_max_num_trials), "--SiftMatching.min_inlier_ratio",
-               Arg(options.verification_min_inlier_ratio), "--SiftMatching.min_num_inliers",
-               Arg(options.min_num_matches)},
-              log_file);
+  } catch (const Error& e) {
+    spdlog::warn("mapping: the retry with fixed intrinsics failed, keeping the first model: {}",
+                 e.what());
   }
-  const std::vector<std::pair<image_t, image_t>> verified_pairs = VerifiedPairs(database_path);
+}
+
+// Gives the registered images their real names back and lists the others.
+void FinishModel(const MappingRun& run, const std::vector<MappingImage>& images,
+                 const std::map<image_t, const MappingImage*>& by_id, size_t num_pairs,
+                 IncrementalMappingResult* result) {
+  for (const auto& [image_id, image] : result->model.Images()) {
+    const auto it = by_id.find(image_id);
+    if (it == by_id.end()) {
+      ThrowError("{}: COLMAP returned unknown image id {}", run.sparse_dir.string(), image_id);
+    }
+    result->model.GetImage(image_id).name = it->second->name;
+  }
+  if (result->model.Images().empty()) {
+    ThrowError("COLMAP registered no images ({} images, {} matched pairs); see {}", images.size(),
+               num_pairs, run.log_file.string());
+  }
+  for (const MappingImage& image : images) {
+    if (!result->model.Images().contains(image.image_id)) {
+      result->unregistered_images.push_back(image.name);
+    }
+  }
+  if (!result->unregistered_images.empty()) {
+    std::string names;
+    for (const std::string& n : result->unregistered_images) names += (names.empty() ? "" : ", ") + n;
+    spdlog::warn("{} of {} images did not register: {}", result->unregistered_images.size(),
+                 images.size(), names);
+  }
+}
+
+}  // namespace
+
+IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& options,
+                                               const std::vector<Camera>& cameras,
+                                               bool prior_focal_length,
+                                               const std::vector<MappingImage>& images,
+                                               const std::vector<ImagePairCoordinateMatches>& pairs,
+                                               const std::filesystem::path& image_dir,
+                                               const std::filesystem::path& work_dir) {
+  options.Check();
+  const MappingRun run(options, work_dir);
+  CreateDirectories(work_dir);
+  std::filesystem::remove(run.database_path);
+  std::filesystem::remove_all(run.sparse_dir);
+  CreateDirectories(run.sparse_dir);
+
+  std::map<image_t, const MappingImage*> by_id;
+  for (const MappingImage& image : images) by_id[image.image_id] = &image;
+  const QuantizedMatches quantized = QuantizeForMapping(options, images, pairs);
+  IncrementalMappingResult result;
+  result.num_keypoints =
+      WriteDatabase(run, cameras, prior_focal_length, images, pairs, quantized);
+  if (options.colmap_verification) VerifyPairsWithColmap(run, by_id, pairs, quantized);
+  const std::vector<std::pair<image_t, image_t>> verified_pairs = VerifiedPairs(run.database_path);
   result.num_verified_pairs = verified_pairs.size();
   if (result.num_verified_pairs == 0) {
     ThrowError("COLMAP registered no images: no image pair has {} or more verified matches "
                "({} images, {} matched pairs); see {}",
-               options.min_num_matches, images.size(), pairs.size(), log_file.string());
+               options.min_num_matches, images.size(), pairs.size(), run.log_file.string());
   }
-  auto run_mapper = [&](const std::filesystem::path& output, bool refine_intrinsics) {
-    const std::string refine = refine_intrinsics ? "1" : "0";
-    CreateDirectories(output);
-    RunColmap(colmap,
-              {"mapper", "--database_path", database_path.string(), "--image_path",
-               image_dir.string(), "--output_path", output.string(), "--Mapper.num_threads",
-               threads, "--Mapper.min_num_matches", Arg(options.min_num_matches),
-               "--Mapper.init_max_error", Arg(options.init_max_error),
-               "--Mapper.abs_pose_max_error", Arg(options.abs_pose_max_error),
-               "--Mapper.filter_max_reproj_error", Arg(options.filter_max_reproj_error),
-               "--Mapper.tri_ignore_two_view_tracks", options.ignore_two_view_tracks ? "1" : "0",
-               "--Mapper.min_model_size", Arg(options.min_model_size),
-               "--Mapper.ba_global_images_ratio", Arg(options.ba_global_ratio),
-               "--Mapper.ba_global_points_ratio", Arg(options.ba_global_ratio),
-               "--Mapper.ba_global_max_refinements", Arg(options.ba_global_max_refinements),
-               "--Mapper.ba_refine_focal_length", refine, "--Mapper.ba_refine_principal_point",
-               "0", "--Mapper.ba_refine_extra_params", refine, "--Mapper.extract_colors", "0"},
-              log_file);
-  };
   spdlog::info("COLMAP incremental mapping of {} images", images.size());
-  run_mapper(sparse_dir, options.refine_intrinsics);
-  result.model = ReadLargestModel(sparse_dir, &result.num_models);
+  RunMapper(run, image_dir, run.sparse_dir, options.refine_intrinsics);
+  result.model = ReadLargestModel(run.sparse_dir, &result.num_models);
   result.first_pass_registered = result.model.Images().size();
-
   // Not with user-given intrinsics: those are kept as given.
   if (options.refine_intrinsics && options.retry_with_fixed_intrinsics && !prior_focal_length &&
       !result.model.Images().empty()) {
-    // Only images verified against a registered image can join the model.
-    std::set<image_t> registrable_ids;
-    for (const auto& [a, b] : verified_pairs) {
-      const bool has_a = result.model.Images().contains(a), has_b = result.model.Images().contains(b);
-      if (has_a != has_b) registrable_ids.insert(has_a ? b : a);
-    }
-    const size_t registrable = registrable_ids.size();
-    if (registrable > 0) {
-      spdlog::info("mapping: {} unregistered images have verified pairs with registered ones; "
-                   "mapping again with the intrinsics fixed at the first model's focal length",
-                   registrable);
-      // The first model stands if the retry fails for any reason.
-      try {
-        {
-          ColmapDatabase db = ColmapDatabase::Open(database_path);
-          for (const Camera& camera : CamerasForFixedIntrinsicsRetry(cameras, result.model)) {
-            db.UpdateCamera(camera, /*prior_focal_length=*/true);
-          }
-        }
-        const std::filesystem::path retry_dir = work_dir / "sparse-fixed-intrinsics";
-        std::filesystem::remove_all(retry_dir);
-        run_mapper(retry_dir, /*refine_intrinsics=*/false);
-        size_t retry_models = 0;
-        Reconstruction retry = ReadLargestModel(retry_dir, &retry_models);
-        spdlog::info("mapping: {} images registered with intrinsics refined, {} with them fixed",
-                     result.first_pass_registered, retry.Images().size());
-        if (retry.Images().size() > result.model.Images().size()) {
-          result.model = std::move(retry);
-          result.num_models = retry_models;
-          result.fixed_intrinsics_pass = true;
-        }
-      } catch (const Error& e) {
-        spdlog::warn("mapping: the retry with fixed intrinsics failed, keeping the first model: {}",
-                     e.what());
-      }
-    }
+    RetryWithFixedIntrinsics(run, cameras, image_dir, verified_pairs, &result);
   }
-  for (const auto& [image_id, image] : result.model.Images()) {
-    const auto it = by_id.find(image_id);
-    if (it == by_id.end()) {
-      ThrowError("{}: COLMAP returned unknown image id {}", sparse_dir.string(), image_id);
-    }
-    result.model.GetImage(image_id).name = it->second->name;
-  }
-  if (result.model.Images().empty()) {
-    ThrowError("COLMAP registered no images ({} images, {} matched pairs); see {}", images.size(),
-               pairs.size(), log_file.string());
-  }
-  for (const MappingImage& image : images) {
-    if (!result.model.Images().contains(image.image_id)) {
-      result.unregistered_images.push_back(image.name);
-    }
-  }
-  if (!result.unregistered_images.empty()) {
-    std::string names;
-    for (const std::string& n : result.unregistered_images) names += (names.empty() ? "" : ", ") + n;
-    spdlog::warn("{} of {} images did not register: {}", result.unregistered_images.size(),
-                 images.size(), names);
-  }
+  FinishModel(run, images, by_id, pairs.size(), &result);
   return result;
 }
 

@@ -170,6 +170,176 @@ InitialSfmResult RunInitialSfm(const InitialSfmOptions& options, const fs::path&
   return RunInitialSfm(options, image_dir, listing.images, matches, known_poses, work_dir);
 }
 
+namespace {
+
+// Checks that every matched image is in the folder and counts the pairs and
+// matches; returns the successful pairs that hold matches.
+std::vector<PairMatches> UsableMatches(const fs::path& image_dir,
+                                       const std::set<std::string>& folder_names,
+                                       const std::vector<PairMatches>& matches,
+                                       InitialSfmSummary* summary) {
+  for (const PairMatches& pair : matches) {
+    for (const std::string* name : {&pair.name_a, &pair.name_b}) {
+      if (folder_names.count(*name) == 0) {
+        ThrowError("{}: matched image '{}' is not in the image folder (matches of another "
+                   "folder?)",
+                   image_dir.string(), *name);
+      }
+    }
+    if (pair.ok()) {
+      ++summary->num_pairs;
+      summary->num_matches += pair.matches.size();
+    }
+  }
+  if (summary->num_matches == 0) {
+    ThrowError("{}: no matches: the match store holds no successful pair of these images",
+               image_dir.string());
+  }
+  std::vector<PairMatches> ok_matches;
+  for (const PairMatches& pair : matches) {
+    if (pair.ok() && !pair.matches.empty()) ok_matches.push_back(pair);
+  }
+  return ok_matches;
+}
+
+// Known poses: the given model's images that are in the folder, without
+// points. Returns the image id of each name.
+std::map<std::string, image_t> UseKnownPoses(const Reconstruction& known_poses,
+                                             const fs::path& image_dir,
+                                             const std::set<std::string>& folder_names,
+                                             InitialSfmResult* result) {
+  std::map<std::string, image_t> id_of_name;
+  Reconstruction model = known_poses;
+  std::vector<std::string> outside;
+  std::vector<image_t> drop;
+  for (const auto& [image_id, image] : model.Images()) {
+    if (folder_names.count(image.name)) {
+      id_of_name[image.name] = image_id;
+    } else {
+      outside.push_back(image.name);
+      drop.push_back(image_id);
+    }
+  }
+  if (id_of_name.empty()) {
+    ThrowError("{}: no image of the known-pose model ({} images, e.g. '{}') is in the image "
+               "folder; names must match",
+               image_dir.string(), model.Images().size(),
+               model.Images().empty() ? "" : model.Images().begin()->second.name);
+  }
+  if (!outside.empty()) {
+    spdlog::warn("{} images of the known-pose model are not in {} and are ignored: {}",
+                 outside.size(), image_dir.string(), JoinNames(outside));
+  }
+  for (const image_t id : drop) model.DeleteImage(id);
+  result->coarse_model = model;
+  model.ClearPoints();
+  result->model = std::move(model);
+  return id_of_name;
+}
+
+// Unknown poses: COLMAP's incremental mapper on the quantized matches gives
+// the poses (and the coarse model). Returns the image id of each name.
+std::map<std::string, image_t> MapUnknownPoses(const InitialSfmOptions& options,
+                                               const fs::path& image_dir,
+                                               const std::vector<ListedImage>& images,
+                                               const std::vector<PairMatches>& ok_matches,
+                                               const fs::path& work_dir, Stopwatch* clock,
+                                               InitialSfmResult* result) {
+  InitialSfmSummary& summary = result->summary;
+  std::map<std::string, image_t> id_of_name;
+  const CameraSetup setup = SetUpCameras(options.camera, images);
+  std::vector<MappingImage> mapping_images;
+  for (size_t i = 0; i < images.size(); ++i) {
+    MappingImage m;
+    m.image_id = static_cast<image_t>(i + 1);
+    m.name = images[i].name;
+    m.camera_id = setup.camera_of_image.at(images[i].name);
+    m.matching_scale = MatchingScale(images[i], options.matching_max_image_size);
+    mapping_images.push_back(m);
+    id_of_name[m.name] = m.image_id;
+  }
+  summary.timings.read_matches_seconds = clock->Lap();
+  IncrementalMappingOptions mapping = options.mapping;
+  mapping.num_threads = options.num_threads;
+  if (setup.intrinsics_known && options.fix_intrinsics) mapping.refine_intrinsics = false;
+  IncrementalMappingResult mapped =
+      RunIncrementalMapping(mapping, setup.cameras, setup.intrinsics_known, mapping_images,
+                            ToCoordinatePairs(ok_matches, id_of_name), image_dir, work_dir);
+  summary.mapping_log = (work_dir / "colmap.log").string();
+  summary.mapping_first_pass_registered = mapped.first_pass_registered;
+  summary.mapping_fixed_intrinsics_retry = mapped.fixed_intrinsics_pass;
+  summary.timings.mapping_seconds = clock->Lap();
+  // COLMAP keeps the database's image ids, but map by name to be safe.
+  id_of_name.clear();
+  for (const auto& [image_id, image] : mapped.model.Images()) id_of_name[image.name] = image_id;
+  result->coarse_model = mapped.model;
+  result->model = std::move(mapped.model);
+  result->model.ClearPoints();
+  return id_of_name;
+}
+
+// Tracks from the raw matches of registered images, triangulated into the model.
+void TriangulateRawMatches(const InitialSfmOptions& options, const fs::path& image_dir,
+                           const std::vector<ImagePairCoordinateMatches>& pairs, Stopwatch* clock,
+                           InitialSfmResult* result) {
+  InitialSfmSummary& summary = result->summary;
+  TrackBuilderOptions track_options;
+  track_options.min_track_length = std::max(2, options.triangulation.min_track_length);
+  const TrackBuilderResult tracks = BuildTracksFromCoordinates(track_options, pairs);
+  summary.num_tracks = tracks.tracks.size();
+  summary.timings.tracks_seconds = clock->Lap();
+
+  summary.triangulation = TriangulateTracks(options.triangulation, tracks.tracks, &result->model);
+  summary.num_triangulated_points = summary.triangulation.num_points;
+  summary.timings.triangulation_seconds = clock->Lap();
+  if (result->model.Points3D().empty()) {
+    ThrowError("{}: no point could be triangulated from {} tracks ({} rejected by angle, {} by "
+               "error, {} by cheirality)",
+               image_dir.string(), tracks.tracks.size(), summary.triangulation.num_rejected_angle,
+               summary.triangulation.num_rejected_error,
+               summary.triangulation.num_rejected_cheirality);
+  }
+}
+
+// Bundle adjustment and filtering, repeated while the filter removes
+// observations (at most options.ba_rounds). Known poses stay as given.
+void AdjustInitialModel(const InitialSfmOptions& options, InitialSfmResult* result) {
+  InitialSfmSummary& summary = result->summary;
+  BundleAdjustmentOptions ba = options.ba;
+  ba.num_threads = options.num_threads;
+  std::map<image_t, Rigid3d> fixed_poses;
+  if (summary.known_poses) {
+    ba.refine_poses = false;
+    // Known intrinsics keep their principal point even when refined.
+    ba.refine_principal_point = false;
+    if (!options.refine_intrinsics_known) ba.FixIntrinsics();
+    for (const auto& [image_id, image] : result->model.Images()) {
+      fixed_poses[image_id] = image.cam_from_world;
+    }
+  } else if (options.fix_intrinsics) {
+    ba.FixIntrinsics();
+  }
+  summary.ba = RunBundleAdjustment(ba, &result->model);
+  summary.ba_rounds = 1;
+  size_t removed_last_round = summary.ba.filter.num_observations_removed;
+  while (summary.ba_rounds < options.ba_rounds && removed_last_round > 0) {
+    spdlog::info("{}", summary.ba.Report());
+    const FilterSummary removed_before = summary.ba.filter;
+    summary.ba = RunBundleAdjustment(ba, &result->model);
+    removed_last_round = summary.ba.filter.num_observations_removed;
+    summary.ba.filter.num_observations_removed += removed_before.num_observations_removed;
+    summary.ba.filter.num_points_removed += removed_before.num_points_removed;
+    ++summary.ba_rounds;
+  }
+  // BA re-normalises quaternions even of constant poses; given poses must
+  // come back bit for bit.
+  for (const auto& [image_id, pose] : fixed_poses) {
+    result->model.GetImage(image_id).cam_from_world = pose;
+  }
+}
+
+}  // namespace
+
 InitialSfmResult RunInitialSfm(const InitialSfmOptions& options, const fs::path& image_dir,
                                const std::vector<ListedImage>& images,
                                const std::vector<PairMatches>& matches,
@@ -183,87 +353,13 @@ InitialSfmResult RunInitialSfm(const InitialSfmOptions& options, const fs::path&
   summary.num_input_images = images.size();
   std::set<std::string> folder_names;
   for (const ListedImage& image : images) folder_names.insert(image.name);
-
-  for (const PairMatches& pair : matches) {
-    for (const std::string* name : {&pair.name_a, &pair.name_b}) {
-      if (folder_names.count(*name) == 0) {
-        ThrowError("{}: matched image '{}' is not in the image folder (matches of another "
-                   "folder?)",
-                   image_dir.string(), *name);
-      }
-    }
-    if (pair.ok()) {
-      ++summary.num_pairs;
-      summary.num_matches += pair.matches.size();
-    }
-  }
-  if (summary.num_matches == 0) {
-    ThrowError("{}: no matches: the match store holds no successful pair of these images",
-               image_dir.string());
-  }
-  std::vector<PairMatches> ok_matches;
-  for (const PairMatches& pair : matches) {
-    if (pair.ok() && !pair.matches.empty()) ok_matches.push_back(pair);
-  }
+  std::vector<PairMatches> ok_matches = UsableMatches(image_dir, folder_names, matches, &summary);
 
   // Image ids of the model the raw matches are triangulated into.
-  std::map<std::string, image_t> id_of_name;
-  if (known_poses) {
-    Reconstruction model = *known_poses;
-    std::vector<std::string> outside;
-    std::vector<image_t> drop;
-    for (const auto& [image_id, image] : model.Images()) {
-      if (folder_names.count(image.name)) {
-        id_of_name[image.name] = image_id;
-      } else {
-        outside.push_back(image.name);
-        drop.push_back(image_id);
-      }
-    }
-    if (id_of_name.empty()) {
-      ThrowError("{}: no image of the known-pose model ({} images, e.g. '{}') is in the image "
-                 "folder; names must match",
-                 image_dir.string(), model.Images().size(),
-                 model.Images().empty() ? "" : model.Images().begin()->second.name);
-    }
-    if (!outside.empty()) {
-      spdlog::warn("{} images of the known-pose model are not in {} and are ignored: {}",
-                   outside.size(), image_dir.string(), JoinNames(outside));
-    }
-    for (const image_t id : drop) model.DeleteImage(id);
-    result.coarse_model = model;
-    model.ClearPoints();
-    result.model = std::move(model);
-  } else {
-    const CameraSetup setup = SetUpCameras(options.camera, images);
-    std::vector<MappingImage> mapping_images;
-    for (size_t i = 0; i < images.size(); ++i) {
-      MappingImage m;
-      m.image_id = static_cast<image_t>(i + 1);
-      m.name = images[i].name;
-      m.camera_id = setup.camera_of_image.at(images[i].name);
-      m.matching_scale = MatchingScale(images[i], options.matching_max_image_size);
-      mapping_images.push_back(m);
-      id_of_name[m.name] = m.image_id;
-    }
-    summary.timings.read_matches_seconds = clock.Lap();
-    IncrementalMappingOptions mapping = options.mapping;
-    mapping.num_threads = options.num_threads;
-    if (setup.intrinsics_known && options.fix_intrinsics) mapping.refine_intrinsics = false;
-    IncrementalMappingResult mapped =
-        RunIncrementalMapping(mapping, setup.cameras, setup.intrinsics_known, mapping_images,
-                              ToCoordinatePairs(ok_matches, id_of_name), image_dir, work_dir);
-    summary.mapping_log = (work_dir / "colmap.log").string();
-    summary.mapping_first_pass_registered = mapped.first_pass_registered;
-    summary.mapping_fixed_intrinsics_retry = mapped.fixed_intrinsics_pass;
-    summary.timings.mapping_seconds = clock.Lap();
-    // COLMAP keeps the database's image ids, but map by name to be safe.
-    id_of_name.clear();
-    for (const auto& [image_id, image] : mapped.model.Images()) id_of_name[image.name] = image_id;
-    result.coarse_model = mapped.model;
-    result.model = std::move(mapped.model);
-    result.model.ClearPoints();
-  }
+  const std::map<std::string, image_t> id_of_name =
+      known_poses ? UseKnownPoses(*known_poses, image_dir, folder_names, &result)
+                  : MapUnknownPoses(options, image_dir, images, ok_matches, work_dir, &clock,
+                                    &result);
   for (const ListedImage& image : images) {
     if (id_of_name.count(image.name) == 0) summary.unregistered_images.push_back(image.name);
   }
@@ -274,57 +370,10 @@ InitialSfmResult RunInitialSfm(const InitialSfmOptions& options, const fs::path&
   summary.num_registered_images = result.model.Images().size();
   if (summary.known_poses) summary.timings.read_matches_seconds = clock.Lap();
 
-  // Tracks from the raw matches of registered images.
   const std::vector<ImagePairCoordinateMatches> pairs = ToCoordinatePairs(ok_matches, id_of_name);
   ok_matches.clear();
-  TrackBuilderOptions track_options;
-  track_options.min_track_length = std::max(2, options.triangulation.min_track_length);
-  const TrackBuilderResult tracks = BuildTracksFromCoordinates(track_options, pairs);
-  summary.num_tracks = tracks.tracks.size();
-  summary.timings.tracks_seconds = clock.Lap();
-
-  summary.triangulation = TriangulateTracks(options.triangulation, tracks.tracks, &result.model);
-  summary.num_triangulated_points = summary.triangulation.num_points;
-  summary.timings.triangulation_seconds = clock.Lap();
-  if (result.model.Points3D().empty()) {
-    ThrowError("{}: no point could be triangulated from {} tracks ({} rejected by angle, {} by "
-               "error, {} by cheirality)",
-               image_dir.string(), tracks.tracks.size(), summary.triangulation.num_rejected_angle,
-               summary.triangulation.num_rejected_error,
-               summary.triangulation.num_rejected_cheirality);
-  }
-
-  BundleAdjustmentOptions ba = options.ba;
-  ba.num_threads = options.num_threads;
-  std::map<image_t, Rigid3d> fixed_poses;
-  if (summary.known_poses) {
-    ba.refine_poses = false;
-    // Known intrinsics keep their principal point even when refined.
-    ba.refine_principal_point = false;
-    if (!options.refine_intrinsics_known) ba.FixIntrinsics();
-    for (const auto& [image_id, image] : result.model.Images()) {
-      fixed_poses[image_id] = image.cam_from_world;
-    }
-  } else if (options.fix_intrinsics) {
-    ba.FixIntrinsics();
-  }
-  summary.ba = RunBundleAdjustment(ba, &result.model);
-  summary.ba_rounds = 1;
-  size_t removed_last_round = summary.ba.filter.num_observations_removed;
-  while (summary.ba_rounds < options.ba_rounds && removed_last_round > 0) {
-    spdlog::info("{}", summary.ba.Report());
-    const FilterSummary removed_before = summary.ba.filter;
-    summary.ba = RunBundleAdjustment(ba, &result.model);
-    removed_last_round = summary.ba.filter.num_observations_removed;
-    summary.ba.filter.num_observations_removed += removed_before.num_observations_removed;
-    summary.ba.filter.num_points_removed += removed_before.num_points_removed;
-    ++summary.ba_rounds;
-  }
-  // BA re-normalises quaternions even of constant poses; given poses must
-  // come back bit for bit.
-  for (const auto& [image_id, pose] : fixed_poses) {
-    result.model.GetImage(image_id).cam_from_world = pose;
-  }
+  TriangulateRawMatches(options, image_dir, pairs, &clock, &result);
+  AdjustInitialModel(options, &result);
   summary.timings.ba_seconds = clock.Lap();
   spdlog::info("{}", summary.ba.Report());
 
