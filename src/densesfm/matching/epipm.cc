@@ -973,6 +973,76 @@ bool BuildModel(const Eigen::Matrix3d& F, const Eigen::Matrix3d& H, bool homogra
   return true;
 }
 
+// Cells whose match maps back to within check_dense px (two-way check) and
+// whose 7x7 window in `grey` stands above twice the noise (SNR gate).
+cv::Mat MutualCheckGate(const cv::Mat& fwd, const cv::Mat& bwd, const cv::Mat& grey,
+                        float check_dense) {
+  cv::Mat mean, sq;
+  cv::boxFilter(grey, mean, CV_32F, cv::Size(7, 7));
+  cv::boxFilter(grey.mul(grey), sq, CV_32F, cv::Size(7, 7));
+  const float min_sigma = 2.f * EstimateNoiseSigma(grey);
+  cv::Mat gate(fwd.size(), CV_8U, cv::Scalar(0));
+  for (int y = 0; y < fwd.rows; ++y) {
+    for (int x = 0; x < fwd.cols; ++x) {
+      const cv::Vec2f p = fwd.at<cv::Vec2f>(y, x);
+      if (std::isnan(p[0])) continue;
+      const cv::Vec2f back = SampleWarp(bwd, p[0], p[1]);
+      if (std::isnan(back[0])) continue;
+      const float dx = back[0] - (x + 0.5f), dy = back[1] - (y + 0.5f);
+      if (dx * dx + dy * dy > check_dense * check_dense) continue;
+      const float m = mean.at<float>(y, x);
+      const float sigma = std::sqrt(std::max(sq.at<float>(y, x) - m * m, 0.f));
+      if (sigma < min_sigma) continue;
+      gate.at<uchar>(y, x) = 1;
+    }
+  }
+  return gate;
+}
+
+// The calibrated logistic certainty of the gated cells from their ZNCC and
+// distinctiveness; 0 elsewhere.
+cv::Mat Certainty(const cv::Mat& gate, const cv::Mat& zncc, const cv::Mat& distinct) {
+  cv::Mat cert(gate.size(), CV_32F, cv::Scalar(0));
+  for (int y = 0; y < gate.rows; ++y) {
+    for (int x = 0; x < gate.cols; ++x) {
+      if (!gate.at<uchar>(y, x)) continue;
+      const float z = -8.1f + 10.9f * zncc.at<float>(y, x) +
+                      4.65f * std::clamp(distinct.at<float>(y, x), -0.5f, 0.5f);
+      cert.at<float>(y, x) = 1.f / (1.f + std::exp(-z));
+    }
+  }
+  return cert;
+}
+
+// The warp scaled from dense px to the target's original px.
+void ScaleWarp(const cv::Mat& warp, double sx, double sy, cv::Mat* out) {
+  for (int y = 0; y < warp.rows; ++y) {
+    for (int x = 0; x < warp.cols; ++x) {
+      const cv::Vec2f p = warp.at<cv::Vec2f>(y, x);
+      out->at<cv::Vec2f>(y, x) =
+          cv::Vec2f(static_cast<float>(p[0] * sx), static_cast<float>(p[1] * sy));
+    }
+  }
+}
+
+// An empty (all invalid) warp of the pair at the dense grids of its
+// matching-resolution images ma, mb.
+DenseWarp EmptyWarp(const MatchImage& a, const MatchImage& b, const cv::Mat& ma,
+                    const cv::Mat& mb) {
+  DenseWarp result;
+  result.original_a = a.OriginalSize();
+  result.original_b = b.OriginalSize();
+  result.grid_a = cv::Size(ma.cols / 2, ma.rows / 2);
+  result.grid_b = cv::Size(mb.cols / 2, mb.rows / 2);
+  result.match_pixel_a = static_cast<double>(result.original_a.width) / ma.cols;
+  result.match_pixel_b = static_cast<double>(result.original_b.width) / mb.cols;
+  result.warp_ab = cv::Mat(result.grid_a, CV_32FC2, cv::Scalar(kNaN, kNaN));
+  result.warp_ba = cv::Mat(result.grid_b, CV_32FC2, cv::Scalar(kNaN, kNaN));
+  result.cert_ab = cv::Mat::zeros(result.grid_a, CV_32F);
+  result.cert_ba = cv::Mat::zeros(result.grid_b, CV_32F);
+  return result;
+}
+
 }  // namespace
 
 cv::Mat ResizeForMatching(const cv::Mat& image, int max_size) {
@@ -995,19 +1065,9 @@ EpiPMMatcher::EpiPMMatcher(MatchingOptions options, std::shared_ptr<FeatureCache
 }
 
 DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
-  DenseWarp result;
-  result.original_a = a.OriginalSize();
-  result.original_b = b.OriginalSize();
   const cv::Mat ma = ResizeForMatching(a.image, options_.max_image_size);
   const cv::Mat mb = ResizeForMatching(b.image, options_.max_image_size);
-  result.grid_a = cv::Size(ma.cols / 2, ma.rows / 2);
-  result.grid_b = cv::Size(mb.cols / 2, mb.rows / 2);
-  result.match_pixel_a = static_cast<double>(result.original_a.width) / ma.cols;
-  result.match_pixel_b = static_cast<double>(result.original_b.width) / mb.cols;
-  result.warp_ab = cv::Mat(result.grid_a, CV_32FC2, cv::Scalar(kNaN, kNaN));
-  result.warp_ba = cv::Mat(result.grid_b, CV_32FC2, cv::Scalar(kNaN, kNaN));
-  result.cert_ab = cv::Mat::zeros(result.grid_a, CV_32F);
-  result.cert_ba = cv::Mat::zeros(result.grid_b, CV_32F);
+  DenseWarp result = EmptyWarp(a, b, ma, mb);
 
   const auto t0 = std::chrono::steady_clock::now();
   const auto since = [&t0] {
@@ -1072,48 +1132,14 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
   const cv::Size grid_target[2] = {result.grid_b, result.grid_a};
   for (int d = 0; d < 2; ++d) {
     const cv::Mat& fwd = warp[d];
-    const cv::Mat& bwd = warp[1 - d];
-    cv::Mat mean, sq;
-    cv::boxFilter(*grey[d], mean, CV_32F, cv::Size(7, 7));
-    cv::boxFilter(grey[d]->mul(*grey[d]), sq, CV_32F, cv::Size(7, 7));
-    const float min_sigma = 2.f * EstimateNoiseSigma(*grey[d]);
-    cv::Mat gate(fwd.size(), CV_8U, cv::Scalar(0));
-    for (int y = 0; y < fwd.rows; ++y) {
-      for (int x = 0; x < fwd.cols; ++x) {
-        const cv::Vec2f p = fwd.at<cv::Vec2f>(y, x);
-        if (std::isnan(p[0])) continue;
-        const cv::Vec2f back = SampleWarp(bwd, p[0], p[1]);
-        if (std::isnan(back[0])) continue;
-        const float dx = back[0] - (x + 0.5f), dy = back[1] - (y + 0.5f);
-        if (dx * dx + dy * dy > check_dense * check_dense) continue;
-        const float m = mean.at<float>(y, x);
-        const float sigma = std::sqrt(std::max(sq.at<float>(y, x) - m * m, 0.f));
-        if (sigma < min_sigma) continue;
-        gate.at<uchar>(y, x) = 1;
-      }
-    }
+    const cv::Mat gate = MutualCheckGate(fwd, warp[1 - d], *grey[d], check_dense);
     const cv::Mat distinct = solver[d]->Distinctiveness(gate);
     if (options_.refine_off_epipolar) solver[d]->RefineOffEpipolar(gate, &warp[d], &zncc[d]);
-    cv::Mat cert(fwd.size(), CV_32F, cv::Scalar(0));
-    for (int y = 0; y < fwd.rows; ++y) {
-      for (int x = 0; x < fwd.cols; ++x) {
-        if (!gate.at<uchar>(y, x)) continue;
-        const float z = -8.1f + 10.9f * zncc[d].at<float>(y, x) +
-                        4.65f * std::clamp(distinct.at<float>(y, x), -0.5f, 0.5f);
-        cert.at<float>(y, x) = 1.f / (1.f + std::exp(-z));
-      }
-    }
+    cv::Mat cert = Certainty(gate, zncc[d], distinct);
     SpeckleFilter(fwd, jacobian[d], &cert, 0.1f, 30);
     // Dense B px -> original B px.
-    const double sx = static_cast<double>(original[d].width) / grid_target[d].width;
-    const double sy = static_cast<double>(original[d].height) / grid_target[d].height;
-    for (int y = 0; y < fwd.rows; ++y) {
-      for (int x = 0; x < fwd.cols; ++x) {
-        const cv::Vec2f p = fwd.at<cv::Vec2f>(y, x);
-        warp_out[d]->at<cv::Vec2f>(y, x) =
-            cv::Vec2f(static_cast<float>(p[0] * sx), static_cast<float>(p[1] * sy));
-      }
-    }
+    ScaleWarp(fwd, static_cast<double>(original[d].width) / grid_target[d].width,
+              static_cast<double>(original[d].height) / grid_target[d].height, warp_out[d]);
     cert.copyTo(*cert_out[d]);
   }
   return result;

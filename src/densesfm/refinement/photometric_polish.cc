@@ -77,16 +77,14 @@ std::string PhotometricPolishStats::Report() const {
       num_low_zncc, seconds);
 }
 
-PhotometricPolishStats PolishTracks(const PhotometricPolishOptions& options,
-                                    const ImageLoader& loader, Reconstruction* reconstruction) {
-  options.Check();
-  if (reconstruction == nullptr) ThrowError("photometric polish: no reconstruction given");
-  const auto start = std::chrono::steady_clock::now();
-  const Reconstruction& model = *reconstruction;
-  const int num_threads = ResolveThreadCount(options.num_threads);
+namespace {
 
-  // Images at the alignment resolution, with their observed points.
-  std::unordered_map<image_t, PolishImage> images;
+using PolishImages = std::unordered_map<image_t, PolishImage>;
+
+// Images at the alignment resolution, with their observed points.
+PolishImages LoadPolishImages(const PhotometricPolishOptions& options, const ImageLoader& loader,
+                              const Reconstruction& model, int num_threads) {
+  PolishImages images;
   for (const auto& [image_id, image] : model.Images()) {
     PolishImage& entry = images[image_id];
     for (const Point2D& p : image.points2D) {
@@ -111,6 +109,133 @@ PhotometricPolishStats PolishTracks(const PhotometricPolishOptions& options,
         entry.tree = std::make_unique<KdTree2>(2, entry.observed,
                                                nanoflann::KDTreeSingleIndexAdaptorParams(16));
       });
+  return images;
+}
+
+// One thread's polish: aligns every query observation of a track to its
+// reference under the local affine map of the neighbouring points.
+class TrackPolisher {
+ public:
+  TrackPolisher(const PhotometricPolishOptions& options, const Reconstruction& model,
+                const PolishImages& images, PatchAligner* aligner)
+      : options_(options), model_(model), images_(images), aligner_(*aligner),
+        want_(static_cast<size_t>(options.num_neighbours) + 1),  // Itself too.
+        idx_(want_), d2_(want_) {}
+
+  // Appends the aligned observations of the point to *moved.
+  void Polish(point3D_t point_id, std::vector<QueryResult>* moved) {
+    const Point3D& point = model_.GetPoint3D(point_id);
+    const TrackElement& reference = point.track[SelectReferenceElement(model_, point)];
+    const PolishImage& ref = images_.at(reference.image_id);
+    const Eigen::Vector2d ref_xy =
+        model_.GetImage(reference.image_id).points2D.at(reference.point2D_idx).xy;
+    const Eigen::Vector2f ref_query = ref_xy.cast<float>();
+    found_ = ref.tree->knnSearch(ref_query.data(), want_, idx_.data(), d2_.data());
+    for (const TrackElement& element : point.track) {
+      if (element.image_id == reference.image_id) continue;
+      ++stats.num_queries;
+      Eigen::Matrix2d affine;
+      if (!FitNeighbourAffine(point_id, ref, element, &affine)) {
+        ++stats.num_no_affine;
+        continue;
+      }
+      AlignQuery(ref, ref_xy, element, affine, moved);
+    }
+  }
+
+  PhotometricPolishStats stats;  // Counts only.
+  double shift_sum = 0.0;
+
+ private:
+  // The affine map from reference to query px fitted to the neighbours found
+  // around the reference observation that the query image also observes.
+  bool FitNeighbourAffine(point3D_t point_id, const PolishImage& ref, const TrackElement& element,
+                          Eigen::Matrix2d* affine) {
+    // Radius in reference image px.
+    const double radius = options_.neighbour_radius_px / ref.pixels.scale_x;
+    src_.clear();
+    dst_.clear();
+    for (size_t n = 0; n < found_; ++n) {
+      if (d2_[n] > radius * radius) break;
+      const point3D_t other_id = ref.observed.point_ids[idx_[n]];
+      if (other_id == point_id) continue;
+      Eigen::Vector2d other_xy;
+      if (!ObservationIn(model_, model_.GetPoint3D(other_id), element.image_id, &other_xy)) {
+        continue;
+      }
+      src_.push_back(ref.observed.xy[idx_[n]].cast<double>());
+      dst_.push_back(other_xy);
+    }
+    double rms = 0.0;  // Query image px.
+    return static_cast<int>(src_.size()) >= options_.min_neighbours &&
+           FitLocalAffine(src_, dst_, affine, &rms) &&
+           rms * images_.at(element.image_id).pixels.scale_x <= options_.max_affine_residual_px;
+  }
+
+  void AlignQuery(const PolishImage& ref, const Eigen::Vector2d& ref_xy,
+                  const TrackElement& element, const Eigen::Matrix2d& affine,
+                  std::vector<QueryResult>* moved) {
+    const PolishImage& query = images_.at(element.image_id);
+    const Eigen::Vector2d query_xy =
+        model_.GetImage(element.image_id).points2D.at(element.point2D_idx).xy;
+    const Eigen::Matrix2d to_dst =
+        Eigen::Vector2d(query.pixels.scale_x, query.pixels.scale_y).asDiagonal();
+    const Eigen::Matrix2d from_src =
+        Eigen::Vector2d(1.0 / ref.pixels.scale_x, 1.0 / ref.pixels.scale_y).asDiagonal();
+    const Eigen::Matrix2f L = (to_dst * affine * from_src).cast<float>();
+    const Eigen::Vector2f s(static_cast<float>(ref_xy.x() * ref.pixels.scale_x - 0.5),
+                            static_cast<float>(ref_xy.y() * ref.pixels.scale_y - 0.5));
+    const Eigen::Vector2f d(static_cast<float>(query_xy.x() * query.pixels.scale_x - 0.5),
+                            static_cast<float>(query_xy.y() * query.pixels.scale_y - 0.5));
+    Eigen::Vector2f aligned;
+    using Outcome = PatchAligner::Outcome;
+    const Outcome outcome =
+        aligner_.Align(ref.pixels, query.pixels, s, d, L, options_.max_shift_px, &aligned);
+    if (outcome == Outcome::kAligned) {
+      const Eigen::Vector2d xy((aligned.x() + 0.5) / query.pixels.scale_x,
+                               (aligned.y() + 0.5) / query.pixels.scale_y);
+      moved->push_back({element.image_id, element.point2D_idx, xy});
+      shift_sum += (xy - query_xy).norm();
+      ++stats.num_aligned;
+    } else if (outcome == Outcome::kLeftWindow) {
+      ++stats.num_left_window;
+    } else if (outcome == Outcome::kAperture) {
+      ++stats.num_aperture;
+    } else {
+      ++stats.num_low_zncc;
+    }
+  }
+
+  const PhotometricPolishOptions& options_;
+  const Reconstruction& model_;
+  const PolishImages& images_;
+  PatchAligner& aligner_;
+  const size_t want_;
+  std::vector<size_t> idx_;
+  std::vector<float> d2_;
+  size_t found_ = 0;
+  std::vector<Eigen::Vector2d> src_, dst_;
+};
+
+void AddCounts(const PhotometricPolishStats& from, PhotometricPolishStats* to) {
+  to->num_queries += from.num_queries;
+  to->num_aligned += from.num_aligned;
+  to->num_no_affine += from.num_no_affine;
+  to->num_left_window += from.num_left_window;
+  to->num_aperture += from.num_aperture;
+  to->num_low_zncc += from.num_low_zncc;
+}
+
+}  // namespace
+
+PhotometricPolishStats PolishTracks(const PhotometricPolishOptions& options,
+                                    const ImageLoader& loader, Reconstruction* reconstruction) {
+  options.Check();
+  if (reconstruction == nullptr) ThrowError("photometric polish: no reconstruction given");
+  const auto start = std::chrono::steady_clock::now();
+  const Reconstruction& model = *reconstruction;
+  const int num_threads = ResolveThreadCount(options.num_threads);
+  const PolishImages images = LoadPolishImages(options, loader, model, num_threads);
 
   std::vector<point3D_t> point_ids;
   for (const auto& [point_id, point] : model.Points3D()) {
@@ -123,91 +248,15 @@ PhotometricPolishStats PolishTracks(const PhotometricPolishOptions& options,
   std::vector<std::vector<QueryResult>> moved(point_ids.size());
   std::vector<PatchAligner> aligners(static_cast<size_t>(num_threads),
                                      PatchAligner(options.alignment));
-  const size_t want = static_cast<size_t>(options.num_neighbours) + 1;  // Itself too.
 #pragma omp parallel num_threads(num_threads) reduction(+ : shift_sum)
   {
-    PatchAligner& aligner = aligners[static_cast<size_t>(omp_get_thread_num())];
-    PhotometricPolishStats local;
-    std::vector<size_t> idx(want);
-    std::vector<float> d2(want);
-    std::vector<Eigen::Vector2d> src, dst;
+    TrackPolisher polisher(options, model, images,
+                           &aligners[static_cast<size_t>(omp_get_thread_num())]);
 #pragma omp for schedule(dynamic, 256)
-    for (size_t t = 0; t < point_ids.size(); ++t) {
-      const point3D_t point_id = point_ids[t];
-      const Point3D& point = model.GetPoint3D(point_id);
-      const TrackElement& reference = point.track[SelectReferenceElement(model, point)];
-      const PolishImage& ref = images.at(reference.image_id);
-      const Eigen::Vector2d ref_xy =
-          model.GetImage(reference.image_id).points2D.at(reference.point2D_idx).xy;
-      const Eigen::Vector2f ref_query = ref_xy.cast<float>();
-      const size_t found = ref.tree->knnSearch(ref_query.data(), want, idx.data(), d2.data());
-      // Radius in reference image px.
-      const double radius = options.neighbour_radius_px / ref.pixels.scale_x;
-      for (const TrackElement& element : point.track) {
-        if (element.image_id == reference.image_id) continue;
-        ++local.num_queries;
-        const PolishImage& query = images.at(element.image_id);
-        src.clear();
-        dst.clear();
-        for (size_t n = 0; n < found; ++n) {
-          if (d2[n] > radius * radius) break;
-          const point3D_t other_id = ref.observed.point_ids[idx[n]];
-          if (other_id == point_id) continue;
-          Eigen::Vector2d other_xy;
-          if (!ObservationIn(model, model.GetPoint3D(other_id), element.image_id, &other_xy)) {
-            continue;
-          }
-          src.push_back(ref.observed.xy[idx[n]].cast<double>());
-          dst.push_back(other_xy);
-        }
-        Eigen::Matrix2d affine;
-        double rms = 0.0;  // Query image px.
-        const bool ok = static_cast<int>(src.size()) >= options.min_neighbours &&
-                        FitLocalAffine(src, dst, &affine, &rms) &&
-                        rms * query.pixels.scale_x <= options.max_affine_residual_px;
-        if (!ok) {
-          ++local.num_no_affine;
-          continue;
-        }
-        const Eigen::Vector2d query_xy =
-            model.GetImage(element.image_id).points2D.at(element.point2D_idx).xy;
-        const Eigen::Matrix2d to_dst =
-            Eigen::Vector2d(query.pixels.scale_x, query.pixels.scale_y).asDiagonal();
-        const Eigen::Matrix2d from_src =
-            Eigen::Vector2d(1.0 / ref.pixels.scale_x, 1.0 / ref.pixels.scale_y).asDiagonal();
-        const Eigen::Matrix2f L = (to_dst * affine * from_src).cast<float>();
-        const Eigen::Vector2f s(static_cast<float>(ref_xy.x() * ref.pixels.scale_x - 0.5),
-                                static_cast<float>(ref_xy.y() * ref.pixels.scale_y - 0.5));
-        const Eigen::Vector2f d(static_cast<float>(query_xy.x() * query.pixels.scale_x - 0.5),
-                                static_cast<float>(query_xy.y() * query.pixels.scale_y - 0.5));
-        Eigen::Vector2f aligned;
-        using Outcome = PatchAligner::Outcome;
-        const Outcome outcome =
-            aligner.Align(ref.pixels, query.pixels, s, d, L, options.max_shift_px, &aligned);
-        if (outcome == Outcome::kAligned) {
-          const Eigen::Vector2d xy((aligned.x() + 0.5) / query.pixels.scale_x,
-                                   (aligned.y() + 0.5) / query.pixels.scale_y);
-          moved[t].push_back({element.image_id, element.point2D_idx, xy});
-          shift_sum += (xy - query_xy).norm();
-          ++local.num_aligned;
-        } else if (outcome == Outcome::kLeftWindow) {
-          ++local.num_left_window;
-        } else if (outcome == Outcome::kAperture) {
-          ++local.num_aperture;
-        } else {
-          ++local.num_low_zncc;
-        }
-      }
-    }
+    for (size_t t = 0; t < point_ids.size(); ++t) polisher.Polish(point_ids[t], &moved[t]);
+    shift_sum += polisher.shift_sum;
 #pragma omp critical(densesfm_polish_stats)
-    {
-      stats.num_queries += local.num_queries;
-      stats.num_aligned += local.num_aligned;
-      stats.num_no_affine += local.num_no_affine;
-      stats.num_left_window += local.num_left_window;
-      stats.num_aperture += local.num_aperture;
-      stats.num_low_zncc += local.num_low_zncc;
-    }
+    AddCounts(polisher.stats, &stats);
   }
   // Written back after the parallel pass: every query read the model as it was.
   for (const std::vector<QueryResult>& results : moved) {

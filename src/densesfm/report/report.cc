@@ -176,26 +176,100 @@ double Percentile(std::vector<double> values, double q) {
   return values[k];
 }
 
-json ModelData(const Reconstruction& model, const ReportOptions& options) {
-  json data = json::object();
-
-  // Uniform subsample in id order: deterministic, and exactly max_points picks.
+// Uniform subsample in id order: deterministic, and exactly max_points picks.
+void SubsamplePoints(const Reconstruction& model, size_t max_points,
+                     std::vector<Eigen::Vector3d>* xyz, std::vector<Vector3ub>* rgb) {
   const size_t total = model.Points3D().size();
-  const size_t shown = std::min(total, options.max_points);
-  std::vector<Eigen::Vector3d> xyz;
-  std::vector<Vector3ub> rgb;
-  xyz.reserve(shown);
-  rgb.reserve(shown);
+  const size_t shown = std::min(total, max_points);
+  xyz->reserve(shown);
+  rgb->reserve(shown);
   size_t index = 0;
   for (const auto& [id, point] : model.Points3D()) {
     const uint64_t before = static_cast<uint64_t>(index) * shown / total;
     const uint64_t after = static_cast<uint64_t>(index + 1) * shown / total;
     ++index;
     if (after == before || !point.xyz.allFinite()) continue;
-    xyz.push_back(point.xyz);
-    rgb.push_back(point.color);
+    xyz->push_back(point.xyz);
+    rgb->push_back(point.color);
   }
+}
 
+// Frustum depth: a fraction of the camera spacing, so neighbouring frustums
+// stay apart, bounded by the scene size.
+double FrustumDepth(const std::vector<Eigen::Vector3d>& centres, double radius) {
+  std::vector<double> spacing;
+  for (size_t i = 0; i < centres.size(); ++i) {
+    double nearest = std::numeric_limits<double>::infinity();
+    for (size_t j = 0; j < centres.size(); ++j) {
+      if (j != i) nearest = std::min(nearest, (centres[i] - centres[j]).norm());
+    }
+    if (std::isfinite(nearest) && nearest > 0.0) spacing.push_back(nearest);
+  }
+  double depth = 0.1 * radius;
+  if (!spacing.empty()) {
+    depth = std::clamp(0.8 * Percentile(spacing, 0.5), 0.02 * radius, 0.1 * radius);
+  }
+  return depth;
+}
+
+// Line segments of one camera (relative to `centre`): 4 from the centre to
+// the image corners, the image rectangle, and a triangle on the top edge that
+// shows which way is up. False (nothing appended) when any is not finite.
+bool AppendFrustum(const Image& image, const Camera& camera, double depth,
+                   const Eigen::Vector3d& centre, std::vector<float>* frustums) {
+  const Rigid3d world_from_cam = image.cam_from_world.Inverse();
+  double w = static_cast<double>(camera.width);
+  double h = static_cast<double>(camera.height);
+  if (!(w > 0.0 && h > 0.0)) {
+    w = 2.0 * camera.PrincipalPointX();
+    h = 2.0 * camera.PrincipalPointY();
+  }
+  const Eigen::Matrix3d k_inv = camera.CalibrationMatrix().inverse();
+  const auto to_world = [&](double x, double y, double z) {
+    const Eigen::Vector3d ray = k_inv * Eigen::Vector3d(x, y, 1.0);
+    return Eigen::Vector3d(world_from_cam * (ray / ray.z() * z));
+  };
+  const Eigen::Vector3d c = world_from_cam.translation;
+  const std::array<Eigen::Vector3d, 4> corners = {to_world(0, 0, depth), to_world(w, 0, depth),
+                                                  to_world(w, h, depth), to_world(0, h, depth)};
+  const Eigen::Vector3d apex = to_world(0.5 * w, -0.25 * h, depth);
+  std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> segments;
+  for (int i = 0; i < 4; ++i) {
+    segments.emplace_back(c, corners[i]);
+    segments.emplace_back(corners[i], corners[(i + 1) % 4]);
+  }
+  segments.emplace_back(corners[0], apex);
+  segments.emplace_back(apex, corners[1]);
+  bool finite = true;
+  for (const auto& [a, b] : segments) finite = finite && a.allFinite() && b.allFinite();
+  if (!finite) return false;
+  for (const auto& [a, b] : segments) {
+    for (const Eigen::Vector3d* p : {&a, &b}) {
+      for (int k = 0; k < 3; ++k) frustums->push_back(static_cast<float>((*p)[k] - centre[k]));
+    }
+  }
+  return true;
+}
+
+json ModelStatsJson(const Reconstruction& model) {
+  json histogram = json::array();
+  for (const auto& [length, count] : model.TrackLengthHistogram()) {
+    histogram.push_back({length, count});
+  }
+  return {{"registered_images", model.Images().size()},
+          {"cameras", model.Cameras().size()},
+          {"points", model.Points3D().size()},
+          {"observations", model.NumObservations()},
+          {"mean_track_length", model.MeanTrackLength()},
+          {"mean_reprojection_error", model.ComputeMeanReprojectionError()},
+          {"track_length_histogram", std::move(histogram)}};
+}
+
+json ModelData(const Reconstruction& model, const ReportOptions& options) {
+  json data = json::object();
+  std::vector<Eigen::Vector3d> xyz;
+  std::vector<Vector3ub> rgb;
+  SubsamplePoints(model, options.max_points, &xyz, &rgb);
   std::vector<Eigen::Vector3d> centres;
   for (const auto& [id, image] : model.Images()) centres.push_back(image.ProjectionCenter());
 
@@ -223,59 +297,12 @@ json ModelData(const Reconstruction& model, const ReportOptions& options) {
     }
   }
 
-  // Frustum depth: a fraction of the camera spacing, so neighbouring frustums
-  // stay apart, bounded by the scene size.
-  std::vector<double> spacing;
-  for (size_t i = 0; i < centres.size(); ++i) {
-    double nearest = std::numeric_limits<double>::infinity();
-    for (size_t j = 0; j < centres.size(); ++j) {
-      if (j != i) nearest = std::min(nearest, (centres[i] - centres[j]).norm());
-    }
-    if (std::isfinite(nearest) && nearest > 0.0) spacing.push_back(nearest);
-  }
-  double depth = 0.1 * radius;
-  if (!spacing.empty()) {
-    depth = std::clamp(0.8 * Percentile(spacing, 0.5), 0.02 * radius, 0.1 * radius);
-  }
-
-  // Line segments per camera: 4 from the centre to the image corners, the
-  // image rectangle, and a triangle on the top edge that shows which way is up.
+  const double depth = FrustumDepth(centres, radius);
   std::vector<float> frustums;
   Eigen::Vector3d up_sum = Eigen::Vector3d::Zero();
   json images = json::array();
   for (const auto& [id, image] : model.Images()) {
-    const Camera& camera = model.CameraOf(image);
-    const Rigid3d world_from_cam = image.cam_from_world.Inverse();
-    double w = static_cast<double>(camera.width);
-    double h = static_cast<double>(camera.height);
-    if (!(w > 0.0 && h > 0.0)) {
-      w = 2.0 * camera.PrincipalPointX();
-      h = 2.0 * camera.PrincipalPointY();
-    }
-    const Eigen::Matrix3d k_inv = camera.CalibrationMatrix().inverse();
-    const auto to_world = [&](double x, double y, double z) {
-      const Eigen::Vector3d ray = k_inv * Eigen::Vector3d(x, y, 1.0);
-      return Eigen::Vector3d(world_from_cam * (ray / ray.z() * z));
-    };
-    const Eigen::Vector3d c = world_from_cam.translation;
-    const std::array<Eigen::Vector3d, 4> corners = {to_world(0, 0, depth), to_world(w, 0, depth),
-                                                    to_world(w, h, depth), to_world(0, h, depth)};
-    const Eigen::Vector3d apex = to_world(0.5 * w, -0.25 * h, depth);
-    std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> segments;
-    for (int i = 0; i < 4; ++i) {
-      segments.emplace_back(c, corners[i]);
-      segments.emplace_back(corners[i], corners[(i + 1) % 4]);
-    }
-    segments.emplace_back(corners[0], apex);
-    segments.emplace_back(apex, corners[1]);
-    bool finite = true;
-    for (const auto& [a, b] : segments) finite = finite && a.allFinite() && b.allFinite();
-    if (finite) {
-      for (const auto& [a, b] : segments) {
-        for (const Eigen::Vector3d* p : {&a, &b}) {
-          for (int k = 0; k < 3; ++k) frustums.push_back(static_cast<float>((*p)[k] - centre[k]));
-        }
-      }
+    if (AppendFrustum(image, model.CameraOf(image), depth, centre, &frustums)) {
       // Image y points down, so the camera's -y is its up direction.
       up_sum += image.cam_from_world.rotation.inverse() * -Eigen::Vector3d::UnitY();
     }
@@ -293,12 +320,8 @@ json ModelData(const Reconstruction& model, const ReportOptions& options) {
     view_from /= static_cast<double>(centres.size());
   }
 
-  json histogram = json::array();
-  for (const auto& [length, count] : model.TrackLengthHistogram()) {
-    histogram.push_back({length, count});
-  }
   data["images"] = std::move(images);
-  data["points_total"] = total;
+  data["points_total"] = model.Points3D().size();
   data["points_shown"] = xyz.size();
   data["positions"] = Base64Floats(positions);
   data["colors"] = Base64(colors.data(), colors.size());
@@ -313,13 +336,7 @@ json ModelData(const Reconstruction& model, const ReportOptions& options) {
   for (const Eigen::Vector3d& p : centres) camera_distances.push_back((p - centre).norm());
   // So the initial view can take in the cameras too.
   data["camera_radius"] = Percentile(camera_distances, 0.9);
-  data["stats"] = {{"registered_images", model.Images().size()},
-                   {"cameras", model.Cameras().size()},
-                   {"points", total},
-                   {"observations", model.NumObservations()},
-                   {"mean_track_length", model.MeanTrackLength()},
-                   {"mean_reprojection_error", model.ComputeMeanReprojectionError()},
-                   {"track_length_histogram", std::move(histogram)}};
+  data["stats"] = ModelStatsJson(model);
   return data;
 }
 
