@@ -256,6 +256,123 @@ std::unique_ptr<DenseMatcher> CreateDenseMatcher(const MatchingOptions& options,
   return matcher;
 }
 
+namespace {
+
+// The pairs the store does not hold yet; counts the others as skipped and
+// removes temporaries that killed runs left behind.
+std::vector<ImagePair> PairsToMatch(const std::vector<ImagePair>& pairs, const MatchStore& store,
+                                    MatchSummary* summary) {
+  summary->num_pairs = static_cast<int>(pairs.size());
+  std::vector<ImagePair> todo;
+  for (const auto& pair : pairs) {
+    if (store.Contains(pair.first, pair.second)) {
+      ++summary->num_skipped;
+    } else {
+      todo.push_back(pair);
+    }
+  }
+  if (summary->num_skipped > 0) {
+    spdlog::info("matching: {} of {} pairs already stored, skipped", summary->num_skipped,
+                 summary->num_pairs);
+  }
+  if (const size_t removed = store.RemoveAbandonedTemporaries(std::chrono::minutes(10))) {
+    spdlog::info("matching: removed {} temporary files of killed runs", removed);
+  }
+  return todo;
+}
+
+// With pairs in parallel OpenCV's own threads add little, and they make
+// results depend on scheduling: a parallel_for_ entered while another worker
+// is inside one runs inline, and the edge-aware interpolator's smoothing
+// rounds differently with another stripe split (2 of 28 Herz-Jesus pairs
+// differed between two runs at --threads 2).
+class ScopedOpenCvThreads {
+ public:
+  explicit ScopedOpenCvThreads(bool sequential) {
+    if (sequential) cv::setNumThreads(0);
+  }
+  ~ScopedOpenCvThreads() { cv::setNumThreads(saved_); }
+  ScopedOpenCvThreads(const ScopedOpenCvThreads&) = delete;
+  ScopedOpenCvThreads& operator=(const ScopedOpenCvThreads&) = delete;
+
+ private:
+  int saved_ = cv::getNumThreads();
+};
+
+// Sub-pixel outcomes over all pairs: refined; kept because of no affine map,
+// left window, aperture, low ZNCC.
+struct SubpixelCounts {
+  std::array<std::atomic<long>, 5> counts{};
+
+  void Add(const SubpixelStats& stats) {
+    counts[0] += stats.refined;
+    counts[1] += stats.no_affine;
+    counts[2] += stats.left_window;
+    counts[3] += stats.aperture;
+    counts[4] += stats.low_zncc;
+  }
+  void Log(int max_image_size) const {
+    long total = 0;
+    for (const auto& count : counts) total += count;
+    if (total == 0) return;
+    spdlog::info(
+        "matching: {} of {} matches refined to sub-pixel at {} px (kept: {} without a local "
+        "affine map, {} left the window, {} aperture, {} low ZNCC)",
+        counts[0].load(), total, max_image_size, counts[1].load(), counts[2].load(),
+        counts[3].load(), counts[4].load());
+  }
+};
+
+// What the workers of MatchImages share.
+struct PairMatching {
+  const MatchingOptions& options;
+  ImageCache images;
+  ImageCache fine_images;
+  SubpixelOptions subpixel;
+  SubpixelCounts subpixel_counts;
+
+  PairMatching(const std::filesystem::path& image_dir, const MatchingOptions& options)
+      : options(options), images(image_dir, options.max_image_size),
+        fine_images(image_dir, options.subpixel_max_image_size) {
+    subpixel.window_radius = options.subpixel_window_radius;
+    subpixel.min_zncc = options.subpixel_min_zncc;
+  }
+
+  // Dense matching, sampling and the sub-pixel step of one pair; a failed
+  // pair carries its reason.
+  PairMatches Match(DenseMatcher& matcher, const std::string& name_a, const std::string& name_b) {
+    PairMatches result;
+    result.name_a = name_a;
+    result.name_b = name_b;
+    const auto a = images.Get(name_a);
+    const auto b = images.Get(name_b);
+    if (!a || !b) {
+      result.failure =
+          fmt::format("pair failed: image '{}' could not be read", a ? name_b : name_a);
+      return result;
+    }
+    const DenseWarp warp = matcher.Match(*a, *b);
+    if (!warp.ok()) {
+      result.failure = warp.failure;
+      return result;
+    }
+    result.matches =
+        SampleMatches(warp, MakeSamplingOptions(options, warp, matcher.SampleThreshold()));
+    if (result.matches.empty()) result.failure = "pair failed: no verified matches";
+    if (options.subpixel_max_image_size > 0 && !result.matches.empty()) {
+      const auto fine_a = fine_images.Get(name_a), fine_b = fine_images.Get(name_b);
+      if (fine_a && fine_b) {
+        subpixel_counts.Add(RefineMatchesSubpixel(
+            warp, MakeSubpixelImage(fine_a->image, warp.original_a),
+            MakeSubpixelImage(fine_b->image, warp.original_b), subpixel, &result.matches));
+      }
+    }
+    return result;
+  }
+};
+
+}  // namespace
+
 MatchSummary MatchImages(const std::filesystem::path& image_dir,
                          const std::vector<std::string>& names,
                          const std::vector<ImagePair>& pairs, const MatchingOptions& options,
@@ -263,22 +380,7 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
   options.Check();
   (void)names;  // Pairs name the images; kept for callers that validate names.
   MatchSummary summary;
-  summary.num_pairs = static_cast<int>(pairs.size());
-  std::vector<ImagePair> todo;
-  for (const auto& pair : pairs) {
-    if (store.Contains(pair.first, pair.second)) {
-      ++summary.num_skipped;
-    } else {
-      todo.push_back(pair);
-    }
-  }
-  if (summary.num_skipped > 0) {
-    spdlog::info("matching: {} of {} pairs already stored, skipped", summary.num_skipped,
-                 summary.num_pairs);
-  }
-  if (const size_t removed = store.RemoveAbandonedTemporaries(std::chrono::minutes(10))) {
-    spdlog::info("matching: removed {} temporary files of killed runs", removed);
-  }
+  const std::vector<ImagePair> todo = PairsToMatch(pairs, store, &summary);
   if (todo.empty()) return summary;
 
   // Pairs in parallel; any threads left over go to OpenMP inside a pair. A
@@ -289,25 +391,8 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
   const int workers =
       learned ? 1 : std::max(1, std::min<int>(num_threads, static_cast<int>(todo.size())));
   const int inner_threads = std::max(1, num_threads / workers);
-  // With pairs in parallel OpenCV's own threads add little, and they make
-  // results depend on scheduling: a parallel_for_ entered while another
-  // worker is inside one runs inline, and the edge-aware interpolator's
-  // smoothing rounds differently with another stripe split (2 of 28
-  // Herz-Jesus pairs differed between two runs at --threads 2).
-  struct OpenCvThreads {
-    int saved = cv::getNumThreads();
-    explicit OpenCvThreads(bool sequential) {
-      if (sequential) cv::setNumThreads(0);
-    }
-    ~OpenCvThreads() { cv::setNumThreads(saved); }
-  } opencv_threads(workers > 1);
-  ImageCache images(image_dir, options.max_image_size);
-  ImageCache fine_images(image_dir, options.subpixel_max_image_size);
-  SubpixelOptions subpixel;
-  subpixel.window_radius = options.subpixel_window_radius;
-  subpixel.min_zncc = options.subpixel_min_zncc;
-  // Refined; kept because of: no affine, left window, aperture, low ZNCC.
-  std::array<std::atomic<long>, 5> subpixel_counts{};
+  const ScopedOpenCvThreads opencv_threads(workers > 1);
+  PairMatching matching(image_dir, options);
   auto features = std::make_shared<FeatureCache>();
   // Load the model up front so a bad model file fails before any pair runs.
   std::vector<std::unique_ptr<DenseMatcher>> matchers;
@@ -327,38 +412,8 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
     DenseMatcher& matcher = *matchers[next_matcher++];
     for (size_t k; (k = next++) < todo.size();) {
       const auto& [name_a, name_b] = todo[k];
-      PairMatches result;
-      result.name_a = name_a;
-      result.name_b = name_b;
       try {
-        const auto a = images.Get(name_a);
-        const auto b = images.Get(name_b);
-        if (!a || !b) {
-          result.failure = fmt::format("pair failed: image '{}' could not be read",
-                                       a ? name_b : name_a);
-        } else {
-          const DenseWarp warp = matcher.Match(*a, *b);
-          if (warp.ok()) {
-            result.matches =
-                SampleMatches(warp, MakeSamplingOptions(options, warp, matcher.SampleThreshold()));
-            if (result.matches.empty()) result.failure = "pair failed: no verified matches";
-            if (options.subpixel_max_image_size > 0 && !result.matches.empty()) {
-              const auto fine_a = fine_images.Get(name_a), fine_b = fine_images.Get(name_b);
-              if (fine_a && fine_b) {
-                const SubpixelStats stats = RefineMatchesSubpixel(
-                    warp, MakeSubpixelImage(fine_a->image, warp.original_a),
-                    MakeSubpixelImage(fine_b->image, warp.original_b), subpixel, &result.matches);
-                subpixel_counts[0] += stats.refined;
-                subpixel_counts[1] += stats.no_affine;
-                subpixel_counts[2] += stats.left_window;
-                subpixel_counts[3] += stats.aperture;
-                subpixel_counts[4] += stats.low_zncc;
-              }
-            }
-          } else {
-            result.failure = warp.failure;
-          }
-        }
+        const PairMatches result = matching.Match(matcher, name_a, name_b);
         if (!result.ok()) {
           // Exhaustive pairs of a wide-baseline set fail by the dozen; each
           // goes to the debug log, a summary by reason follows at the end.
@@ -384,16 +439,7 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
   for (auto& t : threads) t.join();
   bar.Finish();
   if (!first_error.empty()) throw Error(first_error);
-  long subpixel_total = 0;
-  for (const auto& count : subpixel_counts) subpixel_total += count;
-  if (subpixel_total > 0) {
-    spdlog::info(
-        "matching: {} of {} matches refined to sub-pixel at {} px (kept: {} without a local "
-        "affine map, {} left the window, {} aperture, {} low ZNCC)",
-        subpixel_counts[0].load(), subpixel_total, options.subpixel_max_image_size,
-        subpixel_counts[1].load(), subpixel_counts[2].load(), subpixel_counts[3].load(),
-        subpixel_counts[4].load());
-  }
+  matching.subpixel_counts.Log(options.subpixel_max_image_size);
   if (failed > 0) {
     spdlog::info("matching: {} of {} pairs failed ({}); --log-level debug lists each pair",
                  failed.load(), todo.size(), failure_tally.Summary());
