@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Reprojection error of added observations under the poses of the models (issue 5).
+"""Reprojection error of the observations track extension adds, under the poses of each model.
 
 bench/added_observations.py INPUT_TXT EXTENDED_TXT REFINED_TXT: COLMAP text models (PINHOLE-style
 fx fy cx cy first) of the input to `densesfm extend`, its output, and a later model with the same

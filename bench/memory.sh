@@ -1,8 +1,7 @@
 #!/usr/bin/env bash
 # Peak memory of `densesfm reconstruct` on a large image set built from a
 # shared scene (bench/make_large_scene.cc: COUNT images of about MEGAPIXELS,
-# repetitions are centre crops), as issue 8 asks (target: <= 4 GB for 50
-# images at 1 MP). Prints the per-stage peak RSS from summary.json, the
+# repetitions are centre crops); the target is <= 4 GB for 50 images at 1 MP. Prints the per-stage peak RSS from summary.json, the
 # process peak from /usr/bin/time, and registered images / points.
 #
 #   bench/memory.sh BUILD_DIR SCENE_IMAGES OUT [COUNT] [MEGAPIXELS] [CONFIG] [EXTRA_ARGS...]

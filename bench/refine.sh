@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Refinement benchmark (issue 6).
+# Refinement benchmark.
 #  1. Synthetic tracks with exact GT (refinement_test): keypoint error after
 #     refinement from 1 px / 2 px noise (median; confident vs other half) and
 #     throughput of the matcher settings on 2 threads.

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Re-registration benchmark (issue 6): removes one image from a finished
+# Re-registration benchmark: removes one image from a finished
 # reconstruct run's initial model, refines it with `densesfm refine --matches`
 # (which registers missing images by PnP after iteration 1), and scores the
 # model with the image removed and after, against the scene's GT.

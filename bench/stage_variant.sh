@@ -1,7 +1,7 @@
 #!/bin/bash
 # Re-runs the later stages of one bench/compare_colmap.sh scene run with
 # changed options, reusing the stages listed in KEEP (the A/B measurements of
-# docs/BENCHMARKS.md's eleventh-session sections), and scores the result.
+# docs/BENCHMARKS.md), and scores the result.
 #
 #   bench/stage_variant.sh PROGRAM SCENE_RUN GT_MODEL OUT "KEEP" 'JSON' [reconstruct options]
 #

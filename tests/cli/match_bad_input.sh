@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# `densesfm match` on bad input (issue 3): corrupt, truncated and empty files,
+# `densesfm match` on bad input: corrupt, truncated and empty files,
 # grayscale / RGBA / 16-bit copies, an image of another size, an image of another
 # scene (no overlap), an all-black image and an EXIF-rotated JPEG, each paired with
 # one good image. Bad images give a warning naming the image, their pair is stored

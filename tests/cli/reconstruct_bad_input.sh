@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# `densesfm reconstruct` on bad input (issue 7): each error case fails with exit
+# `densesfm reconstruct` on bad input: each error case fails with exit
 # code 1 and a one-line message naming the problem, before anything is written;
 # folders holding unrelated files are refused and left untouched. Then one run on
 # a folder mixing non-image, corrupt and duplicate files, a non-ASCII name with a

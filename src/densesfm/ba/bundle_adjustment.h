@@ -42,8 +42,8 @@ struct BundleAdjustmentOptions {
   // Cap on the threads of DENSE_SCHUR solves (few cameras; 0: no cap). Ceres
   // 2.1's Schur eliminator locks one cell of the reduced camera matrix per
   // pair of camera blocks of each point, and with few cameras the threads
-  // fight over the same cells: one thread was faster than two on every
-  // measured problem (docs/BENCHMARKS.md, "Bundle adjustment threads").
+  // fight over the same cells: one thread is faster than two on every
+  // measured problem (docs/BENCHMARKS.md, "Refinement").
   int dense_schur_max_threads = 1;
 
   // After the solve, observations with a larger reprojection error are

@@ -54,7 +54,7 @@ inline Eigen::Matrix3d Skew(const Eigen::Vector3d& a) {
 // The same residual with the rotation and projection differentiated by hand
 // and only the camera model (a handful of parameters) by dual numbers: the
 // 14-dimensional dual numbers through the rotation were most of the time
-// Ceres spent evaluating (docs/BENCHMARKS.md).
+// Ceres spent evaluating (docs/BENCHMARKS.md, "Refinement").
 template <typename Model>
 class ReprojectionCost final : public ceres::SizedCostFunction<2, kPoseSize, 3, Model::kNumParams> {
  public:

@@ -1,6 +1,6 @@
 #pragma once
 // Summary statistics of a model, as reported by COLMAP's model_analyzer and
-// the paper's track-length table (evaluation.md §3).
+// the paper's track-length table (supplementary §B.2).
 
 #include <map>
 #include <string>

@@ -1,6 +1,6 @@
 #pragma once
 // ETH3D-style accuracy / completeness of a reconstructed point cloud against a
-// GT point cloud (evaluation.md §2.2), WITHOUT ETH3D's laser-beam occlusion
+// GT point cloud (paper §4.3; docs/DESIGN.md, "Evaluation"), WITHOUT ETH3D's laser-beam occlusion
 // model: every reconstruction point is either accurate (nearest GT point
 // within τ) or inaccurate, so points in unscanned space lower accuracy here
 // while the ETH3D program would ignore them. Numbers are therefore a lower

@@ -1,5 +1,5 @@
 #pragma once
-// Multi-view pose AUC (DFSfM protocol, docs: shared reference evaluation.md §1).
+// Multi-view pose AUC (paper §4.4, the DFSfM protocol; docs/DESIGN.md, "Evaluation").
 // Every pair of GT images is scored by the larger of its relative rotation and
 // relative translation-direction errors; images are matched by name, and a
 // pair with an image missing from the estimate scores +inf but still counts.

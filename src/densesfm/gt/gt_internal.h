@@ -1,5 +1,5 @@
 #pragma once
-// Helpers shared by the importer sources (not part of the public API).
+// Functions shared by the importer sources (not part of the public API).
 
 #include <filesystem>
 #include <optional>

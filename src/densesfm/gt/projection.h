@@ -1,5 +1,5 @@
 #pragma once
-// Camera matrix helpers shared by the importers.
+// Camera matrix functions shared by the importers.
 
 #include <string>
 

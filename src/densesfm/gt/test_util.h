@@ -1,5 +1,5 @@
 #pragma once
-// Test-only helpers: a reader for the COLMAP text models in gt-colmap/ (kept
+// Test-only code: a reader for the COLMAP text models in gt-colmap/ (kept
 // here so the GT tests do not depend on io), and writers for small inputs.
 
 #include <cstdint>

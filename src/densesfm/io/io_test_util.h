@@ -1,5 +1,5 @@
 #pragma once
-// Test-only helpers for the io tests: a small model that exercises every
+// Test-only code for the io tests: a small model that exercises every
 // field, exact model comparison, and error-message checks.
 
 #include <filesystem>

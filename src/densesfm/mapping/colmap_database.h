@@ -1,7 +1,8 @@
 #pragma once
 // Writes the tables of a COLMAP 3.8 SQLite database that incremental mapping
 // reads: cameras, images, keypoints, matches and two_view_geometries. Blob
-// layouts and the pair_id formula are COLMAP's (dependencies.md §3.2).
+// layouts and the pair_id formula are COLMAP 3.8's (its database.cc;
+// docs/DESIGN.md, "External formats").
 
 #include <filesystem>
 #include <string>

@@ -35,25 +35,24 @@ struct IncrementalMappingOptions {
   int min_model_size = 3;
   // COLMAP runs a global BA whenever the model grew by this factor in images
   // or points since the last one, repeated up to ba_global_max_refinements
-  // times; the defaults are COLMAP's. 2.0 and 1 take the mapper from 33-64 s
-  // to 20-40 s on the five shared scenes with the same images registered,
-  // but dinoSparseRing's initial model then varies from 21 to 26 AUC@1
-  // (one run 15/16) against 23-31 with these (docs/BENCHMARKS.md).
+  // times. The defaults are COLMAP's: fewer global BAs make the mapper faster
+  // but its model on narrow-baseline scenes less accurate and less stable
+  // (docs/BENCHMARKS.md, "What did not help").
   double ba_global_ratio = 1.1;
   int ba_global_max_refinements = 5;
   bool refine_intrinsics = true;  // False keeps user-given intrinsics fixed.
   // When the mapper refined intrinsics and left images that have verified
   // pairs unregistered, map again with the intrinsics fixed at the first
   // model's focal length (no distortion) and keep the model with more images.
-  // Self-calibration drifts with narrow fields of view (dinoSparseRing:
-  // 6 -> 15 of 16 images); densesfm's own BA refines the intrinsics afterwards.
+  // Self-calibration drifts with narrow fields of view and then registers few
+  // images; densesfm's own BA refines the intrinsics afterwards.
   bool retry_with_fixed_intrinsics = true;
   int num_threads = -1;           // -1: all cores.
-  // Threads of the COLMAP steps (two-view verification and mapper). With 2,
-  // their RANSAC and mapping differ from run to run, and with them densesfm's
-  // initial SfM (pavilion-chair: 38-47 AUC@1 in six runs, 48.61 in every
-  // 1-thread run), while the mapper's bundle adjustments gain nothing from a
-  // second core (temple: 32 s with 1 or 2; docs/BENCHMARKS.md). 0: num_threads.
+  // Threads of the COLMAP steps (two-view verification and mapper). One,
+  // because with more their RANSAC and mapping, and with them densesfm's
+  // initial SfM, differ from run to run, while the mapper's bundle
+  // adjustments gain little from more cores (docs/BENCHMARKS.md, "Initial
+  // SfM"). 0: num_threads.
   int colmap_num_threads = 1;
 
   void Check() const;

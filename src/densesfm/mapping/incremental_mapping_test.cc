@@ -145,7 +145,7 @@ TEST(IncrementalMapping, RetryIntrinsicsTakeTheFirstModelsFocalLengthWithoutDist
   EXPECT_EQ(retry[1].camera_id, 2u);
 }
 
-// COLMAP's pair list splits at whitespace; such names used to never register.
+// COLMAP's pair list splits at whitespace; such names must still register.
 TEST(IncrementalMapping, RegistersImagesWithSpacesInTheirNames) {
   if (!testing::HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
   const SyntheticProblem problem = MakeProblem(4, 800, 0.3);

@@ -1123,7 +1123,7 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
 
   spdlog::debug("EpiPM {} - {}: dense stage done ({:.2f} s)", a.name, b.name, since());
   // Two-way check at 3 matching px = 1.5 dense px, SNR gate, calibrated
-  // logistic certainty (dense-matching.md §3.1 step 7), speckle filter.
+  // logistic certainty (docs/DESIGN.md, "Matching"), speckle filter.
   const float check_dense = static_cast<float>(options_.mutual_check_px * 0.5);
   const cv::Mat* grey[2] = {&ga, &gb};
   cv::Mat* cert_out[2] = {&result.cert_ab, &result.cert_ba};

@@ -1,5 +1,5 @@
 #pragma once
-// EpiPM: training-free dense matcher (dense-matching.md §3). SIFT + MAGSAC
+// EpiPM: training-free dense matcher (docs/DESIGN.md, "Matching"). SIFT + MAGSAC
 // give F; every pixel of A carries a plane-induced homography consistent with
 // F, x_B ~ H0 q + (w.q) e', optimised by PatchMatch on ZNCC over a 3-level
 // pyramid, in both directions, with a two-way check and calibrated certainty.

@@ -1,6 +1,6 @@
 #pragma once
-// Learned dense matchers (RoMa/DKM-style TorchScript modules, dense-matching.md
-// §1, §4). The network only predicts; the RoMa post-processing into DenseWarp
+// Learned dense matchers (RoMa/DKM-style TorchScript modules, paper §3.1;
+// docs/DESIGN.md, "Matching"). The network only predicts; the RoMa post-processing into DenseWarp
 // (attenuation, sigmoid, out-of-range rejection, pixel conversion) lives here,
 // free of LibTorch so it is tested in every build. The LibTorch part is in
 // torch_matcher.cc (DENSESFM_WITH_TORCH) behind CreateTorchScriptMatcher.

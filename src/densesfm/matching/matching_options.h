@@ -1,6 +1,6 @@
 #pragma once
 // Options of the dense two-view matching stage (Dense-SfM §3.1, §4.2). Defaults
-// follow the paper and the EpiPM design note (dense-matching.md §3).
+// follow the paper and the EpiPM matcher (docs/DESIGN.md, "Matching").
 
 #include <string>
 

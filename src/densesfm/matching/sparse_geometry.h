@@ -1,7 +1,7 @@
 #pragma once
 // Sparse two-view geometry that seeds the dense stage: SIFT (RootSIFT), mutual
 // nearest neighbours with a ratio test, and MAGSAC++ fundamental matrix with
-// the failure gates of dense-matching.md §3.1. Weakly textured images get a
+// the failure gates of docs/DESIGN.md "Matching". Weakly textured images get a
 // second, much lower SIFT contrast threshold when the first leaves few
 // keypoints; F is trusted only with enough inliers that are spread out (not a
 // degenerate cluster).

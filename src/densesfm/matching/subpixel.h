@@ -1,6 +1,6 @@
 #pragma once
 // Sub-pixel refinement of sampled matches at a finer resolution than the dense
-// stage (the optional last step of dense-matching.md §3.1, done in 2-D so a
+// stage (the last step of EpiPM, docs/DESIGN.md "Matching"; done in 2-D so a
 // match does not inherit the error of the pair's fundamental matrix). The
 // matcher's own grid is coarse (EpiPM's dense stage runs at ~420 px, so one
 // cell is 7 px of a 3072 px image); each match is re-fitted by Lucas-Kanade

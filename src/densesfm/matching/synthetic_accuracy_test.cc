@@ -135,8 +135,8 @@ TEST(SyntheticAccuracy, TexturedForwardPair) {
   EXPECT_GE(q.within3, 0.95);
   EXPECT_GE(q.within1, 0.8);
   // Both directions cover. A->B maps onto the closer, magnified view B, where
-  // neighbouring cells land more than 1 px apart; the speckle filter used to
-  // split that into single cells and drop them all (0.3 % coverage).
+  // neighbouring cells land more than 1 px apart; a speckle filter that
+  // splits that into single cells drops them all (0.3 % coverage).
   EXPECT_GE(q.coverage, 0.8);
   EXPECT_GE(q.coverage_precision3, 0.97);
   EXPECT_GE(q.coverage_ba, 0.75);
@@ -195,7 +195,7 @@ TEST(SyntheticAccuracy, TexturePoorPairIsReported) {
   }
 }
 
-// Certainty should mean "probability of being within 3 px" (issue 3). Pooled
+// Certainty should mean "probability of being within 3 px". Pooled
 // over a textured orbit pair, a forward-motion pair and a texture-poor pair,
 // measured (table in docs/BENCHMARKS.md): the top decile holds 87 % of the
 // cells and 94 % of them are within 3 px, the lowest decile 5 %; the middle

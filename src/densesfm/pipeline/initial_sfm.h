@@ -32,8 +32,8 @@ struct InitialSfmOptions {
   int matching_max_image_size = 840;
   // BA + filter rounds (stopping early when a filter removes nothing): a round
   // after the filter re-fits the poses without the observations it removed, as
-  // COLMAP's mapper alternates BA and filtering. On dinoSparseRing (GT
-  // intrinsics) 1 -> 3 rounds took AUC@3 from 57.6 to 63.0.
+  // COLMAP's mapper alternates BA and filtering (docs/BENCHMARKS.md,
+  // "Initial SfM").
   int ba_rounds = 3;
   // User-given intrinsics stay fixed (unknown-pose mode).
   bool fix_intrinsics = false;

@@ -32,9 +32,8 @@ struct SparseRescueOptions {
   double max_error_px = 4.0;
   double max_observation_error_px = 2.0;
   // Raw SIFT matches are mostly wrong on the views that need this, so both
-  // guards matter. Measured (unknown intrinsics): dino 0006 40 inliers of 693
-  // lifted matches and pavilion 001 22 of 297, both correct poses; temple
-  // views put among the dino images gather 9 of 375 and 10 of 425 by chance.
+  // guards matter: correct poses gather 20-40 inliers, views of another scene
+  // about 10 by chance (docs/BENCHMARKS.md, "Initial SfM").
   int min_num_inliers = 20;
   double min_inlier_ratio = 0.05;
   // Fewer inliers (down to these) are accepted when the model's points, seen
@@ -42,11 +41,10 @@ struct SparseRescueOptions {
   // points' grey values with the blurred image at their projections reaches
   // min_photometric_correlation, and beats the mean correlation with the
   // image shifted by 16 px (at the matching resolution) by
-  // min_photometric_contrast; a chance pose scores alike either way.
-  // Measured (correlation/contrast): correct poses pavilion 001 0.31/0.08,
-  // 009 0.46/0.08 and 0.64/0.11 (about 1.3 deg off), dino 0006 0.60/0.15;
-  // wrong poses with 10-14 inliers: the demo's 001 (118 deg off) 0.22/-0.00,
-  // temple views among the dino images 0.08/0.02 and -0.13/-0.00.
+  // min_photometric_contrast; a chance pose scores alike either way. The
+  // thresholds lie between the correct poses (correlation at least 0.31,
+  // contrast 0.08) and the wrong ones (at most 0.22 and 0.02) measured on the
+  // shared scenes (docs/BENCHMARKS.md, "Initial SfM").
   int min_photometric_inliers = 10;
   double min_photometric_inlier_ratio = 0.02;
   double min_photometric_correlation = 0.25;

@@ -6,8 +6,8 @@
 // Eigen does the matrix products. The Cholesky factorisation and the two
 // triangular solves are written out on whole SIMD vectors (GCC vector
 // extensions: 8 lanes in the AVX2 build, 4 in the portable one): at the
-// matcher's sizes (64 training pixels, 49 candidates) Eigen's spent 20 of the
-// solve's 41 us there, these 10 (docs/BENCHMARKS.md).
+// matcher's sizes (64 training pixels, 49 candidates) they take half the time
+// of Eigen's (docs/BENCHMARKS.md, "Refinement").
 
 #include <algorithm>
 #include <cmath>

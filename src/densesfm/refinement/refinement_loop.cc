@@ -34,12 +34,9 @@ BundleAdjustmentOptions IterativeRefinementOptions::DefaultBundleAdjustment() {
   options.loss = BundleAdjustmentOptions::Loss::kCauchy;
   options.loss_scale = 1.0;
   // After extension the model has 5-10x the initial observations. Adjusting
-  // the cameras with every k-th point (about 0.5 M observations) and solving
-  // the other points against them made the two refinement BAs on
-  // fountain-P11 (2.05 M observations, GT intrinsics) 2.6x faster (486 ->
-  // 190 s) for AUC@1/3 93.70/97.90 instead of 93.76/97.92 (docs/BENCHMARKS.md).
-  // 0.2 M: Herz-Jesus (GT intrinsics, 0.91 M observations) refines in 37
-  // instead of 61 s of BA, AUC@1 94.98 against 94.91 (tenth session).
+  // the cameras with every k-th point (about 0.2 M observations) and solving
+  // the other points against them makes the refinement BAs several times
+  // faster at the same pose accuracy (docs/BENCHMARKS.md, "Refinement").
   options.max_problem_observations = 200000;
   return options;
 }

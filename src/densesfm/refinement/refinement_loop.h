@@ -5,7 +5,8 @@
 // 7 -> 3) and filter thresholds (4 px, then 3 px; the paper says 3 px). The
 // refiner follows COLMAP's incremental_model_refiner as the release calls it:
 // up to 5 rounds of {bundle adjustment -> filter}, stopping once a round
-// changes fewer than 0.05 % of the observations (algorithm.md §5.3).
+// changes fewer than 0.05 % of the observations (paper §3.3.2;
+// docs/DESIGN.md, "Refinement").
 // Re-registration of images that are not in the model (the release runs
 // COLMAP's image_registrator after iteration 0) needs the match store and is
 // done by the callers (reconstruct; refine --matches) with RegisterImages.

@@ -16,7 +16,7 @@ namespace densesfm {
 struct TriangulationOptions {
   double max_reproj_error = 4.0;  // Pixels; observations above are outliers.
   // Largest ray angle of the track must reach this (degrees). Forward-moving
-  // sequences (DFSfM issue #46, driving scenes) have small angles near the
+  // sequences (driving scenes, as reported for DFSfM) have small angles near the
   // focus of expansion and lose the centre of the image at this threshold;
   // relax it (e.g. 0.5) there.
   double min_tri_angle_deg = 1.5;

@@ -1,6 +1,6 @@
 #pragma once
-// EWA projection of one Gaussian and its backward (gaussian-splatting.md §2,
-// §4). Internal to the splatting library.
+// EWA projection of one Gaussian and its backward (docs/DESIGN.md, "Track
+// extension"). Internal to the splatting library.
 
 #include <algorithm>
 #include <cmath>
@@ -65,7 +65,7 @@ struct ProjectionState {
 };
 
 // The perspective Jacobian at camera-space point t_c with gsplat's clamp of
-// x/z and y/z (gaussian-splatting.md §2).
+// x/z and y/z (docs/DESIGN.md, "Track extension").
 template <typename T>
 void ProjectionJacobian(const Eigen::Matrix<T, 3, 1>& t_c, const RenderCamera<T>& cam,
                         const ProjectionConstants<T>& pc, ProjectionState<T>* st) {

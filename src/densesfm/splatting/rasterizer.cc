@@ -83,7 +83,7 @@ void SortByDepth(const std::vector<double>& depth, std::vector<uint32_t>* order)
 }
 
 // float: LSD radix sort on the order-preserving bit pattern, 4 stable passes
-// of 8 bits (the comparison sort was 3 % of a training step). Stable, so
+// of 8 bits (a comparison sort costs 3 % of a training step). Stable, so
 // equal depths keep index order exactly like the comparison sort.
 void SortByDepth(const std::vector<float>& depth, std::vector<uint32_t>* order) {
   const size_t n = order->size();

@@ -1,6 +1,6 @@
 #pragma once
 // CPU Gaussian-splatting rasteriser (3DGS forward and backward, see
-// gaussian-splatting.md §2-4): EWA projection with the Jacobian clamp and a
+// docs/DESIGN.md, "Track extension"): EWA projection with the Jacobian clamp and a
 // 0.3 px² dilation, 3-sigma boxes, 16x16 tiles filled by a depth sort and a
 // counting sort, front-to-back compositing with alpha = min(0.99, o*G),
 // alpha < 1/255 skipped and pixels stopped once T would fall below 1e-4.

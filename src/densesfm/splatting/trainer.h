@@ -1,6 +1,6 @@
 #pragma once
 // Trains the Gaussians of the track-extension stage (paper §3.2, FSGS recipe
-// with the Dense-SfM schedule; gaussian-splatting.md §5-7). The SfM block is
+// with the Dense-SfM schedule of supplementary §B.1). The SfM block is
 // fixed; the trainable block starts as standard 3DGS Gaussians at the SfM
 // points (the paper leaves this open; it is what FSGS does with its SfM
 // input, so the recipe's thresholds apply unchanged).
@@ -20,10 +20,9 @@ struct GaussianTrainerOptions {
   int num_iterations = 6000;
   double resolution_scale = 0.5;    // Training images are resized by this factor ...
   // ... and further so that their longest side is at most this (0: no cap).
-  // Cost grows with pixels: Strecha's 3072x2048 at half size trained at
-  // 1.25 s per iteration; visibility still runs at full resolution. On
-  // Herz-Jesus 560 instead of 800 took 160 -> 99 ms per iteration and added
-  // 617,227 instead of 619,937 observations (docs/BENCHMARKS.md).
+  // Training cost grows with the pixels while visibility runs at full
+  // resolution anyway, so a small training size costs few added observations
+  // (docs/BENCHMARKS.md, "Track extension").
   int max_image_size = 560;
   int max_sh_degree = 1;            // 0 or 1.
   int sh_degree_interval = 500;     // Active degree += 1 every this many iterations.

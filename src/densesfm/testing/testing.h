@@ -1,5 +1,5 @@
 #pragma once
-// Helpers shared by the unit tests: repository paths, the optional shared
+// Utilities shared by the unit tests: repository paths, the optional shared
 // data sets, and scratch directories.
 
 #include <filesystem>

@@ -10,7 +10,7 @@
   const stats = data.stats || {};
   const SVG_NS = 'http://www.w3.org/2000/svg';
 
-  // ---------- small DOM helpers ----------
+  // ---------- small DOM utilities ----------
   function el(tag, attrs, parent, text) {
     const e = document.createElement(tag);
     for (const k in attrs || {}) e.setAttribute(k, attrs[k]);
