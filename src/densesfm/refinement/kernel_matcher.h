@@ -1,5 +1,5 @@
 #pragma once
-// Multi-view kernelized matching of one track (paper §3.3, Fig. 5) without a
+// Multi-view kernelized matching of one track (paper §3.3.1, Fig. 4-5) without a
 // trained decoder. For each query view a Gaussian process is conditioned on
 // the query window's features (inputs) and the encoding of their pixel
 // coordinates (targets); its posterior at every candidate reference pixel
