@@ -35,6 +35,37 @@ Eigen::Matrix4d ToMatrix4(const NpyArray& array, const std::string& source) {
   return m;
 }
 
+// The image of each camera index that has one. In the IDR/NeuS layout an
+// image's file number is its camera index (images/000003.png is world_mat_3),
+// so a folder may hold any subset of the views. A folder whose names are not
+// all camera numbers pairs its sorted images with the cameras in order, which
+// needs one image per camera.
+std::map<long long, std::filesystem::path> ImagesByCameraIndex(
+    const std::vector<std::filesystem::path>& images,
+    const std::map<long long, const NpyArray*>& world_mats, const std::filesystem::path& file,
+    const std::filesystem::path& image_dir) {
+  std::map<long long, std::filesystem::path> by_index;
+  std::string unnumbered;  // The first image that names no camera.
+  for (const std::filesystem::path& image : images) {
+    const auto index = ParseInt(image.stem().string());
+    if (!index || world_mats.count(*index) == 0 || by_index.count(*index) != 0) {
+      unnumbered = image.filename().string();
+      break;
+    }
+    by_index[*index] = image;
+  }
+  if (unnumbered.empty()) return by_index;
+  if (images.size() != world_mats.size()) {
+    ThrowError("{}: {} cameras but {} images in {}, and image '{}' names no camera "
+               "(image N.png, e.g. 000003.png, belongs to world_mat_N)",
+               file.string(), world_mats.size(), images.size(), image_dir.string(), unnumbered);
+  }
+  by_index.clear();
+  size_t k = 0;
+  for (const auto& entry : world_mats) by_index[entry.first] = images[k++];
+  return by_index;
+}
+
 }  // namespace
 
 Reconstruction ImportDtu(const std::filesystem::path& input, const GtImportOptions& options) {
@@ -71,14 +102,12 @@ Reconstruction ImportDtu(const std::filesystem::path& input, const GtImportOptio
       if (!images.empty()) break;
     }
   }
-  if (!images.empty() && images.size() != world_mats.size()) {
-    ThrowError("{}: {} cameras but {} images in {}", file.string(), world_mats.size(),
-               images.size(), image_dir.string());
-  }
+  const std::map<long long, std::filesystem::path> image_of =
+      ImagesByCameraIndex(images, world_mats, file, image_dir);
 
   std::vector<GtView> views;
-  size_t k = 0;
   for (const auto& [index, world_array] : world_mats) {
+    if (!images.empty() && image_of.count(index) == 0) continue;  // A view not in the folder.
     const std::string source = fmt::format("{}:world_mat_{}", file.string(), index);
     Eigen::Matrix4d P = ToMatrix4(*world_array, source);
     const auto scale_it = arrays.find(fmt::format("scale_mat_{}", index));
@@ -90,7 +119,7 @@ Reconstruction ImportDtu(const std::filesystem::path& input, const GtImportOptio
     view.K = CheckCalibration(view.K, source);
     std::optional<std::filesystem::path> image;
     if (!images.empty()) {
-      image = images[k];
+      image = image_of.at(index);
       view.name = image->filename().string();
     } else {
       view.name = fmt::format("{:06d}.png", index);
@@ -99,7 +128,6 @@ Reconstruction ImportDtu(const std::filesystem::path& input, const GtImportOptio
     view.width = size.width;
     view.height = size.height;
     views.push_back(std::move(view));
-    ++k;
   }
   return BuildGtReconstruction(views, options, file.string());
 }

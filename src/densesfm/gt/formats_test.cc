@@ -311,6 +311,60 @@ TEST(GtDtu, NamesByIndexWithoutImagesAndReportsErrors) {
   ExpectError([&] { ImportDtu(dir / "nothing", options); }, "no such file or directory");
 }
 
+TEST(GtDtu, ImportsTheViewsOfAFolderHoldingASubset) {
+  const auto dir = testing::MakeScratchDir();
+  std::vector<std::pair<std::string, std::string>> entries;
+  for (int i = 0; i < 12; ++i) {
+    Eigen::Matrix4d world_mat = Eigen::Matrix4d::Identity();
+    world_mat.topRows<3>() = MakeView(i).P();
+    entries.emplace_back(fmt::format("world_mat_{}.npy", i),
+                         NpyBytes(Flatten(world_mat), "(4, 4)", false));
+  }
+  WriteText(dir / "cameras.npz", ZipBytes(entries, false));
+  // Every third view; 000009 sorts before 000010 but is camera 9, not the fourth.
+  for (int i : {0, 3, 6, 9, 10}) {
+    WritePngHeader(dir / "images" / fmt::format("{:06d}.png", i), 640, 480);
+  }
+  GtImportOptions options;
+  options.dtu_use_scale_mat = false;
+  const Reconstruction rec = ImportDtu(dir, options);
+  ASSERT_EQ(rec.Images().size(), 5u);
+  for (int i : {0, 3, 6, 9, 10}) {
+    const Image* image = rec.FindImageWithName(fmt::format("{:06d}.png", i));
+    ASSERT_NE(image, nullptr) << i;
+    ExpectPose(*image, MakeView(i));
+  }
+
+  // A subset must be named by camera numbers.
+  WritePngHeader(dir / "images" / "000012.png", 640, 480);
+  ExpectError([&] { ImportDtu(dir, options); },
+              "12 cameras but 6 images in " + (dir / "images").string() +
+                  ", and image '000012.png' names no camera");
+  std::filesystem::remove(dir / "images" / "000012.png");
+  WritePngHeader(dir / "images" / "left.png", 640, 480);
+  ExpectError([&] { ImportDtu(dir, options); }, "image 'left.png' names no camera");
+}
+
+TEST(GtDtu, PairsUnnumberedImagesWithTheCamerasInOrder) {
+  const auto dir = testing::MakeScratchDir();
+  std::vector<std::pair<std::string, std::string>> entries;
+  for (int i = 0; i < 2; ++i) {
+    Eigen::Matrix4d world_mat = Eigen::Matrix4d::Identity();
+    world_mat.topRows<3>() = MakeView(i).P();
+    entries.emplace_back(fmt::format("world_mat_{}.npy", i),
+                         NpyBytes(Flatten(world_mat), "(4, 4)", false));
+  }
+  WriteText(dir / "cameras.npz", ZipBytes(entries, false));
+  WritePngHeader(dir / "image" / "a.png", 640, 480);
+  WritePngHeader(dir / "image" / "b.png", 640, 480);
+  GtImportOptions options;
+  options.dtu_use_scale_mat = false;
+  const Reconstruction rec = ImportDtu(dir, options);
+  ASSERT_EQ(rec.Images().size(), 2u);
+  ExpectPose(*rec.FindImageWithName("a.png"), MakeView(0));
+  ExpectPose(*rec.FindImageWithName("b.png"), MakeView(1));
+}
+
 // ---------------------------------------------------------------- nerf
 
 TEST(GtNerf, ConvertsOpenGLCameraToWorld) {

@@ -18,8 +18,9 @@ namespace {
 // Imports `dir` and requires it to match dir/gt-colmap within the tolerances
 // of the brief: intrinsics 1e-6 relative, centres 1e-6 of the scene extent,
 // rotations 1e-6 rad.
-Reconstruction ExpectMatchesGtColmap(const std::filesystem::path& dir, GtFormat format) {
-  const Reconstruction rec = ImportGroundTruth(format, dir, GtImportOptions());
+Reconstruction ExpectMatchesGtColmap(const std::filesystem::path& dir, GtFormat format,
+                                     const GtImportOptions& options = GtImportOptions()) {
+  const Reconstruction rec = ImportGroundTruth(format, dir, options);
   const gt_test::TextModel expected = gt_test::ReadTextModel(dir / "gt-colmap");
   EXPECT_EQ(rec.Images().size(), expected.images.size());
   EXPECT_EQ(rec.Cameras().size(), expected.cameras.size());
@@ -142,6 +143,18 @@ TEST(GtShared, PavilionProjMatrix) {
   // Decomposed intrinsics differ by < 2e-4 px between frames: one camera.
   EXPECT_EQ(rec.Cameras().size(), 1u);
   EXPECT_NE(rec.FindImageWithName("001.png"), nullptr);
+}
+
+// cameras_sphere.npz holds all 49 views of scan37, the folder every third:
+// each image imports the camera its file number names. gt-colmap keeps the
+// DTU frame (world_mat without scale_mat).
+TEST(GtShared, DtuSubsetOfTheViews) {
+  DENSESFM_REQUIRE_SHARED_DATASET(dir, "dtu-scan37-17");
+  GtImportOptions options;
+  options.dtu_use_scale_mat = false;
+  const Reconstruction rec = ExpectMatchesGtColmap(dir, GtFormat::kDtu, options);
+  EXPECT_EQ(rec.Images().size(), 17u);
+  EXPECT_NE(rec.FindImageWithName("000048.png"), nullptr);
 }
 
 }  // namespace
