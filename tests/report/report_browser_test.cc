@@ -84,7 +84,12 @@ TEST(ReportBrowser, LoadsWithoutErrorsAndDrawsTheModel) {
                {"name": "refinement", "wall_seconds": 9.0, "peak_rss_mb": 700}],
     "track_length_histogram_before_extension": {"2": 30, "3": 20, "4": 5},
     "track_length_histogram_after_extension": {"2": 10, "3": 25, "4": 30, "5": 12},
-    "reprojection_error_per_iteration": [1.2, 0.8, 0.75],
+    "reprojection_error_per_iteration": [0.15, 0.56, 0.41],
+    "reprojection_error": [
+      {"stage": "initial", "mean_px": 0.15, "observations": 9000},
+      {"stage": "extended", "mean_px": 0.56, "observations": 30000, "observations_added": 21000},
+      {"stage": "refined-1", "mean_px": 0.41, "observations": 29000,
+       "same_observations": {"count": 28900, "before_px": 0.581, "after_px": 0.407}}],
     "options": {"seed": 1}})");
   const Reconstruction model = testing::MakeReportTestModel();
   WriteReport(dir / "summary.json", model, page);
@@ -112,6 +117,10 @@ TEST(ReportBrowser, LoadsWithoutErrorsAndDrawsTheModel) {
   EXPECT_EQ(charts, 4u);
   EXPECT_NE(dom.find("Showing all " + std::to_string(model.Points3D().size()) + " points."),
             std::string::npos);
+  // The error plot names the stages and says what each changed.
+  EXPECT_NE(dom.find("Reprojection error by stage"), std::string::npos);
+  EXPECT_NE(dom.find("<td>+21,000 added</td>"), std::string::npos);
+  EXPECT_NE(dom.find("0.581 → 0.407 px on 28,900"), std::string::npos);
 
   // The screenshot: the canvas area has many colours and drawn pixels, not one colour.
   const std::string rect = Attribute(dom, "data-canvas-rect");

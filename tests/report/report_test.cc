@@ -30,6 +30,11 @@ json FullSummary() {
     "track_length_histogram_before_extension": {"3": 5, "2": 10, "10": 1},
     "track_length_histogram_after_extension": {"2": 4, "3": 8, "4": 6},
     "reprojection_error_per_iteration": [1.5, 0.9, 0.7],
+    "reprojection_error": [
+      {"stage": "initial", "mean_px": 0.2, "observations": 1000, "unknown": 1},
+      {"stage": "extended", "mean_px": 0.6, "observations": 3100, "observations_added": 2100},
+      {"stage": "refined-1", "mean_px": null, "observations": 3000,
+       "same_observations": {"count": 2990, "before_px": 0.61, "after_px": 0.42}}],
     "options": {"matcher": "roma", "seed": 7}
   })");
 }
@@ -153,6 +158,11 @@ TEST(Report, EmbedsModelAndSummaryExactly) {
   EXPECT_EQ(summary["stages"][2]["name"], "refinement");
   EXPECT_FALSE(summary["stages"][2].contains("peak_rss_mb"));
   EXPECT_EQ(summary["reprojection_error_per_iteration"], json::parse("[1.5,0.9,0.7]"));
+  EXPECT_EQ(summary["reprojection_error"], json::parse(R"([
+      {"stage": "initial", "mean_px": 0.2, "observations": 1000, "observations_added": null},
+      {"stage": "extended", "mean_px": 0.6, "observations": 3100, "observations_added": 2100},
+      {"stage": "refined-1", "mean_px": null, "observations": 3000, "observations_added": null,
+       "same_observations": {"count": 2990, "before_px": 0.61, "after_px": 0.42}}])"));
   EXPECT_EQ(summary["options"]["seed"], 7);
   EXPECT_EQ(summary["num_images"], 9);
 }
@@ -216,6 +226,9 @@ TEST(Report, RejectsBadSummaryNamingFileAndKey) {
   bad(R"({"points": "many"})", "'points'");
   bad(R"({"track_length_histogram_after_extension": {"two": 3}})", "track_length_histogram_after_extension.two");
   bad(R"({"reprojection_error_per_iteration": ["x"]})", "'reprojection_error_per_iteration'");
+  bad(R"({"reprojection_error": [{"mean_px": 1}]})", "'reprojection_error[0].stage'");
+  bad(R"({"reprojection_error": [{"stage": "a", "same_observations": {"count": "all"}}]})",
+      "'reprojection_error[0].same_observations.count'");
   // Nothing was written by the failed calls.
   EXPECT_FALSE(std::filesystem::exists(out));
   ReportOptions options;

@@ -517,6 +517,7 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
   int num_shards = 0;
   const TrackMatching sharded = ShardedTrackMatching(stage, model, loader, &num_shards);
   const double error_before = model->ComputeMeanReprojectionError();
+  const ObservationErrors errors_before = ComputeObservationErrors(*model);
   std::unique_ptr<ProgressBar> bar;
   std::mutex bar_mutex;
   const IterativeRefinementSummary s =
@@ -544,7 +545,14 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
                 {"filter_max_reproj_error_px", one.filter_max_reproj_errors[0]},
                 {"feature_seconds", s.feature_seconds},
                 {"mean_reprojection_error_before_px", error_before},
-                {"mean_reprojection_error_after_px", model->ComputeMeanReprojectionError()}};
+                {"mean_reprojection_error_after_px", model->ComputeMeanReprojectionError()},
+                {"observations", model->NumObservations()}};
+  // The stage's effect on the measurements it kept, free of what its filter
+  // removed and what re-registration added.
+  const SharedObservationErrors shared = CompareObservationErrors(errors_before, *model);
+  stats["same_observations"] = {{"count", shared.num_observations},
+                                {"before_px", shared.mean_before_px},
+                                {"after_px", shared.mean_after_px}};
   if (!reregistration.is_null()) stats["reregistration"] = std::move(reregistration);
   if (num_shards > 0) stats["track_shards"] = num_shards;
   if (!s.iterations.empty()) {
@@ -768,7 +776,7 @@ class ReconstructRun {
     });
     // Each later stage starts from the bytes of the previous stage folder.
     model_ = store_.ReadModel(kInitialStage);
-    errors_.push_back({{"stage", kInitialStage}, {"mean_px", model_.ComputeMeanReprojectionError()}});
+    errors_.push_back(StageError(kInitialStage));
     histograms_[kInitialStage] = HistogramJson(model_.TrackLengthHistogram());
   }
 
@@ -778,8 +786,10 @@ class ReconstructRun {
     });
     model_ = store_.ReadModel(kExtendedStage);
     histograms_[kExtendedStage] = HistogramJson(model_.TrackLengthHistogram());
-    errors_.push_back(
-        {{"stage", kExtendedStage}, {"mean_px", model_.ComputeMeanReprojectionError()}});
+    json error = StageError(kExtendedStage);
+    const json& stats = stages_.back().at("stats");
+    if (stats.contains("observations_added")) error["observations_added"] = stats.at("observations_added");
+    errors_.push_back(std::move(error));
   }
 
   void RefineTracks(int iteration) {
@@ -790,9 +800,9 @@ class ReconstructRun {
     });
     model_ = store_.ReadModel(name);
     const json& stats = stages_.back().at("stats");
-    json error = {{"stage", name}, {"mean_px", model_.ComputeMeanReprojectionError()}};
-    for (const char* key :
-         {"ba_initial_mean_reprojection_error_px", "ba_final_mean_reprojection_error_px"}) {
+    json error = StageError(name);
+    for (const char* key : {"ba_initial_mean_reprojection_error_px",
+                            "ba_final_mean_reprojection_error_px", "same_observations"}) {
       if (stats.contains(key)) error[key] = stats.at(key);
     }
     errors_.push_back(std::move(error));
@@ -864,6 +874,14 @@ class ReconstructRun {
       ThrowError("--stop-after '{}': not a stage of this run ({})", options_.stop_after,
                  fmt::join(names, ", "));
     }
+  }
+
+  // The model's error and size after a stage, for summary.json's
+  // reprojection_error (the report plots it by stage).
+  json StageError(const std::string& stage) const {
+    return {{"stage", stage},
+            {"mean_px", model_.ComputeMeanReprojectionError()},
+            {"observations", model_.NumObservations()}};
   }
 
   // Runs a stage unless an earlier run finished it, and records its stage.json.

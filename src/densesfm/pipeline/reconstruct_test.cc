@@ -163,7 +163,22 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
   EXPECT_GT(ext["observations_added"].get<size_t>(), 0u);
   EXPECT_GT(ext["mean_track_length_after"].get<double>(),
             ext["mean_track_length_before"].get<double>());
-  EXPECT_EQ(s["reprojection_error"].size(), 4u);
+  // Errors by stage: what each stage added, and refinement judged on the
+  // observations it kept (the report plots these).
+  const nlohmann::json& errors = s["reprojection_error"];
+  ASSERT_EQ(errors.size(), 4u);
+  EXPECT_EQ(errors[1]["stage"], "extended");
+  EXPECT_EQ(errors[1]["observations_added"], ext["observations_added"]);
+  EXPECT_EQ(errors[1]["observations"].get<size_t>(),
+            errors[0]["observations"].get<size_t>() + ext["observations_added"].get<size_t>());
+  for (size_t i : {2, 3}) {
+    const nlohmann::json& same = errors[i]["same_observations"];
+    EXPECT_GT(same["count"].get<size_t>(), 0u) << i;
+    EXPECT_LE(same["count"].get<size_t>(), errors[i]["observations"].get<size_t>()) << i;
+    EXPECT_LE(same["count"].get<size_t>(), errors[i - 1]["observations"].get<size_t>()) << i;
+    EXPECT_GT(same["before_px"].get<double>(), 0.0) << i;
+  }
+  EXPECT_EQ(errors[3]["observations"].get<size_t>(), model.NumObservations());
   EXPECT_EQ(s["model"]["points"].get<size_t>(), model.Points3D().size());
   EXPECT_EQ(s["options"]["gaussians"]["num_iterations"], 40);
   EXPECT_EQ(s["input"]["images"], 5);

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <fmt/format.h>
 
@@ -89,6 +90,43 @@ LoopStatistics ComputeLoopStatistics(const Reconstruction& reconstruction) {
   stats.num_observations = reconstruction.NumObservations();
   stats.mean_reprojection_error = reconstruction.ComputeMeanReprojectionError();
   return stats;
+}
+
+ObservationErrors ComputeObservationErrors(const Reconstruction& reconstruction) {
+  ObservationErrors errors;
+  for (const auto& [id, image] : reconstruction.Images()) {
+    errors[id].assign(image.points2D.size(), std::numeric_limits<float>::quiet_NaN());
+  }
+  for (const auto& [id, point] : reconstruction.Points3D()) {
+    for (const TrackElement& element : point.track) {
+      errors[element.image_id][element.point2D_idx] =
+          static_cast<float>(reconstruction.ReprojectionError(point, element));
+    }
+  }
+  return errors;
+}
+
+SharedObservationErrors CompareObservationErrors(const ObservationErrors& before,
+                                                 const Reconstruction& after) {
+  SharedObservationErrors result;
+  double sum_before = 0.0, sum_after = 0.0;
+  for (const auto& [id, point] : after.Points3D()) {
+    for (const TrackElement& element : point.track) {
+      const auto it = before.find(element.image_id);
+      if (it == before.end() || element.point2D_idx >= it->second.size()) continue;
+      const double error_before = it->second[element.point2D_idx];
+      const double error_after = after.ReprojectionError(point, element);
+      if (!std::isfinite(error_before) || !std::isfinite(error_after)) continue;
+      sum_before += error_before;
+      sum_after += error_after;
+      ++result.num_observations;
+    }
+  }
+  if (result.num_observations > 0) {
+    result.mean_before_px = sum_before / static_cast<double>(result.num_observations);
+    result.mean_after_px = sum_after / static_cast<double>(result.num_observations);
+  }
+  return result;
 }
 
 std::string LoopStatistics::Report() const {

@@ -14,6 +14,7 @@
 
 #include <functional>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "densesfm/ba/bundle_adjustment.h"
@@ -75,6 +76,23 @@ struct LoopStatistics {
   std::string Report() const;
 };
 LoopStatistics ComputeLoopStatistics(const Reconstruction& reconstruction);
+
+// Per image, the reprojection error of each 2-D point in pixels (NaN where it
+// observes no 3-D point): a model's errors, kept to compare a later model with.
+using ObservationErrors = std::unordered_map<image_t, std::vector<float>>;
+ObservationErrors ComputeObservationErrors(const Reconstruction& reconstruction);
+
+// Mean reprojection error, before and after, of the observations (image and
+// 2-D point index) that both models hold with a finite error. Observations a
+// filter removed or a later step added do not enter, so the two means say
+// what refinement did to the same measurements.
+struct SharedObservationErrors {
+  size_t num_observations = 0;
+  double mean_before_px = 0.0;
+  double mean_after_px = 0.0;
+};
+SharedObservationErrors CompareObservationErrors(const ObservationErrors& before,
+                                                 const Reconstruction& after);
 
 struct IterationSummary {
   TrackRefinementStats refinement;

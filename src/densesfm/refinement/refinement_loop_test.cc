@@ -93,6 +93,36 @@ TEST(RefinementLoop, RefineThenBundleAdjustBeatsBundleAdjustmentAlone) {
   EXPECT_GT(refined.Points3D().size(), 100u);
 }
 
+TEST(RefinementLoop, ComparesErrorsOnTheObservationsBothModelsHold) {
+  const SyntheticScene scene = GenerateSyntheticScene(refinement_test::SceneOptions());
+  const Reconstruction gt = refinement_test::MakeGtTracks(scene, 40, 3, 6, 21);
+  Reconstruction noisy = gt;
+  refinement_test::PerturbKeypoints(1.0, 22, &noisy);
+  const ObservationErrors before = ComputeObservationErrors(noisy);
+
+  // "After": the exact keypoints, without one point (as a filter would).
+  Reconstruction after = gt;
+  const point3D_t removed = after.Points3D().begin()->first;
+  after.DeletePoint3D(removed);
+  const SharedObservationErrors shared = CompareObservationErrors(before, after);
+  EXPECT_EQ(shared.num_observations, after.NumObservations());
+  double sum = 0.0;
+  size_t count = 0;
+  for (const auto& [id, point] : noisy.Points3D()) {
+    if (id == removed) continue;
+    for (const TrackElement& element : point.track) {
+      sum += noisy.ReprojectionError(point, element);
+      ++count;
+    }
+  }
+  EXPECT_NEAR(shared.mean_before_px, sum / static_cast<double>(count), 1e-5);
+  EXPECT_GT(shared.mean_before_px, 0.3);
+  EXPECT_NEAR(shared.mean_after_px, after.ComputeMeanReprojectionError(), 1e-12);
+  EXPECT_LT(shared.mean_after_px, 0.1 * shared.mean_before_px);
+  // Observations the earlier model did not hold do not enter.
+  EXPECT_EQ(CompareObservationErrors(ObservationErrors(), after).num_observations, 0u);
+}
+
 TEST(RefinementLoop, PhotometricPolishAloneRefinesAndReports) {
   const SyntheticScene scene = GenerateSyntheticScene(refinement_test::SceneOptions(5));
   const std::vector<cv::Mat> images = refinement_test::ImagesById(scene);

@@ -89,6 +89,7 @@ class SummaryReader {
       }
       out["reprojection_error_per_iteration"] = *v;
     }
+    if (const json* v = Find("reprojection_error")) out["reprojection_error"] = StageErrors(*v);
     if (const json* v = Find("options")) {
       if (!v->is_object()) Fail("options", "an object");
       out["options"] = *v;
@@ -129,6 +130,41 @@ class SummaryReader {
       out.push_back(std::move(stage));
     }
     return out;
+  }
+
+  // Per stage: its name, the model's mean error and observations, the
+  // observations the stage added, and the error of the observations it kept
+  // before and after the stage.
+  json StageErrors(const json& entries) const {
+    if (!entries.is_array()) Fail("reprojection_error", "an array of objects");
+    json out = json::array();
+    for (size_t i = 0; i < entries.size(); ++i) {
+      const json& e = entries[i];
+      const std::string key = "reprojection_error[" + std::to_string(i) + "]";
+      if (!e.is_object()) Fail(key, "an object");
+      json entry = json::object();
+      if (!e.contains("stage") || !e["stage"].is_string()) Fail(key + ".stage", "a string");
+      entry["stage"] = e["stage"];
+      for (const char* field : {"mean_px", "observations", "observations_added"}) {
+        entry[field] = OptionalNumber(e, field, key);
+      }
+      if (e.contains("same_observations") && !e["same_observations"].is_null()) {
+        const json& same = e["same_observations"];
+        const std::string same_key = key + ".same_observations";
+        if (!same.is_object()) Fail(same_key, "an object");
+        entry["same_observations"] = {{"count", OptionalNumber(same, "count", same_key)},
+                                      {"before_px", OptionalNumber(same, "before_px", same_key)},
+                                      {"after_px", OptionalNumber(same, "after_px", same_key)}};
+      }
+      out.push_back(std::move(entry));
+    }
+    return out;
+  }
+  // object[field] if it is a number, null if absent (or null: a non-finite value).
+  json OptionalNumber(const json& object, const char* field, const std::string& key) const {
+    if (!object.contains(field) || object[field].is_null()) return nullptr;
+    if (!object[field].is_number()) Fail(key + "." + field, "a number");
+    return object[field];
   }
 
   // {"2": 10, "3": 4} -> [[2, 10], [3, 4]] sorted by length.

@@ -399,12 +399,55 @@
         tooltip: (i) => 'length ' + categories[i] });
     }
   }
+  // Reprojection error by stage. Extension adds observations at the points'
+  // projections, so the model's mean error rises there; a refinement stage is
+  // judged by the error of the observations it kept, before and after it.
   {
-    const p = panel('Reprojection error per iteration');
-    const values = Array.isArray(summary.reprojection_error_per_iteration)
+    const p = panel('Reprojection error by stage');
+    const byStage = Array.isArray(summary.reprojection_error) ? summary.reprojection_error : [];
+    const perStage = Array.isArray(summary.reprojection_error_per_iteration)
       ? summary.reprojection_error_per_iteration.map((v) => (isNum(v) ? v : null)) : [];
-    if (!values.some(isNum)) empty(p, 'Not in summary.json.');
-    else lineChart(p, { values, x0: 0, xlabel: 'iteration', ylabel: 'mean error (px)', color: '#e0772f' });
+    if (byStage.some((e) => isNum(e.mean_px))) {
+      stageErrors(p, byStage);
+    } else if (perStage.some(isNum)) {
+      lineChart(p, { values: perStage, x0: 1, xlabel: 'stage', ylabel: 'mean error (px)', color: '#e0772f' });
+    } else {
+      empty(p, 'Not in summary.json.');
+    }
+  }
+  function stageErrors(p, entries) {
+    const same = (e) => (e.same_observations && isNum(e.same_observations.count) ? e.same_observations : null);
+    const series = [{ name: 'all observations of the model', color: '#e0772f',
+      values: entries.map((e) => e.mean_px) }];
+    if (entries.some(same)) {
+      series.unshift({ name: 'kept observations, before the stage', color: '#c9c2b8',
+        values: entries.map((e) => (same(e) ? same(e).before_px : null)) });
+      series.push({ name: 'kept observations, after the stage', color: '#2f6fdf',
+        values: entries.map((e) => (same(e) ? same(e).after_px : null)) });
+    }
+    barChart(p, { categories: entries.map((e) => e.stage), series, xlabel: 'stage', ylabel: 'mean error (px)',
+      tooltip: (i) => entries[i].stage });
+    const table = el('table', { class: 'stages' }, p);
+    const head = el('tr', {}, el('thead', {}, table));
+    for (const h of ['stage', 'observations', 'change', 'mean error', 'kept observations: before → after']) {
+      el('th', {}, head, h);
+    }
+    const body = el('tbody', {}, table);
+    entries.forEach((e, i) => {
+      const row = el('tr', {}, body);
+      el('td', {}, row, e.stage);
+      el('td', {}, row, fmt(e.observations));
+      let change = '';
+      if (isNum(e.observations_added)) change = '+' + fmt(e.observations_added) + ' added';
+      else if (i > 0 && isNum(e.observations) && isNum(entries[i - 1].observations)) {
+        const d = e.observations - entries[i - 1].observations;
+        change = (d >= 0 ? '+' : '−') + fmt(Math.abs(d));
+      }
+      el('td', {}, row, change);
+      el('td', {}, row, isNum(e.mean_px) ? fmt(e.mean_px, 3) + ' px' : '–');
+      const s = same(e);
+      el('td', {}, row, s ? fmt(s.before_px, 3) + ' → ' + fmt(s.after_px, 3) + ' px on ' + fmt(s.count) : '');
+    });
   }
   {
     const p = panel('Stage timings');
