@@ -33,7 +33,7 @@ double Median(std::vector<double> v) {
 }
 
 // The texture-poor orbit pair of synthetic_accuracy_test (4 % contrast):
-// with the old features it failed with 14 SIFT matches.
+// without the weak-texture fallback it fails with 14 SIFT matches.
 SyntheticScene TexturePoorScene() {
   SyntheticSceneOptions o = test::TwoSyntheticViews();
   o.orbit_arc_degrees = 20;
@@ -47,7 +47,7 @@ TEST(SparseGeometry, WeaklyTexturedPairRecoversTheCorrectF) {
   const SyntheticView& vb = scene.views()[1];
 
   MatchingOptions before;
-  before.sift_min_keypoints = 0;  // No weak-texture fallback: the old behaviour.
+  before.sift_min_keypoints = 0;  // No weak-texture fallback.
   const SiftFeatures fa0 = ExtractSiftFeatures(va.image, before);
   const SiftFeatures fb0 = ExtractSiftFeatures(vb.image, before);
   EXPECT_FALSE(EstimateTwoViewGeometry(fa0, fb0, before).ok());

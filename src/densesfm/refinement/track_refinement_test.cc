@@ -81,7 +81,7 @@ struct MatcherSetting {
   int stride;
   int fine_window;
 };
-// The single-stage full-resolution GP (the earlier default), the coarse stage
+// The single-stage full-resolution GP, the coarse stage
 // alone, and coarse-to-fine (the default).
 constexpr MatcherSetting kSettings[] = {
     {"stride 1", 1, 0}, {"stride 2", 2, 0}, {"stride 2 + fine 7", 2, 7}};

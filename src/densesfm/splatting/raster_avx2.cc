@@ -82,7 +82,7 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
   const __m256 min_T = _mm256_set1_ps(static_cast<float>(kMinTransmittance));
   for (int k = 0; k < count && active > 0; ++k) {
     // Splats are visited in depth order, i.e. scattered in memory: without
-    // the prefetch a fifth of the time went to this load.
+    // the prefetch a fifth of the time goes to this load.
     if (k + kPrefetchDistance < count) Prefetch(splats + ids[k + kPrefetchDistance]);
     const Splat<float>& s = splats[ids[k]];
     int ya = std::max(s.y0, tile.y0), yb = std::min(s.y1, tile.y0 + tile.h - 1);
