@@ -1,5 +1,5 @@
-// The sparse rescue's calibration runs (docs/BENCHMARKS.md, "The rescue's
-// photometric check"): rescues the images of IMAGES that MODEL lacks, after
+// The sparse rescue's calibration runs (docs/BENCHMARKS.md, "Initial
+// SfM"): rescues the images of IMAGES that MODEL lacks, after
 // deleting the named images from it, and prints the rescue report. A huge
 // MIN_INLIERS and a MIN_CORRELATION/MIN_CONTRAST of -2 send every pose through
 // the photometric check and accept it, so the report shows each score.

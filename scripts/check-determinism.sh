@@ -7,7 +7,7 @@
 #    --threads 1 and once with --threads 2; every output file (sparse/*.bin,
 #    sparse-txt/, points.ply, gaussians.ply, stages/) must be byte-identical; the
 #    differing ones are listed. summary.json, stages/*/stage.json, logs and
-#    report.html hold timings and are not compared. README.md ("Determinism") says
+#    report.html hold timings and are not compared. docs/RELIABILITY.md ("Determinism") says
 #    what differs with 2 threads and why.
 set -euo pipefail
 prog="$(realpath "$1")"

@@ -25,7 +25,7 @@ expect_error() {
 # (Seed 2 is a case where COLMAP's two-view initialisation, which refines the
 # focal length from one pair, collapses it to half in about a third of the
 # multi-threaded runs with the sub-pixel matches; seeds 3 and 4 map alike in
-# every run. docs/BENCHMARKS.md, "Sub-pixel matches".)
+# every run.)
 "$prog" --log-level warn match --images "$tmp/scene/images" --output "$tmp/matches" --threads 2 \
   >"$tmp/match.log"
 
