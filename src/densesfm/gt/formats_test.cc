@@ -311,16 +311,21 @@ TEST(GtDtu, NamesByIndexWithoutImagesAndReportsErrors) {
   ExpectError([&] { ImportDtu(dir / "nothing", options); }, "no such file or directory");
 }
 
-TEST(GtDtu, ImportsTheViewsOfAFolderHoldingASubset) {
-  const auto dir = testing::MakeScratchDir();
+// cameras.npz holding world_mat_i = P of MakeView(i) for i < num_views.
+void WriteDtuCameras(const std::filesystem::path& file, int num_views) {
   std::vector<std::pair<std::string, std::string>> entries;
-  for (int i = 0; i < 12; ++i) {
+  for (int i = 0; i < num_views; ++i) {
     Eigen::Matrix4d world_mat = Eigen::Matrix4d::Identity();
     world_mat.topRows<3>() = MakeView(i).P();
     entries.emplace_back(fmt::format("world_mat_{}.npy", i),
                          NpyBytes(Flatten(world_mat), "(4, 4)", false));
   }
-  WriteText(dir / "cameras.npz", ZipBytes(entries, false));
+  WriteText(file, ZipBytes(entries, false));
+}
+
+TEST(GtDtu, ImportsTheViewsOfAFolderHoldingASubset) {
+  const auto dir = testing::MakeScratchDir();
+  WriteDtuCameras(dir / "cameras.npz", 12);
   // Every third view; 000009 sorts before 000010 but is camera 9, not the fourth.
   for (int i : {0, 3, 6, 9, 10}) {
     WritePngHeader(dir / "images" / fmt::format("{:06d}.png", i), 640, 480);
@@ -347,14 +352,7 @@ TEST(GtDtu, ImportsTheViewsOfAFolderHoldingASubset) {
 
 TEST(GtDtu, PairsUnnumberedImagesWithTheCamerasInOrder) {
   const auto dir = testing::MakeScratchDir();
-  std::vector<std::pair<std::string, std::string>> entries;
-  for (int i = 0; i < 2; ++i) {
-    Eigen::Matrix4d world_mat = Eigen::Matrix4d::Identity();
-    world_mat.topRows<3>() = MakeView(i).P();
-    entries.emplace_back(fmt::format("world_mat_{}.npy", i),
-                         NpyBytes(Flatten(world_mat), "(4, 4)", false));
-  }
-  WriteText(dir / "cameras.npz", ZipBytes(entries, false));
+  WriteDtuCameras(dir / "cameras.npz", 2);
   WritePngHeader(dir / "image" / "a.png", 640, 480);
   WritePngHeader(dir / "image" / "b.png", 640, 480);
   GtImportOptions options;
