@@ -107,13 +107,21 @@ class SummaryReader {
     ThrowError("{}: key '{}' must be {}", name_, key, expected);
   }
 
-  json Stages(const json& stages) const {
-    if (!stages.is_array()) Fail("stages", "an array of objects");
+  // entry(object, its key, its index) for each object of the array at `key`.
+  template <typename Entry>
+  json EachObject(const char* key, const json& array, const Entry& entry) const {
+    if (!array.is_array()) Fail(key, "an array of objects");
     json out = json::array();
-    for (size_t i = 0; i < stages.size(); ++i) {
-      const json& s = stages[i];
-      const std::string key = "stages[" + std::to_string(i) + "]";
-      if (!s.is_object()) Fail(key, "an object");
+    for (size_t i = 0; i < array.size(); ++i) {
+      const std::string item_key = std::string(key) + "[" + std::to_string(i) + "]";
+      if (!array[i].is_object()) Fail(item_key, "an object");
+      out.push_back(entry(array[i], item_key, i));
+    }
+    return out;
+  }
+
+  json Stages(const json& stages) const {
+    return EachObject("stages", stages, [this](const json& s, const std::string& key, size_t i) {
       json stage = json::object();
       if (s.contains("name") && !s["name"].is_null()) {
         if (!s["name"].is_string()) Fail(key + ".name", "a string");
@@ -127,21 +135,16 @@ class SummaryReader {
           stage[field] = s[field];
         }
       }
-      out.push_back(std::move(stage));
-    }
-    return out;
+      return stage;
+    });
   }
 
   // Per stage: its name, the model's mean error and observations, the
   // observations the stage added, and the error of the observations it kept
   // before and after the stage.
   json StageErrors(const json& entries) const {
-    if (!entries.is_array()) Fail("reprojection_error", "an array of objects");
-    json out = json::array();
-    for (size_t i = 0; i < entries.size(); ++i) {
-      const json& e = entries[i];
-      const std::string key = "reprojection_error[" + std::to_string(i) + "]";
-      if (!e.is_object()) Fail(key, "an object");
+    return EachObject("reprojection_error", entries,
+                      [this](const json& e, const std::string& key, size_t) {
       json entry = json::object();
       if (!e.contains("stage") || !e["stage"].is_string()) Fail(key + ".stage", "a string");
       entry["stage"] = e["stage"];
@@ -156,10 +159,10 @@ class SummaryReader {
                                       {"before_px", OptionalNumber(same, "before_px", same_key)},
                                       {"after_px", OptionalNumber(same, "after_px", same_key)}};
       }
-      out.push_back(std::move(entry));
-    }
-    return out;
+      return entry;
+    });
   }
+
   // object[field] if it is a number, null if absent (or null: a non-finite value).
   json OptionalNumber(const json& object, const char* field, const std::string& key) const {
     if (!object.contains(field) || object[field].is_null()) return nullptr;
