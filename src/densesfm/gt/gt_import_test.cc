@@ -147,11 +147,13 @@ TEST(GtShared, PavilionProjMatrix) {
 
 // cameras_sphere.npz holds all 49 views of scan37, the folder every third:
 // each image imports the camera its file number names. gt-colmap keeps the
-// DTU frame (world_mat without scale_mat).
+// DTU frame (world_mat without scale_mat) and shares one camera, the mean of
+// the views' decomposed intrinsics, which differ by up to 0.0024 px.
 TEST(GtShared, DtuSubsetOfTheViews) {
   DENSESFM_REQUIRE_SHARED_DATASET(dir, "dtu-scan37-17");
   GtImportOptions options;
   options.dtu_use_scale_mat = false;
+  options.camera_share_tolerance_px = 3e-3;
   const Reconstruction rec = ExpectMatchesGtColmap(dir, GtFormat::kDtu, options);
   EXPECT_EQ(rec.Images().size(), 17u);
   EXPECT_NE(rec.FindImageWithName("000048.png"), nullptr);
