@@ -788,7 +788,9 @@ class ReconstructRun {
     histograms_[kExtendedStage] = HistogramJson(model_.TrackLengthHistogram());
     json error = StageError(kExtendedStage);
     const json& stats = stages_.back().at("stats");
-    if (stats.contains("observations_added")) error["observations_added"] = stats.at("observations_added");
+    if (stats.contains("observations_added")) {
+      error["observations_added"] = stats.at("observations_added");
+    }
     errors_.push_back(std::move(error));
   }
 
