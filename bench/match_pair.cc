@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <memory>
 #include <fstream>
@@ -96,6 +97,9 @@ int main(int argc, char** argv) {
   const std::string dir = argv[1], gt_dir = argv[2];
   densesfm::MatchingOptions options;
   options.num_threads = std::stoi(argv[3]);
+  // Option overrides for experiments: MATCH_REFIT_MAX_INLIERS, MATCH_COARSE_SEED (0/1).
+  if (const char* v = std::getenv("MATCH_REFIT_MAX_INLIERS")) options.dense_refit_max_inliers = std::atoi(v);
+  if (const char* v = std::getenv("MATCH_COARSE_SEED")) options.coarse_seed = std::atoi(v) != 0;
   std::vector<std::pair<std::string, std::string>> pairs;
   if (std::string(argv[4]) == "--consecutive") {
     const auto names = densesfm::ListImages(dir);
@@ -138,6 +142,7 @@ int main(int argc, char** argv) {
       coverage = static_cast<double>(cv::countNonZero(warp.cert_ab >= matcher.SampleThreshold())) /
                  warp.cert_ab.total();
     }
+    const int sift_inliers = densesfm::EstimateTwoViewGeometry(*fa, *fb, options).num_inliers;
     // SIFT + ratio test baseline, in original pixels.
     const auto sift = densesfm::MatchSiftFeatures(*fa, *fb, 0.8);
     const double sa = static_cast<double>(a.OriginalSize().width) / ma.cols;
@@ -159,10 +164,10 @@ int main(int argc, char** argv) {
       precision = matches.empty() ? 0 : static_cast<double>(good) / matches.size();
       sift_precision = sift.empty() ? 0 : static_cast<double>(sift_good) / sift.size();
     }
-    std::printf("%s %s: %s, %zu verified (%.1f%% < 1.5 px), SIFT+ratio %zu (%.1f%%), "
+    std::printf("%s %s: %s, %zu verified (%.1f%% < 1.5 px), %d SIFT F inliers, SIFT+ratio %zu (%.1f%%), "
                 "coverage %.1f%%, %.2f CPU s, %.2f wall s (%d threads, grid %dx%d)\n",
                 name_a.c_str(), name_b.c_str(), warp.ok() ? "ok" : warp.failure.c_str(),
-                matches.size(), 100 * precision, sift.size(), 100 * sift_precision,
+                matches.size(), 100 * precision, sift_inliers, sift.size(), 100 * sift_precision,
                 100 * coverage, cpu, wall, options.num_threads, warp.grid_a.width,
                 warp.grid_a.height);
     std::fflush(stdout);

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include <Eigen/Dense>
+#include <fmt/format.h>
 #if defined(__x86_64__) || defined(__i386__)
 #include <immintrin.h>
 #define DENSESFM_EPIPM_X86 1
@@ -1025,6 +1026,14 @@ void ScaleWarp(const cv::Mat& warp, double sx, double sy, cv::Mat* out) {
   }
 }
 
+// Every cell of both directions invalid, at the result's grid sizes.
+void ClearWarp(DenseWarp* result) {
+  result->warp_ab = cv::Mat(result->grid_a, CV_32FC2, cv::Scalar(kNaN, kNaN));
+  result->warp_ba = cv::Mat(result->grid_b, CV_32FC2, cv::Scalar(kNaN, kNaN));
+  result->cert_ab = cv::Mat::zeros(result->grid_a, CV_32F);
+  result->cert_ba = cv::Mat::zeros(result->grid_b, CV_32F);
+}
+
 // An empty (all invalid) warp of the pair at the dense grids of its
 // matching-resolution images ma, mb.
 DenseWarp EmptyWarp(const MatchImage& a, const MatchImage& b, const cv::Mat& ma,
@@ -1036,10 +1045,7 @@ DenseWarp EmptyWarp(const MatchImage& a, const MatchImage& b, const cv::Mat& ma,
   result.grid_b = cv::Size(mb.cols / 2, mb.rows / 2);
   result.match_pixel_a = static_cast<double>(result.original_a.width) / ma.cols;
   result.match_pixel_b = static_cast<double>(result.original_b.width) / mb.cols;
-  result.warp_ab = cv::Mat(result.grid_a, CV_32FC2, cv::Scalar(kNaN, kNaN));
-  result.warp_ba = cv::Mat(result.grid_b, CV_32FC2, cv::Scalar(kNaN, kNaN));
-  result.cert_ab = cv::Mat::zeros(result.grid_a, CV_32F);
-  result.cert_ba = cv::Mat::zeros(result.grid_b, CV_32F);
+  ClearWarp(&result);
   return result;
 }
 
@@ -1057,9 +1063,11 @@ cv::Mat ResizeForMatching(const cv::Mat& image, int max_size) {
   return resized;
 }
 
-EpiPMMatcher::EpiPMMatcher(MatchingOptions options, std::shared_ptr<FeatureCache> cache)
+EpiPMMatcher::EpiPMMatcher(MatchingOptions options, std::shared_ptr<FeatureCache> cache,
+                           std::shared_ptr<GridFeatureCache> grid_cache)
     : options_(std::move(options)),
       cache_(cache ? std::move(cache) : std::make_shared<FeatureCache>()),
+      grid_cache_(grid_cache ? std::move(grid_cache) : std::make_shared<GridFeatureCache>()),
       num_threads_(ResolveThreadCount(options_.num_threads)) {
   options_.Check();
 }
@@ -1079,10 +1087,72 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
   spdlog::debug("EpiPM {} - {}: {} SIFT matches, {} inliers{} ({:.2f} s)", a.name, b.name,
                 geometry.num_matches, geometry.inliers_a.size(),
                 geometry.homography_mode ? ", homography mode" : "", since());
-  if (!geometry.ok()) {
+  if (geometry.ok()) {
+    result.failure = DenseStage(geometry, ma, mb, &result);
+    // A few clustered inliers leave F loose away from them; the dense
+    // matches pin it down everywhere.
+    if (result.ok() && geometry.num_inliers < options_.dense_refit_max_inliers) {
+      RefitAndRematch(ma, mb, &result);
+    }
+    return result;
+  }
+  if (!options_.coarse_seed) {
     result.failure = geometry.failure;
     return result;
   }
+  // SIFT cannot seed the pair: coarse dense correlation gives a first F, the
+  // dense stage on it gives many accurate matches, and F from those seeds the
+  // final dense stage.
+  const auto ga = grid_cache_->Get(a.name, ma, options_);
+  const auto gb = grid_cache_->Get(b.name, mb, options_);
+  const TwoViewGeometry coarse = EstimateCoarseGeometry(*ga, *gb, options_);
+  spdlog::debug("EpiPM {} - {}: coarse seed {} matches, {} inliers ({:.2f} s)", a.name, b.name,
+                coarse.num_matches, coarse.inliers_a.size(), since());
+  if (!coarse.ok()) {
+    result.failure = fmt::format("{}; coarse seed: {}", geometry.failure,
+                                 coarse.failure.substr(coarse.failure.find(':') + 2));
+    return result;
+  }
+  result.failure = DenseStage(coarse, ma, mb, &result);
+  if (result.ok()) RefitAndRematch(ma, mb, &result);
+  spdlog::debug("EpiPM {} - {}: coarse-seeded dense stage done ({:.2f} s)", a.name, b.name,
+                since());
+  return result;
+}
+
+void EpiPMMatcher::RefitAndRematch(const cv::Mat& ma, const cv::Mat& mb, DenseWarp* result) const {
+  const TwoViewGeometry refit = GeometryFromWarp(*result, ma.size(), mb.size());
+  ClearWarp(result);
+  if (!refit.ok()) {
+    result->failure = fmt::format("pair failed: the dense matches give no F ({})",
+                                  refit.failure.substr(refit.failure.find(':') + 2));
+    return;
+  }
+  result->failure = DenseStage(refit, ma, mb, result);
+}
+
+TwoViewGeometry EpiPMMatcher::GeometryFromWarp(const DenseWarp& warp, cv::Size size_a,
+                                               cv::Size size_b) const {
+  // Certain cells of A and their targets, at most ~4000 on a regular subgrid,
+  // in matching pixels.
+  const int certain = cv::countNonZero(warp.cert_ab >= SampleThreshold());
+  const int step = std::max(1, static_cast<int>(std::sqrt(certain / 4000.0)));
+  std::vector<Eigen::Vector2f> xa, xb;
+  for (int y = 0; y < warp.grid_a.height; y += step) {
+    for (int x = 0; x < warp.grid_a.width; x += step) {
+      if (warp.cert_ab.at<float>(y, x) < SampleThreshold()) continue;
+      const cv::Vec2f p = warp.warp_ab.at<cv::Vec2f>(y, x);
+      const cv::Point2d q = warp.GridToOriginalA(x, y);
+      xa.emplace_back(q.x / warp.match_pixel_a, q.y / warp.match_pixel_a);
+      xb.emplace_back(p[0] / warp.match_pixel_b, p[1] / warp.match_pixel_b);
+    }
+  }
+  return VerifyCorrespondences(xa, xb, size_a, size_b, options_.ransac_threshold_px, options_);
+}
+
+std::string EpiPMMatcher::DenseStage(const TwoViewGeometry& geometry, const cv::Mat& ma,
+                                     const cv::Mat& mb, DenseWarp* out) const {
+  DenseWarp& result = *out;
   // Dense px = matching px / 2 exactly (even matching sizes).
   const Eigen::DiagonalMatrix<double, 3> S(0.5, 0.5, 1.0);
   const Eigen::Matrix3d F = S.inverse() * geometry.F * S.inverse();
@@ -1097,8 +1167,7 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
   if (!BuildModel(F, H, geometry.homography_mode, ia, ib, &model_ab, &reason) ||
       !BuildModel(F.transpose(), H.inverse(), geometry.homography_mode, ib, ia, &model_ba,
                   &reason)) {
-    result.failure = reason;
-    return result;
+    return reason;
   }
 
   cv::Mat ga, gb;
@@ -1121,7 +1190,6 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
   ba.Outputs(&warp[1], &zncc[1], &jacobian[1]);
   const DirectionSolver* solver[2] = {&ab, &ba};
 
-  spdlog::debug("EpiPM {} - {}: dense stage done ({:.2f} s)", a.name, b.name, since());
   // Two-way check at 3 matching px = 1.5 dense px, SNR gate, calibrated
   // logistic certainty (docs/DESIGN.md, "Matching"), speckle filter.
   const float check_dense = static_cast<float>(options_.mutual_check_px * 0.5);
@@ -1142,7 +1210,7 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
               static_cast<double>(original[d].height) / grid_target[d].height, warp_out[d]);
     cert.copyTo(*cert_out[d]);
   }
-  return result;
+  return "";
 }
 
 }  // namespace densesfm

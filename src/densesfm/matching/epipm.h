@@ -6,6 +6,9 @@
 
 #include <memory>
 
+#include <string>
+
+#include "densesfm/matching/coarse_matcher.h"
 #include "densesfm/matching/dense_matcher.h"
 #include "densesfm/matching/matching_options.h"
 #include "densesfm/matching/sparse_geometry.h"
@@ -19,8 +22,10 @@ cv::Mat ResizeForMatching(const cv::Mat& image, int max_size);
 
 class EpiPMMatcher : public DenseMatcher {
  public:
-  // cache may be shared between matchers so SIFT runs once per image.
-  explicit EpiPMMatcher(MatchingOptions options, std::shared_ptr<FeatureCache> cache = nullptr);
+  // The caches may be shared between matchers so features are extracted once
+  // per image.
+  explicit EpiPMMatcher(MatchingOptions options, std::shared_ptr<FeatureCache> cache = nullptr,
+                        std::shared_ptr<GridFeatureCache> grid_cache = nullptr);
 
   DenseWarp Match(const MatchImage& a, const MatchImage& b) override;
   float SampleThreshold() const override { return 0.5f; }
@@ -31,8 +36,19 @@ class EpiPMMatcher : public DenseMatcher {
   void set_simd(bool simd) { simd_ = simd; }
 
  private:
+  // The plane-parameterised search of both directions seeded by `geometry`
+  // (matching px), the two-way check and certainty; "" or the failure.
+  std::string DenseStage(const TwoViewGeometry& geometry, const cv::Mat& ma, const cv::Mat& mb,
+                         DenseWarp* result) const;
+  // F again from the dense stage's certain matches, then the dense stage
+  // seeded by it; a result whose matches give no F fails.
+  void RefitAndRematch(const cv::Mat& ma, const cv::Mat& mb, DenseWarp* result) const;
+  // F from the certain cells of a dense result, at ransac_threshold_px.
+  TwoViewGeometry GeometryFromWarp(const DenseWarp& warp, cv::Size size_a, cv::Size size_b) const;
+
   MatchingOptions options_;
   std::shared_ptr<FeatureCache> cache_;
+  std::shared_ptr<GridFeatureCache> grid_cache_;
   int num_threads_;
   bool simd_ = true;
 };

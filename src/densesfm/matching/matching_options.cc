@@ -44,6 +44,13 @@ void MatchingOptions::Check() const {
   DENSESFM_CHECK_OPTION("matching", min_inlier_ratio >= 0.0 && min_inlier_ratio < 1.0);
   DENSESFM_CHECK_OPTION("matching", min_inlier_hull_share >= 0.0 && min_inlier_hull_share < 1.0);
   DENSESFM_CHECK_OPTION("matching", homography_inlier_share > 0.0);
+  DENSESFM_CHECK_OPTION("matching", coarse_grid_stride >= 2);
+  DENSESFM_CHECK_OPTION("matching", coarse_descriptor_size > 0.0);
+  DENSESFM_CHECK_OPTION("matching", coarse_rotations >= 1 && coarse_rotations <= 36);
+  DENSESFM_CHECK_OPTION("matching", coarse_ratio > 0.0 && coarse_ratio <= 1.0);
+  DENSESFM_CHECK_OPTION("matching", coarse_ransac_threshold_px > 0.0);
+  DENSESFM_CHECK_OPTION("matching", coarse_min_texture >= 0.0);
+  DENSESFM_CHECK_OPTION("matching", dense_refit_max_inliers >= 0);
   DENSESFM_CHECK_OPTION("matching", exhaustive_max_images >= 2);
   DENSESFM_CHECK_OPTION("matching", pair_top_k >= 1);
 }

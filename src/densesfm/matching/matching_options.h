@@ -62,6 +62,28 @@ struct MatchingOptions {
   // Homography mode when H explains more than this share of the F inliers.
   double homography_inlier_share = 0.8;
 
+  // Pose-free coarse seeding (coarse_matcher.h) for pairs SIFT cannot seed:
+  // dense SIFT descriptors every coarse_grid_stride matching px on cells whose
+  // grey-level standard deviation (0-255) reaches coarse_min_texture, at
+  // coarse_rotations in-plane rotations, keypoint size coarse_descriptor_size
+  // (a descriptor window of about six times that), matched with coarse_ratio;
+  // F by MAGSAC++ at coarse_ransac_threshold_px (grid positions are only
+  // stride-accurate), then F again from the dense matches. Off by default:
+  // on the texture-poor dino hemisphere it rescues few pairs and some of
+  // those get a wrong F (docs/BENCHMARKS.md, "Matching").
+  bool coarse_seed = false;
+  int coarse_grid_stride = 8;
+  double coarse_descriptor_size = 8.0;
+  int coarse_rotations = 8;
+  double coarse_ratio = 0.9;
+  double coarse_ransac_threshold_px = 3.0;
+  double coarse_min_texture = 3.0;
+
+  // SIFT-seeded pairs with fewer F inliers than this get F again from their
+  // dense matches and a second dense stage seeded by it (0 = never). Off by
+  // default: it doubles those pairs' time for no measured precision gain.
+  int dense_refit_max_inliers = 0;
+
   // Pair selection: exhaustive up to this many images, else top-k partners.
   int exhaustive_max_images = 40;
   int pair_top_k = 20;

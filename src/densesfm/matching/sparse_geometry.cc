@@ -30,6 +30,19 @@ constexpr int kColumnBlock = 1024;
 
 }  // namespace
 
+void ToRootSift(cv::Mat* descriptors) {
+  // Arandjelovic & Zisserman 2012: L1-normalise, then square root, so L2
+  // distance approximates the Hellinger kernel.
+  descriptors->convertTo(*descriptors, CV_32F);
+  for (int r = 0; r < descriptors->rows; ++r) {
+    float* row = descriptors->ptr<float>(r);
+    double l1 = 0;
+    for (int c = 0; c < descriptors->cols; ++c) l1 += std::abs(row[c]);
+    const float inv = l1 > 0 ? static_cast<float>(1.0 / l1) : 0.f;
+    for (int c = 0; c < descriptors->cols; ++c) row[c] = std::sqrt(std::abs(row[c]) * inv);
+  }
+}
+
 SiftFeatures ExtractSiftFeatures(const cv::Mat& image, const MatchingOptions& options,
                                  int max_features) {
   SiftFeatures features;
@@ -60,16 +73,7 @@ SiftFeatures ExtractSiftFeatures(const cv::Mat& image, const MatchingOptions& op
   for (const cv::KeyPoint& kp : keypoints) {
     features.xy.emplace_back(kp.pt.x + 0.5f, kp.pt.y + 0.5f);
   }
-  // RootSIFT (Arandjelovic & Zisserman 2012): L1-normalise, then square root,
-  // so L2 distance approximates the Hellinger kernel.
-  descriptors.convertTo(descriptors, CV_32F);
-  for (int r = 0; r < descriptors.rows; ++r) {
-    float* row = descriptors.ptr<float>(r);
-    double l1 = 0;
-    for (int c = 0; c < descriptors.cols; ++c) l1 += std::abs(row[c]);
-    const float inv = l1 > 0 ? static_cast<float>(1.0 / l1) : 0.f;
-    for (int c = 0; c < descriptors.cols; ++c) row[c] = std::sqrt(std::abs(row[c]) * inv);
-  }
+  ToRootSift(&descriptors);
   features.descriptors = descriptors;
   return features;
 }
@@ -149,14 +153,9 @@ struct FitResult {
   std::string failure;
 };
 
-FitResult FitFundamental(const SiftFeatures& a, const SiftFeatures& b,
-                         const std::vector<std::pair<int, int>>& matches, double threshold) {
+FitResult FitFundamental(const std::vector<cv::Point2f>& pa, const std::vector<cv::Point2f>& pb,
+                         double threshold) {
   FitResult fit;
-  std::vector<cv::Point2f> pa, pb;
-  for (const auto& [i, j] : matches) {
-    pa.emplace_back(a.xy[i].x(), a.xy[i].y());
-    pb.emplace_back(b.xy[j].x(), b.xy[j].y());
-  }
   cv::Mat mask, F;
   try {
     F = cv::findFundamentalMat(pa, pb, cv::USAC_MAGSAC, threshold, 0.9999, 10000, mask);
@@ -189,17 +188,23 @@ double HullShare(const std::vector<cv::Point2f>& points, cv::Size size) {
 
 }  // namespace
 
-TwoViewGeometry EstimateTwoViewGeometry(const SiftFeatures& a, const SiftFeatures& b,
-                                        const MatchingOptions& options) {
+TwoViewGeometry VerifyCorrespondences(const std::vector<Eigen::Vector2f>& xa,
+                                      const std::vector<Eigen::Vector2f>& xb, cv::Size size_a,
+                                      cv::Size size_b, double ransac_threshold_px,
+                                      const MatchingOptions& options) {
   TwoViewGeometry geometry;
-  const auto matches = MatchSiftFeatures(a, b, options.sift_ratio);
-  geometry.num_matches = static_cast<int>(matches.size());
+  geometry.num_matches = static_cast<int>(xa.size());
   if (geometry.num_matches < options.min_inliers) {
-    geometry.failure = fmt::format("pair failed: only {} SIFT matches (need {})",
+    geometry.failure = fmt::format("pair failed: only {} matches (need {})",
                                    geometry.num_matches, options.min_inliers);
     return geometry;
   }
-  const FitResult fit = FitFundamental(a, b, matches, options.ransac_threshold_px);
+  std::vector<cv::Point2f> pa, pb;
+  for (size_t k = 0; k < xa.size(); ++k) {
+    pa.emplace_back(xa[k].x(), xa[k].y());
+    pb.emplace_back(xb[k].x(), xb[k].y());
+  }
+  const FitResult fit = FitFundamental(pa, pb, ransac_threshold_px);
   if (!fit.failure.empty()) {
     geometry.failure = fit.failure;
     return geometry;
@@ -220,7 +225,7 @@ TwoViewGeometry EstimateTwoViewGeometry(const SiftFeatures& a, const SiftFeature
                                    options.min_inlier_ratio);
     return geometry;
   }
-  geometry.hull_share = std::min(HullShare(fit.ia, a.image_size), HullShare(fit.ib, b.image_size));
+  geometry.hull_share = std::min(HullShare(fit.ia, size_a), HullShare(fit.ib, size_b));
   if (geometry.hull_share < options.min_inlier_hull_share) {
     geometry.failure =
         fmt::format("pair failed: {} F inliers cover only {:.2f} % of the image (degenerate)",
@@ -235,8 +240,8 @@ TwoViewGeometry EstimateTwoViewGeometry(const SiftFeatures& a, const SiftFeature
   // A plane (or pure rotation) makes F ill-posed; then H plus a small 2-D
   // residual search is the better model.
   cv::Mat hmask;
-  cv::Mat H = cv::findHomography(fit.ia, fit.ib, cv::USAC_MAGSAC, options.ransac_threshold_px,
-                                 hmask, 10000, 0.9999);
+  cv::Mat H = cv::findHomography(fit.ia, fit.ib, cv::USAC_MAGSAC, ransac_threshold_px, hmask,
+                                 10000, 0.9999);
   if (H.rows == 3 && H.cols == 3 && !hmask.empty()) {
     const int h_inliers = cv::countNonZero(hmask);
     for (int r = 0; r < 3; ++r) {
@@ -246,6 +251,25 @@ TwoViewGeometry EstimateTwoViewGeometry(const SiftFeatures& a, const SiftFeature
         h_inliers > options.homography_inlier_share * static_cast<double>(fit.ia.size());
   }
   return geometry;
+}
+
+TwoViewGeometry EstimateTwoViewGeometry(const SiftFeatures& a, const SiftFeatures& b,
+                                        const MatchingOptions& options) {
+  const auto matches = MatchSiftFeatures(a, b, options.sift_ratio);
+  if (static_cast<int>(matches.size()) < options.min_inliers) {
+    TwoViewGeometry geometry;
+    geometry.num_matches = static_cast<int>(matches.size());
+    geometry.failure = fmt::format("pair failed: only {} SIFT matches (need {})",
+                                   geometry.num_matches, options.min_inliers);
+    return geometry;
+  }
+  std::vector<Eigen::Vector2f> xa, xb;
+  for (const auto& [i, j] : matches) {
+    xa.push_back(a.xy[i]);
+    xb.push_back(b.xy[j]);
+  }
+  return VerifyCorrespondences(xa, xb, a.image_size, b.image_size, options.ransac_threshold_px,
+                               options);
 }
 
 std::shared_ptr<const SiftFeatures> FeatureCache::Get(const std::string& name,

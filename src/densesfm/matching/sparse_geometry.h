@@ -26,6 +26,9 @@ struct SiftFeatures {
   double contrast_threshold = 0;  // The one used (after the weak-texture fallback).
 };
 
+// SIFT descriptors (rows) to RootSIFT in place: CV_32F rows of unit L2 norm.
+void ToRootSift(cv::Mat* descriptors);
+
 // image: 8-bit grey or BGR. Re-extracts at options.sift_fallback_contrast_threshold
 // when fewer than min(options.sift_min_keypoints, max_features / 2) are found.
 SiftFeatures ExtractSiftFeatures(const cv::Mat& image, const MatchingOptions& options,
@@ -51,6 +54,14 @@ struct TwoViewGeometry {
 
 TwoViewGeometry EstimateTwoViewGeometry(const SiftFeatures& a, const SiftFeatures& b,
                                         const MatchingOptions& options);
+
+// MAGSAC++ F (threshold in pixels) from putative correspondences xa[k] <-> xb[k],
+// with the inlier-count, inlier-ratio and spread gates of EstimateTwoViewGeometry,
+// then the homography-mode test.
+TwoViewGeometry VerifyCorrespondences(const std::vector<Eigen::Vector2f>& xa,
+                                      const std::vector<Eigen::Vector2f>& xb, cv::Size size_a,
+                                      cv::Size size_b, double ransac_threshold_px,
+                                      const MatchingOptions& options);
 
 // Thread-safe in-memory cache: features are extracted once per image.
 class FeatureCache {

@@ -58,6 +58,14 @@ void Visit(V& v, MatchingOptions& o) {
   v("min_inliers", o.min_inliers);
   v("min_inlier_ratio", o.min_inlier_ratio);
   v("homography_inlier_share", o.homography_inlier_share);
+  v("coarse_seed", o.coarse_seed);
+  v("coarse_grid_stride", o.coarse_grid_stride);
+  v("coarse_descriptor_size", o.coarse_descriptor_size);
+  v("coarse_rotations", o.coarse_rotations);
+  v("coarse_ratio", o.coarse_ratio);
+  v("coarse_ransac_threshold_px", o.coarse_ransac_threshold_px);
+  v("coarse_min_texture", o.coarse_min_texture);
+  v("dense_refit_max_inliers", o.dense_refit_max_inliers);
   v("exhaustive_max_images", o.exhaustive_max_images);
   v("pair_top_k", o.pair_top_k);
 }

@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# Texture-poor, wide-baseline benchmark: every k-th view of the 363-view
+# Middlebury dino hemisphere (some views upside down, black background) and
+# dinoSparseRing, reconstructed by densesfm and COLMAP in the same run
+# (bench/compare_colmap.sh, unknown intrinsics), pose AUC over all pairs of
+# the subset (unregistered views count as failures).
+#
+#   bench/texture_poor.sh PROGRAM OUT
+#
+# Environment:
+#   DATA    folder of shared scenes (default: ../shared/data beside the repository)
+#   STEPS   subset steps k (default "36 24 12")
+#   RING    1 to add dinoSparseRing (default 1)
+#   CONFIG, DENSESFM_ARGS, THREADS as for compare_colmap.sh
+# Writes OUT/scenes/dino-every-K/{images,gt-colmap} and OUT/runs/ (compare_colmap.sh's
+# output, table in OUT/runs/compare.md).
+set -euo pipefail
+prog="$(realpath "$1")"
+out="$2"
+root="$(cd "$(dirname "$0")/.." && pwd)"
+data="${DATA:-$root/../shared/data}"
+dino="$data/middlebury-dino"
+[ -d "$dino/gt-colmap" ] || { echo "texture_poor.sh: no $dino/gt-colmap (set DATA)" >&2; exit 2; }
+mkdir -p "$out/scenes"
+out="$(realpath "$out")"
+scenes=""
+for k in ${STEPS:-36 24 12}; do
+  scene="dino-every-$k"
+  dir="$out/scenes/$scene"
+  rm -rf "$dir" && mkdir -p "$dir/images" "$dir/gt-colmap"
+  # Views 1, 1 + k, 1 + 2k, ... of the gantry sequence.
+  (cd "$dino" && ls dino*.png | sort | awk -v k="$k" '(NR - 1) % k == 0') >"$dir/names.txt"
+  while read -r name; do ln -s "$dino/$name" "$dir/images/$name"; done <"$dir/names.txt"
+  python3 - "$dino/gt-colmap" "$dir/gt-colmap" "$dir/names.txt" <<'EOF'
+import sys
+src, dst, names = sys.argv[1:4]
+keep = set(open(names).read().split())
+open(f"{dst}/cameras.txt", "w").write(open(f"{src}/cameras.txt").read())
+open(f"{dst}/points3D.txt", "w").write("# empty\n")
+lines = [l for l in open(f"{src}/images.txt").read().split("\n")]
+body = [l for l in lines if not l.startswith("#")]
+with open(f"{dst}/images.txt", "w") as f:
+    f.write("# IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n# POINTS2D[]\n")
+    for i in range(0, len(body) - 1, 2):
+        fields = body[i].split()
+        if len(fields) >= 10 and fields[9] in keep:
+            f.write(body[i] + "\n" + body[i + 1] + "\n")
+EOF
+  scenes="$scenes $scene"
+done
+if [ "${RING:-1}" = 1 ] && [ -d "$data/middlebury-dinoSparseRing/gt-colmap" ]; then
+  ln -sfn "$data/middlebury-dinoSparseRing" "$out/scenes/middlebury-dinoSparseRing"
+  scenes="$scenes middlebury-dinoSparseRing"
+fi
+DATA="$out/scenes" SCENES="$scenes" MODES=unknown bash "$root/bench/compare_colmap.sh" "$prog" "$out/runs"
