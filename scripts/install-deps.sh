@@ -11,7 +11,7 @@ packages=(
   build-essential cmake ninja-build pkg-config git ca-certificates
   libeigen3-dev libceres-dev libopencv-dev libopencv-contrib-dev
   libsqlite3-dev sqlite3 libcli11-dev libspdlog-dev libfmt-dev nlohmann-json3-dev
-  libgtest-dev libgmock-dev libbenchmark-dev libtbb-dev libnanoflann-dev colmap
+  libgtest-dev libgmock-dev libbenchmark-dev libtbb-dev libnanoflann-dev libcgal-dev colmap
   zlib1g-dev chromium libjpeg-turbo-progs python3
   slurm-wlm munge
 )

@@ -4,14 +4,18 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include <fmt/format.h>
 
 #include "densesfm/cli/commands.h"
 #include "densesfm/eval/eval_json.h"
+#include "densesfm/eval/mesh_distance.h"
 #include "densesfm/eval/model_stats.h"
+#include "densesfm/eval/observation_eval.h"
 #include "densesfm/eval/point_cloud_eval.h"
 #include "densesfm/eval/pose_auc.h"
 #include "densesfm/io/colmap_model.h"
@@ -27,6 +31,9 @@ namespace fs = std::filesystem;
 struct EvaluateArgs {
   std::string gt;
   std::string model;
+  std::string mesh;
+  std::string depth_dir;
+  std::string before;
   std::string thresholds = "1,3,5,10,20";
   std::string tolerances = "0.01,0.02,0.05";
   double voxel_size = 0.01;
@@ -106,14 +113,21 @@ void RunPoints(const EvaluateArgs& args) {
   const std::vector<Eigen::Vector3d> gt = ReadPoints(args.gt);
   if (gt.empty()) ThrowError("{}: ground-truth point cloud has no points", args.gt);
   const std::vector<Eigen::Vector3d> reconstruction = ReadPoints(args.model);
-  const PointCloudEvaluation eval = EvaluatePointCloud(reconstruction, gt, options);
+  std::unique_ptr<MeshDistance> mesh;
+  if (!args.mesh.empty()) {
+    if (!fs::is_regular_file(args.mesh)) ThrowError("{}: no such file", args.mesh);
+    mesh = std::make_unique<MeshDistance>(ReadPlyMesh(args.mesh));
+  }
+  const PointCloudEvaluation eval = mesh ? EvaluatePointCloud(reconstruction, gt, options, *mesh)
+                                         : EvaluatePointCloud(reconstruction, gt, options);
   if (args.json) {
     fmt::print("{}\n", ToJson(eval).dump(2));
     return;
   }
   fmt::print("Point cloud accuracy / completeness (ETH3D-style voxel averaging, voxel {:g};\n"
-             "  NO laser-beam occlusion model: every reconstruction point counts for accuracy)\n",
-             options.voxel_size);
+             "  NO laser-beam occlusion model: every reconstruction point counts for accuracy;\n"
+             "  accuracy from the distance to the {})\n",
+             options.voxel_size, mesh ? "GT mesh" : "nearest GT point");
   fmt::print("  {:<24}{}\n", "reconstruction points", eval.num_reconstruction_points);
   fmt::print("  {:<24}{}\n", "ground-truth points", eval.num_gt_points);
   fmt::print("  {:>12}{:>15}{:>19}{:>9}\n", "tolerance", "accuracy (%)", "completeness (%)",
@@ -122,6 +136,72 @@ void RunPoints(const EvaluateArgs& args) {
     fmt::print("  {:>12g}{:>15.2f}{:>19.2f}{:>9.2f}\n", eval.tolerances[t],
                100.0 * eval.accuracy[t], 100.0 * eval.completeness[t], 100.0 * eval.f1[t]);
   }
+}
+
+// Depth maps DIR/<image stem>.npy of the GT model's images.
+std::map<std::string, DepthMap> ReadDepthMaps(const std::string& dir, const Reconstruction& gt) {
+  if (!fs::is_directory(dir)) ThrowError("{}: not a directory (expected <image stem>.npy files)", dir);
+  std::map<std::string, DepthMap> maps;
+  for (const auto& [image_id, image] : gt.Images()) {
+    const fs::path path = fs::path(dir) / (fs::path(image.name).stem().string() + ".npy");
+    if (!fs::is_regular_file(path)) continue;
+    DepthMap map = ReadDepthMapNpy(path);
+    const Camera& camera = gt.CameraOf(image);
+    if (map.width != static_cast<int>(camera.width) || map.height != static_cast<int>(camera.height)) {
+      ThrowError("{}: depth map is {}x{}, the camera of {} is {}x{}", path.string(), map.width,
+                 map.height, image.name, camera.width, camera.height);
+    }
+    maps.emplace(image.name, std::move(map));
+  }
+  if (maps.empty()) ThrowError("{}: no depth map for any image of the ground truth", dir);
+  return maps;
+}
+
+void PrintObservationEvaluation(const std::string& title, const ObservationEvaluation& eval) {
+  fmt::print("{}\n", title);
+  fmt::print("  {:<36}{}\n", "observations (tracks >= 2 views)", eval.num_observations);
+  fmt::print("  {:<36}{}\n", "scored", eval.num_scored);
+  fmt::print("  {:<36}{:.3f}\n", "mean error (px)", eval.mean_px);
+  fmt::print("  {:<36}{:.3f}\n", "median error (px)", eval.median_px);
+  for (size_t t = 0; t < eval.thresholds_px.size(); ++t) {
+    fmt::print("  {:<36}{:.2f}\n", fmt::format("within {:g} px (%)", eval.thresholds_px[t]),
+               100.0 * eval.fraction_within[t]);
+  }
+}
+
+void RunObservations(const EvaluateArgs& args) {
+  const Reconstruction gt = ReadModelDir(args.gt);
+  const std::map<std::string, DepthMap> depth_maps = ReadDepthMaps(args.depth_dir, gt);
+  const Reconstruction model = ReadModelDir(args.model);
+  const ObservationEvaluation eval = EvaluateObservations(model, gt, depth_maps);
+  std::optional<ObservationEvaluation> before_eval;
+  ObservationChange change;
+  if (!args.before.empty()) {
+    const Reconstruction before = ReadModelDir(args.before);
+    before_eval = EvaluateObservations(before, gt, depth_maps);
+    change = CompareObservations(before, *before_eval, model, eval);
+  }
+  if (args.json) {
+    nlohmann::json j = ToJson(eval);
+    if (before_eval) {
+      j["before"] = ToJson(*before_eval);
+      j["change"] = ToJson(change);
+    }
+    fmt::print("{}\n", j.dump(2));
+    return;
+  }
+  PrintObservationEvaluation("Observation error against the exact correspondences of the depth maps",
+                             eval);
+  if (!before_eval) return;
+  PrintObservationEvaluation("The same for --before", *before_eval);
+  fmt::print("Change on the {} observations in both\n", change.num_common);
+  fmt::print("  {:<36}{}\n", "moved (> 0.05 px)", change.num_moved);
+  fmt::print("  {:<36}{} / {}\n", "improved / worsened (> 0.05 px)", change.num_improved,
+             change.num_worsened);
+  fmt::print("  {:<36}{:.3f} -> {:.3f}\n", "mean error of the moved (px)",
+             change.mean_before_moved_px, change.mean_after_moved_px);
+  fmt::print("  {:<36}{:.3f} -> {:.3f}\n", "mean error of the others (px)",
+             change.mean_before_unmoved_px, change.mean_after_unmoved_px);
 }
 
 void RunModel(const EvaluateArgs& args) {
@@ -174,12 +254,29 @@ void RegisterEvaluateCommand(CLI::App& app) {
       "points", "Accuracy/completeness of a point cloud against a GT cloud (no occlusion model)");
   points->add_option("--gt", args->gt, "Ground-truth point cloud (.ply)")->required();
   points->add_option("--model", args->model, "COLMAP model directory or .ply file")->required();
+  points->add_option("--mesh", args->mesh,
+                     "GT mesh (.ply with faces): accuracy is the exact distance to it")
+      ->check(CLI::ExistingFile);
   points->add_option("--tolerances", args->tolerances, "Distance tolerances in model units")
       ->capture_default_str();
   points->add_option("--voxel-size", args->voxel_size, "Voxel size in model units")
       ->capture_default_str();
   points->add_flag("--json", args->json, "Print JSON instead of a table");
   points->callback([args] { RunPoints(*args); });
+
+  CLI::App* observations = evaluate->add_subcommand(
+      "observations",
+      "2D observation error of --model against the exact correspondences of GT depth maps");
+  observations->add_option("--gt", args->gt, "Ground-truth COLMAP model (cameras and poses)")
+      ->required();
+  observations->add_option("--depth", args->depth_dir,
+                           "Folder of z-depth maps <image stem>.npy (0 = no surface)")
+      ->required();
+  observations->add_option("--model", args->model, "COLMAP model directory")->required();
+  observations->add_option("--before", args->before,
+                           "An earlier model of the same observations: also report the change");
+  observations->add_flag("--json", args->json, "Print JSON instead of a table");
+  observations->callback([args] { RunObservations(*args); });
 
   CLI::App* model = evaluate->add_subcommand("model", "Statistics of a COLMAP model");
   model->add_option("--model", args->model, "COLMAP model directory")->required();

@@ -45,6 +45,7 @@ nlohmann::json ToJson(const PointCloudEvaluation& evaluation) {
   nlohmann::json j;
   j["occlusion_model"] = false;  // See point_cloud_eval.h: unlike ETH3D.
   j["note"] = "no laser-beam occlusion model: every reconstruction point counts for accuracy";
+  j["accuracy_to"] = evaluation.accuracy_to_mesh ? "mesh" : "gt points";
   j["num_reconstruction_points"] = evaluation.num_reconstruction_points;
   j["num_gt_points"] = evaluation.num_gt_points;
   j["num_reconstruction_cells"] = evaluation.num_reconstruction_cells;
@@ -54,6 +55,28 @@ nlohmann::json ToJson(const PointCloudEvaluation& evaluation) {
   j["completeness"] = evaluation.completeness;
   j["f1"] = evaluation.f1;
   return j;
+}
+
+nlohmann::json ToJson(const ObservationEvaluation& evaluation) {
+  nlohmann::json j;
+  j["num_observations"] = evaluation.num_observations;
+  j["num_scored"] = evaluation.num_scored;
+  j["mean_px"] = Number(evaluation.mean_px);
+  j["median_px"] = Number(evaluation.median_px);
+  j["thresholds_px"] = evaluation.thresholds_px;
+  j["fraction_within"] = evaluation.fraction_within;
+  return j;
+}
+
+nlohmann::json ToJson(const ObservationChange& change) {
+  return {{"num_common", change.num_common},
+          {"num_moved", change.num_moved},
+          {"num_improved", change.num_improved},
+          {"num_worsened", change.num_worsened},
+          {"mean_before_moved_px", change.mean_before_moved_px},
+          {"mean_after_moved_px", change.mean_after_moved_px},
+          {"mean_before_unmoved_px", change.mean_before_unmoved_px},
+          {"mean_after_unmoved_px", change.mean_after_unmoved_px}};
 }
 
 nlohmann::json ToJson(const ModelStatistics& stats) {

@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "densesfm/eval/model_stats.h"
+#include "densesfm/eval/observation_eval.h"
 #include "densesfm/eval/point_cloud_eval.h"
 #include "densesfm/eval/pose_auc.h"
 
@@ -16,5 +17,7 @@ nlohmann::json ToJson(const PoseEvaluation& evaluation, const Reconstruction& gt
                       bool include_pairs = true);
 nlohmann::json ToJson(const PointCloudEvaluation& evaluation);
 nlohmann::json ToJson(const ModelStatistics& stats);
+nlohmann::json ToJson(const ObservationEvaluation& evaluation);
+nlohmann::json ToJson(const ObservationChange& change);
 
 }  // namespace densesfm

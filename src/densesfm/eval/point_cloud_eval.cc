@@ -8,6 +8,7 @@
 
 #include <nanoflann.hpp>
 
+#include "densesfm/eval/mesh_distance.h"
 #include "densesfm/util/error.h"
 
 namespace densesfm {
@@ -127,16 +128,16 @@ std::vector<double> VoxelAveragedFractions(const std::vector<Eigen::Vector3d>& p
   return fractions;
 }
 
-PointCloudEvaluation EvaluatePointCloud(const std::vector<Eigen::Vector3d>& reconstruction,
-                                        const std::vector<Eigen::Vector3d>& gt,
-                                        const PointCloudEvalOptions& options) {
-  options.Check();
+namespace {
+
+PointCloudEvaluation ScorePointCloud(const std::vector<Eigen::Vector3d>& reconstruction,
+                                     const std::vector<Eigen::Vector3d>& gt,
+                                     const PointCloudEvalOptions& options,
+                                     const std::vector<double>& rec_to_gt) {
   PointCloudEvaluation result;
   result.tolerances = options.tolerances;
   result.num_reconstruction_points = reconstruction.size();
   result.num_gt_points = gt.size();
-
-  const std::vector<double> rec_to_gt = NearestNeighborDistances(gt, reconstruction);
   const std::vector<double> gt_to_rec = NearestNeighborDistances(reconstruction, gt);
   // Distances are +inf against an empty cloud, so empty inputs score 0.
   result.accuracy = VoxelAveragedFractions(reconstruction, rec_to_gt, options.tolerances,
@@ -147,6 +148,26 @@ PointCloudEvaluation EvaluatePointCloud(const std::vector<Eigen::Vector3d>& reco
     const double a = result.accuracy[t], c = result.completeness[t];
     result.f1.push_back(a + c > 0.0 ? 2.0 * a * c / (a + c) : 0.0);
   }
+  return result;
+}
+
+}  // namespace
+
+PointCloudEvaluation EvaluatePointCloud(const std::vector<Eigen::Vector3d>& reconstruction,
+                                        const std::vector<Eigen::Vector3d>& gt,
+                                        const PointCloudEvalOptions& options) {
+  options.Check();
+  return ScorePointCloud(reconstruction, gt, options, NearestNeighborDistances(gt, reconstruction));
+}
+
+PointCloudEvaluation EvaluatePointCloud(const std::vector<Eigen::Vector3d>& reconstruction,
+                                        const std::vector<Eigen::Vector3d>& gt,
+                                        const PointCloudEvalOptions& options,
+                                        const MeshDistance& mesh) {
+  options.Check();
+  PointCloudEvaluation result =
+      ScorePointCloud(reconstruction, gt, options, mesh.Distances(reconstruction));
+  result.accuracy_to_mesh = true;
   return result;
 }
 

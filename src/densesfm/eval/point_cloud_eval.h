@@ -34,7 +34,10 @@ struct PointCloudEvaluation {
   size_t num_gt_points = 0;
   size_t num_reconstruction_cells = 0;  // Occupied cells, both grids together.
   size_t num_gt_cells = 0;
+  bool accuracy_to_mesh = false;  // Accuracy from exact distances to a GT mesh.
 };
+
+class MeshDistance;
 
 // Cell index floor(p / voxel_size + shift) per axis (floor, not truncation,
 // so -0.2 maps to -1). Throws Error for non-finite or out-of-range points.
@@ -57,5 +60,11 @@ std::vector<double> VoxelAveragedFractions(const std::vector<Eigen::Vector3d>& p
 PointCloudEvaluation EvaluatePointCloud(const std::vector<Eigen::Vector3d>& reconstruction,
                                         const std::vector<Eigen::Vector3d>& gt,
                                         const PointCloudEvalOptions& options = {});
+// The same with accuracy as the exact distance of each reconstruction point to
+// the GT mesh (completeness still against the GT points).
+PointCloudEvaluation EvaluatePointCloud(const std::vector<Eigen::Vector3d>& reconstruction,
+                                        const std::vector<Eigen::Vector3d>& gt,
+                                        const PointCloudEvalOptions& options,
+                                        const MeshDistance& mesh);
 
 }  // namespace densesfm

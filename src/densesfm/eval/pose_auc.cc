@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "densesfm/util/error.h"
+#include "densesfm/util/median.h"
 
 namespace densesfm {
 namespace {
@@ -12,18 +13,6 @@ namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 double RadToDeg(double rad) { return rad * 180.0 / M_PI; }
-
-// Median of a copy (mean of the middle two for even sizes); +inf when empty.
-double Median(std::vector<double> values) {
-  if (values.empty()) return kInf;
-  const size_t mid = values.size() / 2;
-  std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(mid), values.end());
-  const double upper = values[mid];
-  if (values.size() % 2 == 1) return upper;
-  const double lower =
-      *std::max_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(mid));
-  return 0.5 * (lower + upper);
-}
 
 }  // namespace
 

@@ -1,7 +1,8 @@
 // PLY (Turk 1994): an ASCII header declaring elements and typed properties,
-// then the element data as ASCII lines or packed little-endian records. Only
-// the "vertex" element is interpreted; elements before it are skipped and
-// parsing stops after it, so faces and other trailing elements are ignored.
+// then the element data as ASCII lines or packed little-endian records. The
+// "vertex" element is interpreted, and for meshes the "face" element's vertex
+// index lists; other elements are skipped. A point cloud read stops after the
+// vertices.
 
 #include "densesfm/io/ply.h"
 
@@ -222,15 +223,42 @@ void CheckCountFits(const PlyElement& element, size_t remaining, size_t min_reco
   }
 }
 
+// Index of the face element's vertex index list, or -1.
+int FindFaceIndexList(const PlyElement& face) {
+  for (size_t i = 0; i < face.properties.size(); ++i) {
+    const PlyProperty& p = face.properties[i];
+    if (p.is_list && (p.name == "vertex_indices" || p.name == "vertex_index")) {
+      return static_cast<int>(i);
+    }
+  }
+  return -1;
+}
+
+// Fan-triangulates one polygon of a face record into `triangles`.
+void StorePolygon(const std::vector<int64_t>& polygon, const std::filesystem::path& path,
+                  std::vector<Eigen::Vector3i>* triangles) {
+  if (polygon.size() < 3) {
+    ThrowError("{}: a face has {} vertices (needs at least 3)", path.string(), polygon.size());
+  }
+  for (size_t k = 1; k + 1 < polygon.size(); ++k) {
+    triangles->emplace_back(static_cast<int>(polygon[0]), static_cast<int>(polygon[k]),
+                            static_cast<int>(polygon[k + 1]));
+  }
+}
+
+// Reads the elements; faces are stored only when `triangles` is given.
 void ReadBinaryBody(std::string data, const PlyHeader& header, const std::filesystem::path& path,
-                    PointCloud* cloud) {
+                    PointCloud* cloud, std::vector<Eigen::Vector3i>* triangles) {
   BinaryReader in(std::move(data), path);
   in.Skip(header.body_offset, "header");
+  std::vector<int64_t> polygon;
   for (const PlyElement& element : header.elements) {
     const size_t min_bytes = element.MinBinaryBytes();
     CheckCountFits(element, in.Remaining(), min_bytes, path);
     if (min_bytes == 0) continue;  // No properties: records take no bytes.
     const bool is_vertex = element.name == "vertex";
+    const int face_list =
+        triangles != nullptr && element.name == "face" ? FindFaceIndexList(element) : -1;
     VertexLayout layout;
     std::vector<double> values(element.properties.size(), 0.0);
     if (is_vertex) {
@@ -248,16 +276,26 @@ void ReadBinaryBody(std::string data, const PlyHeader& header, const std::filesy
         if (n < 0) ThrowError("{}: negative list length in element {}", path.string(), element.name);
         const auto items = static_cast<uint64_t>(n);
         if (items > in.Remaining() / PlyTypeSize(p.type)) in.Require(in.Remaining() + 1, "list");
-        in.Skip(items * PlyTypeSize(p.type), "list");
+        if (static_cast<int>(i) != face_list) {
+          in.Skip(items * PlyTypeSize(p.type), "list");
+          continue;
+        }
+        polygon.clear();
+        for (uint64_t k = 0; k < items; ++k) {
+          polygon.push_back(static_cast<int64_t>(ReadScalar(in, p.type)));
+        }
+        StorePolygon(polygon, path, triangles);
       }
       if (is_vertex) StoreVertex(layout, values, cloud);
     }
-    if (is_vertex) return;
+    if (is_vertex && triangles == nullptr) return;
   }
 }
 
 void ReadAsciiBody(const std::string& data, const PlyHeader& header,
-                   const std::filesystem::path& path, PointCloud* cloud) {
+                   const std::filesystem::path& path, PointCloud* cloud,
+                   std::vector<Eigen::Vector3i>* triangles) {
+  std::vector<int64_t> polygon;
   size_t pos = header.body_offset;
   size_t line_number = header.num_lines;
   std::vector<std::string> tokens;
@@ -279,6 +317,8 @@ void ReadAsciiBody(const std::string& data, const PlyHeader& header,
     CheckCountFits(element, data.size() - std::min(pos, data.size()), element.properties.size(),
                    path);
     const bool is_vertex = element.name == "vertex";
+    const int face_list =
+        triangles != nullptr && element.name == "face" ? FindFaceIndexList(element) : -1;
     VertexLayout layout;
     std::vector<double> values(element.properties.size(), 0.0);
     if (is_vertex) {
@@ -308,6 +348,18 @@ void ReadAsciiBody(const std::string& data, const PlyHeader& header,
             ThrowError("{}:{}: too few values for a {} record", path.string(), line_number,
                        element.name);
           }
+          if (static_cast<int>(i) == face_list) {
+            polygon.clear();
+            for (size_t k = 0; k < *n; ++k) {
+              const auto index = ParseUnsigned(tokens[t + k]);
+              if (!index) {
+                ThrowError("{}:{}: vertex index '{}' is not a non-negative integer", path.string(),
+                           line_number, tokens[t + k]);
+              }
+              polygon.push_back(static_cast<int64_t>(*index));
+            }
+            StorePolygon(polygon, path, triangles);
+          }
           t += *n;
           continue;
         }
@@ -329,13 +381,13 @@ void ReadAsciiBody(const std::string& data, const PlyHeader& header,
       }
       if (is_vertex) StoreVertex(layout, values, cloud);
     }
-    if (is_vertex) return;
+    if (is_vertex && triangles == nullptr) return;
   }
 }
 
-}  // namespace
-
-PointCloud ReadPly(const std::filesystem::path& path) {
+// Reads the header and body; faces only when `triangles` is given.
+PointCloud ReadPlyElements(const std::filesystem::path& path,
+                           std::vector<Eigen::Vector3i>* triangles) {
   std::string data = io_detail::ReadBinaryFile(path);
   const PlyHeader header = ParseHeader(data, path);
   bool has_vertex = false;
@@ -343,11 +395,31 @@ PointCloud ReadPly(const std::filesystem::path& path) {
   if (!has_vertex) ThrowError("{}: bad PLY header: no vertex element", path.string());
   PointCloud cloud;
   if (header.binary) {
-    ReadBinaryBody(std::move(data), header, path, &cloud);
+    ReadBinaryBody(std::move(data), header, path, &cloud, triangles);
   } else {
-    ReadAsciiBody(data, header, path, &cloud);
+    ReadAsciiBody(data, header, path, &cloud, triangles);
   }
   return cloud;
+}
+
+}  // namespace
+
+PointCloud ReadPly(const std::filesystem::path& path) { return ReadPlyElements(path, nullptr); }
+
+TriangleMesh ReadPlyMesh(const std::filesystem::path& path) {
+  TriangleMesh mesh;
+  mesh.vertices = ReadPlyElements(path, &mesh.triangles).points;
+  if (mesh.triangles.empty()) ThrowError("{}: the mesh has no faces", path.string());
+  const auto num_vertices = static_cast<int64_t>(mesh.vertices.size());
+  for (const Eigen::Vector3i& triangle : mesh.triangles) {
+    for (int k = 0; k < 3; ++k) {
+      if (triangle[k] < 0 || triangle[k] >= num_vertices) {
+        ThrowError("{}: a face refers to vertex {} of {}", path.string(), triangle[k],
+                   num_vertices);
+      }
+    }
+  }
+  return mesh;
 }
 
 void WritePly(const std::filesystem::path& path, const PointCloud& cloud, PlyFormat format,

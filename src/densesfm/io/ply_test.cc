@@ -183,5 +183,49 @@ TEST(Ply, WriterChecksSizesAndFromReconstructionKeepsColours) {
   ExpectCloudsEqual(from_model, ReadPly(dir / "m.ply"), false);
 }
 
+TEST(Ply, ReadsMeshesAndFanTriangulatesPolygons) {
+  const auto dir = testing::MakeScratchDir();
+  const std::string vertices =
+      "element vertex 4\nproperty float x\nproperty float y\nproperty float z\n";
+  WriteBytes(dir / "quad.ply", "ply\nformat ascii 1.0\n" + vertices +
+                                   "element face 2\nproperty uchar flags\n"
+                                   "property list uchar int vertex_index\nend_header\n"
+                                   "0 0 0\n1 0 0\n1 1 0\n0 1 0\n7 4 0 1 2 3\n7 3 0 1 3\n");
+  const TriangleMesh quad = ReadPlyMesh(dir / "quad.ply");
+  ASSERT_EQ(quad.vertices.size(), 4u);
+  EXPECT_EQ(quad.triangles, (std::vector<Eigen::Vector3i>{{0, 1, 2}, {0, 2, 3}, {0, 1, 3}}));
+
+  std::string body;
+  const auto put = [&body](const auto value) {
+    body.append(reinterpret_cast<const char*>(&value), sizeof(value));
+  };
+  for (const float v : {0.f, 0.f, 0.f, 2.f, 0.f, 0.f, 0.f, 2.f, 0.f, 0.f, 0.f, 2.f}) put(v);
+  put(uint8_t{3});
+  for (const int32_t i : {0, 1, 2}) put(i);
+  put(uint8_t{3});
+  for (const int32_t i : {0, 2, 3}) put(i);
+  const std::string binary_header = "ply\nformat binary_little_endian 1.0\n" + vertices +
+                                    "element face 2\nproperty list uchar int vertex_indices\n"
+                                    "end_header\n";
+  WriteBytes(dir / "tet.ply", binary_header + body);
+  const TriangleMesh tet = ReadPlyMesh(dir / "tet.ply");
+  EXPECT_EQ(tet.vertices[3], Eigen::Vector3d(0, 0, 2));
+  EXPECT_EQ(tet.triangles, (std::vector<Eigen::Vector3i>{{0, 1, 2}, {0, 2, 3}}));
+  // A point cloud read of the same file ignores the faces.
+  EXPECT_EQ(ReadPly(dir / "tet.ply").points.size(), 4u);
+
+  body.replace(body.size() - 4, 4, std::string("\x09\0\0\0", 4));
+  WriteBytes(dir / "bad-index.ply", binary_header + body);
+  ExpectErrorContains([&] { ReadPlyMesh(dir / "bad-index.ply"); },
+                      {"bad-index.ply", "refers to vertex 9 of 4"});
+  WriteBytes(dir / "points.ply", "ply\nformat ascii 1.0\n" + vertices +
+                                     "end_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n");
+  ExpectErrorContains([&] { ReadPlyMesh(dir / "points.ply"); }, {"points.ply", "no faces"});
+  WriteBytes(dir / "line.ply", "ply\nformat ascii 1.0\n" + vertices +
+                                   "element face 1\nproperty list uchar int vertex_indices\n"
+                                   "end_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 1\n");
+  ExpectErrorContains([&] { ReadPlyMesh(dir / "line.ply"); }, {"line.ply", "2 vertices"});
+}
+
 }  // namespace
 }  // namespace densesfm
