@@ -46,6 +46,7 @@ void RunRefine(RefineArgs& args) {
   options.refinement.features.type = FeatureMapTypeFromName(args.features);
   options.run_bundle_adjustment = !args.no_bundle_adjustment;
   options.bundle_adjustment.num_threads = options.refinement.num_threads;
+  options.polish.num_threads = options.ray.num_threads = options.refinement.num_threads;
   options.Check();
   if (!fs::is_directory(args.images)) ThrowError("{}: image directory does not exist", args.images);
   CheckColmapModelDir(args.model);
@@ -181,6 +182,25 @@ void RegisterRefineCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--photometric-polish", o.photometric_polish,
                   "Align each query to its track's reference photometrically after matching")
+      ->capture_default_str();
+  cmd->add_option("--ray-refinement", o.ray_refinement,
+                  "Refine each track's depth along its reference ray photometrically and use its "
+                  "projections as keypoints")
+      ->capture_default_str();
+  cmd->add_option("--ray-patch-radius", o.ray.patch_radius,
+                  "Ray refinement: reference patch radius (px)")
+      ->capture_default_str();
+  cmd->add_option("--ray-search-range", o.ray.search_range_px,
+                  "Ray refinement: depths searched, as the largest move in any view (px)")
+      ->capture_default_str();
+  cmd->add_option("--ray-min-score", o.ray.min_score,
+                  "Ray refinement: mean ZNCC a refined track needs")
+      ->capture_default_str();
+  cmd->add_option("--ray-delete-inconsistent", o.ray.delete_inconsistent,
+                  "Ray refinement: delete tracks that correlate at no depth in range")
+      ->capture_default_str();
+  cmd->add_option("--ray-delete-flat", o.ray.delete_flat,
+                  "Ray refinement: delete tracks whose reference patch is flat")
       ->capture_default_str();
   cmd->add_option("--polish-max-shift", o.polish.max_shift_px,
                   "Largest photometric move (px at the polish resolution)")

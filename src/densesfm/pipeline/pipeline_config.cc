@@ -243,10 +243,26 @@ void Visit(V& v, PhotometricPolishOptions& o) {
 }
 
 template <typename V>
+void Visit(V& v, RayRefinementOptions& o) {
+  v("patch_radius", o.patch_radius);
+  v("search_range_px", o.search_range_px);
+  v("coarse_step_px", o.coarse_step_px);
+  v("min_score", o.min_score);
+  v("min_view_zncc", o.min_view_zncc);
+  v("min_patch_std", o.min_patch_std);
+  v("num_normal_neighbours", o.num_normal_neighbours);
+  v("delete_inconsistent", o.delete_inconsistent);
+  v("delete_flat", o.delete_flat);
+  v("max_image_size", o.max_image_size);
+}
+
+template <typename V>
 void Visit(V& v, IterativeRefinementOptions& o) {
   v.Nested("track_refinement", o.refinement);
   v("photometric_polish", o.photometric_polish);
   v.Nested("polish", o.polish);
+  v("ray_refinement", o.ray_refinement);
+  v.Nested("ray", o.ray);
   v("num_iterations", o.num_iterations);
   v("search_windows", o.search_windows);
   v("reference_windows", o.reference_windows);
@@ -436,6 +452,7 @@ void PipelineConfig::Propagate() {
   initial_sfm.matching_max_image_size = matching.max_image_size;
   refinement.refinement.num_threads = threads;
   refinement.polish.num_threads = threads;
+  refinement.ray.num_threads = threads;
   refinement.bundle_adjustment.num_threads = threads;
   gaussians.seed = seed;
 }

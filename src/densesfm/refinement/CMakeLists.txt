@@ -1,6 +1,6 @@
 densesfm_add_library(NAME densesfm_refinement
   SRCS feature_map.cc gp_solve.cc kernel_matcher.cc track_refinement.cc refinement_loop.cc
-       photometric_polish.cc track_shards.cc
+       photometric_polish.cc ray_refinement.cc track_shards.cc
   PUBLIC_DEPS densesfm_scene densesfm_ba densesfm_sfm densesfm_matching Eigen3::Eigen ${OpenCV_LIBS}
   PRIVATE_DEPS densesfm_io OpenMP::OpenMP_CXX nanoflann::nanoflann)
 # The GP solve (three quarters of the matcher's time) also gets an AVX2/FMA
@@ -14,7 +14,7 @@ endif()
 
 densesfm_add_test(NAME refinement_test
   SRCS feature_map_test.cc gp_solve_test.cc kernel_matcher_test.cc track_refinement_test.cc refinement_loop_test.cc
-       photometric_polish_test.cc track_shards_test.cc
+       photometric_polish_test.cc ray_refinement_test.cc track_shards_test.cc
   DEPS densesfm_refinement densesfm_synth OpenMP::OpenMP_CXX)
 
 if(DENSESFM_BUILD_BENCHMARKS)

@@ -15,26 +15,8 @@ namespace {
 using refinement_test::ImagesById;
 using refinement_test::MakeGtTracks;
 using refinement_test::Median;
+using refinement_test::QueryErrors;
 using refinement_test::SceneOptions;
-
-// Query errors against the GT correspondence of each track's reference
-// keypoint (which the polish keeps), read from the model.
-std::vector<double> QueryErrors(const SyntheticScene& scene, const Reconstruction& model) {
-  std::vector<double> errors;
-  for (const auto& [point_id, point] : model.Points3D()) {
-    const TrackElement& reference = point.track[SelectReferenceElement(model, point)];
-    const Eigen::Vector2d ref_xy =
-        model.GetImage(reference.image_id).points2D[reference.point2D_idx].xy;
-    for (const TrackElement& element : point.track) {
-      if (element.image_id == reference.image_id) continue;
-      const auto gt = scene.Correspondence(reference.image_id, element.image_id, ref_xy);
-      if (!gt) continue;
-      errors.push_back((model.GetImage(element.image_id).points2D[element.point2D_idx].xy - *gt)
-                           .norm());
-    }
-  }
-  return errors;
-}
 
 // Moves only the query keypoints, so each reference stays exact.
 void PerturbQueries(double sigma, unsigned seed, Reconstruction* model) {

@@ -82,6 +82,7 @@ void IterativeRefinementOptions::Check() const {
   }
   if (run_bundle_adjustment) bundle_adjustment.Check();
   if (photometric_polish) polish.Check();
+  if (ray_refinement) ray.Check();
 }
 
 LoopStatistics ComputeLoopStatistics(const Reconstruction& reconstruction) {
@@ -203,7 +204,13 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
       spdlog::info("refinement iteration {}: {}", options.first_iteration_number + i,
                    iteration.polish.Report());
     }
-    if ((options.refine_tracks || options.photometric_polish) && options.retriangulate) {
+    if (options.ray_refinement) {
+      iteration.ray = RefineTracksAlongRays(options.ray, loader, reconstruction);
+      spdlog::info("refinement iteration {}: {}", options.first_iteration_number + i,
+                   iteration.ray.Report());
+    }
+    if ((options.refine_tracks || options.photometric_polish || options.ray_refinement) &&
+        options.retriangulate) {
       iteration.num_retriangulated = RetriangulatePoints(reconstruction);
     }
     summary.refinement.push_back(iteration.refinement);

@@ -19,6 +19,7 @@
 
 #include "densesfm/ba/bundle_adjustment.h"
 #include "densesfm/refinement/photometric_polish.h"
+#include "densesfm/refinement/ray_refinement.h"
 #include "densesfm/refinement/track_refinement.h"
 
 namespace densesfm {
@@ -36,6 +37,10 @@ struct IterativeRefinementOptions {
   // After the matcher, align each query photometrically to the track's
   // reference (photometric_polish.h); also without refine_tracks.
   bool photometric_polish = false;
+  // Then refine each track's depth along its reference ray and replace its
+  // keypoints by the refined point's projections (ray_refinement.h).
+  bool ray_refinement = false;
+  RayRefinementOptions ray;
   // Only keypoints the track extension added are matched; the initial SfM's
   // (sub-pixel refined two-view matches) keep their position. The caller
   // fills refinement.fixed_keypoints_below (reconstruct: from the initial
@@ -97,6 +102,7 @@ SharedObservationErrors CompareObservationErrors(const ObservationErrors& before
 struct IterationSummary {
   TrackRefinementStats refinement;
   PhotometricPolishStats polish;  // Empty when the polish is off.
+  RayRefinementStats ray;         // Empty when the ray refinement is off.
   size_t num_retriangulated = 0;  // Points whose DLT position was kept.
   int num_refiner_rounds = 0;
   double bundle_adjustment_seconds = 0.0;  // All rounds.

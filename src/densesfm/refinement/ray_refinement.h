@@ -1,0 +1,70 @@
+#pragma once
+// Photometric refinement of each track along its reference ray. The
+// reference keypoint names a surface point; its depth along the reference
+// view's ray is searched so that a small reference patch, carried onto the
+// surface's tangent plane (normal from the neighbouring 3-D points) and into
+// every other view of the track, correlates best there (mean ZNCC over the
+// views). The plane-induced warp keeps the patches comparable across wide
+// baselines and slanted surfaces, where fixed square windows are biased, and
+// the search is one-dimensional, so there is no aperture problem. The track's
+// other keypoints become the refined point's projections. See docs/DESIGN.md,
+// "Track refinement".
+
+#include <cstddef>
+#include <string>
+
+#include "densesfm/refinement/track_refinement.h"
+#include "densesfm/scene/reconstruction.h"
+
+namespace densesfm {
+
+struct RayRefinementOptions {
+  int patch_radius = 3;            // (2r+1)^2 reference pixels.
+  // Depths searched: the current one +- the depth that moves the point this
+  // far in the view where it moves most.
+  double search_range_px = 3.0;
+  double coarse_step_px = 0.5;     // Sample spacing of the first pass (same view).
+  double min_score = 0.6;          // Mean ZNCC over the views at the best depth.
+  double min_view_zncc = 0.3;      // A view below keeps its keypoint.
+  // Reference patches flatter than this (std. dev. of intensity in [0, 1])
+  // carry no depth information.
+  double min_patch_std = 0.01;
+  int num_normal_neighbours = 48;
+  // Tracks that correlate at no depth in range (below min_score, or best at
+  // the range's end) are photometrically inconsistent, and so is a view
+  // below min_view_zncc at the refined depth (occluded there, or a wrong
+  // extension): deleted from the model, or kept as they are.
+  bool delete_inconsistent = true;
+  // Tracks whose reference patch is flat carry no photometric evidence of
+  // their depth: deleted, or kept as they are.
+  bool delete_flat = true;  // 3-D points whose spread gives the normal.
+  // Images are read downscaled to this longest side (0: full size).
+  int max_image_size = 1600;
+  int num_threads = -1;            // -1: all cores.
+  void Check() const;
+};
+
+struct RayRefinementStats {
+  size_t num_tracks = 0;         // Tracks with >= 2 views.
+  size_t num_refined = 0;        // Moved to the best depth.
+  size_t num_flat = 0;           // Reference patch without texture.
+  size_t num_low_score = 0;      // Best depth correlates below min_score.
+  size_t num_at_range_end = 0;   // Best depth at the end of the range.
+  size_t num_observations_moved = 0;
+  size_t num_views_kept = 0;     // Views below min_view_zncc that keep their keypoint.
+  size_t num_views_removed = 0;  // Views below min_view_zncc removed from their track.
+  size_t num_deleted = 0;        // Tracks deleted (delete_inconsistent, delete_flat).
+  double mean_movement_px = 0.0;  // Over moved observations.
+  double mean_score = 0.0;        // Over refined tracks.
+  double seconds = 0.0;
+  std::string Report() const;    // One line for the log.
+};
+
+// Refines every track of >= 2 views; writes the points and keypoints into the
+// model. Throws Error when the loader returns an empty image or one whose size
+// differs from the camera's.
+RayRefinementStats RefineTracksAlongRays(const RayRefinementOptions& options,
+                                         const ImageLoader& loader,
+                                         Reconstruction* reconstruction);
+
+}  // namespace densesfm

@@ -1,0 +1,122 @@
+#include "densesfm/refinement/ray_refinement.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <random>
+
+#include "densesfm/refinement/refinement_test_util.h"
+#include "densesfm/synth/synthetic_scene.h"
+#include "densesfm/util/error.h"
+
+namespace densesfm {
+namespace {
+
+using refinement_test::ImagesById;
+using refinement_test::MakeGtTracks;
+using refinement_test::Median;
+using refinement_test::QueryErrors;
+using refinement_test::SceneOptions;
+
+// Moves each point along its reference ray by up to `max_depth_fraction` of
+// its depth and puts the query keypoints at the moved point's projections,
+// as the track extension does with an imprecise point; the reference
+// keypoint stays exact.
+void ShiftPointsAlongReferenceRays(double max_depth_fraction, unsigned seed,
+                                   Reconstruction* model) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> shift(-max_depth_fraction, max_depth_fraction);
+  for (const point3D_t point_id : model->Points3D().InsertionOrder()) {
+    Point3D& point = model->GetPoint3D(point_id);
+    const TrackElement& reference = point.track[SelectReferenceElement(*model, point)];
+    const Eigen::Vector3d centre = model->GetImage(reference.image_id).ProjectionCenter();
+    point.xyz = centre + (1.0 + shift(rng)) * (point.xyz - centre);
+    for (const TrackElement& element : point.track) {
+      if (element.image_id == reference.image_id) continue;
+      const Image& image = model->GetImage(element.image_id);
+      model->CameraOf(image).ProjectPoint(
+          image.cam_from_world * point.xyz,
+          &model->GetImage(element.image_id).points2D[element.point2D_idx].xy);
+    }
+  }
+}
+
+struct RayFixture {
+  SyntheticScene scene;
+  std::vector<cv::Mat> images;
+  ImageLoader loader;
+  RayFixture() : scene(GenerateSyntheticScene(SceneOptions(6))), images(ImagesById(scene)) {
+    loader = [this](image_t id) { return id < images.size() ? images[id] : cv::Mat(); };
+  }
+};
+
+TEST(RayRefinement, FindsTheSurfaceAlongTheReferenceRay) {
+  RayFixture f;
+  Reconstruction model = MakeGtTracks(f.scene, 1500, 3, 6, 13);
+  ASSERT_LT(Median(QueryErrors(f.scene, model)), 1e-6);
+  ShiftPointsAlongReferenceRays(0.04, 3, &model);
+  const double before = Median(QueryErrors(f.scene, model));
+  RayRefinementOptions options;
+  options.delete_inconsistent = options.delete_flat = false;
+  const RayRefinementStats stats = RefineTracksAlongRays(options, f.loader, &model);
+  const std::vector<double> after = QueryErrors(f.scene, model);
+  std::printf("ray refinement: median query error %.3f -> %.3f px; %s\n", before, Median(after),
+              stats.Report().c_str());
+  EXPECT_GT(before, 0.4);
+  EXPECT_LT(Median(after), 0.1);
+  EXPECT_EQ(stats.num_tracks, model.Points3D().size());
+  EXPECT_GT(stats.num_refined, stats.num_tracks * 8 / 10);
+  EXPECT_EQ(stats.num_deleted, 0u);
+  // Every refined track is consistent: its keypoints are its projections.
+  for (const auto& [point_id, point] : model.Points3D()) {
+    for (const TrackElement& element : point.track) {
+      const Image& image = model.GetImage(element.image_id);
+      Eigen::Vector2d xy;
+      ASSERT_TRUE(model.CameraOf(image).ProjectPoint(image.cam_from_world * point.xyz, &xy));
+      if (stats.num_views_kept == 0 && stats.num_refined == stats.num_tracks) {
+        EXPECT_LT((xy - image.points2D[element.point2D_idx].xy).norm(), 1e-6);
+      }
+    }
+  }
+}
+
+// A point moved far beyond the searched range finds no depth that
+// correlates and is deleted; with deletion off it stays as it was.
+TEST(RayRefinement, DeletesTracksThatCorrelateNowhereInRange) {
+  RayFixture f;
+  Reconstruction model = MakeGtTracks(f.scene, 300, 3, 6, 17);
+  ShiftPointsAlongReferenceRays(0.0, 1, &model);
+  Reconstruction far = model;
+  for (const point3D_t id : far.Points3D().InsertionOrder()) {
+    Point3D& point = far.GetPoint3D(id);
+    const TrackElement& reference = point.track[SelectReferenceElement(far, point)];
+    const Eigen::Vector3d centre = far.GetImage(reference.image_id).ProjectionCenter();
+    point.xyz = centre + 1.3 * (point.xyz - centre);  // Tens of pixels off in the queries.
+  }
+  RayRefinementOptions options;
+  Reconstruction kept = far;
+  const RayRefinementStats deleted = RefineTracksAlongRays(options, f.loader, &far);
+  EXPECT_GT(deleted.num_deleted, deleted.num_tracks * 9 / 10);
+  EXPECT_EQ(far.Points3D().size(), deleted.num_tracks - deleted.num_deleted);
+  options.delete_inconsistent = options.delete_flat = false;
+  const size_t before = kept.Points3D().size();
+  const RayRefinementStats untouched = RefineTracksAlongRays(options, f.loader, &kept);
+  EXPECT_EQ(untouched.num_deleted, 0u);
+  EXPECT_EQ(kept.Points3D().size(), before);
+}
+
+TEST(RayRefinement, ChecksItsOptions) {
+  RayRefinementOptions options;
+  options.Check();
+  options.patch_radius = 0;
+  EXPECT_THROW(options.Check(), Error);
+  options = {};
+  options.coarse_step_px = 10.0;  // Beyond the range.
+  EXPECT_THROW(options.Check(), Error);
+  options = {};
+  options.num_normal_neighbours = 2;
+  EXPECT_THROW(options.Check(), Error);
+}
+
+}  // namespace
+}  // namespace densesfm
