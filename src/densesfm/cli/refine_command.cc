@@ -199,6 +199,10 @@ void RegisterRefineCommand(CLI::App& app) {
   cmd->add_option("--ray-delete-inconsistent", o.ray.delete_inconsistent,
                   "Ray refinement: delete tracks that correlate at no depth in range")
       ->capture_default_str();
+  cmd->add_option("--ray-project-keypoints", o.ray.project_keypoints,
+                  "Ray refinement: keypoints are the refined point's projections (else each "
+                  "view's own 2-D measurement around it)")
+      ->capture_default_str();
   cmd->add_option("--ray-delete-flat", o.ray.delete_flat,
                   "Ray refinement: delete tracks whose reference patch is flat")
       ->capture_default_str();

@@ -315,6 +315,7 @@ class RayTrackRefiner {
     }
     result->outcome = RayTrackResult::Outcome::kRefined;
     result->xyz = centre_ + depth * ray_;
+    depth_ = depth;
   }
 
   // The refined point's projection in every view whose patch correlates.
@@ -328,8 +329,52 @@ class RayTrackRefiner {
         result->uncorrelated.push_back(k);
         continue;
       }
-      result->new_xy[k] = xy;
+      result->new_xy[k] = options_.project_keypoints ? xy : xy + MeasureShift(queries_[q]);
     }
+  }
+
+  // ZNCC of the warped reference patch shifted by `shift` in the query.
+  double ShiftedZncc(const Query& query, const Eigen::Vector2d& shift) {
+    warped_.clear();
+    for (const Eigen::Vector2d& xy : projected_) warped_.push_back(query.image->Sample(xy + shift));
+    if (!(Normalize(&warped_) > 1e-6)) return -1.0;
+    double value = 0.0;
+    for (size_t i = 0; i < patch_.size(); ++i) value += patch_[i] * warped_[i];
+    return value / static_cast<double>(patch_.size());
+  }
+
+  // The query's own measurement: the shift of the warped patch, around the
+  // refined point's projection, that correlates best (grid, then a parabola
+  // per axis). Zero when the patch leaves the view.
+  Eigen::Vector2d MeasureShift(const Query& query) {
+    projected_.clear();
+    for (const Eigen::Vector3d& dir : query.dirs) {
+      Eigen::Vector2d xy;
+      if (!query.camera->ProjectPoint(query.centre + depth_ * dir, &xy)) return Eigen::Vector2d::Zero();
+      projected_.push_back(xy);
+    }
+    const double step = options_.measure_step_px;
+    const int half = static_cast<int>(std::round(options_.measure_range_px / step));
+    Eigen::Vector2d best = Eigen::Vector2d::Zero();
+    double best_value = -2.0;
+    for (int iy = -half; iy <= half; ++iy) {
+      for (int ix = -half; ix <= half; ++ix) {
+        const Eigen::Vector2d shift(ix * step, iy * step);
+        const double value = ShiftedZncc(query, shift);
+        if (value > best_value) {
+          best_value = value;
+          best = shift;
+        }
+      }
+    }
+    const Eigen::Vector2d dx(step, 0.0), dy(0.0, step);
+    const double centre = best_value;
+    const Eigen::Vector2d refined(
+        best.x() + step * ParabolaPeak(ShiftedZncc(query, best - dx), centre,
+                                       ShiftedZncc(query, best + dx)),
+        best.y() + step * ParabolaPeak(ShiftedZncc(query, best - dy), centre,
+                                       ShiftedZncc(query, best + dy)));
+    return refined;
   }
 
   // Subtracts the mean and divides by the norm / sqrt(n); returns the
@@ -363,6 +408,8 @@ class RayTrackRefiner {
   Eigen::Vector3d centre_ = Eigen::Vector3d::Zero();
   Eigen::Vector3d ray_ = Eigen::Vector3d::Zero();
   double depth0_ = 0.0;
+  double depth_ = 0.0;  // The refined depth.
+  std::vector<Eigen::Vector2d> projected_;
   std::vector<float> patch_, warped_;
   std::vector<Eigen::Vector3d> ref_dirs_;
   std::vector<Query> queries_;
@@ -386,6 +433,7 @@ void RayRefinementOptions::Check() const {
   DENSESFM_CHECK_OPTION("ray refinement", min_patch_std >= 0.0);
   DENSESFM_CHECK_OPTION("ray refinement", num_normal_neighbours >= 6);
   DENSESFM_CHECK_OPTION("ray refinement", max_image_size >= 0);
+  DENSESFM_CHECK_OPTION("ray refinement", measure_step_px > 0.0 && measure_range_px >= 0.0);
 }
 
 std::string RayRefinementStats::Report() const {

@@ -7,8 +7,10 @@
 // views). The plane-induced warp keeps the patches comparable across wide
 // baselines and slanted surfaces, where fixed square windows are biased, and
 // the search is one-dimensional, so there is no aperture problem. The track's
-// other keypoints become the refined point's projections. See docs/DESIGN.md,
-// "Track refinement".
+// other keypoints then become the refined point's projections (poses known),
+// or each is measured in its view by a small 2-D search of the warped patch
+// around that projection, so that bundle adjustment still sees each view's own
+// evidence for poses and intrinsics. See docs/DESIGN.md, "Track refinement".
 
 #include <cstddef>
 #include <string>
@@ -37,7 +39,14 @@ struct RayRefinementOptions {
   bool delete_inconsistent = true;
   // Tracks whose reference patch is flat carry no photometric evidence of
   // their depth: deleted, or kept as they are.
-  bool delete_flat = true;  // 3-D points whose spread gives the normal.
+  bool delete_flat = true;
+  // Keypoints: the refined point's projections (true), or each view's own
+  // measurement, the best shift of the warped patch within measure_range_px
+  // of the projection (false; for poses and intrinsics that bundle adjustment
+  // still refines). The refinement loop projects whenever poses are known.
+  bool project_keypoints = false;
+  double measure_range_px = 1.0;
+  double measure_step_px = 0.25;  // 3-D points whose spread gives the normal.
   // Images are read downscaled to this longest side (0: full size).
   int max_image_size = 1600;
   int num_threads = -1;            // -1: all cores.

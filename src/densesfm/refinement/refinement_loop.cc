@@ -205,7 +205,10 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
                    iteration.polish.Report());
     }
     if (options.ray_refinement) {
-      iteration.ray = RefineTracksAlongRays(options.ray, loader, reconstruction);
+      // With known poses the projections are the best keypoints there are.
+      RayRefinementOptions ray = options.ray;
+      ray.project_keypoints = ray.project_keypoints || options.known_poses;
+      iteration.ray = RefineTracksAlongRays(ray, loader, reconstruction);
       spdlog::info("refinement iteration {}: {}", options.first_iteration_number + i,
                    iteration.ray.Report());
     }
