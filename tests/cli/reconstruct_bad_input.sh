@@ -67,7 +67,11 @@ expect_error "seed" --images scene/images --output out11 --seed -1
 expect_error "could not be converted\|Could not convert" --images scene/images --output out12 \
   --max-image-size abc
 expect_error "not expected: --bogus" --images scene/images --output out13 --bogus
-for d in out1 out2 out3 out4 out5 out6 out7 out8 out9 out10 out11 out12 out13 scene/images/out; do
+# Unknown poses and no given intrinsics: --fix-intrinsics has nothing to hold.
+expect_error "--fix-intrinsics needs --camera-params (or --known-poses)" --images scene/images \
+  --output out14 --fix-intrinsics
+for d in out1 out2 out3 out4 out5 out6 out7 out8 out9 out10 out11 out12 out13 out14 \
+  scene/images/out; do
   [ -e "$d" ] && fail "$d was created by a failed run"
 done
 

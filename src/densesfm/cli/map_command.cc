@@ -142,7 +142,8 @@ void RegisterMapCommand(CLI::App& app) {
   cmd->add_option("--camera-model", o.camera.camera_model, "COLMAP camera model")
       ->capture_default_str();
   cmd->add_option("--camera-params", args->camera_params,
-                  "Known intrinsics, comma-separated in the model's order");
+                  "Intrinsics, comma-separated in the model's order: the starting value, "
+                  "refined unless --fix-intrinsics");
   auto* single = cmd->add_flag("--single-camera", args->single_camera, "One camera for all images");
   auto* per_image =
       cmd->add_flag("--camera-per-image", args->camera_per_image, "One camera per image");

@@ -34,6 +34,7 @@ struct ReconstructArgs {
   std::string camera_model;
   std::string camera_params;
   bool single_camera = false;
+  bool fix_intrinsics = false;
   std::string matcher;
   int max_image_size = 0;
   int threads = -1;
@@ -65,6 +66,7 @@ void Run(const ReconstructArgs& args, const Given& given) {
     config.initial_sfm.camera.camera_params = *params;
   }
   if (args.single_camera) config.initial_sfm.camera.sharing = CameraSetupOptions::Sharing::kSingle;
+  if (args.fix_intrinsics) config.fix_intrinsics = true;
   if (given.matcher->count() > 0) config.matching.matcher = args.matcher;
   if (given.max_image_size->count() > 0) config.matching.max_image_size = args.max_image_size;
   if (given.threads->count() > 0) config.num_threads = args.threads;
@@ -128,8 +130,12 @@ void RegisterReconstructCommand(CLI::App& app) {
   given->camera_model = cmd->add_option("--camera-model", args->camera_model,
                                         "COLMAP camera model for unknown intrinsics (SIMPLE_RADIAL)");
   given->camera_params = cmd->add_option("--camera-params", args->camera_params,
-                                         "Known intrinsics, comma-separated in the model's order");
+                                         "Intrinsics, comma-separated in the model's order: the starting "
+                                         "value, refined unless --fix-intrinsics");
   cmd->add_flag("--single-camera", args->single_camera, "One camera for all images");
+  cmd->add_flag("--fix-intrinsics", args->fix_intrinsics,
+                "Keep --camera-params (or the --known-poses model's intrinsics) exactly as "
+                "given in every bundle adjustment; without it they are refined");
   given->matcher = cmd->add_option("--matcher", args->matcher,
                                    "epipm (built-in) or torchscript:PATH (default epipm)");
   given->max_image_size = cmd->add_option("--max-image-size", args->max_image_size,

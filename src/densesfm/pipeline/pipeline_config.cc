@@ -293,6 +293,7 @@ void Visit(V& v, PipelineConfig& o) {
   v("threads", o.num_threads);
   v("seed", o.seed);
   v("skip_extension", o.skip_extension);
+  v("fix_intrinsics", o.fix_intrinsics);
   v.Nested("matching", o.matching);
   v.Nested("initial_sfm", o.initial_sfm);
   v("rescue_images", o.rescue_images);
@@ -438,6 +439,14 @@ void PipelineConfig::Propagate() {
   refinement.polish.num_threads = threads;
   refinement.bundle_adjustment.num_threads = threads;
   gaussians.seed = seed;
+  if (fix_intrinsics) {
+    // Unknown-pose mode needs given parameters to hold (the caller checks
+    // that there are some); known-pose mode keeps the model's.
+    if (!initial_sfm.camera.camera_params.empty()) initial_sfm.fix_intrinsics = true;
+    initial_sfm.refine_intrinsics_known = false;
+    // Also the bundle adjustment after re-registration, which uses these.
+    refinement.bundle_adjustment.FixIntrinsics();
+  }
 }
 
 void PipelineConfig::Check() const {

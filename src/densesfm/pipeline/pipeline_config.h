@@ -3,7 +3,8 @@
 // `--print-config` prints PipelineConfigToJson of the defaults; `--config FILE`
 // overrides any subset of it. Thread counts, the seed and the matching
 // resolution appear once at the top level and are copied into each stage
-// (Propagate), so they cannot disagree between stages.
+// (Propagate), so they cannot disagree between stages; so does fix_intrinsics,
+// which holds given intrinsics in every stage's bundle adjustment.
 
 #include <cstdint>
 #include <filesystem>
@@ -36,10 +37,16 @@ struct PipelineConfig {
   bool reregister_images = true;
   ImageRegistrationOptions reregistration;
   bool skip_extension = false;
+  // Given intrinsics (initial_sfm.camera.camera_params, or the known-pose
+  // model's) stay exactly as given in the initial SfM, re-registration and
+  // every refinement bundle adjustment. Without it, --camera-params are only
+  // the starting value that the bundle adjustments refine.
+  bool fix_intrinsics = false;
   int num_threads = -1;  // -1: all hardware threads.
   uint64_t seed = 0;
 
-  // Copies num_threads, seed and matching.max_image_size into the stages.
+  // Copies num_threads, seed and matching.max_image_size into the stages;
+  // with fix_intrinsics, switches off every stage's intrinsics refinement.
   void Propagate();
   // Propagate()s a copy and checks every stage's options.
   void Check() const;

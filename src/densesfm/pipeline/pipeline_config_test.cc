@@ -65,6 +65,43 @@ TEST(PipelineConfig, OverridesNestedOptions) {
   EXPECT_EQ(config.initial_sfm.matching_max_image_size, config.matching.max_image_size);
 }
 
+// One key holds given intrinsics in every stage: the initial SfM (mapping
+// and bundle adjustment) and the refinement and re-registration bundle
+// adjustments, which otherwise refine the focal length.
+TEST(PipelineConfig, FixIntrinsicsReachesEveryBundleAdjustment) {
+  PipelineConfig config;
+  EXPECT_FALSE(config.fix_intrinsics);
+  ApplyPipelineConfigJson(json::parse(R"({"fix_intrinsics": true})"), "cfg", &config);
+  config.initial_sfm.camera.camera_model = "PINHOLE";
+  config.initial_sfm.camera.camera_params = {300, 300, 160, 120};
+  config.initial_sfm.refine_intrinsics_known = true;
+  EXPECT_NO_THROW(config.Check());
+  config.Propagate();
+  EXPECT_TRUE(config.initial_sfm.fix_intrinsics);
+  EXPECT_FALSE(config.initial_sfm.refine_intrinsics_known);
+  for (int i = 0; i < 2; ++i) {
+    const BundleAdjustmentOptions ba = config.refinement.BundleAdjustmentForIteration(i);
+    EXPECT_FALSE(ba.refine_focal_length);
+    EXPECT_FALSE(ba.refine_principal_point);
+    EXPECT_FALSE(ba.refine_extra_params);
+    EXPECT_TRUE(ba.refine_poses);
+  }
+  EXPECT_EQ(PipelineConfigToJson(config).at("fix_intrinsics"), true);
+  // Without given parameters (a known-pose run keeps the model's) the
+  // initial SfM option stays off and the options remain valid.
+  PipelineConfig known;
+  known.fix_intrinsics = true;
+  EXPECT_NO_THROW(known.Check());
+  known.Propagate();
+  EXPECT_FALSE(known.initial_sfm.fix_intrinsics);
+  EXPECT_FALSE(known.refinement.bundle_adjustment.refine_focal_length);
+  // The default refines them.
+  PipelineConfig defaults;
+  defaults.Propagate();
+  EXPECT_TRUE(defaults.refinement.bundle_adjustment.refine_focal_length);
+  EXPECT_TRUE(defaults.refinement.bundle_adjustment.refine_extra_params);
+}
+
 TEST(PipelineConfig, BadKeysAndValuesNameTheKey) {
   EXPECT_EQ(ErrorOf(json::parse(R"({"gaussians": {"num_iteration": 5}})")),
             "cfg.json: unknown option 'gaussians.num_iteration'");

@@ -727,6 +727,11 @@ class ReconstructRun {
       : options_(options), config_(options.config) {
     config_.Propagate();
     config_.Check();
+    // Unknown poses and no given intrinsics: nothing to hold fixed.
+    if (config_.fix_intrinsics && config_.initial_sfm.camera.camera_params.empty() &&
+        options.known_poses.empty()) {
+      ThrowError("--fix-intrinsics needs --camera-params (or --known-poses)");
+    }
     CheckStopAfter();
 #ifdef _OPENMP
     // Splatting and refinement use OpenMP; --threads applies to them too.
