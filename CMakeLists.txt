@@ -36,6 +36,10 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(nanoflann REQUIRED)
 find_package(OpenMP REQUIRED)
 find_package(Threads REQUIRED)
+# Exiv2 reads the photos' EXIF focal lengths (Debian's CMake package file
+# adds a compile definition that would disable the precompiled headers).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(EXIV2 REQUIRED IMPORTED_TARGET exiv2)
 if(DENSESFM_WITH_TORCH)
   find_package(Torch REQUIRED)
 endif()

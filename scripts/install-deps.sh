@@ -12,7 +12,7 @@ packages=(
   libeigen3-dev libceres-dev libopencv-dev libopencv-contrib-dev
   libsqlite3-dev sqlite3 libcli11-dev libspdlog-dev libfmt-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev libtbb-dev libnanoflann-dev colmap
-  zlib1g-dev chromium libjpeg-turbo-progs python3
+  zlib1g-dev libexiv2-dev chromium libjpeg-turbo-progs python3
   slurm-wlm munge
 )
 for arg in "$@"; do

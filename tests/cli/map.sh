@@ -54,12 +54,18 @@ if command -v colmap >/dev/null 2>&1; then
     --output "$tmp/sfm" --threads 2 >"$tmp/sfm.log"
   grep -q "unknown-pose mode: 4 of 4 images registered" "$tmp/sfm.log" || fail "$(cat "$tmp/sfm.log")"
   check_model "$tmp/sfm" 4
+  # PNGs carry no EXIF: the camera starts from the default guess, 1.2 x 320.
+  python3 -c 'import json,sys; c=json.load(open(sys.argv[1]))["cameras"]
+assert [x["focal_source"] for x in c] == ["default"] and abs(c[0]["focal_px"] - 384) < 1e-9, c' \
+    "$tmp/sfm/summary.json" || fail "cameras of $tmp/sfm/summary.json"
   [ -s "$tmp/sfm/logs/colmap.log" ] || fail "COLMAP log not kept"
   # A second run replaces the model in place.
   "$prog" --log-level warn map --images "$tmp/scene/images" --matches "$tmp/matches" \
     --output "$tmp/sfm" --threads 2 --camera-model PINHOLE --camera-params 300,300,160,120 \
     --fix-intrinsics >/dev/null
   check_model "$tmp/sfm" 4
+  grep -q '"focal_source": "camera-params"' "$tmp/sfm/summary.json" ||
+    fail "$(cat "$tmp/sfm/summary.json")"
 else
   echo "map.sh: colmap not installed, unknown-pose mode not checked"
 fi

@@ -52,6 +52,9 @@ assert s["options"]["fix_intrinsics"] is True
 assert s["options"]["initial_sfm"]["fix_intrinsics"] is True
 ba = s["options"]["refinement"]["bundle_adjustment"]
 assert not (ba["refine_focal_length"] or ba["refine_principal_point"] or ba["refine_extra_params"])
+initial = next(st for st in s["stages"] if st["name"] == "initial")
+cameras = initial["stats"]["cameras"]
+assert [c["focal_source"] for c in cameras] == ["camera-params"], cameras
 PY
 auc5="$("$prog" evaluate poses --gt "$tmp/scene/sparse" --model "$tmp/out/sparse" --json |
   python3 -c 'import json,sys; print(json.load(sys.stdin)["auc"][2]["auc_percent"])')"

@@ -90,6 +90,10 @@ TEST(ReportBrowser, LoadsWithoutErrorsAndDrawsTheModel) {
       {"stage": "extended", "mean_px": 0.56, "observations": 30000, "observations_added": 21000},
       {"stage": "refined-1", "mean_px": 0.41, "observations": 29000,
        "same_observations": {"count": 28900, "before_px": 0.581, "after_px": 0.407}}],
+    "camera_setup": [
+      {"camera_id": 1, "width": 640, "height": 480, "images": 8, "focal_px": 888.89,
+       "focal_source": "exif-35mm", "exif_image": "a.jpg", "exif_make": "Canon",
+       "exif_model": "Canon EOS 6D"}],
     "options": {"seed": 1}})");
   const Reconstruction model = testing::MakeReportTestModel();
   WriteReport(dir / "summary.json", model, page);
@@ -121,6 +125,10 @@ TEST(ReportBrowser, LoadsWithoutErrorsAndDrawsTheModel) {
   EXPECT_NE(dom.find("Reprojection error by stage"), std::string::npos);
   EXPECT_NE(dom.find("<td>+21,000 added</td>"), std::string::npos);
   EXPECT_NE(dom.find("0.581 → 0.407 px on 28,900"), std::string::npos);
+  // The camera table: each camera's starting focal length and where it came from.
+  EXPECT_NE(dom.find("Camera setup"), std::string::npos);
+  EXPECT_NE(dom.find("<td>888.9 px</td><td>exif-35mm</td><td>a.jpg (Canon EOS 6D)</td>"),
+            std::string::npos);
 
   // The screenshot: the canvas area has many colours and drawn pixels, not one colour.
   const std::string rect = Attribute(dom, "data-canvas-rect");

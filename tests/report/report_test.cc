@@ -35,6 +35,12 @@ json FullSummary() {
       {"stage": "extended", "mean_px": 0.6, "observations": 3100, "observations_added": 2100},
       {"stage": "refined-1", "mean_px": null, "observations": 3000,
        "same_observations": {"count": 2990, "before_px": 0.61, "after_px": 0.42}}],
+    "camera_setup": [
+      {"camera_id": 1, "width": 640, "height": 480, "images": 5, "focal_px": 888.9,
+       "focal_source": "exif-35mm", "exif_image": "a.jpg", "exif_make": "Canon",
+       "exif_model": "Canon EOS 6D", "unreadable_exif": ["b.jpg: bad"]},
+      {"camera_id": 2, "width": 480, "height": 640, "images": 4, "focal_px": 768,
+       "focal_source": "default"}],
     "options": {"matcher": "roma", "seed": 7}
   })");
 }
@@ -165,6 +171,13 @@ TEST(Report, EmbedsModelAndSummaryExactly) {
        "same_observations": {"count": 2990, "before_px": 0.61, "after_px": 0.42}}])"));
   EXPECT_EQ(summary["options"]["seed"], 7);
   EXPECT_EQ(summary["num_images"], 9);
+  // The keys the camera table shows; the rest stay in summary.json.
+  EXPECT_EQ(summary["camera_setup"], json::parse(R"([
+      {"camera_id": 1, "width": 640, "height": 480, "images": 5, "focal_px": 888.9,
+       "focal_source": "exif-35mm", "exif_image": "a.jpg", "exif_make": "Canon",
+       "exif_model": "Canon EOS 6D"},
+      {"camera_id": 2, "width": 480, "height": 640, "images": 4, "focal_px": 768,
+       "focal_source": "default"}])"));
 }
 
 TEST(Report, SubsamplesUniformlyToTheLimit) {
@@ -229,6 +242,10 @@ TEST(Report, RejectsBadSummaryNamingFileAndKey) {
   bad(R"({"reprojection_error": [{"mean_px": 1}]})", "'reprojection_error[0].stage'");
   bad(R"({"reprojection_error": [{"stage": "a", "same_observations": {"count": "all"}}]})",
       "'reprojection_error[0].same_observations.count'");
+  bad(R"({"camera_setup": {"camera_id": 1}})", "'camera_setup'");
+  bad(R"({"camera_setup": [{"camera_id": 1, "focal_source": 3}]})",
+      "'camera_setup[0].focal_source'");
+  bad(R"({"camera_setup": [{"focal_px": "long"}]})", "'camera_setup[0].focal_px'");
   // Nothing was written by the failed calls.
   EXPECT_FALSE(std::filesystem::exists(out));
   ReportOptions options;

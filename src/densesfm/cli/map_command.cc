@@ -55,6 +55,7 @@ nlohmann::json SummaryJson(const InitialSfmSummary& s) {
           {"num_observations", s.num_observations},
           {"mean_track_length", s.mean_track_length},
           {"mean_reprojection_error", s.mean_reprojection_error},
+          {"cameras", CameraFocalPriorsJson(s.focal_priors)},
           {"ba", s.ba.Report()},
           {"ba_rounds", s.ba_rounds},
           {"seconds",

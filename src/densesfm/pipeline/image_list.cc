@@ -119,6 +119,7 @@ ImageListResult ListInputImages(const std::filesystem::path& dir, size_t min_ima
     listed.width = decoded.width;
     listed.height = decoded.height;
     listed.content_hash = HashBytes(*bytes);
+    listed.exif = ReadExifFocalTags(*bytes);
     usable.push_back(std::move(listed));
   }
   std::map<uint64_t, std::string> kept_name;  // Per content hash.

@@ -3,13 +3,16 @@
 // readable image below it (sorted by relative path); non-image, corrupt and
 // truncated files skipped with a warning; of byte-identical copies the one
 // with the shortest name kept, the others skipped with a warning; clear
-// errors for a missing folder or fewer than two images.
+// errors for a missing folder or fewer than two images. Each photo's EXIF
+// focal-length tags are read from the same bytes.
 
 #include <filesystem>
 #include <string>
 #include <vector>
 
 #include <cstdint>
+
+#include "densesfm/pipeline/exif_focal.h"
 
 namespace densesfm {
 
@@ -19,6 +22,7 @@ struct ListedImage {
   uint64_t width = 0;  // After EXIF orientation, as the image is decoded.
   uint64_t height = 0;
   uint64_t content_hash = 0;  // 64-bit FNV-1a of the file's bytes.
+  ExifFocalTags exif = {};    // The focal-length tags (camera_setup.h).
 };
 
 struct ImageListResult {

@@ -237,6 +237,32 @@ std::map<std::string, image_t> UseKnownPoses(const Reconstruction& known_poses,
   return id_of_name;
 }
 
+// Every camera's starting focal length, one line each; with many cameras
+// (one per image) a count per source, the lines at debug level.
+void LogFocalPriors(const std::vector<CameraFocalPrior>& priors) {
+  constexpr size_t kMaxInfoLines = 8;
+  const bool brief = priors.size() > kMaxInfoLines;
+  std::map<std::string, size_t> per_source;
+  for (const CameraFocalPrior& prior : priors) {
+    ++per_source[FocalSourceName(prior.source)];
+    if (brief) {
+      spdlog::debug("{}", prior.Report());
+    } else {
+      spdlog::info("{}", prior.Report());
+    }
+    for (const std::string& image : prior.unreadable_exif) {
+      spdlog::warn("EXIF unreadable in {}; the focal length is guessed without it", image);
+    }
+  }
+  if (brief) {
+    std::string counts;
+    for (const auto& [source, count] : per_source) {
+      counts += fmt::format("{}{} from {}", counts.empty() ? "" : ", ", count, source);
+    }
+    spdlog::info("{} cameras, focal lengths: {}", priors.size(), counts);
+  }
+}
+
 // Unknown poses: COLMAP's incremental mapper on the quantized matches gives
 // the poses (and the coarse model). Returns the image id of each name.
 std::map<std::string, image_t> MapUnknownPoses(const InitialSfmOptions& options,
@@ -248,6 +274,8 @@ std::map<std::string, image_t> MapUnknownPoses(const InitialSfmOptions& options,
   InitialSfmSummary& summary = result->summary;
   std::map<std::string, image_t> id_of_name;
   const CameraSetup setup = SetUpCameras(options.camera, images);
+  summary.focal_priors = setup.focal_priors;
+  LogFocalPriors(setup.focal_priors);
   std::vector<MappingImage> mapping_images;
   for (size_t i = 0; i < images.size(); ++i) {
     MappingImage m;

@@ -75,6 +75,9 @@ struct InitialSfmSummary {
   // with fixed intrinsics gave the model (IncrementalMappingOptions).
   size_t mapping_first_pass_registered = 0;
   bool mapping_fixed_intrinsics_retry = false;
+  // Unknown poses: each camera's starting focal length and where it came
+  // from (EXIF, the default guess or --camera-params).
+  std::vector<CameraFocalPrior> focal_priors;
   TriangulationSummary triangulation;
   BundleAdjustmentSummary ba;  // The last round; its filter counts sum over all rounds.
   int ba_rounds = 0;           // Rounds run.

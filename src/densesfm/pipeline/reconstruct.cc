@@ -350,6 +350,7 @@ json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& co
                 {"mapping_seconds", s.timings.mapping_seconds},
                 {"mapping_first_pass_registered", s.mapping_first_pass_registered},
                 {"mapping_fixed_intrinsics_retry", s.mapping_fixed_intrinsics_retry}};
+  if (!s.focal_priors.empty()) stats["cameras"] = CameraFocalPriorsJson(s.focal_priors);
   if (!rescue.is_null()) stats["rescue"] = std::move(rescue);
   const json info = clock.Finish(std::move(stats));
   stage.Commit(info);
@@ -675,6 +676,29 @@ json SparseRescueJson(const SparseRescueSummary& summary) {
           {"seconds", summary.seconds}};
 }
 
+json CameraFocalPriorsJson(const std::vector<CameraFocalPrior>& priors) {
+  json cameras = json::array();
+  for (const CameraFocalPrior& prior : priors) {
+    json camera = {{"camera_id", prior.camera_id},
+                   {"width", prior.width},
+                   {"height", prior.height},
+                   {"images", prior.num_images},
+                   {"focal_px", prior.focal_px},
+                   {"focal_source", FocalSourceName(prior.source)}};
+    if (prior.source == FocalSource::kExif35mm || prior.source == FocalSource::kExifSensorTable) {
+      camera["exif_image"] = prior.image;
+      camera["exif_make"] = prior.make;
+      camera["exif_model"] = prior.model;
+    }
+    if (prior.num_images_other_focal > 0) {
+      camera["images_with_other_exif_focal"] = prior.num_images_other_focal;
+    }
+    if (!prior.unreadable_exif.empty()) camera["unreadable_exif"] = prior.unreadable_exif;
+    cameras.push_back(std::move(camera));
+  }
+  return cameras;
+}
+
 json ReregistrationJson(const ReregistrationResult& result) {
   const ImageRegistrationSummary& r = result.registration;
   if (r.num_candidates == 0) return json();
@@ -953,6 +977,14 @@ class ReconstructRun {
                     {"model", ModelJson(model_)},
                     {"track_length_histograms", histograms_},
                     {"reprojection_error", errors_}};
+    // Each camera's starting focal length and its source, as the initial
+    // stage recorded it (unknown poses only).
+    for (const json& s : stages_) {
+      const json stats = s.value("stats", json::object());
+      if (s.at("name") == kInitialStage && stats.contains("cameras")) {
+        summary["camera_setup"] = stats.at("cameras");
+      }
+    }
     AddReportKeys(num_images, &summary);
     return summary;
   }

@@ -72,6 +72,9 @@ ReconstructResult RunReconstruct(const ReconstructOptions& options);
 nlohmann::json ReregistrationJson(const ReregistrationResult& result);
 // What stage.json (initial) and `densesfm map`'s summary.json say of a sparse rescue.
 nlohmann::json SparseRescueJson(const SparseRescueSummary& summary);
+// What they say of each camera's starting focal length ("cameras"): id, size,
+// images, focal_px, focal_source and, for EXIF sources, the image and device.
+nlohmann::json CameraFocalPriorsJson(const std::vector<CameraFocalPrior>& priors);
 
 // Checks the output folder and creates it; returns true if a previous run
 // is being resumed. Exposed for tests.

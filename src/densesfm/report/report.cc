@@ -90,6 +90,7 @@ class SummaryReader {
       out["reprojection_error_per_iteration"] = *v;
     }
     if (const json* v = Find("reprojection_error")) out["reprojection_error"] = StageErrors(*v);
+    if (const json* v = Find("camera_setup")) out["camera_setup"] = CameraSetup(*v);
     if (const json* v = Find("options")) {
       if (!v->is_object()) Fail("options", "an object");
       out["options"] = *v;
@@ -160,6 +161,24 @@ class SummaryReader {
                                       {"after_px", OptionalNumber(same, "after_px", same_key)}};
       }
       return entry;
+    });
+  }
+
+  // Per camera: its size, images and starting focal length with its source
+  // (and, from EXIF, the photo and device it was read from).
+  json CameraSetup(const json& cameras) const {
+    return EachObject("camera_setup", cameras,
+                      [this](const json& c, const std::string& key, size_t) {
+      json camera = json::object();
+      for (const char* field : {"camera_id", "width", "height", "images", "focal_px"}) {
+        camera[field] = OptionalNumber(c, field, key);
+      }
+      for (const char* field : {"focal_source", "exif_image", "exif_make", "exif_model"}) {
+        if (!c.contains(field) || c[field].is_null()) continue;
+        if (!c[field].is_string()) Fail(key + "." + field, "a string");
+        camera[field] = c[field];
+      }
+      return camera;
     });
   }
 

@@ -478,6 +478,33 @@
       });
     }
   }
+  {
+    // Each camera's starting focal length and its source (EXIF, the default
+    // guess or --camera-params), as the initial stage recorded it.
+    const cameras = Array.isArray(summary.camera_setup) ? summary.camera_setup : [];
+    if (cameras.length) {
+      const p = panel('Camera setup');
+      const table = el('table', { class: 'stages' }, p);
+      const head = el('tr', {}, el('thead', {}, table));
+      for (const h of ['camera', 'size', 'images', 'starting focal length', 'source', 'from']) {
+        el('th', {}, head, h);
+      }
+      const body = el('tbody', {}, table);
+      for (const c of cameras) {
+        const row = el('tr', {}, body);
+        el('td', {}, row, String(c.camera_id));
+        el('td', {}, row, isNum(c.width) && isNum(c.height) ? c.width + '×' + c.height : '–');
+        el('td', {}, row, fmt(c.images));
+        el('td', {}, row, isNum(c.focal_px) ? fmt(c.focal_px, 1) + ' px' : '–');
+        el('td', {}, row, String(c.focal_source || ''));
+        // Models often repeat the make ("Canon" + "Canon EOS 6D").
+        const make = String(c.exif_make || ''), model = String(c.exif_model || '');
+        const device = model.toLowerCase().startsWith(make.toLowerCase()) ? model
+          : [make, model].filter((v) => v).join(' ');
+        el('td', {}, row, c.exif_image ? c.exif_image + (device ? ' (' + device + ')' : '') : '');
+      }
+    }
+  }
   if (summary.options !== undefined) {
     const p = el('section', { class: 'panel' }, main);
     const d = el('details', {}, p);
