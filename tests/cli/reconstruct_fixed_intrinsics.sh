@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # `densesfm reconstruct --camera-params ... --fix-intrinsics` on a tiny
 # synthetic scene (4 views, unknown poses): the cameras of the initial model,
-# of every refinement stage and of the final model equal the given
+# of the extension and refinement stages and of the final model equal the given
 # parameters bit for bit, while the poses are still estimated (AUC@5 > 50).
 # The given focal length and principal point are off the scene's true ones
 # (300, 160, 120), so a bundle adjustment that refined them would move them.
@@ -32,8 +32,8 @@ start=$SECONDS
 grep -q "registered 4 of 4 images" "$tmp/run.log" || fail "$(cat "$tmp/run.log")"
 
 # Every camera of each model, read from cameras.bin as stored (doubles).
-python3 - "$params" "$tmp/out/stages/initial/model" "$tmp/out/stages/refined-1/model" \
-  "$tmp/out/sparse" <<'PY' || fail "cameras differ from --camera-params"
+models=(stages/initial/model stages/extended/model stages/refined-1/model sparse)
+python3 - "$params" "${models[@]/#/$tmp/out/}" <<'PY' || fail "cameras differ from --camera-params"
 import struct, sys
 given = [float(v) for v in sys.argv[1].split(",")]
 for model in sys.argv[2:]:
