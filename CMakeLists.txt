@@ -39,6 +39,10 @@ set(CGAL_DO_NOT_WARN_ABOUT_CMAKE_BUILD_TYPE TRUE)
 find_package(CGAL REQUIRED)
 find_package(OpenMP REQUIRED)
 find_package(Threads REQUIRED)
+# Exiv2 reads the photos' EXIF focal lengths (Debian's CMake package file
+# adds a compile definition that would disable the precompiled headers).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(EXIV2 REQUIRED IMPORTED_TARGET exiv2)
 if(DENSESFM_WITH_TORCH)
   find_package(Torch REQUIRED)
 endif()
