@@ -7,6 +7,7 @@
 #include <string>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "densesfm/cli/commands.h"
 #include "densesfm/pipeline/pipeline_config.h"
@@ -25,6 +26,7 @@ struct ReconstructArgs {
   std::string known_poses;
   std::string match_store;
   std::string config_file;
+  std::string preset;
   bool print_config = false;
   bool resume = false;
   bool overwrite = false;
@@ -56,6 +58,7 @@ struct Given {
 
 void Run(const ReconstructArgs& args, const Given& given) {
   PipelineConfig config;
+  if (!args.preset.empty()) ApplyPipelinePreset(args.preset, &config);
   if (!args.config_file.empty()) ApplyPipelineConfigFile(args.config_file, &config);
   if (given.camera_model->count() > 0) config.initial_sfm.camera.camera_model = args.camera_model;
   if (given.camera_params->count() > 0) {
@@ -147,6 +150,10 @@ void RegisterReconstructCommand(CLI::App& app) {
                 "Leave out track extension (ablation; no gaussians.ply)");
   given->refine_iterations = cmd->add_option("--refine-iterations", args->refine_iterations,
                                              "Refinement iterations (default 2; 0: none)");
+  cmd->add_option("--preset", args->preset,
+                  fmt::format("Named option set under --config ({}; paper: the paper's kernelized "
+                              "track refinement)",
+                              fmt::join(PipelinePresetNames(), ", ")));
   cmd->add_option("--config", args->config_file, "JSON file overriding any stage option");
   cmd->add_flag("--print-config", args->print_config,
                 "Print the options as JSON (defaults, --config and flags applied) and exit");

@@ -146,8 +146,12 @@ void RegisterRefineCommand(CLI::App& app) {
   cmd->add_option("--matches", args->matches,
                   "Match store (densesfm match): register images without a pose after "
                   "iteration 1");
-  cmd->add_flag("--no-track-refinement", [&o](int64_t) { o.refine_tracks = false; },
+  cmd->add_flag("--no-track-refinement",
+                [&o](int64_t) { o.refine_tracks = o.ray_refinement = false; },
                 "Bundle adjustment and filter only (ablation)");
+  cmd->add_option("--kernel-refinement", o.refine_tracks,
+                  "Refine tracks with the multi-view kernelized matcher (the paper's)")
+      ->capture_default_str();
   cmd->add_option("--search-windows", o.search_windows,
                   "Query search window per iteration (px, odd; last one repeats)")
       ->capture_default_str();

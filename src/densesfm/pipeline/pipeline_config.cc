@@ -3,10 +3,13 @@
 #include <algorithm>
 #include <array>
 #include <limits>
+#include <map>
 #include <set>
 #include <type_traits>
 #include <utility>
 #include <vector>
+
+#include <fmt/ranges.h>
 
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
@@ -495,6 +498,32 @@ void ApplyPipelineConfigJson(const nlohmann::json& json, const std::string& sour
   JsonReader reader(json, source, "");
   Visit(reader, *config);
   reader.CheckAllUsed();
+}
+
+namespace {
+
+// Each preset as the JSON a --config file would hold.
+const std::map<std::string, std::string>& PipelinePresets() {
+  static const std::map<std::string, std::string> presets = {
+      {"paper", R"({"refinement": {"refine_tracks": true, "ray_refinement": false}})"},
+  };
+  return presets;
+}
+
+}  // namespace
+
+std::vector<std::string> PipelinePresetNames() {
+  std::vector<std::string> names;
+  for (const auto& [name, text] : PipelinePresets()) names.push_back(name);
+  return names;
+}
+
+void ApplyPipelinePreset(const std::string& name, PipelineConfig* config) {
+  const auto it = PipelinePresets().find(name);
+  if (it == PipelinePresets().end()) {
+    ThrowError("--preset '{}': unknown (known: {})", name, fmt::join(PipelinePresetNames(), ", "));
+  }
+  ApplyPipelineConfigJson(json::parse(it->second), "preset " + name, config);
 }
 
 void ApplyPipelineConfigFile(const std::filesystem::path& path, PipelineConfig* config) {

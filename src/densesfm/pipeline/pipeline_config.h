@@ -52,6 +52,13 @@ struct PipelineConfig {
   void Check() const;
 };
 
+// Named option sets, applied over the defaults and under --config:
+//   paper  the paper's schedule: kernelized GP track refinement (§3.3.1)
+//          instead of the default ray refinement.
+std::vector<std::string> PipelinePresetNames();
+// Throws Error naming the preset and the known ones for an unknown name.
+void ApplyPipelinePreset(const std::string& name, PipelineConfig* config);
+
 // Every option, nested by stage ("matching", "initial_sfm", ...).
 nlohmann::json PipelineConfigToJson(const PipelineConfig& config);
 

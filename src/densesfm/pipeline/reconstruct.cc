@@ -461,6 +461,13 @@ fs::path TrackShardDir(const Stage& stage) {
 void RunRefinementShard(const ReconstructOptions& options, const PipelineConfig& config,
                         int iteration, const Shard& shard, const StageStore& store,
                         const Reconstruction& model, const Stage& stage) {
+  if (!config.refinement.refine_tracks) {
+    // Only the kernelized matcher is split; the ray refinement runs whole
+    // when the shards are merged.
+    spdlog::info("stage {}: track shard {}: nothing to match (the kernelized matcher is off)",
+                 stage.name(), shard.ToString());
+    return;
+  }
   const fs::path path =
       TrackShardDir(stage) / fmt::format("shard-{}-of-{}.dsfm-tracks", shard.index, shard.count);
   if (fs::exists(path)) {

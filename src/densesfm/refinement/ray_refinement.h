@@ -26,7 +26,7 @@ struct RayRefinementOptions {
   // far in the view where it moves most.
   double search_range_px = 3.0;
   double coarse_step_px = 0.5;     // Sample spacing of the first pass (same view).
-  double min_score = 0.6;          // Mean ZNCC over the views at the best depth.
+  double min_score = 0.7;          // Mean ZNCC over the views at the best depth.
   double min_view_zncc = 0.3;      // A view below keeps its keypoint.
   // Reference patches flatter than this (std. dev. of intensity in [0, 1])
   // carry no depth information.

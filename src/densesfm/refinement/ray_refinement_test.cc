@@ -58,6 +58,14 @@ TEST(RayRefinement, FindsTheSurfaceAlongTheReferenceRay) {
   const double before = Median(QueryErrors(f.scene, model));
   RayRefinementOptions options;
   options.delete_inconsistent = options.delete_flat = false;
+  // Each view measured on its own: less precise than the projections below,
+  // but well within a pixel.
+  Reconstruction measured = model;
+  RefineTracksAlongRays(options, f.loader, &measured);
+  const double measured_median = Median(QueryErrors(f.scene, measured));
+  std::printf("ray refinement, views measured: median query error %.3f px\n", measured_median);
+  EXPECT_LT(measured_median, 0.2);
+  options.project_keypoints = true;
   const RayRefinementStats stats = RefineTracksAlongRays(options, f.loader, &model);
   const std::vector<double> after = QueryErrors(f.scene, model);
   std::printf("ray refinement: median query error %.3f -> %.3f px; %s\n", before, Median(after),

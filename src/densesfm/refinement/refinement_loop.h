@@ -31,15 +31,17 @@ struct IterativeRefinementOptions {
   std::vector<int> search_windows = {15, 11};
   std::vector<int> reference_windows = {7, 3};
   std::vector<double> filter_max_reproj_errors = {4.0, 3.0};
-  // false skips the keypoint matching (BA + filter only: the "no refinement"
-  // ablation of paper Tab. 3).
-  bool refine_tracks = true;
+  // The paper's multi-view kernelized matcher (track_refinement.h); off by
+  // default, where ray_refinement is more accurate (docs/BENCHMARKS.md,
+  // "Triangulation"). Both off: BA + filter only, the "no refinement"
+  // ablation of paper Tab. 3.
+  bool refine_tracks = false;
   // After the matcher, align each query photometrically to the track's
   // reference (photometric_polish.h); also without refine_tracks.
   bool photometric_polish = false;
-  // Then refine each track's depth along its reference ray and replace its
-  // keypoints by the refined point's projections (ray_refinement.h).
-  bool ray_refinement = false;
+  // Then refine each track's depth along its reference ray, delete the tracks
+  // that correlate nowhere, and re-measure the keypoints (ray_refinement.h).
+  bool ray_refinement = true;
   RayRefinementOptions ray;
   // Only keypoints the track extension added are matched; the initial SfM's
   // (sub-pixel refined two-view matches) keep their position. The caller

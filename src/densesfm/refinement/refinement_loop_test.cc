@@ -27,6 +27,52 @@ double MeanSurfaceDistance(const SyntheticScene& scene, const Reconstruction& mo
   return count > 0 ? sum / static_cast<double>(count) : 0.0;
 }
 
+// The paper's kernelized matcher in place of the default ray refinement.
+IterativeRefinementOptions KernelRefinementOptions() {
+  IterativeRefinementOptions options;
+  options.refine_tracks = true;
+  options.ray_refinement = false;
+  return options;
+}
+
+// Default options with known poses: tracks whose points sit off the surface
+// along the reference ray (as extension leaves them) end on it, each track
+// consistent with its point.
+TEST(RefinementLoop, DefaultRayRefinementPutsKnownPoseTracksOnTheSurface) {
+  const SyntheticScene scene = GenerateSyntheticScene(refinement_test::SceneOptions());
+  const std::vector<cv::Mat> images = refinement_test::ImagesById(scene);
+  Reconstruction model = refinement_test::MakeGtTracks(scene, 600, 3, 6, 41);
+  std::mt19937 rng(42);
+  std::uniform_real_distribution<double> shift(-0.03, 0.03);
+  for (const point3D_t id : model.Points3D().InsertionOrder()) {
+    Point3D& point = model.GetPoint3D(id);
+    const TrackElement& reference = point.track[SelectReferenceElement(model, point)];
+    const Eigen::Vector3d centre = model.GetImage(reference.image_id).ProjectionCenter();
+    point.xyz = centre + (1.0 + shift(rng)) * (point.xyz - centre);
+    for (const TrackElement& element : point.track) {
+      if (element.image_id == reference.image_id) continue;
+      const Image& image = model.GetImage(element.image_id);
+      model.CameraOf(image).ProjectPoint(image.cam_from_world * point.xyz,
+                                         &model.GetImage(element.image_id).points2D[element.point2D_idx].xy);
+    }
+  }
+  const double before = refinement_test::Median(refinement_test::QueryErrors(scene, model));
+  IterativeRefinementOptions options;
+  options.known_poses = true;
+  options.bundle_adjustment.num_threads = 2;
+  const IterativeRefinementSummary summary = RunIterativeRefinement(
+      options, [&](image_t id) { return images.at(id); }, &model);
+  ASSERT_EQ(summary.iterations.size(), 2u);
+  EXPECT_GT(summary.iterations[0].ray.num_refined, 500u);
+  EXPECT_EQ(summary.iterations[0].refinement.num_tracks, 0u);  // Kernelized matcher off.
+  const double after = refinement_test::Median(refinement_test::QueryErrors(scene, model));
+  std::printf("ray refinement loop: median query error %.3f -> %.3f px; %s\n", before, after,
+              summary.iterations[0].ray.Report().c_str());
+  EXPECT_GT(before, 0.2);
+  EXPECT_LT(after, 0.1);
+  EXPECT_LT(model.ComputeMeanReprojectionError(), 0.05);
+}
+
 TEST(RefinementLoop, RefineThenBundleAdjustBeatsBundleAdjustmentAlone) {
   const SyntheticScene scene = GenerateSyntheticScene(refinement_test::SceneOptions());
   const std::vector<cv::Mat> images = refinement_test::ImagesById(scene);
@@ -34,7 +80,7 @@ TEST(RefinementLoop, RefineThenBundleAdjustBeatsBundleAdjustmentAlone) {
   Reconstruction noisy = gt;
   refinement_test::PerturbKeypoints(1.0, 22, &noisy);
 
-  IterativeRefinementOptions options;
+  IterativeRefinementOptions options = KernelRefinementOptions();
   // Triangulation task: poses and intrinsics stay fixed.
   options.known_poses = true;
   options.bundle_adjustment.num_threads = 2;
@@ -133,6 +179,7 @@ TEST(RefinementLoop, PhotometricPolishAloneRefinesAndReports) {
   options.known_poses = true;
   options.num_iterations = 1;
   options.refine_tracks = false;
+  options.ray_refinement = false;
   options.photometric_polish = true;
   options.polish.max_affine_residual_px = 3.0;  // Neighbours carry the same noise.
   options.bundle_adjustment.num_threads = 2;
@@ -177,7 +224,7 @@ TEST(RefinementLoop, StopsEarlyWhenKeypointsStopMoving) {
   const SyntheticScene scene = GenerateSyntheticScene(refinement_test::SceneOptions());
   const std::vector<cv::Mat> images = refinement_test::ImagesById(scene);
   Reconstruction model = refinement_test::MakeGtTracks(scene, 20, 3, 4, 8);
-  IterativeRefinementOptions options;
+  IterativeRefinementOptions options = KernelRefinementOptions();
   options.num_iterations = 3;
   options.run_bundle_adjustment = false;
   options.min_mean_movement_px = 1e6;  // Any movement is "small".
