@@ -33,10 +33,9 @@ for f in cameras.bin images.bin points3D.bin refine_summary.json; do
   [ -s "$tmp/refined/$f" ] || fail "missing $f"
 done
 grep -q "^before: " "$tmp/refine.log" || fail "no initial statistics: $(cat "$tmp/refine.log")"
-grep -q "^iteration 1: .*tracks/s.*mean reprojection error" "$tmp/refine.log" ||
+grep -q "^iteration 1: ray refinement: .*mean reprojection error" "$tmp/refine.log" ||
   fail "no iteration 1 statistics: $(cat "$tmp/refine.log")"
 grep -q "^iteration 2: " "$tmp/refine.log" || fail "no iteration 2 statistics"
-grep -q "refine 1" "$tmp/refine.log" || fail "no progress bar: $(cat "$tmp/refine.log")"
 ls "$tmp/refined"/*.tmp* >/dev/null 2>&1 && fail "temporary files left in the output"
 
 # The known-pose model of exact synthetic images already fits its 2-view
@@ -50,8 +49,19 @@ after = s["iterations"][-1]["model"]
 assert s["known_poses"] and len(s["iterations"]) == 2
 assert before["num_points"] > 50, before
 assert after["mean_reprojection_error"] < 0.5, (before, after)
-assert all(it["num_tracks"] > 0 and it["tracks_per_second"] > 0 for it in s["iterations"])
+assert all(it["ray_refinement"]["tracks"] > 0 and it["ray_refinement"]["refined"] > 0
+           for it in s["iterations"]), s["iterations"]
 assert after["num_points"] > 0.8 * before["num_points"], (before, after)
+PY
+# The paper's kernelized matcher: a progress bar and its own statistics.
+"$prog" --log-level warn refine --images "$tmp/scene/images" --model "$tmp/initial" \
+  --output "$tmp/kernel" --known-poses --iterations 1 --no-ba --kernel-refinement 1 \
+  --ray-refinement 0 --threads 2 >"$tmp/kernel.log" 2>&1 || fail "kernel refine: $(cat "$tmp/kernel.log")"
+grep -q "refine 1" "$tmp/kernel.log" || fail "no progress bar: $(cat "$tmp/kernel.log")"
+python3 - "$tmp/kernel/refine_summary.json" <<'PY' || fail "$(cat "$tmp/kernel/refine_summary.json")"
+import json, sys
+it = json.load(open(sys.argv[1]))["iterations"][0]
+assert it["num_tracks"] > 0 and it["tracks_per_second"] > 0 and it["ray_refinement"] is None, it
 PY
 auc1="$("$prog" evaluate poses --gt "$tmp/scene/sparse" --model "$tmp/refined" --json |
   python3 -c 'import json,sys; d=json.load(sys.stdin); print(d["auc"][0]["auc_percent"])')"

@@ -89,9 +89,11 @@ echo "slurm pipeline.sh: Slurm up in $SECONDS s ($hardware)"
 
 "$prog" synth --output "$tmp/scene" --num-images 5 --width 320 --height 240 \
   --orbit-arc 50 --supersampling 1 --num-gt-points 0 --seed 4 >/dev/null 2>&1
+# The kernelized matcher is the refinement work that shards split.
 cat >"$tmp/config.json" <<'JSON'
 {"gaussians": {"num_iterations": 200, "densify_from": 50, "densify_interval": 50,
-               "densify_until": 150, "position_lr_max_steps": 200}}
+               "densify_until": 150, "position_lr_max_steps": 200},
+ "refinement": {"refine_tracks": true, "ray_refinement": false}}
 JSON
 start=$SECONDS
 "$prog" --log-level warn reconstruct --images "$tmp/scene/images" --output "$tmp/local" \

@@ -110,7 +110,8 @@ void RunRefine(RefineArgs& args) {
                           {"ba_seconds", it.bundle_adjustment_seconds},
                           {"polish_aligned", it.polish.num_aligned},
                           {"polish_queries", it.polish.num_queries},
-                          {"polish_mean_shift_px", it.polish.mean_shift_px}});
+                          {"polish_mean_shift_px", it.polish.mean_shift_px},
+                          {"ray_refinement", RayRefinementJson(it.ray)}});
   }
   const nlohmann::json json = {{"known_poses", options.known_poses},
                                {"feature_seconds", summary.feature_seconds},

@@ -574,6 +574,7 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
     stats["retriangulated_points"] = it.num_retriangulated;
     stats["refiner_rounds"] = it.num_refiner_rounds;
     stats["bundle_adjustment_seconds"] = it.bundle_adjustment_seconds;
+    if (one.ray_refinement) stats["ray_refinement"] = RayRefinementJson(it.ray);
     if (one.photometric_polish) {
       const PhotometricPolishStats& p = it.polish;
       stats["polish"] = {{"queries", p.num_queries},       {"aligned", p.num_aligned},
@@ -704,6 +705,22 @@ json CameraFocalPriorsJson(const std::vector<CameraFocalPrior>& priors) {
     cameras.push_back(std::move(camera));
   }
   return cameras;
+}
+
+json RayRefinementJson(const RayRefinementStats& stats) {
+  if (stats.num_tracks == 0) return nullptr;
+  return {{"tracks", stats.num_tracks},
+          {"refined", stats.num_refined},
+          {"deleted", stats.num_deleted},
+          {"flat", stats.num_flat},
+          {"low_score", stats.num_low_score},
+          {"at_range_end", stats.num_at_range_end},
+          {"observations_moved", stats.num_observations_moved},
+          {"mean_movement_px", stats.mean_movement_px},
+          {"views_removed", stats.num_views_removed},
+          {"views_kept", stats.num_views_kept},
+          {"mean_score", stats.mean_score},
+          {"seconds", stats.seconds}};
 }
 
 json ReregistrationJson(const ReregistrationResult& result) {

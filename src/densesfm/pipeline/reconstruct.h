@@ -24,6 +24,7 @@
 
 #include "densesfm/pipeline/pipeline_config.h"
 #include "densesfm/pipeline/reregistration.h"
+#include "densesfm/refinement/ray_refinement.h"
 #include "densesfm/scene/reconstruction.h"
 #include "densesfm/util/shard.h"
 
@@ -67,6 +68,9 @@ struct ReconstructResult {
 // resume whose inputs or options differ, and stage failures.
 ReconstructResult RunReconstruct(const ReconstructOptions& options);
 
+// What a refinement stage's stage.json and refine_summary.json say of the ray
+// refinement; null when it did not run.
+nlohmann::json RayRefinementJson(const RayRefinementStats& stats);
 // What stage.json (refined-1) and refine_summary.json say of a re-registration;
 // null when no image was missing.
 nlohmann::json ReregistrationJson(const ReregistrationResult& result);

@@ -136,14 +136,20 @@ std::string LoopStatistics::Report() const {
 }
 
 std::string IterationSummary::Report() const {
-  return fmt::format(
-      "{} tracks at {:.0f} tracks/s, {} observations moved by {:.3f} px on average (kept back: "
-      "{} by the projection gate, {} by the consistency gate), {} points re-triangulated, {} BA "
-      "round(s) in {:.2f} s -> {}",
-      refinement.num_tracks, refinement.TracksPerSecond(), refinement.num_observations_moved,
-      refinement.mean_movement_px, refinement.num_rejected_far,
-      refinement.num_rejected_inconsistent,
-      num_retriangulated, num_refiner_rounds, bundle_adjustment_seconds, after.Report());
+  std::string refiners;
+  if (refinement.num_tracks > 0) {
+    refiners += fmt::format(
+        "kernelized matcher: {} tracks at {:.0f} tracks/s, {} observations moved by {:.3f} px on "
+        "average (kept back: {} by the projection gate, {} by the consistency gate); ",
+        refinement.num_tracks, refinement.TracksPerSecond(), refinement.num_observations_moved,
+        refinement.mean_movement_px, refinement.num_rejected_far,
+        refinement.num_rejected_inconsistent);
+  }
+  if (ray.num_tracks > 0) refiners += ray.Report() + "; ";
+  if (polish.num_queries > 0) refiners += polish.Report() + "; ";
+  return fmt::format("{}{} points re-triangulated, {} BA round(s) in {:.2f} s -> {}", refiners,
+                     num_retriangulated, num_refiner_rounds, bundle_adjustment_seconds,
+                     after.Report());
 }
 
 size_t RetriangulatePoints(Reconstruction* reconstruction) {
