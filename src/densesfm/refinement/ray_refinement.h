@@ -14,6 +14,7 @@
 
 #include <cstddef>
 #include <string>
+#include <unordered_map>
 
 #include "densesfm/refinement/track_refinement.h"
 #include "densesfm/scene/reconstruction.h"
@@ -46,7 +47,11 @@ struct RayRefinementOptions {
   // still refines). The refinement loop projects whenever poses are known.
   bool project_keypoints = false;
   double measure_range_px = 1.0;
-  double measure_step_px = 0.25;  // 3-D points whose spread gives the normal.
+  double measure_step_px = 0.25;
+  // Measured keypoints of an image with an index below its bound here keep
+  // their position (the initial SfM's sub-pixel matches). Set by the caller,
+  // not from JSON (see IterativeRefinementOptions::keep_matched_keypoints).
+  std::unordered_map<image_t, point2D_t> fixed_keypoints_below;  // 3-D points whose spread gives the normal.
   // Images are read downscaled to this longest side (0: full size).
   int max_image_size = 1600;
   int num_threads = -1;            // -1: all cores.

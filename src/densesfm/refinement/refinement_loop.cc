@@ -214,6 +214,9 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
       // With known poses the projections are the best keypoints there are.
       RayRefinementOptions ray = options.ray;
       ray.project_keypoints = ray.project_keypoints || options.known_poses;
+      if (options.keep_matched_keypoints) {
+        ray.fixed_keypoints_below = options.refinement.fixed_keypoints_below;
+      }
       iteration.ray = RefineTracksAlongRays(ray, loader, reconstruction);
       spdlog::info("refinement iteration {}: {}", options.first_iteration_number + i,
                    iteration.ray.Report());
