@@ -282,7 +282,11 @@ void ReadBinaryBody(std::string data, const PlyHeader& header, const std::filesy
         }
         polygon.clear();
         for (uint64_t k = 0; k < items; ++k) {
-          polygon.push_back(static_cast<int64_t>(ReadScalar(in, p.type)));
+          const double index = ReadScalar(in, p.type);
+          if (!(index >= 0.0 && index < 2147483648.0) || index != std::floor(index)) {
+            ThrowError("{}: vertex index {} of a face is not a valid index", path.string(), index);
+          }
+          polygon.push_back(static_cast<int64_t>(index));
         }
         StorePolygon(polygon, path, triangles);
       }
@@ -352,8 +356,8 @@ void ReadAsciiBody(const std::string& data, const PlyHeader& header,
             polygon.clear();
             for (size_t k = 0; k < *n; ++k) {
               const auto index = ParseUnsigned(tokens[t + k]);
-              if (!index) {
-                ThrowError("{}:{}: vertex index '{}' is not a non-negative integer", path.string(),
+              if (!index || *index > 2147483647ULL) {
+                ThrowError("{}:{}: vertex index '{}' is not a valid index", path.string(),
                            line_number, tokens[t + k]);
               }
               polygon.push_back(static_cast<int64_t>(*index));

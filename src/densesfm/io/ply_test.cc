@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "densesfm/io/io_test_util.h"
 #include "densesfm/io/ply.h"
 #include "densesfm/testing/testing.h"
@@ -218,6 +220,18 @@ TEST(Ply, ReadsMeshesAndFanTriangulatesPolygons) {
   WriteBytes(dir / "bad-index.ply", binary_header + body);
   ExpectErrorContains([&] { ReadPlyMesh(dir / "bad-index.ply"); },
                       {"bad-index.ply", "refers to vertex 9 of 4"});
+  // Indices stored as floats must still be valid indices.
+  std::string float_body = body.substr(0, 12 * 4);
+  float_body += '\x03';
+  for (const float i : {0.f, 1.f, std::nanf("")}) {
+    float_body.append(reinterpret_cast<const char*>(&i), sizeof(i));
+  }
+  WriteBytes(dir / "float-index.ply",
+             "ply\nformat binary_little_endian 1.0\n" + vertices +
+                 "element face 1\nproperty list uchar float vertex_indices\nend_header\n" +
+                 float_body);
+  ExpectErrorContains([&] { ReadPlyMesh(dir / "float-index.ply"); },
+                      {"float-index.ply", "not a valid index"});
   WriteBytes(dir / "points.ply", "ply\nformat ascii 1.0\n" + vertices +
                                      "end_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n");
   ExpectErrorContains([&] { ReadPlyMesh(dir / "points.ply"); }, {"points.ply", "no faces"});
