@@ -179,7 +179,7 @@ void RunObservations(const EvaluateArgs& args) {
   if (!args.before.empty()) {
     const Reconstruction before = ReadModelDir(args.before);
     before_eval = EvaluateObservations(before, gt, depth_maps);
-    change = CompareObservations(before, *before_eval, model, eval);
+    change = CompareObservations(*before_eval, eval);
   }
   if (args.json) {
     nlohmann::json j = ToJson(eval);

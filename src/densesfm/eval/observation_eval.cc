@@ -2,12 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
-#include <iterator>
 #include <numeric>
 #include <unordered_map>
 
 #include "densesfm/gt/npz.h"
+#include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
 #include "densesfm/util/median.h"
 
@@ -62,10 +61,7 @@ bool DepthMap::Sample(const Eigen::Vector2d& xy, double max_relative_step, doubl
 }
 
 DepthMap ReadDepthMapNpy(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) ThrowError("{}: cannot open the depth map", path.string());
-  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const NpyArray array = ParseNpy(bytes, path.string());
+  const NpyArray array = ParseNpy(ReadFileToString(path), path.string());
   if (array.shape.size() != 2 || array.shape[0] == 0 || array.shape[1] == 0) {
     ThrowError("{}: a depth map must be a non-empty 2-D array", path.string());
   }
@@ -127,7 +123,7 @@ ObservationEvaluation EvaluateObservations(const Reconstruction& model, const Re
         pair_errors.push_back((exact - xy).norm());
       }
       if (pair_errors.empty()) continue;
-      result.errors.push_back({image.name, point.track[b].point2D_idx, point_id,
+      result.errors.push_back({image.name, point.track[b].point2D_idx, point_id, xy,
                                Median(pair_errors)});
     }
   }
@@ -148,13 +144,8 @@ ObservationEvaluation EvaluateObservations(const Reconstruction& model, const Re
   return result;
 }
 
-ObservationChange CompareObservations(const Reconstruction& before_model,
-                                      const ObservationEvaluation& before,
-                                      const Reconstruction& after_model,
+ObservationChange CompareObservations(const ObservationEvaluation& before,
                                       const ObservationEvaluation& after, double moved_px) {
-  const auto xy_of = [](const Reconstruction& model, const ObservationError& e) {
-    return model.FindImageWithName(e.image_name)->points2D.at(e.point2D_idx).xy;
-  };
   std::map<std::pair<std::string, point2D_t>, const ObservationError*> earlier;
   for (const ObservationError& e : before.errors) earlier[{e.image_name, e.point2D_idx}] = &e;
   ObservationChange change;
@@ -163,8 +154,7 @@ ObservationChange CompareObservations(const Reconstruction& before_model,
     const auto it = earlier.find({e.image_name, e.point2D_idx});
     if (it == earlier.end()) continue;
     ++change.num_common;
-    const bool moved =
-        (xy_of(before_model, *it->second) - xy_of(after_model, e)).norm() > moved_px;
+    const bool moved = (it->second->xy - e.xy).norm() > moved_px;
     const double delta = e.error_px - it->second->error_px;
     if (moved) {
       ++change.num_moved;

@@ -46,6 +46,7 @@ struct ObservationError {
   std::string image_name;
   point2D_t point2D_idx = kInvalidPoint2DIdx;
   point3D_t point3D_id = kInvalidPoint3DId;
+  Eigen::Vector2d xy = Eigen::Vector2d::Zero();  // The observation.
   double error_px = 0.0;
 };
 
@@ -78,9 +79,7 @@ struct ObservationChange {
   double mean_before_unmoved_px = 0.0;
   double mean_after_unmoved_px = 0.0;
 };
-ObservationChange CompareObservations(const Reconstruction& before_model,
-                                      const ObservationEvaluation& before,
-                                      const Reconstruction& after_model,
+ObservationChange CompareObservations(const ObservationEvaluation& before,
                                       const ObservationEvaluation& after, double moved_px = 0.05);
 
 }  // namespace densesfm

@@ -75,8 +75,7 @@ TEST(ObservationEval, AnOffsetObservationIsBlamedAlone) {
   EXPECT_NEAR(eval.fraction_within[1], 1.0, 1e-12);          // 1 px.
 
   const ObservationChange change =
-      CompareObservations(exact, EvaluateObservations(exact, exact, scene.depth_maps),
-                          scene.model, eval);
+      CompareObservations(EvaluateObservations(exact, exact, scene.depth_maps), eval);
   EXPECT_EQ(change.num_common, 12u);
   EXPECT_EQ(change.num_moved, 1u);
   EXPECT_EQ(change.num_worsened, 1u);

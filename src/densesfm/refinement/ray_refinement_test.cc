@@ -17,29 +17,7 @@ using refinement_test::MakeGtTracks;
 using refinement_test::Median;
 using refinement_test::QueryErrors;
 using refinement_test::SceneOptions;
-
-// Moves each point along its reference ray by up to `max_depth_fraction` of
-// its depth and puts the query keypoints at the moved point's projections,
-// as the track extension does with an imprecise point; the reference
-// keypoint stays exact.
-void ShiftPointsAlongReferenceRays(double max_depth_fraction, unsigned seed,
-                                   Reconstruction* model) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> shift(-max_depth_fraction, max_depth_fraction);
-  for (const point3D_t point_id : model->Points3D().InsertionOrder()) {
-    Point3D& point = model->GetPoint3D(point_id);
-    const TrackElement& reference = point.track[SelectReferenceElement(*model, point)];
-    const Eigen::Vector3d centre = model->GetImage(reference.image_id).ProjectionCenter();
-    point.xyz = centre + (1.0 + shift(rng)) * (point.xyz - centre);
-    for (const TrackElement& element : point.track) {
-      if (element.image_id == reference.image_id) continue;
-      const Image& image = model->GetImage(element.image_id);
-      model->CameraOf(image).ProjectPoint(
-          image.cam_from_world * point.xyz,
-          &model->GetImage(element.image_id).points2D[element.point2D_idx].xy);
-    }
-  }
-}
+using refinement_test::ShiftPointsAlongReferenceRays;
 
 struct RayFixture {
   SyntheticScene scene;

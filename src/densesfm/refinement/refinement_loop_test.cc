@@ -42,20 +42,7 @@ TEST(RefinementLoop, DefaultRayRefinementPutsKnownPoseTracksOnTheSurface) {
   const SyntheticScene scene = GenerateSyntheticScene(refinement_test::SceneOptions());
   const std::vector<cv::Mat> images = refinement_test::ImagesById(scene);
   Reconstruction model = refinement_test::MakeGtTracks(scene, 600, 3, 6, 41);
-  std::mt19937 rng(42);
-  std::uniform_real_distribution<double> shift(-0.03, 0.03);
-  for (const point3D_t id : model.Points3D().InsertionOrder()) {
-    Point3D& point = model.GetPoint3D(id);
-    const TrackElement& reference = point.track[SelectReferenceElement(model, point)];
-    const Eigen::Vector3d centre = model.GetImage(reference.image_id).ProjectionCenter();
-    point.xyz = centre + (1.0 + shift(rng)) * (point.xyz - centre);
-    for (const TrackElement& element : point.track) {
-      if (element.image_id == reference.image_id) continue;
-      const Image& image = model.GetImage(element.image_id);
-      model.CameraOf(image).ProjectPoint(image.cam_from_world * point.xyz,
-                                         &model.GetImage(element.image_id).points2D[element.point2D_idx].xy);
-    }
-  }
+  refinement_test::ShiftPointsAlongReferenceRays(0.03, 42, &model);
   const double before = refinement_test::Median(refinement_test::QueryErrors(scene, model));
   IterativeRefinementOptions options;
   options.known_poses = true;
