@@ -18,8 +18,11 @@ if [ "${FUZZ_BUILD:-1}" != 0 ]; then
     -DDENSESFM_BUILD_TESTS=OFF -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" >/dev/null || exit 2
   targets="fuzzers-core"
+  # Listed into a variable first: `grep -q` on the pipe would end ninja early and,
+  # with pipefail, fail the test.
+  known_targets="$(ninja -C "$build_dir" -t targets all 2>/dev/null)"
   for extra in fuzz_pipeline_config; do
-    if ninja -C "$build_dir" -t targets all 2>/dev/null | grep -q "^$extra:"; then
+    if grep -q "^$extra:" <<<"$known_targets"; then
       targets="$targets $extra"
     fi
   done

@@ -79,7 +79,9 @@ ExifFocalTags ReadExifFocalTags(std::string_view bytes) {
   try {
     // Formats Exiv2 does not know (PGM, say) carry no EXIF it could read.
     if (Exiv2::ImageFactory::getType(data, size) == Exiv2::ImageType::none) return tags;
-    Exiv2::Image::AutoPtr image = Exiv2::ImageFactory::open(data, size);
+    // Exiv2 0.27 returns a std::auto_ptr; `auto` keeps the deprecated name out
+    // of this file.
+    const auto image = Exiv2::ImageFactory::open(data, size);
     image->readMetadata();
     const Exiv2::ExifData& exif = image->exifData();
     if (exif.empty()) return tags;
