@@ -201,6 +201,10 @@ void RegisterRefineCommand(CLI::App& app) {
   cmd->add_option("--ray-min-score", o.ray.min_score,
                   "Ray refinement: mean ZNCC a refined track needs")
       ->capture_default_str();
+  cmd->add_option("--ray-min-peak-margin", o.ray.min_peak_margin,
+                  "Ray refinement: a rival score peak within this of the best makes the track "
+                  "ambiguous (0: off)")
+      ->capture_default_str();
   cmd->add_option("--ray-delete-inconsistent", o.ray.delete_inconsistent,
                   "Ray refinement: delete tracks that correlate at no depth in range")
       ->capture_default_str();

@@ -251,6 +251,8 @@ void Visit(V& v, RayRefinementOptions& o) {
   v("search_range_px", o.search_range_px);
   v("coarse_step_px", o.coarse_step_px);
   v("min_score", o.min_score);
+  v("min_peak_margin", o.min_peak_margin);
+  v("rival_separation_px", o.rival_separation_px);
   v("min_view_zncc", o.min_view_zncc);
   v("min_patch_std", o.min_patch_std);
   v("num_normal_neighbours", o.num_normal_neighbours);

@@ -714,6 +714,7 @@ json RayRefinementJson(const RayRefinementStats& stats) {
           {"deleted", stats.num_deleted},
           {"flat", stats.num_flat},
           {"low_score", stats.num_low_score},
+          {"ambiguous", stats.num_ambiguous},
           {"at_range_end", stats.num_at_range_end},
           {"observations_moved", stats.num_observations_moved},
           {"mean_movement_px", stats.mean_movement_px},

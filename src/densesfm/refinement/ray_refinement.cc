@@ -126,7 +126,8 @@ struct RayTrackResult {
   std::vector<Eigen::Vector2d> new_xy;  // Per track element; unchanged where kept.
   std::vector<size_t> uncorrelated;     // Track elements below min_view_zncc.
   double score = 0.0;
-  enum class Outcome { kRefined, kFlat, kLowScore, kAtRangeEnd, kNoViews } outcome = Outcome::kNoViews;
+  enum class Outcome { kRefined, kFlat, kLowScore, kAmbiguous, kAtRangeEnd, kNoViews } outcome =
+      Outcome::kNoViews;
 };
 
 // One thread's refinement of tracks along their reference rays.
@@ -280,6 +281,24 @@ class RayTrackRefiner {
     return std::clamp(0.5 * (lo - hi) / curvature, -0.5, 0.5);
   }
 
+  // True when a local maximum of the coarse scores at least
+  // rival_separation_px from the best sample comes within min_peak_margin of
+  // it: repeated texture along the ray, where the best depth is a guess.
+  bool HasRivalPeak(int best, int half) const {
+    if (!(options_.min_peak_margin > 0.0)) return false;
+    const int separation = std::max(
+        1, static_cast<int>(std::lround(options_.rival_separation_px / options_.coarse_step_px)));
+    const double rival_above = scores_[static_cast<size_t>(best + half)] - options_.min_peak_margin;
+    for (int i = -half + 1; i < half; ++i) {
+      if (std::abs(i - best) < separation) continue;
+      const size_t k = static_cast<size_t>(i + half);
+      if (scores_[k] >= scores_[k - 1] && scores_[k] >= scores_[k + 1] && scores_[k] > rival_above) {
+        return true;
+      }
+    }
+    return false;
+  }
+
   // Coarse samples over the range, then a parabola and a finer pass around
   // the best one.
   void SearchDepth(RayTrackResult* result) {
@@ -300,6 +319,10 @@ class RayTrackRefiner {
     }
     if (best == -half || best == half) {
       result->outcome = RayTrackResult::Outcome::kAtRangeEnd;
+      return;
+    }
+    if (HasRivalPeak(best, half)) {
+      result->outcome = RayTrackResult::Outcome::kAmbiguous;
       return;
     }
     const size_t b = static_cast<size_t>(best + half);
@@ -439,6 +462,7 @@ void RayRefinementOptions::Check() const {
   DENSESFM_CHECK_OPTION("ray refinement", coarse_step_px > 0.0 && coarse_step_px <= search_range_px);
   DENSESFM_CHECK_OPTION("ray refinement", min_score >= -1.0 && min_score <= 1.0);
   DENSESFM_CHECK_OPTION("ray refinement", min_view_zncc >= -1.0 && min_view_zncc <= 1.0);
+  DENSESFM_CHECK_OPTION("ray refinement", min_peak_margin >= 0.0 && rival_separation_px > 0.0);
   DENSESFM_CHECK_OPTION("ray refinement", min_patch_std >= 0.0);
   DENSESFM_CHECK_OPTION("ray refinement", num_normal_neighbours >= 6);
   DENSESFM_CHECK_OPTION("ray refinement", max_image_size >= 0);
@@ -448,10 +472,11 @@ void RayRefinementOptions::Check() const {
 std::string RayRefinementStats::Report() const {
   return fmt::format(
       "ray refinement: {} of {} tracks refined (mean ZNCC {:.3f}), {} observations moved by "
-      "{:.3f} px on average, {} views kept, {} removed; not refined: {} flat, {} low score, {} at the range "
-      "end ({} of them deleted); {:.2f} s",
+      "{:.3f} px on average, {} views kept, {} removed; not refined: {} flat, {} low score, {} ambiguous, "
+      "{} at the range end ({} of them deleted); {:.2f} s",
       num_refined, num_tracks, mean_score, num_observations_moved, mean_movement_px,
-      num_views_kept, num_views_removed, num_flat, num_low_score, num_at_range_end, num_deleted, seconds);
+      num_views_kept, num_views_removed, num_flat, num_low_score, num_ambiguous, num_at_range_end,
+      num_deleted, seconds);
 }
 
 RayRefinementStats RefineTracksAlongRays(const RayRefinementOptions& options,
@@ -487,6 +512,7 @@ RayRefinementStats RefineTracksAlongRays(const RayRefinementOptions& options,
     using Outcome = RayTrackResult::Outcome;
     stats.num_flat += result.outcome == Outcome::kFlat ? 1 : 0;
     stats.num_low_score += result.outcome == Outcome::kLowScore ? 1 : 0;
+    stats.num_ambiguous += result.outcome == Outcome::kAmbiguous ? 1 : 0;
     stats.num_at_range_end += result.outcome == Outcome::kAtRangeEnd ? 1 : 0;
     if (result.outcome != Outcome::kRefined) {
       const bool flat = result.outcome == Outcome::kFlat;

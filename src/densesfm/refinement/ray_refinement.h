@@ -27,14 +27,19 @@ struct RayRefinementOptions {
   // far in the view where it moves most.
   double search_range_px = 3.0;
   double coarse_step_px = 0.5;     // Sample spacing of the first pass (same view).
-  double min_score = 0.7;          // Mean ZNCC over the views at the best depth.
+  double min_score = 0.6;          // Mean ZNCC over the views at the best depth.
+  // A second local maximum of the coarse scores, at least rival_separation_px
+  // (in the view where the point moves most) from the best, within this of the
+  // best makes the track ambiguous (repeated texture along the ray); 0: off.
+  double min_peak_margin = 0.05;
+  double rival_separation_px = 1.0;
   double min_view_zncc = 0.3;      // A view below keeps its keypoint.
   // Reference patches flatter than this (std. dev. of intensity in [0, 1])
   // carry no depth information.
   double min_patch_std = 0.01;
   int num_normal_neighbours = 48;
-  // Tracks that correlate at no depth in range (below min_score, or best at
-  // the range's end) are photometrically inconsistent, and so is a view
+  // Tracks that correlate at no depth in range (below min_score, ambiguous,
+  // or best at the range's end) are photometrically inconsistent, and so is a view
   // below min_view_zncc at the refined depth (occluded there, or a wrong
   // extension): deleted from the model, or kept as they are.
   bool delete_inconsistent = true;
@@ -63,6 +68,7 @@ struct RayRefinementStats {
   size_t num_refined = 0;        // Moved to the best depth.
   size_t num_flat = 0;           // Reference patch without texture.
   size_t num_low_score = 0;      // Best depth correlates below min_score.
+  size_t num_ambiguous = 0;      // A rival peak within min_peak_margin.
   size_t num_at_range_end = 0;   // Best depth at the end of the range.
   size_t num_observations_moved = 0;
   size_t num_views_kept = 0;     // Views below min_view_zncc that keep their keypoint.
