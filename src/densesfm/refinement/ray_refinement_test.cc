@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <random>
 
@@ -91,6 +92,61 @@ TEST(RayRefinement, DeletesTracksThatCorrelateNowhereInRange) {
   EXPECT_EQ(kept.Points3D().size(), before);
 }
 
+// The surface painted with stripes that are vertical and 4 px apart in the
+// first view: along the (horizontal) epipolar line of a two-view track the
+// patch correlates equally well every period, so no depth is better than the
+// next. (More views at other baselines would tell the periods apart.)
+std::vector<cv::Mat> StripedViews(const SyntheticScene& scene) {
+  const Reconstruction& model = scene.model();
+  const Image& first = model.GetImage(scene.views().front().image_id);
+  std::vector<cv::Mat> images;
+  for (const SyntheticView& view : scene.views()) {
+    const Image& image = model.GetImage(view.image_id);
+    const Camera& camera = model.CameraOf(image);
+    const Rigid3d world_from_cam = image.cam_from_world.Inverse();
+    cv::Mat striped(view.depth.size(), CV_8UC1, cv::Scalar(128));
+    for (int y = 0; y < striped.rows; ++y) {
+      for (int x = 0; x < striped.cols; ++x) {
+        const float depth = view.depth.at<float>(y, x);
+        if (!(depth > 0.0f)) continue;
+        const Eigen::Vector2d uv = camera.CamFromImg(Eigen::Vector2d(x + 0.5, y + 0.5));
+        const Eigen::Vector3d world = world_from_cam * (depth * Eigen::Vector3d(uv.x(), uv.y(), 1.0));
+        Eigen::Vector2d in_first;
+        if (!model.CameraOf(first).ProjectPoint(first.cam_from_world * world, &in_first)) continue;
+        striped.at<uint8_t>(y, x) =
+            cv::saturate_cast<uint8_t>(128.0 + 100.0 * std::sin(2.0 * M_PI * in_first.x() / 4.0));
+      }
+    }
+    if (images.size() <= view.image_id) images.resize(view.image_id + 1);
+    images[view.image_id] = striped;
+  }
+  return images;
+}
+
+TEST(RayRefinement, RepeatedTextureAlongTheRayIsAmbiguous) {
+  RayFixture f;
+  Reconstruction model = MakeGtTracks(f.scene, 300, 2, 2, 19);
+  const std::vector<cv::Mat> stripes = StripedViews(f.scene);
+  const ImageLoader loader = [&stripes](image_t id) {
+    return id < stripes.size() ? stripes[id] : cv::Mat();
+  };
+  RayRefinementOptions options;
+  options.delete_inconsistent = options.delete_flat = false;
+  options.search_range_px = 6.0;  // Rivals one period off lie inside the range.
+  Reconstruction guarded = model;
+  const RayRefinementStats with_test = RefineTracksAlongRays(options, loader, &guarded);
+  std::printf("stripes, rival peaks tested: %s\n", with_test.Report().c_str());
+  EXPECT_GT(with_test.num_ambiguous, with_test.num_tracks / 2);
+  options.min_peak_margin = 0.0;
+  const RayRefinementStats without = RefineTracksAlongRays(options, loader, &model);
+  std::printf("stripes, untested: %s\n", without.Report().c_str());
+  EXPECT_EQ(without.num_ambiguous, 0u);
+  // The tracks start on the surface: every move is an error, here to the
+  // next period.
+  EXPECT_GT(without.mean_movement_px, 1.0);
+  EXPECT_GT(without.num_refined, with_test.num_refined + with_test.num_tracks / 2);
+}
+
 TEST(RayRefinement, ChecksItsOptions) {
   RayRefinementOptions options;
   options.Check();
@@ -101,6 +157,9 @@ TEST(RayRefinement, ChecksItsOptions) {
   EXPECT_THROW(options.Check(), Error);
   options = {};
   options.num_normal_neighbours = 2;
+  EXPECT_THROW(options.Check(), Error);
+  options = {};
+  options.min_peak_margin = -0.1;
   EXPECT_THROW(options.Check(), Error);
 }
 
