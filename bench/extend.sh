@@ -12,7 +12,7 @@ set -euo pipefail
 prog="$(realpath "$1")"
 scene="$(realpath "$2")"
 out="$3"
-iterations="${4:-6000}"
+iterations="${4:-200}"
 threads="${5:-2}"
 train_scale="${6:-0.5}"
 mkdir -p "$out"

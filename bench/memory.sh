@@ -6,7 +6,7 @@
 #
 #   bench/memory.sh BUILD_DIR SCENE_IMAGES OUT [COUNT] [MEGAPIXELS] [CONFIG] [EXTRA_ARGS...]
 #
-# CONFIG defaults to bench/memory_config.json (compare_config.json's 2000 GS
+# CONFIG defaults to bench/memory_config.json (2,000 Gaussian-splatting
 # iterations, 8 partners per image instead of 20 to bound the matching time).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"

@@ -28,8 +28,8 @@ echo "synth: identical ($(find "$tmp/s1" -type f | wc -l) files)"
 
 if [ "${2:-}" = "--reconstruct" ]; then
   # 320x240 so that every pair passes the matcher's geometry gate (160x120 views
-  # keep too few SIFT matches); 500 instead of 6000 Gaussian-splatting iterations
-  # keep the three runs short without changing which code runs.
+  # keep too few SIFT matches); 500 Gaussian-splatting iterations with
+  # densification run every part of the training.
   OMP_NUM_THREADS=2 "$prog" synth --output "$tmp/scene" --num-images 5 --width 320 --height 240 \
     --orbit-arc 40 --supersampling 1 --num-gt-points 0 --seed 3 >/dev/null 2>&1
   cat >"$tmp/config.json" <<'JSON'

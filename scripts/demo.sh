@@ -3,12 +3,9 @@
 # views in data/pavilion-chair-sample (CC-BY 2.0) with `densesfm reconstruct`,
 # imports their ground-truth cameras and scores the estimated poses.
 #
-# Like bench/compare_colmap.sh it trains the Gaussians for 200 instead of the
-# paper's 6000 iterations (bench/compare_config.json, densification schedule
-# scaled to match; the visibility comes mostly from the fixed SfM Gaussians,
-# docs/BENCHMARKS.md); the images are 640x360, so --max-image-size 640 matches
-# them at full resolution. Everything else is the paper's default. Set
-# DEMO_FULL=1 for the full schedule.
+# Default options; the images are 640x360, so --max-image-size 640 matches
+# them at full resolution. DEMO_PRESET=paper runs the paper's schedule
+# (reconstruct --preset paper).
 set -euo pipefail
 densesfm="${1:-build/densesfm}"
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -18,8 +15,8 @@ rm -rf "$out"
 mkdir -p "$out"
 
 config=()
-if [ -z "${DEMO_FULL:-}" ]; then
-  config=(--config "$root/bench/compare_config.json")
+if [ -n "${DEMO_PRESET:-}" ]; then
+  config=(--preset "$DEMO_PRESET")
 fi
 
 echo "== Reconstructing $sample/images"

@@ -25,14 +25,23 @@ fi
 python3 - "$tmp/defaults.json" <<'PY'
 import json, sys
 d = json.load(open(sys.argv[1]))
-assert d["refinement"]["num_iterations"] == 2 and d["gaussians"]["num_iterations"] == 6000, d
+assert d["refinement"]["num_iterations"] == 2 and d["gaussians"]["num_iterations"] == 200, d
+PY
+# The paper preset: supplementary B.1's schedule and the kernelized refiner.
+"$prog" reconstruct --print-config --preset paper >"$tmp/paper.json"
+python3 - "$tmp/paper.json" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+g = d["gaussians"]
+assert (g["num_iterations"], g["densify_from"], g["densify_until"]) == (6000, 1500, 5000), g
+assert d["refinement"]["refine_tracks"] and not d["refinement"]["ray_refinement"], d["refinement"]
 PY
 cat >"$tmp/config.json" <<'JSON'
-{"gaussians": {"num_iterations": 200, "densify_from": 50, "densify_interval": 50,
-               "densify_until": 150, "position_lr_max_steps": 200}}
+{"gaussians": {"num_iterations": 150, "densify_from": 50, "densify_interval": 50,
+               "densify_until": 120, "position_lr_max_steps": 150}}
 JSON
 "$prog" reconstruct --print-config --config "$tmp/config.json" --refine-iterations 1 >"$tmp/p.json"
-grep -q '"num_iterations": 200' "$tmp/p.json" || fail "--config not applied"
+grep -q '"num_iterations": 150' "$tmp/p.json" || fail "--config not applied"
 grep -q '"num_iterations": 1' "$tmp/p.json" || fail "--refine-iterations not applied"
 echo '{"gaussians": {"iterations": 5}}' >"$tmp/bad.json"
 set +e
@@ -74,7 +83,7 @@ assert all(x["wall_seconds"] >= 0 and x["peak_rss_mb"] > 0 for x in s["stages"])
 h = s["track_length_histograms"]
 assert set(h) == {"initial", "extended", "final"}, h
 assert len(s["reprojection_error"]) == 4 and s["model"]["registered_images"] == 4
-assert s["options"]["gaussians"]["num_iterations"] == 200 and s["version"]
+assert s["options"]["gaussians"]["num_iterations"] == 150 and s["version"]
 PY
 
 # Waits until $1 exists (or the run ended), then kills the run.

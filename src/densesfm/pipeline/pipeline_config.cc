@@ -507,7 +507,13 @@ namespace {
 // Each preset as the JSON a --config file would hold.
 const std::map<std::string, std::string>& PipelinePresets() {
   static const std::map<std::string, std::string> presets = {
-      {"paper", R"({"refinement": {"refine_tracks": true, "ray_refinement": false}})"},
+      // Supplementary §B.1's Gaussian-splatting schedule and the kernelized
+      // track refinement of §3.3.
+      {"paper", R"({"gaussians": {"num_iterations": 6000, "position_lr_max_steps": 6000,
+                                  "sh_degree_interval": 500, "densify_from": 1500,
+                                  "densify_until": 5000, "densify_interval": 500,
+                                  "proximity_until": 5000, "opacity_reset_start": 2001},
+                    "refinement": {"refine_tracks": true, "ray_refinement": false}})"},
   };
   return presets;
 }

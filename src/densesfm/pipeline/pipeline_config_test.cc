@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "densesfm/testing/testing.h"
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
@@ -21,13 +23,14 @@ std::string ErrorOf(const json& j) {
   return "";
 }
 
-TEST(PipelineConfig, DefaultsArePapersAndRoundTrip) {
+TEST(PipelineConfig, DefaultsRoundTrip) {
   const PipelineConfig defaults;
   const json j = PipelineConfigToJson(defaults);
   EXPECT_EQ(j.at("refinement").at("num_iterations"), 2);
   EXPECT_EQ(j.at("refinement").at("search_windows"), json::array({15, 11}));
   EXPECT_EQ(j.at("refinement").at("reference_windows"), json::array({7, 3}));
-  EXPECT_EQ(j.at("gaussians").at("num_iterations"), 6000);
+  EXPECT_EQ(j.at("gaussians").at("num_iterations"), 200);
+  EXPECT_TRUE(j.at("refinement").at("ray_refinement").get<bool>());
   EXPECT_EQ(j.at("matching").at("max_image_size"), 840);
   EXPECT_EQ(j.at("initial_sfm").at("ba").at("loss"), "cauchy");
   EXPECT_EQ(j.at("extension").at("visibility").at("threshold"), 0.5);
@@ -37,6 +40,33 @@ TEST(PipelineConfig, DefaultsArePapersAndRoundTrip) {
   ApplyPipelineConfigJson(j, "defaults", &copy);
   EXPECT_EQ(PipelineConfigToJson(copy), j);
   EXPECT_NO_THROW(defaults.Check());
+}
+
+// The paper preset: supplementary §B.1's schedule and the kernelized matcher;
+// everything else stays at the defaults.
+TEST(PipelineConfig, PaperPresetSetsThePapersScheduleAndRefiner) {
+  PipelineConfig config;
+  ApplyPipelinePreset("paper", &config);
+  EXPECT_EQ(config.gaussians.num_iterations, 6000);
+  EXPECT_EQ(config.gaussians.position_lr_max_steps, 6000);
+  EXPECT_EQ(config.gaussians.densify_from, 1500);
+  EXPECT_EQ(config.gaussians.densify_until, 5000);
+  EXPECT_EQ(config.gaussians.densify_interval, 500);
+  EXPECT_EQ(config.gaussians.sh_degree_interval, 500);
+  EXPECT_EQ(config.gaussians.opacity_reset_start, 2001);
+  EXPECT_TRUE(config.refinement.refine_tracks);
+  EXPECT_FALSE(config.refinement.ray_refinement);
+  EXPECT_EQ(config.matching.max_image_size, PipelineConfig{}.matching.max_image_size);
+  EXPECT_NO_THROW(config.Check());
+  const std::vector<std::string> names = PipelinePresetNames();
+  EXPECT_NE(std::find(names.begin(), names.end(), "paper"), names.end());
+  try {
+    ApplyPipelinePreset("papr", &config);
+    ADD_FAILURE() << "unknown preset accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("--preset 'papr': unknown (known: paper"), std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(PipelineConfig, OverridesNestedOptions) {

@@ -1,9 +1,15 @@
 #pragma once
-// Trains the Gaussians of the track-extension stage (paper §3.2, FSGS recipe
-// with the Dense-SfM schedule of supplementary §B.1). The SfM block is
-// fixed; the trainable block starts as standard 3DGS Gaussians at the SfM
-// points (the paper leaves this open; it is what FSGS does with its SfM
-// input, so the recipe's thresholds apply unchanged).
+// Trains the Gaussians of the track-extension stage (paper §3.2, FSGS recipe).
+// The SfM block is fixed; the trainable block starts as standard 3DGS
+// Gaussians at the SfM points (the paper leaves this open; it is what FSGS
+// does with its SfM input, so the recipe's thresholds apply unchanged).
+//
+// The default schedule is 200 iterations: the visibility that extends tracks
+// comes almost entirely from the fixed SfM Gaussians, and the paper's 6,000
+// iterations (supplementary §B.1: densification 1,500-5,000 every 500, SH
+// degree every 500, opacity reset from 2,001) add the same observations at
+// the same pose accuracy in 30× the time (docs/BENCHMARKS.md, "Track
+// extension"). That schedule is the `paper` preset.
 
 #include <functional>
 #include <vector>
@@ -17,7 +23,7 @@
 namespace densesfm {
 
 struct GaussianTrainerOptions {
-  int num_iterations = 6000;
+  int num_iterations = 200;
   double resolution_scale = 0.5;    // Training images are resized by this factor ...
   // ... and further so that their longest side is at most this (0: no cap).
   // Training cost grows with the pixels while visibility runs at full
@@ -25,12 +31,12 @@ struct GaussianTrainerOptions {
   // (docs/BENCHMARKS.md, "Track extension").
   int max_image_size = 560;
   int max_sh_degree = 1;            // 0 or 1.
-  int sh_degree_interval = 500;     // Active degree += 1 every this many iterations.
+  int sh_degree_interval = 50;      // Active degree += 1 every this many iterations.
   double lambda_dssim = 0.2;
   // Adam learning rates (FSGS); position ones are multiplied by the extent.
   double position_lr_init = 1.6e-4;
   double position_lr_final = 1.6e-6;
-  int position_lr_max_steps = 6000;
+  int position_lr_max_steps = 200;
   double sh_dc_lr = 2.5e-3;
   double sh_rest_lr = 1.25e-4;
   double opacity_lr = 0.05;
@@ -41,21 +47,21 @@ struct GaussianTrainerOptions {
   double adam_epsilon = 1e-15;
   double init_opacity = 0.1;
   // Densification at iterations densify_from, +interval, ..., <= densify_until.
-  int densify_from = 1500;
-  int densify_until = 5000;
-  int densify_interval = 500;
+  int densify_from = 50;
+  int densify_until = 170;
+  int densify_interval = 20;
   double densify_grad_threshold = 5e-4;   // Mean NDC gradient norm.
   double percent_dense = 0.01;            // Clone if max scale <= this * extent, else split.
   double split_knn_threshold = 10.0;      // Also split: mean 3-NN sq. dist > this * extent ...
   // ... and max scale > extent (FSGS).
   bool proximity_unpooling = true;
-  int proximity_until = 5000;             // Unpool at densification steps up to here.
+  int proximity_until = 170;              // Unpool at densification steps up to here.
   double proximity_dist_threshold = 5.0;  // Source: mean 3-NN sq. dist > this * extent ...
   double proximity_scale_threshold = 1.0; // ... and max scale > this * extent.
   bool proximity_literal_pairing = false; // FSGS's mismatched source/neighbour rows.
   double prune_opacity = 0.005;
   int prune_from = 500;
-  int opacity_reset_start = 2001;         // Then every opacity_reset_interval.
+  int opacity_reset_start = 101;          // Then every opacity_reset_interval.
   int opacity_reset_interval = 3000;
   double opacity_reset_value = 0.05;
   // Cap on all Gaussians (fixed included) for densification; it also limits
