@@ -17,8 +17,8 @@ void BM_GpSolve(benchmark::State& state) {
     state.SkipWithError("no AVX2/FMA on this CPU");
     return;
   }
-  const gp_test::GpProblem problem = gp_test::MakeGpProblem(
-      static_cast<int>(state.range(0)), static_cast<int>(state.range(1)), 1);
+  const gp_test::GpProblem problem =
+      gp_test::MakeGpProblem(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)), 1);
   gp_test::GpResult result;
   for (auto _ : state) {
     gp_test::SolveGpProblem(problem, kAvx2, &result);
@@ -28,7 +28,11 @@ void BM_GpSolve(benchmark::State& state) {
 }
 
 BENCHMARK(BM_GpSolve<true>)->Name("GpSolve/avx2")->Args({64, 49})->Args({64, 9})->Args({49, 1});
-BENCHMARK(BM_GpSolve<false>)->Name("GpSolve/portable")->Args({64, 49})->Args({64, 9})->Args({49, 1});
+BENCHMARK(BM_GpSolve<false>)
+    ->Name("GpSolve/portable")
+    ->Args({64, 49})
+    ->Args({64, 9})
+    ->Args({49, 1});
 
 }  // namespace
 

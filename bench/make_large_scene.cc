@@ -50,7 +50,8 @@ int main(int argc, char** argv) {
     const cv::Mat crop = image(cv::Rect((image.cols - cw) / 2, (image.rows - ch) / 2, cw, ch));
     const double scale = std::sqrt(megapixels * 1e6 / (static_cast<double>(cw) * ch));
     cv::Mat resized;
-    cv::resize(crop, resized, cv::Size(), scale, scale, scale > 1 ? cv::INTER_CUBIC : cv::INTER_AREA);
+    cv::resize(crop, resized, cv::Size(), scale, scale,
+               scale > 1 ? cv::INTER_CUBIC : cv::INTER_AREA);
     char name[64];
     std::snprintf(name, sizeof name, "r%d_", round);
     const fs::path dst = out / (name + file.stem().string() + ".png");

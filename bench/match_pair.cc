@@ -13,9 +13,9 @@
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
-#include <memory>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -98,7 +98,8 @@ int main(int argc, char** argv) {
   densesfm::MatchingOptions options;
   options.num_threads = std::stoi(argv[3]);
   // Option overrides for experiments: MATCH_REFIT_MAX_INLIERS, MATCH_COARSE_SEED (0/1).
-  if (const char* v = std::getenv("MATCH_REFIT_MAX_INLIERS")) options.dense_refit_max_inliers = std::atoi(v);
+  if (const char* v = std::getenv("MATCH_REFIT_MAX_INLIERS"))
+    options.dense_refit_max_inliers = std::atoi(v);
   if (const char* v = std::getenv("MATCH_COARSE_SEED")) options.coarse_seed = std::atoi(v) != 0;
   std::vector<std::pair<std::string, std::string>> pairs;
   if (std::string(argv[4]) == "--consecutive") {
@@ -158,18 +159,18 @@ int main(int argc, char** argv) {
       size_t good = 0, sift_good = 0;
       for (const auto& m : matches) good += EpipolarDistance(F, m.xa, m.ya, m.xb, m.yb) < 1.5;
       for (const auto& [i, j] : sift) {
-        sift_good += EpipolarDistance(F, fa->xy[i].x() * sa, fa->xy[i].y() * sa,
-                                      fb->xy[j].x() * sb, fb->xy[j].y() * sb) < 1.5;
+        sift_good += EpipolarDistance(F, fa->xy[i].x() * sa, fa->xy[i].y() * sa, fb->xy[j].x() * sb,
+                                      fb->xy[j].y() * sb) < 1.5;
       }
       precision = matches.empty() ? 0 : static_cast<double>(good) / matches.size();
       sift_precision = sift.empty() ? 0 : static_cast<double>(sift_good) / sift.size();
     }
-    std::printf("%s %s: %s, %zu verified (%.1f%% < 1.5 px), %d SIFT F inliers, SIFT+ratio %zu (%.1f%%), "
-                "coverage %.1f%%, %.2f CPU s, %.2f wall s (%d threads, grid %dx%d)\n",
-                name_a.c_str(), name_b.c_str(), warp.ok() ? "ok" : warp.failure.c_str(),
-                matches.size(), 100 * precision, sift_inliers, sift.size(), 100 * sift_precision,
-                100 * coverage, cpu, wall, options.num_threads, warp.grid_a.width,
-                warp.grid_a.height);
+    std::printf(
+        "%s %s: %s, %zu verified (%.1f%% < 1.5 px), %d SIFT F inliers, SIFT+ratio %zu (%.1f%%), "
+        "coverage %.1f%%, %.2f CPU s, %.2f wall s (%d threads, grid %dx%d)\n",
+        name_a.c_str(), name_b.c_str(), warp.ok() ? "ok" : warp.failure.c_str(), matches.size(),
+        100 * precision, sift_inliers, sift.size(), 100 * sift_precision, 100 * coverage, cpu, wall,
+        options.num_threads, warp.grid_a.width, warp.grid_a.height);
     std::fflush(stdout);
     total_cpu += cpu;
     total_wall += wall;
@@ -181,12 +182,13 @@ int main(int argc, char** argv) {
       total_sift_precision += sift_precision * sift.size();
     }
   }
-  std::printf("SUMMARY %zu pairs, %d ok: mean %.0f verified (%.1f%% < 1.5 px), mean SIFT+ratio "
-              "%.0f (%.1f%%), %.2f CPU s and %.2f wall s per pair\n",
-              pairs.size(), ok_pairs, ok_pairs ? double(total_matches) / ok_pairs : 0.0,
-              total_matches ? 100 * total_precision / total_matches : 0.0,
-              ok_pairs ? double(total_sift) / ok_pairs : 0.0,
-              total_sift ? 100 * total_sift_precision / total_sift : 0.0,
-              total_cpu / pairs.size(), total_wall / pairs.size());
+  std::printf(
+      "SUMMARY %zu pairs, %d ok: mean %.0f verified (%.1f%% < 1.5 px), mean SIFT+ratio "
+      "%.0f (%.1f%%), %.2f CPU s and %.2f wall s per pair\n",
+      pairs.size(), ok_pairs, ok_pairs ? double(total_matches) / ok_pairs : 0.0,
+      total_matches ? 100 * total_precision / total_matches : 0.0,
+      ok_pairs ? double(total_sift) / ok_pairs : 0.0,
+      total_sift ? 100 * total_sift_precision / total_sift : 0.0, total_cpu / pairs.size(),
+      total_wall / pairs.size());
   return 0;
 }

@@ -23,7 +23,8 @@ void BM_Residual(benchmark::State& state) {
                 : densesfm::ba_internal::AutoDiffReprojectionCost<Model>::Create(observed));
   const Eigen::Quaterniond rotation =
       Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized()));
-  std::vector<double> pose = {rotation.x(), rotation.y(), rotation.z(), rotation.w(), 0.1, -0.2, 0.3};
+  std::vector<double> pose = {rotation.x(), rotation.y(), rotation.z(), rotation.w(),
+                              0.1,          -0.2,         0.3};
   std::vector<double> point = {0.2, -0.1, 5.0};
   std::vector<double> params(Model::kNumParams, 0.01);
   for (const int idx : Model::kFocalIdxs) params[idx] = 520.0;

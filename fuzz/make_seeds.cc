@@ -140,8 +140,10 @@ int main(int argc, char** argv) {
   Seed(root, "fuzz_ply", "binary_double_normals", ReadBytes(tmp / "b.ply"));
 
   // Match store: a matched pair and a failed pair.
-  PairMatches pair{"left.png", "right.png", "", {{1.5f, 2.5f, 3.5f, 4.5f, 0.9f},
-                                                {10.f, 20.f, 30.f, 40.f, 0.6f}}};
+  PairMatches pair{"left.png",
+                   "right.png",
+                   "",
+                   {{1.5f, 2.5f, 3.5f, 4.5f, 0.9f}, {10.f, 20.f, 30.f, 40.f, 0.6f}}};
   WritePairMatchesFile(tmp / "ok.bin", pair);
   Seed(root, "fuzz_match_store", "ok", ReadBytes(tmp / "ok.bin"));
   pair.failure = "too few inliers";
@@ -153,10 +155,10 @@ int main(int argc, char** argv) {
   Seed(root, "fuzz_gt_text", "strecha",
        Sel(0, "800 0 321.5\n0 808 239.25\n0 0 1\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n0.5 -1 2\n640 480\n"));
   Seed(root, "fuzz_gt_text", "middlebury",
-       Sel(1, "2\nimg0.png 800 0 320 0 808 240 0 0 1 1 0 0 0 1 0 0 0 1 0 0 0\n"
-              "img1.png 800 0 320 0 808 240 0 0 1 0 0 1 0 1 0 -1 0 0 0.5 0 1\n"));
-  Seed(root, "fuzz_gt_text", "projmatrix",
-       Sel(2, "800 0 320 100\n0 808 240 -50\n0 0 1 2\n"));
+       Sel(1,
+           "2\nimg0.png 800 0 320 0 808 240 0 0 1 1 0 0 0 1 0 0 0 1 0 0 0\n"
+           "img1.png 800 0 320 0 808 240 0 0 1 0 0 1 0 1 0 -1 0 0 0.5 0 1\n"));
+  Seed(root, "fuzz_gt_text", "projmatrix", Sel(2, "800 0 320 100\n0 808 240 -50\n0 0 1 2\n"));
 
   Seed(root, "fuzz_gt_nerf", "angle",
        R"({"camera_angle_x": 0.69, "frames": [{"file_path": "./train/r_0", "transform_matrix":

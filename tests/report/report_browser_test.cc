@@ -23,7 +23,8 @@ namespace fs = std::filesystem;
 
 // $DENSESFM_CHROMIUM or chromium on PATH; empty when absent.
 fs::path FindChromium() {
-  if (const char* env = std::getenv("DENSESFM_CHROMIUM"); env != nullptr && *env != '\0') return env;
+  if (const char* env = std::getenv("DENSESFM_CHROMIUM"); env != nullptr && *env != '\0')
+    return env;
   const char* path = std::getenv("PATH");
   std::string dirs = path ? path : "";
   size_t start = 0;
@@ -56,9 +57,9 @@ int RunChromium(const fs::path& chromium, const fs::path& page, const std::strin
       " --headless --no-sandbox --disable-gpu --disable-quic --no-first-run"
       " --disable-background-networking --disable-component-update --disable-sync"
       " --use-angle=swiftshader --enable-unsafe-swiftshader"
-      " --user-data-dir=" + Quote(profile.string()) +
-      " --enable-logging=stderr --v=0 --window-size=1000,700 " + mode + " " +
-      Quote("file://" + fs::absolute(page).string()) + " > " + Quote(out.string()) + " 2> " +
+      " --user-data-dir=" +
+      Quote(profile.string()) + " --enable-logging=stderr --v=0 --window-size=1000,700 " + mode +
+      " " + Quote("file://" + fs::absolute(page).string()) + " > " + Quote(out.string()) + " 2> " +
       Quote(log.string());
   return std::system(command.c_str());
 }
@@ -102,7 +103,8 @@ TEST(ReportBrowser, LoadsWithoutErrorsAndDrawsTheModel) {
   const fs::path dom_path = dir / "dom.html", log_path = dir / "chromium.log";
   const fs::path png = dir / "screenshot.png";
   ASSERT_EQ(RunChromium(chromium, page, "--dump-dom --screenshot=" + Quote(png.string()), dom_path,
-                        log_path), 0)
+                        log_path),
+            0)
       << ReadFileToString(log_path);
   const std::string dom = ReadFileToString(dom_path);
   const std::string log = ReadFileToString(log_path);
@@ -136,8 +138,9 @@ TEST(ReportBrowser, LoadsWithoutErrorsAndDrawsTheModel) {
   ASSERT_TRUE(std::regex_match(rect, m, std::regex(R"((-?\d+),(-?\d+),(\d+),(\d+))"))) << rect;
   const cv::Mat image = cv::imread(png.string(), cv::IMREAD_COLOR);
   ASSERT_FALSE(image.empty()) << "no screenshot";
-  const cv::Rect canvas = cv::Rect(std::stoi(m[1]), std::stoi(m[2]), std::stoi(m[3]), std::stoi(m[4])) &
-                          cv::Rect(0, 0, image.cols, image.rows);
+  const cv::Rect canvas =
+      cv::Rect(std::stoi(m[1]), std::stoi(m[2]), std::stoi(m[3]), std::stoi(m[4])) &
+      cv::Rect(0, 0, image.cols, image.rows);
   ASSERT_GT(canvas.area(), 100000) << "canvas not on the screenshot";
   std::set<int> colours;
   const cv::Vec3i background(0x25, 0x1e, 0x1b);  // The viewer's clear colour #1b1e25, as BGR.
@@ -159,7 +162,8 @@ TEST(ReportBrowser, LoadsWithoutErrorsAndDrawsTheModel) {
             << " drawn pixels (page counted " << drawn << ")\n";
   if (const char* keep = std::getenv("DENSESFM_KEEP_SCREENSHOT"); keep != nullptr && *keep) {
     fs::copy_file(png, keep, fs::copy_options::overwrite_existing);
-    fs::copy_file(page, fs::path(keep).replace_extension(".html"), fs::copy_options::overwrite_existing);
+    fs::copy_file(page, fs::path(keep).replace_extension(".html"),
+                  fs::copy_options::overwrite_existing);
   }
 }
 

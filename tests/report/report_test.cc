@@ -65,10 +65,12 @@ std::vector<uint8_t> DecodeBase64(const std::string& text) {
   uint32_t buffer = 0;
   int bits = 0;
   for (char c : text) {
-    const char* pos = std::strchr(
-        "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/", c);
+    const char* pos =
+        std::strchr("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/", c);
     if (c == '=' || pos == nullptr) break;
-    buffer = (buffer << 6) | static_cast<uint32_t>(pos - "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/");
+    buffer = (buffer << 6) |
+             static_cast<uint32_t>(
+                 pos - "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/");
     bits += 6;
     if (bits >= 8) {
       bits -= 8;
@@ -95,9 +97,12 @@ TEST(Report, IsSelfContained) {
   EXPECT_EQ(html.rfind("<!DOCTYPE html>", 0), 0u);
   // Nothing is fetched: no external scripts, styles, images, frames or imports.
   EXPECT_FALSE(std::regex_search(html, std::regex(R"(<script[^>]*\ssrc\s*=)", std::regex::icase)));
-  EXPECT_FALSE(std::regex_search(html, std::regex(R"(<(link|img|iframe|object|embed)\b)", std::regex::icase)));
-  EXPECT_FALSE(std::regex_search(html, std::regex(R"((src|href)\s*=\s*["']?\s*(https?:)?//)", std::regex::icase)));
-  EXPECT_FALSE(std::regex_search(html, std::regex(R"(@import|url\(\s*["']?https?:)", std::regex::icase)));
+  EXPECT_FALSE(std::regex_search(
+      html, std::regex(R"(<(link|img|iframe|object|embed)\b)", std::regex::icase)));
+  EXPECT_FALSE(std::regex_search(
+      html, std::regex(R"((src|href)\s*=\s*["']?\s*(https?:)?//)", std::regex::icase)));
+  EXPECT_FALSE(
+      std::regex_search(html, std::regex(R"(@import|url\(\s*["']?https?:)", std::regex::icase)));
   EXPECT_FALSE(std::regex_search(html, std::regex(R"(import\s*\(\s*["']https?:)")));
   // three.js itself is inlined (the UMD build defines the global THREE).
   EXPECT_NE(html.find("Copyright 2010-2023 Three.js Authors"), std::string::npos);
@@ -107,7 +112,8 @@ TEST(Report, IsSelfContained) {
   // No temporary files are left next to the output.
   for (const auto& entry : std::filesystem::directory_iterator(dir)) {
     EXPECT_TRUE(entry.path().filename() == "report.html" ||
-                entry.path().filename() == "summary.json") << entry.path();
+                entry.path().filename() == "summary.json")
+        << entry.path();
   }
 }
 
@@ -158,7 +164,8 @@ TEST(Report, EmbedsModelAndSummaryExactly) {
 
   const json& summary = data["summary"];
   EXPECT_EQ(summary["version"], "0.1.0-test");
-  EXPECT_EQ(summary["track_length_histogram_before_extension"], json::parse("[[2,10],[3,5],[10,1]]"));
+  EXPECT_EQ(summary["track_length_histogram_before_extension"],
+            json::parse("[[2,10],[3,5],[10,1]]"));
   EXPECT_EQ(summary["track_length_histogram_after_extension"], json::parse("[[2,4],[3,8],[4,6]]"));
   EXPECT_EQ(summary["stages"].size(), 3u);
   EXPECT_EQ(summary["stages"][2]["name"], "refinement");
@@ -237,7 +244,8 @@ TEST(Report, RejectsBadSummaryNamingFileAndKey) {
   bad(R"({"stages": 3})", "'stages'");
   bad(R"({"stages": [{"name": "a", "wall_seconds": "long"}]})", "'stages[0].wall_seconds'");
   bad(R"({"points": "many"})", "'points'");
-  bad(R"({"track_length_histogram_after_extension": {"two": 3}})", "track_length_histogram_after_extension.two");
+  bad(R"({"track_length_histogram_after_extension": {"two": 3}})",
+      "track_length_histogram_after_extension.two");
   bad(R"({"reprojection_error_per_iteration": ["x"]})", "'reprojection_error_per_iteration'");
   bad(R"({"reprojection_error": [{"mean_px": 1}]})", "'reprojection_error[0].stage'");
   bad(R"({"reprojection_error": [{"stage": "a", "same_observations": {"count": "all"}}]})",

@@ -35,11 +35,13 @@ Reconstruction MakeReportTestModel(size_t num_images, size_t num_sphere_points) 
   const double golden = pi * (3.0 - std::sqrt(5.0));
   for (size_t i = 0; i < num_sphere_points; ++i) {
     // Fibonacci sphere: even coverage, coloured by the normal.
-    const double yy = 1.0 - 2.0 * (static_cast<double>(i) + 0.5) / static_cast<double>(num_sphere_points);
+    const double yy =
+        1.0 - 2.0 * (static_cast<double>(i) + 0.5) / static_cast<double>(num_sphere_points);
     const double r = std::sqrt(1.0 - yy * yy);
     const double phi = golden * static_cast<double>(i);
     const Eigen::Vector3d n(r * std::cos(phi), yy, r * std::sin(phi));
-    const Vector3ub color((n.x() * 0.5 + 0.5) * 255, (n.y() * 0.5 + 0.5) * 255, (n.z() * 0.5 + 0.5) * 255);
+    const Vector3ub color((n.x() * 0.5 + 0.5) * 255, (n.y() * 0.5 + 0.5) * 255,
+                          (n.z() * 0.5 + 0.5) * 255);
     points.emplace_back(n, color);
   }
   for (int gx = 0; gx < 12; ++gx) {
@@ -57,7 +59,8 @@ Reconstruction MakeReportTestModel(size_t num_images, size_t num_sphere_points) 
       if (!model.CameraOf(image).ProjectPoint(image.cam_from_world * xyz, &xy)) continue;
       if (xy.x() < 0 || xy.y() < 0 || xy.x() > kWidth || xy.y() > kHeight) continue;
       // Keep the sphere's far side out, as a real matcher would.
-      if (std::abs(xyz.norm() - 1.0) < 1e-9 && (image.ProjectionCenter() - xyz).dot(xyz) < 0) continue;
+      if (std::abs(xyz.norm() - 1.0) < 1e-9 && (image.ProjectionCenter() - xyz).dot(xyz) < 0)
+        continue;
       Point2D p;
       p.xy = xy;
       model.GetImage(id).points2D.push_back(p);

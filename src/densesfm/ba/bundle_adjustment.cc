@@ -91,7 +91,8 @@ class CoupledFocalManifold : public ceres::Manifold {
   CoupledFocalManifold(int ambient_size, int focal_x, int focal_y, const std::vector<int>& constant)
       : ambient_size_(ambient_size), focal_x_(focal_x), focal_y_(focal_y) {
     for (int k = 0; k < ambient_size; ++k) {
-      if (k != focal_x && k != focal_y && !std::binary_search(constant.begin(), constant.end(), k)) {
+      if (k != focal_x && k != focal_y &&
+          !std::binary_search(constant.begin(), constant.end(), k)) {
         free_.push_back(k);
       }
     }
@@ -110,7 +111,8 @@ class CoupledFocalManifold : public ceres::Manifold {
   bool PlusJacobian(const double* x, double* jacobian) const override {
     const int tangent = TangentSize();
     std::fill(jacobian, jacobian + ambient_size_ * tangent, 0.0);
-    for (size_t t = 0; t < free_.size(); ++t) jacobian[free_[t] * tangent + static_cast<int>(t)] = 1.0;
+    for (size_t t = 0; t < free_.size(); ++t)
+      jacobian[free_[t] * tangent + static_cast<int>(t)] = 1.0;
     jacobian[focal_x_ * tangent + tangent - 1] = x[focal_x_];
     jacobian[focal_y_ * tangent + tangent - 1] = x[focal_y_];
     return true;
@@ -198,9 +200,8 @@ std::string BundleAdjustmentSummary::Report() const {
       "BA: {} images, {} points, {} residuals, cost {:.6g} -> {:.6g}, mean error {:.4f} -> "
       "{:.4f} px, {} iterations in {:.3f} s ({}){}, filter removed {} observations and {} "
       "points; {}",
-      num_images, num_points, num_residuals, initial_cost, final_cost,
-      initial_mean_reproj_error, final_mean_reproj_error, num_iterations, solve_seconds,
-      linear_solver,
+      num_images, num_points, num_residuals, initial_cost, final_cost, initial_mean_reproj_error,
+      final_mean_reproj_error, num_iterations, solve_seconds, linear_solver,
       num_point_problems == 0
           ? std::string()
           : fmt::format(", split: cameras with {} points, then {} points-only problems "
@@ -224,15 +225,15 @@ ceres::Solver::Options BaseSolverOptions(const BundleAdjustmentOptions& options)
   solver_options.parameter_tolerance = options.parameter_tolerance;
   solver_options.num_threads = ThreadCount(options);
   solver_options.minimizer_progress_to_stdout = options.print_progress;
-  solver_options.logging_type = options.print_progress ? ceres::PER_MINIMIZER_ITERATION
-                                                       : ceres::SILENT;
+  solver_options.logging_type =
+      options.print_progress ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
   return solver_options;
 }
 
 void CheckObservation(point3D_t point_id, const TrackElement& el, const Image& image) {
   if (el.point2D_idx >= image.points2D.size()) {
-    ThrowError("bundle adjustment: point {} refers to missing observation {} of image {}",
-               point_id, el.point2D_idx, el.image_id);
+    ThrowError("bundle adjustment: point {} refers to missing observation {} of image {}", point_id,
+               el.point2D_idx, el.image_id);
   }
 }
 
@@ -299,8 +300,8 @@ void ChooseLinearSolver(const BundleAdjustmentOptions& options, size_t num_varia
       ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE);
   if (num_variable_frames == 0) {
     // Points only: the normal equations are block diagonal.
-    solver_options->linear_solver_type = sparse_available ? ceres::SPARSE_NORMAL_CHOLESKY
-                                                          : ceres::CGNR;
+    solver_options->linear_solver_type =
+        sparse_available ? ceres::SPARSE_NORMAL_CHOLESKY : ceres::CGNR;
   } else if (num_variable_frames <= 50 || num_variable_points == 0) {
     solver_options->linear_solver_type = ceres::DENSE_SCHUR;
   } else if (sparse_available && num_variable_frames <= 1000) {
@@ -378,10 +379,10 @@ class BundleProblem {
       if (options_.refine_principal_point && options_.principal_point_prior_px > 0.0 &&
           principal.size() == 2 && constant.size() < camera.params.size()) {
         problem_->AddResidualBlock(
-            new PrincipalPointPrior(static_cast<int>(camera.params.size()), principal,
-                                    {0.5 * static_cast<double>(camera.width),
-                                     0.5 * static_cast<double>(camera.height)},
-                                    options_.principal_point_prior_px),
+            new PrincipalPointPrior(
+                static_cast<int>(camera.params.size()), principal,
+                {0.5 * static_cast<double>(camera.width), 0.5 * static_cast<double>(camera.height)},
+                options_.principal_point_prior_px),
             nullptr, camera.params.data());
       }
     }
@@ -536,8 +537,8 @@ std::set<image_t> SolveProblem(const BundleAdjustmentOptions& options,
 // no residual). The split solve needs it: the points-only problems start
 // after the joint problem moved the cameras, so their initial costs are not
 // the cost the bundle adjustment started from.
-double EvaluateCost(const BundleAdjustmentOptions& options,
-                    const std::vector<point3D_t>& point_ids, const Reconstruction& rec) {
+double EvaluateCost(const BundleAdjustmentOptions& options, const std::vector<point3D_t>& point_ids,
+                    const Reconstruction& rec) {
   const std::unique_ptr<ceres::LossFunction> loss(MakeLoss(options));
   const int num_threads = ThreadCount(options);
   std::vector<double> partial(static_cast<size_t>(num_threads), 0.0);

@@ -31,8 +31,8 @@ struct BundleAdjustmentOptions {
   bool refine_extra_params = true;
   bool refine_poses = true;
   bool refine_points = true;
-  std::set<image_t> constant_image_ids;     // Poses held fixed.
-  std::set<point3D_t> constant_point_ids;   // Points held fixed.
+  std::set<image_t> constant_image_ids;    // Poses held fixed.
+  std::set<point3D_t> constant_point_ids;  // Points held fixed.
 
   int max_num_iterations = 100;
   double function_tolerance = 1e-6;
@@ -78,11 +78,11 @@ struct FilterSummary {
 };
 
 struct BundleAdjustmentSummary {
-  size_t num_images = 0;        // Images with at least one residual.
-  size_t num_points = 0;        // Points in the problem.
-  size_t num_residuals = 0;     // Observations in the problem.
+  size_t num_images = 0;          // Images with at least one residual.
+  size_t num_points = 0;          // Points in the problem.
+  size_t num_residuals = 0;       // Observations in the problem.
   size_t num_skipped_behind = 0;  // Observations left out: point behind the camera.
-  double initial_cost = 0.0;    // Ceres cost (0.5 * sum of rho).
+  double initial_cost = 0.0;      // Ceres cost (0.5 * sum of rho).
   double final_cost = 0.0;
   double initial_mean_reproj_error = 0.0;  // Pixels, over the problem's observations.
   double final_mean_reproj_error = 0.0;    // Pixels, before filtering.
@@ -90,8 +90,8 @@ struct BundleAdjustmentSummary {
   double solve_seconds = 0.0;
   double total_seconds = 0.0;
   std::string linear_solver;
-  std::string termination;      // Ceres termination type and message.
-  bool converged = false;       // Ceres reported CONVERGENCE.
+  std::string termination;  // Ceres termination type and message.
+  bool converged = false;   // Ceres reported CONVERGENCE.
   // Gauge chosen when no or one image was constant (kInvalidImageId when
   // unused): the pose of gauge_image_id1 is fixed, and translation
   // coordinate gauge_translation_coord of gauge_image_id2.

@@ -15,12 +15,11 @@
 namespace densesfm {
 namespace {
 
-
 struct RingSceneOptions {
   int num_images = 8;
   int num_points = 300;
   CameraModelId model = CameraModelId::kPinhole;
-  double extra = 0.0;  // First distortion coefficient.
+  double extra = 0.0;    // First distortion coefficient.
   double focal_y = 0.0;  // fy of models with two focal lengths (0: as fx).
   Eigen::Vector2d principal_offset = Eigen::Vector2d::Zero();  // From the image centre.
   uint64_t seed = 1;
@@ -41,7 +40,8 @@ Reconstruction MakeRingScene(const RingSceneOptions& options) {
   rec.AddCamera(camera);
   for (int i = 0; i < options.num_images; ++i) {
     const double angle = 2.0 * M_PI * i / options.num_images;
-    const Eigen::Vector3d centre(6.0 * std::cos(angle), 6.0 * std::sin(angle), 0.5 * std::sin(3 * angle));
+    const Eigen::Vector3d centre(6.0 * std::cos(angle), 6.0 * std::sin(angle),
+                                 0.5 * std::sin(3 * angle));
     Image image;
     image.image_id = static_cast<image_t>(i + 1);
     image.name = "img" + std::to_string(i) + ".png";
@@ -76,11 +76,14 @@ void Perturb(Reconstruction* rec, double angle, double shift, double point_sigma
   std::normal_distribution<double> normal(0.0, 1.0);
   for (auto& [image_id, image_const] : rec->Images()) {
     Image& image = rec->GetImage(image_id);
-    const Eigen::Vector3d axis = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
-    const Eigen::Vector3d centre = image.ProjectionCenter() +
-                                   shift * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    const Eigen::Vector3d axis =
+        Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    const Eigen::Vector3d centre =
+        image.ProjectionCenter() +
+        shift * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
     image.cam_from_world.rotation =
-        (Eigen::Quaterniond(Eigen::AngleAxisd(angle, axis)) * image.cam_from_world.rotation).normalized();
+        (Eigen::Quaterniond(Eigen::AngleAxisd(angle, axis)) * image.cam_from_world.rotation)
+            .normalized();
     image.cam_from_world.translation = -(image.cam_from_world.rotation * centre);
   }
   for (auto& [point_id, point_const] : rec->Points3D()) {
@@ -109,10 +112,11 @@ AlignedErrors CompareAligned(const Reconstruction& rec, const Reconstruction& gt
   for (const auto& [id, image] : rec.Images()) {
     const Rigid3d aligned = gt_from_rec.TransformPose(image.cam_from_world);
     const Image& gt_image = gt.GetImage(id);
-    errors.max_rotation_rad = std::max(
-        errors.max_rotation_rad, aligned.rotation.angularDistance(gt_image.cam_from_world.rotation));
-    errors.max_centre = std::max(errors.max_centre, (aligned.Inverse().translation -
-                                                     gt_image.ProjectionCenter()).norm());
+    errors.max_rotation_rad =
+        std::max(errors.max_rotation_rad,
+                 aligned.rotation.angularDistance(gt_image.cam_from_world.rotation));
+    errors.max_centre = std::max(
+        errors.max_centre, (aligned.Inverse().translation - gt_image.ProjectionCenter()).norm());
   }
   for (const auto& [id, point] : rec.Points3D()) {
     if (!gt.Points3D().contains(id)) continue;
@@ -168,7 +172,8 @@ TEST(BundleAdjustment, RecoversGroundTruthWithFixedIntrinsics) {
   EXPECT_EQ(rec.GetCamera(1).params, gt.GetCamera(1).params);
   // Opposite cameras on the ring are the farthest pair.
   EXPECT_NEAR((rec.GetImage(summary.gauge_image_id1).ProjectionCenter() -
-               rec.GetImage(summary.gauge_image_id2).ProjectionCenter()).norm(),
+               rec.GetImage(summary.gauge_image_id2).ProjectionCenter())
+                  .norm(),
               12.0, 0.5);
   EXPECT_NO_THROW(rec.Validate("ba result"));
 }
@@ -382,7 +387,7 @@ TEST(BundleAdjustment, PointsOnlySolvesDoNotDependOnTheThreadCount) {
   options.refine_poses = false;
   options.refine_focal_length = false;
   options.refine_extra_params = false;
-  options.max_problem_observations = 1;  // Every point on its own.
+  options.max_problem_observations = 1;   // Every point on its own.
   options.filter_max_reproj_error = 0.0;  // Keep the perturbed constant point.
   const point3D_t kept = one.Points3D().begin()->first;
   options.constant_point_ids = {kept};

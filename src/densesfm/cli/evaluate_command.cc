@@ -124,10 +124,11 @@ void RunPoints(const EvaluateArgs& args) {
     fmt::print("{}\n", ToJson(eval).dump(2));
     return;
   }
-  fmt::print("Point cloud accuracy / completeness (ETH3D-style voxel averaging, voxel {:g};\n"
-             "  NO laser-beam occlusion model: every reconstruction point counts for accuracy;\n"
-             "  accuracy from the distance to the {})\n",
-             options.voxel_size, mesh ? "GT mesh" : "nearest GT point");
+  fmt::print(
+      "Point cloud accuracy / completeness (ETH3D-style voxel averaging, voxel {:g};\n"
+      "  NO laser-beam occlusion model: every reconstruction point counts for accuracy;\n"
+      "  accuracy from the distance to the {})\n",
+      options.voxel_size, mesh ? "GT mesh" : "nearest GT point");
   fmt::print("  {:<24}{}\n", "reconstruction points", eval.num_reconstruction_points);
   fmt::print("  {:<24}{}\n", "ground-truth points", eval.num_gt_points);
   fmt::print("  {:>12}{:>15}{:>19}{:>9}\n", "tolerance", "accuracy (%)", "completeness (%)",
@@ -140,14 +141,16 @@ void RunPoints(const EvaluateArgs& args) {
 
 // Depth maps DIR/<image stem>.npy of the GT model's images.
 std::map<std::string, DepthMap> ReadDepthMaps(const std::string& dir, const Reconstruction& gt) {
-  if (!fs::is_directory(dir)) ThrowError("{}: not a directory (expected <image stem>.npy files)", dir);
+  if (!fs::is_directory(dir))
+    ThrowError("{}: not a directory (expected <image stem>.npy files)", dir);
   std::map<std::string, DepthMap> maps;
   for (const auto& [image_id, image] : gt.Images()) {
     const fs::path path = fs::path(dir) / (fs::path(image.name).stem().string() + ".npy");
     if (!fs::is_regular_file(path)) continue;
     DepthMap map = ReadDepthMapNpy(path);
     const Camera& camera = gt.CameraOf(image);
-    if (map.width != static_cast<int>(camera.width) || map.height != static_cast<int>(camera.height)) {
+    if (map.width != static_cast<int>(camera.width) ||
+        map.height != static_cast<int>(camera.height)) {
       ThrowError("{}: depth map is {}x{}, the camera of {} is {}x{}", path.string(), map.width,
                  map.height, image.name, camera.width, camera.height);
     }
@@ -190,8 +193,8 @@ void RunObservations(const EvaluateArgs& args) {
     fmt::print("{}\n", j.dump(2));
     return;
   }
-  PrintObservationEvaluation("Observation error against the exact correspondences of the depth maps",
-                             eval);
+  PrintObservationEvaluation(
+      "Observation error against the exact correspondences of the depth maps", eval);
   if (!before_eval) return;
   PrintObservationEvaluation("The same for --before", *before_eval);
   fmt::print("Change on the {} observations in both\n", change.num_common);
@@ -254,8 +257,9 @@ void RegisterEvaluateCommand(CLI::App& app) {
       "points", "Accuracy/completeness of a point cloud against a GT cloud (no occlusion model)");
   points->add_option("--gt", args->gt, "Ground-truth point cloud (.ply)")->required();
   points->add_option("--model", args->model, "COLMAP model directory or .ply file")->required();
-  points->add_option("--mesh", args->mesh,
-                     "GT mesh (.ply with faces): accuracy is the exact distance to it")
+  points
+      ->add_option("--mesh", args->mesh,
+                   "GT mesh (.ply with faces): accuracy is the exact distance to it")
       ->check(CLI::ExistingFile);
   points->add_option("--tolerances", args->tolerances, "Distance tolerances in model units")
       ->capture_default_str();
@@ -269,8 +273,9 @@ void RegisterEvaluateCommand(CLI::App& app) {
       "2D observation error of --model against the exact correspondences of GT depth maps");
   observations->add_option("--gt", args->gt, "Ground-truth COLMAP model (cameras and poses)")
       ->required();
-  observations->add_option("--depth", args->depth_dir,
-                           "Folder of z-depth maps <image stem>.npy (0 = no surface)")
+  observations
+      ->add_option("--depth", args->depth_dir,
+                   "Folder of z-depth maps <image stem>.npy (0 = no surface)")
       ->required();
   observations->add_option("--model", args->model, "COLMAP model directory")->required();
   observations->add_option("--before", args->before,

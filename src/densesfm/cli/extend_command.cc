@@ -116,8 +116,11 @@ void RunExtend(ExtendArgs& args) {
       {"histogram_after", HistogramJson(report.histogram_after)},
       {"iterations", tt.iterations},
       {"ms_per_iteration",
-       {{"forward", tt.forward / n}, {"loss", tt.loss / n}, {"backward", tt.backward / n},
-        {"adam", tt.adam / n}, {"densify", tt.densify / n}}},
+       {{"forward", tt.forward / n},
+        {"loss", tt.loss / n},
+        {"backward", tt.backward / n},
+        {"adam", tt.adam / n},
+        {"densify", tt.densify / n}}},
       {"visibility_ms_per_view", report.visibility_ms_per_view},
       {"seconds", {{"load", load_s}, {"train", train_s}, {"extend", extend_s}}}};
   // Written into a temporary folder that replaces the output when complete.
@@ -154,8 +157,7 @@ void RegisterExtendCommand(CLI::App& app) {
   auto args = std::make_shared<ExtendArgs>();
   CLI::App* cmd = app.add_subcommand(
       "extend", "Track extension via Gaussian Splatting visibility (Dense-SfM §3.2)");
-  cmd->add_option("--images", args->images, "Image directory (names as in the model)")
-      ->required();
+  cmd->add_option("--images", args->images, "Image directory (names as in the model)")->required();
   cmd->add_option("--model", args->model, "Input COLMAP model directory (text or binary)")
       ->required();
   cmd->add_option("--output", args->output, "Output COLMAP binary model directory")->required();

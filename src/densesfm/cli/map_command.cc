@@ -72,7 +72,8 @@ void RunMap(MapArgs& args) {
   InitialSfmOptions& options = args.options;
   if (!args.camera_params.empty()) {
     const auto params = ParseDoubleList(args.camera_params);
-    if (!params) ThrowError("--camera-params '{}': expected comma-separated numbers", args.camera_params);
+    if (!params)
+      ThrowError("--camera-params '{}': expected comma-separated numbers", args.camera_params);
     options.camera.camera_params = *params;
   }
   if (args.single_camera) options.camera.sharing = CameraSetupOptions::Sharing::kSingle;
@@ -84,7 +85,8 @@ void RunMap(MapArgs& args) {
   if (!args.known_poses.empty()) options.fix_intrinsics = false;
   options.Check();
   if (!fs::is_directory(args.images)) ThrowError("{}: image directory does not exist", args.images);
-  if (!fs::is_directory(args.matches)) ThrowError("{}: match directory does not exist", args.matches);
+  if (!fs::is_directory(args.matches))
+    ThrowError("{}: match directory does not exist", args.matches);
   std::optional<Reconstruction> known;
   if (!args.known_poses.empty()) {
     CheckColmapModelDir(args.known_poses);
@@ -95,15 +97,16 @@ void RunMap(MapArgs& args) {
 
   const fs::path output = fs::absolute(args.output).lexically_normal();
   const bool own_work_dir = args.work_dir.empty();
-  const fs::path work_dir = own_work_dir ? fs::path(output.string() + ".work") : fs::path(args.work_dir);
+  const fs::path work_dir =
+      own_work_dir ? fs::path(output.string() + ".work") : fs::path(args.work_dir);
   InitialSfmResult result = RunInitialSfm(options, args.images, matches, known, work_dir);
   nlohmann::json summary = SummaryJson(result.summary);
   if (args.rescue && !known && !result.summary.unregistered_images.empty()) {
     MatchingOptions matching;  // SIFT as the matching stage's defaults.
     matching.max_image_size = options.matching_max_image_size;
     if (options.num_threads > 0) matching.num_threads = options.num_threads;
-    const SparseRescueSummary rescue = RescueInitialModel(
-        {}, matching, args.images, ListInputImages(args.images).images, &result);
+    const SparseRescueSummary rescue =
+        RescueInitialModel({}, matching, args.images, ListInputImages(args.images).images, &result);
     summary = SummaryJson(result.summary);
     summary["rescue"] = SparseRescueJson(rescue);
   }
@@ -130,8 +133,7 @@ void RegisterMapCommand(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "map", "Initial SfM: coarse poses (COLMAP) or known poses, triangulation of raw matches, BA");
   cmd->add_option("--images", args->images, "Image directory")->required();
-  cmd->add_option("--matches", args->matches, "Match store directory (densesfm match)")
-      ->required();
+  cmd->add_option("--matches", args->matches, "Match store directory (densesfm match)")->required();
   cmd->add_option("--output", args->output,
                   "Output COLMAP binary model directory (coarse/ and logs/ inside)")
       ->required();

@@ -57,8 +57,7 @@ MatchingOptions ResolveMatchingOptions(const MatchArgs& args, const CLI::App& cm
            name == "--nms-radius" || name == "--certainty-threshold" || name == "--max-matches" ||
            name == "--mutual-check-px" || name == "--refine-off-epipolar" ||
            name.starts_with("--subpixel"))) {
-        ThrowError("{}: --config gives the matching options; leave out {}", args.config_file,
-                   name);
+        ThrowError("{}: --config gives the matching options; leave out {}", args.config_file, name);
       }
     }
     PipelineConfig config;
@@ -79,7 +78,8 @@ void RunMatch(const MatchArgs& args, const CLI::App& cmd) {
                args.shard);
   }
   const auto names = ListImages(args.images);
-  if (names.size() < 2) ThrowError("{}: need at least two images, found {}", args.images, names.size());
+  if (names.size() < 2)
+    ThrowError("{}: need at least two images, found {}", args.images, names.size());
   std::vector<ImagePair> pairs = args.pairs.empty() ? SelectPairs(args.images, names, options)
                                                     : ReadPairsFile(args.pairs, names);
   const auto [begin, end] = shard.Range(pairs.size());
@@ -99,8 +99,8 @@ void RunPairs(const MatchArgs& args, const CLI::App& cmd) {
   const MatchingOptions options = ResolveMatchingOptions(args, cmd);
   const auto names = InputImageNames(args.images);
   const std::vector<ImagePair> pairs = SelectPairs(args.images, names, options);
-  std::string text = fmt::format("# densesfm pairs of {} images: NAME_A NAME_B per line\n",
-                                 names.size());
+  std::string text =
+      fmt::format("# densesfm pairs of {} images: NAME_A NAME_B per line\n", names.size());
   for (const auto& [a, b] : pairs) text += a + ' ' + b + '\n';
   WriteFileAtomically(args.output, text);
   fmt::print("{} pairs of {} images written to {}\n", pairs.size(), names.size(), args.output);

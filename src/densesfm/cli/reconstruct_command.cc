@@ -75,7 +75,8 @@ void Run(const ReconstructArgs& args, const Given& given) {
   if (given.threads->count() > 0) config.num_threads = args.threads;
   if (given.seed->count() > 0) config.seed = args.seed;
   if (args.skip_extension) config.skip_extension = true;
-  if (given.refine_iterations->count() > 0) config.refinement.num_iterations = args.refine_iterations;
+  if (given.refine_iterations->count() > 0)
+    config.refinement.num_iterations = args.refine_iterations;
   try {
     config.Check();
   } catch (const Error& e) {
@@ -130,11 +131,13 @@ void RegisterReconstructCommand(CLI::App& app) {
   cmd->add_option("--matches", args->match_store,
                   "Match store filled beforehand by densesfm match (e.g. --shard tasks of a "
                   "cluster job); pairs it lacks are matched into it");
-  given->camera_model = cmd->add_option("--camera-model", args->camera_model,
-                                        "COLMAP camera model for unknown intrinsics (SIMPLE_RADIAL)");
-  given->camera_params = cmd->add_option("--camera-params", args->camera_params,
-                                         "Intrinsics, comma-separated in the model's order: the starting "
-                                         "value, refined unless --fix-intrinsics");
+  given->camera_model =
+      cmd->add_option("--camera-model", args->camera_model,
+                      "COLMAP camera model for unknown intrinsics (SIMPLE_RADIAL)");
+  given->camera_params =
+      cmd->add_option("--camera-params", args->camera_params,
+                      "Intrinsics, comma-separated in the model's order: the starting "
+                      "value, refined unless --fix-intrinsics");
   cmd->add_flag("--single-camera", args->single_camera, "One camera for all images");
   cmd->add_flag("--fix-intrinsics", args->fix_intrinsics,
                 "Keep --camera-params (or the --known-poses model's intrinsics) exactly as "
@@ -145,7 +148,7 @@ void RegisterReconstructCommand(CLI::App& app) {
                                           "Longest side at matching resolution (default 840)");
   given->threads = cmd->add_option("--threads", args->threads, "Threads (default: all cores)");
   given->seed = cmd->add_option("--seed", args->seed, "Random seed (default 0)")
-                   ->check(CLI::NonNegativeNumber);
+                    ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--skip-extension", args->skip_extension,
                 "Leave out track extension (ablation; no gaussians.ply)");
   given->refine_iterations = cmd->add_option("--refine-iterations", args->refine_iterations,

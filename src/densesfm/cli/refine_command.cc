@@ -136,8 +136,7 @@ void RegisterRefineCommand(CLI::App& app) {
   cmd->add_option("--images", args->images, "Image directory")->required();
   cmd->add_option("--model", args->model, "Input COLMAP model (binary or text)")->required();
   cmd->add_option("--output", args->output, "Output directory for the binary model")->required();
-  cmd->add_option("--iterations", o.num_iterations, "Refinement iterations")
-      ->capture_default_str();
+  cmd->add_option("--iterations", o.num_iterations, "Refinement iterations")->capture_default_str();
   cmd->add_flag("--known-poses", o.known_poses, "Keep poses and intrinsics fixed (points only)");
   cmd->add_option("--threads", o.refinement.num_threads, "Threads (-1: all)")
       ->capture_default_str();
@@ -147,9 +146,9 @@ void RegisterRefineCommand(CLI::App& app) {
   cmd->add_option("--matches", args->matches,
                   "Match store (densesfm match): register images without a pose after "
                   "iteration 1");
-  cmd->add_flag("--no-track-refinement",
-                [&o](int64_t) { o.refine_tracks = o.ray_refinement = false; },
-                "Bundle adjustment and filter only (ablation)");
+  cmd->add_flag(
+      "--no-track-refinement", [&o](int64_t) { o.refine_tracks = o.ray_refinement = false; },
+      "Bundle adjustment and filter only (ablation)");
   cmd->add_option("--kernel-refinement", o.refine_tracks,
                   "Refine tracks with the multi-view kernelized matcher (the paper's)")
       ->capture_default_str();
@@ -171,8 +170,9 @@ void RegisterRefineCommand(CLI::App& app) {
   cmd->add_option("--principal-point-prior", o.bundle_adjustment.principal_point_prior_px,
                   "Std. dev. (px) of the principal point's prior toward the image centre")
       ->capture_default_str();
-  cmd->add_flag("--fix-intrinsics", [&o](int64_t) { o.bundle_adjustment.FixIntrinsics(); },
-                "Keep every camera's intrinsics as in --model (poses and points move)")
+  cmd->add_flag(
+         "--fix-intrinsics", [&o](int64_t) { o.bundle_adjustment.FixIntrinsics(); },
+         "Keep every camera's intrinsics as in --model (poses and points move)")
       ->excludes(principal_point);
   cmd->add_option("--min-confidence", o.refinement.min_confidence,
                   "Queries matched with a lower confidence keep their keypoint")

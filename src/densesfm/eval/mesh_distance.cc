@@ -37,7 +37,8 @@ MeshDistance::MeshDistance(const TriangleMesh& mesh) : tree_(std::make_unique<Tr
     if (!((b - a).cross(c - a).norm() > 0.0)) continue;
     tree_->triangles.emplace_back(ToCgal(a), ToCgal(b), ToCgal(c));
   }
-  if (tree_->triangles.empty()) ThrowError("mesh distance: the mesh has no non-degenerate triangle");
+  if (tree_->triangles.empty())
+    ThrowError("mesh distance: the mesh has no non-degenerate triangle");
   tree_->tree.rebuild(tree_->triangles.begin(), tree_->triangles.end());
   tree_->tree.accelerate_distance_queries();
   // The tree builds its search structures on the first query; doing it here

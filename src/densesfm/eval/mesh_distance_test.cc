@@ -49,7 +49,8 @@ TEST(MeshDistance, AccuracyFromTheMeshIgnoresTheSampleSpacing) {
     for (int j = 0; j <= 10; ++j) gt_samples.emplace_back(0.1 * i, 0.1 * j, 0.0);
   }
   for (int i = 0; i < 40; ++i) {
-    for (int j = 0; j < 40; ++j) reconstruction.emplace_back(0.025 * i + 0.0125, 0.025 * j + 0.0125, 0.002);
+    for (int j = 0; j < 40; ++j)
+      reconstruction.emplace_back(0.025 * i + 0.0125, 0.025 * j + 0.0125, 0.002);
   }
   PointCloudEvalOptions options;
   options.tolerances = {0.01};

@@ -22,8 +22,8 @@ struct ModelStatistics {
   size_t num_registered_images = 0;
   size_t num_points3D = 0;
   size_t num_observations = 0;
-  double mean_track_length = 0.0;    // observations / points; 0 without points.
-  double median_track_length = 0.0;  // Mean of the middle two for even counts.
+  double mean_track_length = 0.0;                   // observations / points; 0 without points.
+  double median_track_length = 0.0;                 // Mean of the middle two for even counts.
   std::map<size_t, size_t> track_length_histogram;  // length -> points
   double mean_reprojection_error = 0.0;             // Pixels, over all observations.
   double mean_observations_per_image = 0.0;         // observations / registered images.

@@ -123,8 +123,8 @@ ObservationEvaluation EvaluateObservations(const Reconstruction& model, const Re
         pair_errors.push_back((exact - xy).norm());
       }
       if (pair_errors.empty()) continue;
-      result.errors.push_back({image.name, point.track[b].point2D_idx, point_id, xy,
-                               Median(pair_errors)});
+      result.errors.push_back(
+          {image.name, point.track[b].point2D_idx, point_id, xy, Median(pair_errors)});
     }
   }
   result.num_scored = result.errors.size();
@@ -135,9 +135,8 @@ ObservationEvaluation EvaluateObservations(const Reconstruction& model, const Re
   for (const ObservationError& e : result.errors) values.push_back(e.error_px);
   result.mean_px = std::accumulate(values.begin(), values.end(), 0.0) / values.size();
   for (size_t t = 0; t < options.thresholds_px.size(); ++t) {
-    const auto within = std::count_if(values.begin(), values.end(), [&](double v) {
-      return v <= options.thresholds_px[t];
-    });
+    const auto within = std::count_if(values.begin(), values.end(),
+                                      [&](double v) { return v <= options.thresholds_px[t]; });
     result.fraction_within[t] = static_cast<double>(within) / values.size();
   }
   result.median_px = Median(std::move(values));

@@ -56,7 +56,7 @@ struct ObservationEvaluation {
   double mean_px = 0.0;
   double median_px = 0.0;
   std::vector<double> thresholds_px;
-  std::vector<double> fraction_within;  // Of the scored ones, per threshold.
+  std::vector<double> fraction_within;   // Of the scored ones, per threshold.
   std::vector<ObservationError> errors;  // One per scored observation.
 };
 
@@ -72,8 +72,8 @@ ObservationEvaluation EvaluateObservations(const Reconstruction& model, const Re
 struct ObservationChange {
   size_t num_common = 0;
   size_t num_moved = 0;
-  size_t num_improved = 0;   // Moved and error lower by > 0.05 px.
-  size_t num_worsened = 0;   // Moved and error higher by > 0.05 px.
+  size_t num_improved = 0;  // Moved and error lower by > 0.05 px.
+  size_t num_worsened = 0;  // Moved and error higher by > 0.05 px.
   double mean_before_moved_px = 0.0;
   double mean_after_moved_px = 0.0;
   double mean_before_unmoved_px = 0.0;

@@ -25,8 +25,8 @@ PlaneScene MakePlaneScene() {
     image.image_id = id;
     image.name = "im" + std::to_string(id) + ".png";
     image.camera_id = 1;
-    image.cam_from_world = Rigid3d(Eigen::Quaterniond::Identity(),
-                                   Eigen::Vector3d(-0.5 * (id - 1), 0, 0));
+    image.cam_from_world =
+        Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(-0.5 * (id - 1), 0, 0));
     scene.model.AddImage(image);
     DepthMap map;
     map.width = map.height = 200;
@@ -64,8 +64,7 @@ TEST(ObservationEval, AnOffsetObservationIsBlamedAlone) {
   PlaneScene scene = MakePlaneScene();
   const Reconstruction exact = scene.model;
   scene.model.GetImage(2).points2D[0].xy += Eigen::Vector2d(0.6, 0.8);
-  const ObservationEvaluation eval =
-      EvaluateObservations(scene.model, exact, scene.depth_maps);
+  const ObservationEvaluation eval = EvaluateObservations(scene.model, exact, scene.depth_maps);
   ASSERT_EQ(eval.num_scored, 12u);
   for (const ObservationError& e : eval.errors) {
     const bool offset = e.image_name == "im2.png" && e.point2D_idx == 0;

@@ -29,8 +29,9 @@ struct CloudAdaptor {
   }
 };
 
-using KdTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, CloudAdaptor>,
-                                                   CloudAdaptor, 3, size_t>;
+using KdTree =
+    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, CloudAdaptor>,
+                                        CloudAdaptor, 3, size_t>;
 
 // Grid shifts in voxels, as in ETH3D.
 constexpr std::array<double, 2> kGridShifts = {0.0, 0.5};
@@ -87,8 +88,8 @@ std::vector<double> NearestNeighborDistances(const std::vector<Eigen::Vector3d>&
 
 std::vector<double> VoxelAveragedFractions(const std::vector<Eigen::Vector3d>& points,
                                            const std::vector<double>& distances,
-                                           const std::vector<double>& tolerances,
-                                           double voxel_size, size_t* num_cells) {
+                                           const std::vector<double>& tolerances, double voxel_size,
+                                           size_t* num_cells) {
   if (distances.size() != points.size()) {
     ThrowError("point cloud evaluation: {} distances for {} points", distances.size(),
                points.size());

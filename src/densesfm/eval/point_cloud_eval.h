@@ -53,8 +53,8 @@ std::vector<double> NearestNeighborDistances(const std::vector<Eigen::Vector3d>&
 // of the cell's points whose distance is <= tolerance. 0 without points.
 std::vector<double> VoxelAveragedFractions(const std::vector<Eigen::Vector3d>& points,
                                            const std::vector<double>& distances,
-                                           const std::vector<double>& tolerances,
-                                           double voxel_size, size_t* num_cells = nullptr);
+                                           const std::vector<double>& tolerances, double voxel_size,
+                                           size_t* num_cells = nullptr);
 
 // An empty reconstruction scores 0 everywhere; so does an empty GT.
 PointCloudEvaluation EvaluatePointCloud(const std::vector<Eigen::Vector3d>& reconstruction,

@@ -28,7 +28,7 @@ struct PairPoseError {
 
 struct PoseEvaluation {
   size_t num_gt_images = 0;
-  size_t num_registered = 0;        // GT images found (by name) in the estimate.
+  size_t num_registered = 0;         // GT images found (by name) in the estimate.
   std::vector<PairPoseError> pairs;  // All C(N,2) GT pairs, ids ascending.
   std::vector<double> thresholds_deg;
   std::vector<double> auc_percent;  // One per threshold, 0..100.

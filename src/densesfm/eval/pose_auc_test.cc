@@ -124,13 +124,13 @@ TEST(PoseAuc, MatchesImagesByNameNotId) {
 
 TEST(PoseAuc, HandCheckedThreeImages) {
   // GT: three cameras with identity rotation, centres at 0, (1,0,0), (0,1,0).
-  const Reconstruction gt = MakeModel({Rigid3d(),
-                                       Rigid3d(Eigen::Quaterniond::Identity(), {-1, 0, 0}),
-                                       Rigid3d(Eigen::Quaterniond::Identity(), {0, -1, 0})});
+  const Reconstruction gt =
+      MakeModel({Rigid3d(), Rigid3d(Eigen::Quaterniond::Identity(), {-1, 0, 0}),
+                 Rigid3d(Eigen::Quaterniond::Identity(), {0, -1, 0})});
   // Estimate: camera 3 turned by 2° about z, translation unchanged.
-  const Reconstruction est = MakeModel({Rigid3d(),
-                                        Rigid3d(Eigen::Quaterniond::Identity(), {-1, 0, 0}),
-                                        Rigid3d(RotZDeg(2.0), {0, -1, 0})});
+  const Reconstruction est =
+      MakeModel({Rigid3d(), Rigid3d(Eigen::Quaterniond::Identity(), {-1, 0, 0}),
+                 Rigid3d(RotZDeg(2.0), {0, -1, 0})});
   const PoseEvaluation eval = EvaluatePoses(gt, est);
   ASSERT_EQ(eval.pairs.size(), 3u);
   // (1,2) exact.

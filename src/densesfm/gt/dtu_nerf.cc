@@ -56,9 +56,10 @@ std::map<long long, std::filesystem::path> ImagesByCameraIndex(
   }
   if (unnumbered.empty()) return by_index;
   if (images.size() != world_mats.size()) {
-    ThrowError("{}: {} cameras but {} images in {}, and image '{}' names no camera "
-               "(image N.png, e.g. 000003.png, belongs to world_mat_N)",
-               file.string(), world_mats.size(), images.size(), image_dir.string(), unnumbered);
+    ThrowError(
+        "{}: {} cameras but {} images in {}, and image '{}' names no camera "
+        "(image N.png, e.g. 000003.png, belongs to world_mat_N)",
+        file.string(), world_mats.size(), images.size(), image_dir.string(), unnumbered);
   }
   by_index.clear();
   size_t k = 0;
@@ -241,8 +242,7 @@ void AppendNerfViews(const std::filesystem::path& file, const GtImportOptions& o
     view.K = CheckCalibration(view.K, source);
     view.width = size.width;
     view.height = size.height;
-    view.cam_from_world =
-        CamFromWorldFromCenter(R_wc, world_from_cam_gl.topRightCorner<3, 1>());
+    view.cam_from_world = CamFromWorldFromCenter(R_wc, world_from_cam_gl.topRightCorner<3, 1>());
     views->push_back(std::move(view));
   }
 }

@@ -342,9 +342,9 @@ TEST(GtDtu, ImportsTheViewsOfAFolderHoldingASubset) {
 
   // A subset must be named by camera numbers.
   WritePngHeader(dir / "images" / "000012.png", 640, 480);
-  ExpectError([&] { ImportDtu(dir, options); },
-              "12 cameras but 6 images in " + (dir / "images").string() +
-                  ", and image '000012.png' names no camera");
+  ExpectError([&] { ImportDtu(dir, options); }, "12 cameras but 6 images in " +
+                                                    (dir / "images").string() +
+                                                    ", and image '000012.png' names no camera");
   std::filesystem::remove(dir / "images" / "000012.png");
   WritePngHeader(dir / "images" / "left.png", 640, 480);
   ExpectError([&] { ImportDtu(dir, options); }, "image 'left.png' names no camera");
@@ -415,7 +415,8 @@ TEST(GtNerf, ExplicitIntrinsicsAndErrors) {
 
   WriteText(dir / "bad.json", "{\"frames\": [ {\"file_path\": ");
   ExpectError([&] { ImportNerf(dir / "bad.json", GtImportOptions()); }, "bad.json: invalid JSON");
-  WriteText(dir / "overflow.json", "{\"w\": 1e999, \"frames\": []}");  // out_of_range, not parse_error
+  WriteText(dir / "overflow.json",
+            "{\"w\": 1e999, \"frames\": []}");  // out_of_range, not parse_error
   ExpectError([&] { ImportNerf(dir / "overflow.json", GtImportOptions()); },
               "overflow.json: invalid JSON");
   WriteText(dir / "nofocal.json", R"({"w": 2, "h": 2, "frames": [{"file_path": "a.png",
@@ -564,8 +565,11 @@ TEST(GtImageSize, ReadsPngAndJpegHeaders) {
   WritePngHeader(dir / "a.png", 123, 45);
   EXPECT_EQ(ReadImageSize(dir / "a.png").width, 123u);
   // SOI, an APP0 segment, then SOF0 with height 200 and width 300.
-  const std::string jpeg = std::string("\xFF\xD8\xFF\xE0\x00\x04\x00\x00\xFF\xC0\x00\x11\x08"
-                                       "\x00\xC8\x01\x2C\x03", 18) + std::string(12, '\0');
+  const std::string jpeg = std::string(
+                               "\xFF\xD8\xFF\xE0\x00\x04\x00\x00\xFF\xC0\x00\x11\x08"
+                               "\x00\xC8\x01\x2C\x03",
+                               18) +
+                           std::string(12, '\0');
   WriteText(dir / "b.jpg", jpeg);
   const ImageSize size = ReadImageSize(dir / "b.jpg");
   EXPECT_EQ(size.width, 300u);

@@ -44,8 +44,7 @@ std::vector<double> ParseNumbers(const std::filesystem::path& path, const Number
   for (size_t i = first; i < first + count; ++i) {
     const auto value = ParseDouble(line.tokens[i]);
     if (!value) {
-      ThrowError("{}:{}: '{}' is not a finite number", path.string(), line.number,
-                 line.tokens[i]);
+      ThrowError("{}:{}: '{}' is not a finite number", path.string(), line.number, line.tokens[i]);
     }
     values.push_back(*value);
   }
@@ -140,8 +139,7 @@ GtFormat GtFormatFromName(std::string_view name) {
   if (lower == "projmatrix") return GtFormat::kProjMatrix;
   if (lower == "dtu") return GtFormat::kDtu;
   if (lower == "nerf") return GtFormat::kNerf;
-  ThrowError("unknown ground-truth format '{}' (strecha, middlebury, projmatrix, dtu, nerf)",
-             name);
+  ThrowError("unknown ground-truth format '{}' (strecha, middlebury, projmatrix, dtu, nerf)", name);
 }
 
 std::string GtFormatName(GtFormat format) {

@@ -56,12 +56,10 @@ Reconstruction BuildGtReconstruction(const std::vector<GtView>& views,
 // strecha: DIR/gt_dense_cameras/*.camera, or DIR/*.camera.
 Reconstruction ImportStrecha(const std::filesystem::path& input, const GtImportOptions& options);
 // middlebury: DIR/*_par.txt (or the file); image sizes from the image files.
-Reconstruction ImportMiddlebury(const std::filesystem::path& input,
-                                const GtImportOptions& options);
+Reconstruction ImportMiddlebury(const std::filesystem::path& input, const GtImportOptions& options);
 // projmatrix: DIR/cameras/*.projmatrix (or DIR/*.projmatrix), images with the
 // same stem in DIR/images/ (or beside the camera files).
-Reconstruction ImportProjMatrix(const std::filesystem::path& input,
-                                const GtImportOptions& options);
+Reconstruction ImportProjMatrix(const std::filesystem::path& input, const GtImportOptions& options);
 // dtu: DIR/cameras.npz or DIR/cameras_sphere.npz (or the file), images in
 // DIR/image/ (sorted, i-th file = camera i) or named 000000.png... by index.
 Reconstruction ImportDtu(const std::filesystem::path& input, const GtImportOptions& options);

@@ -14,8 +14,8 @@ namespace densesfm {
 // K upper triangular with positive diagonal and K(2,2) = 1, det(R) = +1.
 // Throws Error mentioning `source` when the left 3x3 block is singular or P
 // is not finite.
-void DecomposeProjectionMatrix(const Matrix3x4d& P, const std::string& source,
-                               Eigen::Matrix3d* K, Rigid3d* cam_from_world);
+void DecomposeProjectionMatrix(const Matrix3x4d& P, const std::string& source, Eigen::Matrix3d* K,
+                               Rigid3d* cam_from_world);
 
 // The rotation nearest to M (SVD). Throws Error mentioning `source` when M is
 // not within `tolerance` (max abs entry of MᵀM - I) of a rotation, or det < 0.

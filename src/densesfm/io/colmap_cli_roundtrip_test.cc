@@ -16,7 +16,6 @@ namespace {
 
 using io_testing::ReadBytes;
 
-
 // Runs colmap with its output in `log`; returns the exit status.
 int RunColmap(const std::string& args, const std::filesystem::path& log) {
   const std::string command =
@@ -28,8 +27,8 @@ std::string Quote(const std::filesystem::path& path) { return fmt::format("'{}'"
 
 std::string Converter(const std::filesystem::path& in, const std::filesystem::path& out,
                       const char* type) {
-  return fmt::format("model_converter --input_path {} --output_path {} --output_type {}",
-                     Quote(in), Quote(out), type);
+  return fmt::format("model_converter --input_path {} --output_path {} --output_type {}", Quote(in),
+                     Quote(out), type);
 }
 
 #define REQUIRE_COLMAP() \
@@ -44,8 +43,7 @@ TEST(ColmapInterop, ColmapBinaryRoundTripsByteIdentically) {
   const Reconstruction model = io_testing::MakeTestModel();
   WriteColmapModelText(model, dir / "T");
   std::filesystem::create_directories(dir / "B");
-  ASSERT_EQ(RunColmap(Converter(dir / "T", dir / "B", "BIN"), dir / "log.txt"),
-            0)
+  ASSERT_EQ(RunColmap(Converter(dir / "T", dir / "B", "BIN"), dir / "log.txt"), 0)
       << ReadBytes(dir / "log.txt");
   const Reconstruction from_colmap = ReadColmapModelBinary(dir / "B");
   io_testing::ExpectModelsEqual(model, from_colmap, kQuatTolerance);
@@ -80,8 +78,7 @@ TEST(ColmapInterop, ColmapReadsOurBinaryAndWritesTheSameModelAsText) {
   const Reconstruction model = io_testing::MakeTestModel();
   WriteColmapModelBinary(model, dir / "ours");
   std::filesystem::create_directories(dir / "txt");
-  ASSERT_EQ(RunColmap(Converter(dir / "ours", dir / "txt", "TXT"), dir / "log.txt"),
-            0)
+  ASSERT_EQ(RunColmap(Converter(dir / "ours", dir / "txt", "TXT"), dir / "log.txt"), 0)
       << ReadBytes(dir / "log.txt");
   io_testing::ExpectModelsEqual(model, ReadColmapModelText(dir / "txt"), kQuatTolerance);
 }

@@ -63,7 +63,8 @@ void CheckColmapModelDir(const std::filesystem::path& dir) {
     if (CountFiles(dir, ext) == 0) continue;
     std::vector<std::string> present, missing;
     for (const char* stem : kStems) {
-      (Exists(dir / (std::string(stem) + ext)) ? present : missing).push_back(stem + std::string(ext));
+      (Exists(dir / (std::string(stem) + ext)) ? present : missing)
+          .push_back(stem + std::string(ext));
     }
     ThrowError("{}: incomplete COLMAP model: has {} but not {}", dir.string(),
                fmt::join(present, ", "), fmt::join(missing, ", "));

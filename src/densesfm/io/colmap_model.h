@@ -22,8 +22,7 @@ Reconstruction ReadColmapModelBinary(const std::filesystem::path& dir);
 void WriteColmapModel(const Reconstruction& reconstruction, const std::filesystem::path& dir,
                       ModelFormat format);
 void WriteColmapModelText(const Reconstruction& reconstruction, const std::filesystem::path& dir);
-void WriteColmapModelBinary(const Reconstruction& reconstruction,
-                            const std::filesystem::path& dir);
+void WriteColmapModelBinary(const Reconstruction& reconstruction, const std::filesystem::path& dir);
 
 // True if DIR holds a text or binary model.
 bool IsColmapModelDir(const std::filesystem::path& dir);

@@ -155,7 +155,8 @@ void ReadPoints3DText(const std::filesystem::path& path, Reconstruction* rec) {
     if (rec->Points3D().contains(id)) in.Fail("point {} appears twice", id);
     Point3D point;
     for (int k = 0; k < 3; ++k) point.xyz[k] = in.ParseFinite(tokens[1 + k], "coordinate");
-    for (int k = 0; k < 3; ++k) point.color[k] = in.ParseUnsignedAs<uint8_t>(tokens[4 + k], "colour");
+    for (int k = 0; k < 3; ++k)
+      point.color[k] = in.ParseUnsignedAs<uint8_t>(tokens[4 + k], "colour");
     point.error = in.ParseFinite(tokens[7], "error");
     point.track.resize((tokens.size() - 8) / 2);
     for (size_t i = 0; i < point.track.size(); ++i) {
@@ -193,9 +194,9 @@ std::string SerializeImagesText(const Reconstruction& rec, const std::filesystem
   size_t num_observations = 0;
   for (const auto& [id, image] : rec.Images()) num_observations += image.NumPoints3D();
   const double mean_observations =
-      rec.Images().empty() ? 0.0
-                           : static_cast<double>(num_observations) /
-                                 static_cast<double>(rec.Images().size());
+      rec.Images().empty()
+          ? 0.0
+          : static_cast<double>(num_observations) / static_cast<double>(rec.Images().size());
   fmt::memory_buffer out;
   fmt::format_to(std::back_inserter(out),
                  "# Image list with two lines of data per image:\n"
@@ -260,8 +261,7 @@ Reconstruction ReadColmapModelText(const std::filesystem::path& dir) {
   return rec;
 }
 
-void WriteColmapModelText(const Reconstruction& reconstruction,
-                          const std::filesystem::path& dir) {
+void WriteColmapModelText(const Reconstruction& reconstruction, const std::filesystem::path& dir) {
   // Serialise everything first so a bad model throws before any file changes.
   const std::string cameras = SerializeCamerasText(reconstruction, dir / "cameras.txt");
   const std::string images = SerializeImagesText(reconstruction, dir / "images.txt");

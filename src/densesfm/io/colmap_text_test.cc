@@ -166,11 +166,13 @@ TEST_F(ColmapText, ReadColmapModelPicksBinaryThenText) {
   EXPECT_NO_THROW(CheckColmapModelDir(dir_));
   ExpectErrorContains([&] { CheckColmapModelDir(dir_ / "empty"); },
                       {"empty: not a COLMAP model (no cameras/images/points3D"});
-  ExpectErrorContains([&] { CheckColmapModelDir(dir_ / "nope"); }, {"nope: not a COLMAP model (the folder does not exist)"});
+  ExpectErrorContains([&] { CheckColmapModelDir(dir_ / "nope"); },
+                      {"nope: not a COLMAP model (the folder does not exist)"});
   std::filesystem::create_directories(dir_ / "partial");
   std::filesystem::copy_file(dir_ / "cameras.txt", dir_ / "partial" / "cameras.txt");
-  ExpectErrorContains([&] { CheckColmapModelDir(dir_ / "partial"); },
-                      {"incomplete COLMAP model: has cameras.txt but not images.txt, points3D.txt"});
+  ExpectErrorContains(
+      [&] { CheckColmapModelDir(dir_ / "partial"); },
+      {"incomplete COLMAP model: has cameras.txt but not images.txt, points3D.txt"});
 }
 
 TEST(ColmapTextShared, GroundTruthModelsRoundTrip) {

@@ -273,7 +273,8 @@ void ReadBinaryBody(std::string data, const PlyHeader& header, const std::filesy
           continue;
         }
         const double n = ReadScalar(in, p.count_type);
-        if (n < 0) ThrowError("{}: negative list length in element {}", path.string(), element.name);
+        if (n < 0)
+          ThrowError("{}: negative list length in element {}", path.string(), element.name);
         const auto items = static_cast<uint64_t>(n);
         if (items > in.Remaining() / PlyTypeSize(p.type)) in.Require(in.Remaining() + 1, "list");
         if (static_cast<int>(i) != face_list) {
@@ -373,7 +374,8 @@ void ReadAsciiBody(const std::string& data, const PlyHeader& header,
           ThrowError("{}:{}: value '{}' of property {} is not a finite number", path.string(),
                      line_number, token, p.name);
         }
-        if (p.type == PlyType::kUint8 && (*value < 0 || *value > 255 || *value != std::floor(*value))) {
+        if (p.type == PlyType::kUint8 &&
+            (*value < 0 || *value > 255 || *value != std::floor(*value))) {
           ThrowError("{}:{}: value '{}' of uchar property {} is out of range", path.string(),
                      line_number, token, p.name);
         }

@@ -15,8 +15,8 @@ namespace densesfm {
 
 struct PointCloud {
   std::vector<Eigen::Vector3d> points;
-  std::vector<Vector3ub> colors;          // Empty or one per point.
-  std::vector<Eigen::Vector3d> normals;   // Empty or one per point.
+  std::vector<Vector3ub> colors;         // Empty or one per point.
+  std::vector<Eigen::Vector3d> normals;  // Empty or one per point.
 };
 
 // Triangles index `vertices`; polygons are fan-triangulated on read.

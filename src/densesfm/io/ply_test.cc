@@ -113,31 +113,37 @@ TEST(Ply, Errors) {
     WriteBytes(path, contents);
     ExpectErrorContains([&] { ReadPly(path); }, parts);
   };
-  const std::string xyz = "element vertex 2\nproperty float x\nproperty float y\nproperty float z\n";
+  const std::string xyz =
+      "element vertex 2\nproperty float x\nproperty float y\nproperty float z\n";
   expect("plyx\n", {"bad.ply:1:", "does not start with 'ply'"});
   expect("ply\nformat ascii 1.0\n" + xyz, {"bad.ply", "no end_header"});
   expect("ply\nformat binary_big_endian 1.0\n" + xyz + "end_header\n", {"bad.ply:2:", "big"});
   expect("ply\n" + xyz + "end_header\n", {"bad.ply", "no format line"});
-  expect("ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
-         "end_header\n1 2\n3 4\n",
-         {"bad.ply", "no scalar property 'z'"});
+  expect(
+      "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
+      "end_header\n1 2\n3 4\n",
+      {"bad.ply", "no scalar property 'z'"});
   expect("ply\nformat ascii 1.0\nproperty float x\nend_header\n", {"bad.ply:3:", "before any"});
   expect("ply\nformat ascii 1.0\nelement vertex 1\nproperty quad x\nend_header\n",
          {"bad.ply:4:", "unknown property type 'quad'"});
   expect("ply\nformat ascii 1.0\nelement face 1\nend_header\n", {"bad.ply", "no vertex element"});
-  expect("ply\nformat ascii 1.0\n" + xyz + "end_header\n1 2 3\n", {"bad.ply", "truncated", "1 of 2"});
+  expect("ply\nformat ascii 1.0\n" + xyz + "end_header\n1 2 3\n",
+         {"bad.ply", "truncated", "1 of 2"});
   expect("ply\nformat ascii 1.0\n" + xyz + "end_header\n1 2 3\n1 2\n", {"bad.ply:9:", "too few"});
   expect("ply\nformat ascii 1.0\n" + xyz + "end_header\n1 2 3\n1 2 x\n", {"bad.ply:9:", "'x'"});
   expect("ply\nformat ascii 1.0\n" + xyz + "end_header\n1 2 3\n1 2 3 4\n",
          {"bad.ply:9:", "4 values"});
   expect("ply\nformat binary_little_endian 1.0\n" + xyz + "end_header\n" + std::string(23, '\0'),
          {"bad.ply", "vertex count 2 is too large"});
-  expect("ply\nformat binary_little_endian 1.0\nelement vertex 99999999999999\nproperty float x\n"
-         "property float y\nproperty float z\nend_header\n" + std::string(24, '\0'),
-         {"bad.ply", "vertex count 99999999999999 is too large"});
-  expect("ply\nformat ascii 1.0\nelement vertex 99999999999999\nproperty float x\n"
-         "property float y\nproperty float z\nend_header\n1 2 3\n",
-         {"bad.ply", "too large"});
+  expect(
+      "ply\nformat binary_little_endian 1.0\nelement vertex 99999999999999\nproperty float x\n"
+      "property float y\nproperty float z\nend_header\n" +
+          std::string(24, '\0'),
+      {"bad.ply", "vertex count 99999999999999 is too large"});
+  expect(
+      "ply\nformat ascii 1.0\nelement vertex 99999999999999\nproperty float x\n"
+      "property float y\nproperty float z\nend_header\n1 2 3\n",
+      {"bad.ply", "too large"});
   // A list in an earlier element whose length runs past the end of the file.
   expect("ply\nformat binary_little_endian 1.0\nelement a 1\nproperty list uchar double v\n" + xyz +
              "end_header\n\xff" + std::string(30, '\0'),
@@ -232,8 +238,8 @@ TEST(Ply, ReadsMeshesAndFanTriangulatesPolygons) {
                  float_body);
   ExpectErrorContains([&] { ReadPlyMesh(dir / "float-index.ply"); },
                       {"float-index.ply", "not a valid index"});
-  WriteBytes(dir / "points.ply", "ply\nformat ascii 1.0\n" + vertices +
-                                     "end_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n");
+  WriteBytes(dir / "points.ply",
+             "ply\nformat ascii 1.0\n" + vertices + "end_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n");
   ExpectErrorContains([&] { ReadPlyMesh(dir / "points.ply"); }, {"points.ply", "no faces"});
   WriteBytes(dir / "line.ply", "ply\nformat ascii 1.0\n" + vertices +
                                    "element face 1\nproperty list uchar int vertex_indices\n"

@@ -207,8 +207,7 @@ void ColmapDatabase::WriteKeypoints(image_t image_id,
   stmt.Step(db_);
 }
 
-void ColmapDatabase::WriteMatchBlob(const std::string& table, image_t image_id1,
-                                    image_t image_id2,
+void ColmapDatabase::WriteMatchBlob(const std::string& table, image_t image_id1, image_t image_id2,
                                     const std::vector<std::pair<uint32_t, uint32_t>>& matches,
                                     int config) {
   const bool swap = image_id1 > image_id2;
@@ -219,13 +218,11 @@ void ColmapDatabase::WriteMatchBlob(const std::string& table, image_t image_id1,
     data.push_back(swap ? i1 : i2);
   }
   const std::string sql =
-      table == "matches"
-          ? "INSERT INTO matches(pair_id, rows, cols, data) VALUES(?, ?, 2, ?);"
-          : "INSERT INTO two_view_geometries(pair_id, rows, cols, data, config) "
-            "VALUES(?, ?, 2, ?, ?);";
+      table == "matches" ? "INSERT INTO matches(pair_id, rows, cols, data) VALUES(?, ?, 2, ?);"
+                         : "INSERT INTO two_view_geometries(pair_id, rows, cols, data, config) "
+                           "VALUES(?, ?, 2, ?, ?);";
   Statement stmt(db_, sql.c_str(), path_);
-  sqlite3_bind_int64(stmt.get(), 1,
-                     static_cast<sqlite3_int64>(ColmapPairId(image_id1, image_id2)));
+  sqlite3_bind_int64(stmt.get(), 1, static_cast<sqlite3_int64>(ColmapPairId(image_id1, image_id2)));
   sqlite3_bind_int64(stmt.get(), 2, static_cast<sqlite3_int64>(matches.size()));
   sqlite3_bind_blob(stmt.get(), 3, data.data(), static_cast<int>(data.size() * sizeof(uint32_t)),
                     SQLITE_TRANSIENT);
@@ -238,16 +235,17 @@ void ColmapDatabase::WriteMatches(image_t image_id1, image_t image_id2,
   WriteMatchBlob("matches", image_id1, image_id2, matches, 0);
 }
 
-void ColmapDatabase::WriteTwoViewGeometry(
-    image_t image_id1, image_t image_id2,
-    const std::vector<std::pair<uint32_t, uint32_t>>& inliers, int config) {
+void ColmapDatabase::WriteTwoViewGeometry(image_t image_id1, image_t image_id2,
+                                          const std::vector<std::pair<uint32_t, uint32_t>>& inliers,
+                                          int config) {
   WriteMatchBlob("two_view_geometries", image_id1, image_id2, inliers, config);
 }
 
 size_t ColmapDatabase::CountRows(const std::string& table) const {
   const std::string sql = "SELECT COUNT(*) FROM " + table + ";";
   Statement stmt(db_, sql.c_str(), path_);
-  if (sqlite3_step(stmt.get()) != SQLITE_ROW) ThrowError("{}: cannot count {}", path_.string(), table);
+  if (sqlite3_step(stmt.get()) != SQLITE_ROW)
+    ThrowError("{}: cannot count {}", path_.string(), table);
   return static_cast<size_t>(sqlite3_column_int64(stmt.get(), 0));
 }
 

@@ -38,9 +38,9 @@ TEST(ColmapDatabase, WritesColmapBlobs) {
   sqlite3* raw = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &raw), SQLITE_OK);
   sqlite3_stmt* stmt = nullptr;
-  ASSERT_EQ(sqlite3_prepare_v2(raw, "SELECT pair_id, rows, cols, data FROM matches;", -1, &stmt,
-                               nullptr),
-            SQLITE_OK);
+  ASSERT_EQ(
+      sqlite3_prepare_v2(raw, "SELECT pair_id, rows, cols, data FROM matches;", -1, &stmt, nullptr),
+      SQLITE_OK);
   ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
   EXPECT_EQ(sqlite3_column_int64(stmt, 0), 2147483649ll);
   EXPECT_EQ(sqlite3_column_int(stmt, 1), 1);

@@ -45,7 +45,8 @@ Reconstruction ReadLargestModel(const std::filesystem::path& sparse_dir, size_t*
 // (COLMAP never opens the files: colours are not extracted) and get their real
 // names back when the model is read.
 std::string DatabaseName(const MappingImage& image) {
-  return ContainsWhitespace(image.name) ? fmt::format("densesfm-image-{}", image.image_id) : image.name;
+  return ContainsWhitespace(image.name) ? fmt::format("densesfm-image-{}", image.image_id)
+                                        : image.name;
 }
 
 }  // namespace
@@ -170,15 +171,16 @@ void VerifyPairsWithColmap(const MappingRun& run,
             DatabaseName(*by_id.at(pairs[p].image_id2)) + "\n";
   }
   WriteFileAtomically(pairs_file, text);
-  spdlog::info("COLMAP two-view verification of {} pairs", std::count(text.begin(), text.end(), '\n'));
+  spdlog::info("COLMAP two-view verification of {} pairs",
+               std::count(text.begin(), text.end(), '\n'));
   RunColmap(run.colmap,
-            {"matches_importer", "--database_path", run.database_path.string(),
-             "--match_list_path", pairs_file.string(), "--match_type", "pairs",
-             "--SiftMatching.use_gpu", "0", "--SiftMatching.num_threads", run.threads,
-             "--SiftMatching.max_error", Arg(options.verification_max_error),
-             "--SiftMatching.max_num_trials", Arg(options.verification_max_num_trials),
-             "--SiftMatching.min_inlier_ratio", Arg(options.verification_min_inlier_ratio),
-             "--SiftMatching.min_num_inliers", Arg(options.min_num_matches)},
+            {"matches_importer", "--database_path", run.database_path.string(), "--match_list_path",
+             pairs_file.string(), "--match_type", "pairs", "--SiftMatching.use_gpu", "0",
+             "--SiftMatching.num_threads", run.threads, "--SiftMatching.max_error",
+             Arg(options.verification_max_error), "--SiftMatching.max_num_trials",
+             Arg(options.verification_max_num_trials), "--SiftMatching.min_inlier_ratio",
+             Arg(options.verification_min_inlier_ratio), "--SiftMatching.min_num_inliers",
+             Arg(options.min_num_matches)},
             run.log_file);
 }
 
@@ -188,19 +190,41 @@ void RunMapper(const MappingRun& run, const std::filesystem::path& image_dir,
   const std::string refine = refine_intrinsics ? "1" : "0";
   CreateDirectories(output);
   RunColmap(run.colmap,
-            {"mapper", "--database_path", run.database_path.string(), "--image_path",
-             image_dir.string(), "--output_path", output.string(), "--Mapper.num_threads",
-             run.threads, "--Mapper.min_num_matches", Arg(options.min_num_matches),
-             "--Mapper.init_max_error", Arg(options.init_max_error),
-             "--Mapper.abs_pose_max_error", Arg(options.abs_pose_max_error),
-             "--Mapper.filter_max_reproj_error", Arg(options.filter_max_reproj_error),
-             "--Mapper.tri_ignore_two_view_tracks", options.ignore_two_view_tracks ? "1" : "0",
-             "--Mapper.min_model_size", Arg(options.min_model_size),
-             "--Mapper.ba_global_images_ratio", Arg(options.ba_global_ratio),
-             "--Mapper.ba_global_points_ratio", Arg(options.ba_global_ratio),
-             "--Mapper.ba_global_max_refinements", Arg(options.ba_global_max_refinements),
-             "--Mapper.ba_refine_focal_length", refine, "--Mapper.ba_refine_principal_point",
-             "0", "--Mapper.ba_refine_extra_params", refine, "--Mapper.extract_colors", "0"},
+            {"mapper",
+             "--database_path",
+             run.database_path.string(),
+             "--image_path",
+             image_dir.string(),
+             "--output_path",
+             output.string(),
+             "--Mapper.num_threads",
+             run.threads,
+             "--Mapper.min_num_matches",
+             Arg(options.min_num_matches),
+             "--Mapper.init_max_error",
+             Arg(options.init_max_error),
+             "--Mapper.abs_pose_max_error",
+             Arg(options.abs_pose_max_error),
+             "--Mapper.filter_max_reproj_error",
+             Arg(options.filter_max_reproj_error),
+             "--Mapper.tri_ignore_two_view_tracks",
+             options.ignore_two_view_tracks ? "1" : "0",
+             "--Mapper.min_model_size",
+             Arg(options.min_model_size),
+             "--Mapper.ba_global_images_ratio",
+             Arg(options.ba_global_ratio),
+             "--Mapper.ba_global_points_ratio",
+             Arg(options.ba_global_ratio),
+             "--Mapper.ba_global_max_refinements",
+             Arg(options.ba_global_max_refinements),
+             "--Mapper.ba_refine_focal_length",
+             refine,
+             "--Mapper.ba_refine_principal_point",
+             "0",
+             "--Mapper.ba_refine_extra_params",
+             refine,
+             "--Mapper.extract_colors",
+             "0"},
             run.log_file);
 }
 
@@ -214,14 +238,16 @@ void RetryWithFixedIntrinsics(const MappingRun& run, const std::vector<Camera>& 
   // Only images verified against a registered image can join the model.
   std::set<image_t> registrable_ids;
   for (const auto& [a, b] : verified_pairs) {
-    const bool has_a = result->model.Images().contains(a), has_b = result->model.Images().contains(b);
+    const bool has_a = result->model.Images().contains(a),
+               has_b = result->model.Images().contains(b);
     if (has_a != has_b) registrable_ids.insert(has_a ? b : a);
   }
   const size_t registrable = registrable_ids.size();
   if (registrable == 0) return;
-  spdlog::info("mapping: {} unregistered images have verified pairs with registered ones; "
-               "mapping again with the intrinsics fixed at the first model's focal length",
-               registrable);
+  spdlog::info(
+      "mapping: {} unregistered images have verified pairs with registered ones; "
+      "mapping again with the intrinsics fixed at the first model's focal length",
+      registrable);
   try {
     {
       ColmapDatabase db = ColmapDatabase::Open(run.database_path);
@@ -269,7 +295,8 @@ void FinishModel(const MappingRun& run, const std::vector<MappingImage>& images,
   }
   if (!result->unregistered_images.empty()) {
     std::string names;
-    for (const std::string& n : result->unregistered_images) names += (names.empty() ? "" : ", ") + n;
+    for (const std::string& n : result->unregistered_images)
+      names += (names.empty() ? "" : ", ") + n;
     spdlog::warn("{} of {} images did not register: {}", result->unregistered_images.size(),
                  images.size(), names);
   }
@@ -295,15 +322,15 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
   for (const MappingImage& image : images) by_id[image.image_id] = &image;
   const QuantizedMatches quantized = QuantizeForMapping(options, images, pairs);
   IncrementalMappingResult result;
-  result.num_keypoints =
-      WriteDatabase(run, cameras, prior_focal_length, images, pairs, quantized);
+  result.num_keypoints = WriteDatabase(run, cameras, prior_focal_length, images, pairs, quantized);
   if (options.colmap_verification) VerifyPairsWithColmap(run, by_id, pairs, quantized);
   const std::vector<std::pair<image_t, image_t>> verified_pairs = VerifiedPairs(run.database_path);
   result.num_verified_pairs = verified_pairs.size();
   if (result.num_verified_pairs == 0) {
-    ThrowError("COLMAP registered no images: no image pair has {} or more verified matches "
-               "({} images, {} matched pairs); see {}",
-               options.min_num_matches, images.size(), pairs.size(), run.log_file.string());
+    ThrowError(
+        "COLMAP registered no images: no image pair has {} or more verified matches "
+        "({} images, {} matched pairs); see {}",
+        options.min_num_matches, images.size(), pairs.size(), run.log_file.string());
   }
   spdlog::info("COLMAP incremental mapping of {} images", images.size());
   RunMapper(run, image_dir, run.sparse_dir, options.refine_intrinsics);

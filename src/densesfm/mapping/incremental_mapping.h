@@ -47,7 +47,7 @@ struct IncrementalMappingOptions {
   // Self-calibration drifts with narrow fields of view and then registers few
   // images; densesfm's own BA refines the intrinsics afterwards.
   bool retry_with_fixed_intrinsics = true;
-  int num_threads = -1;           // -1: all cores.
+  int num_threads = -1;  // -1: all cores.
   // Threads of the COLMAP steps (two-view verification and mapper). One,
   // because with more their RANSAC and mapping, and with them densesfm's
   // initial SfM, differ from run to run, while the mapper's bundle
@@ -71,7 +71,7 @@ struct IncrementalMappingResult {
   size_t num_models = 0;
   size_t num_keypoints = 0;
   size_t num_verified_pairs = 0;
-  size_t first_pass_registered = 0;  // Images of the model with refined intrinsics.
+  size_t first_pass_registered = 0;    // Images of the model with refined intrinsics.
   bool fixed_intrinsics_pass = false;  // The retry's model was kept.
 };
 

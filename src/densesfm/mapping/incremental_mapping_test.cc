@@ -44,7 +44,8 @@ SyntheticProblem MakeProblem(int num_images, int num_points, double noise_px) {
   std::uniform_real_distribution<double> uniform(-1.5, 1.5);
   std::normal_distribution<double> noise(0.0, noise_px);
   std::vector<Eigen::Vector3d> points;
-  for (int p = 0; p < num_points; ++p) points.emplace_back(uniform(rng), uniform(rng), uniform(rng));
+  for (int p = 0; p < num_points; ++p)
+    points.emplace_back(uniform(rng), uniform(rng), uniform(rng));
   for (image_t a = 1; a <= static_cast<image_t>(num_images); ++a) {
     for (image_t b = a + 1; b <= static_cast<image_t>(num_images); ++b) {
       ImagePairCoordinateMatches pair{a, b, {}};

@@ -17,8 +17,8 @@ struct KeypointIndex {
     // Deduplicate by the integer original-pixel cell of the snapped point.
     const auto ix = static_cast<int64_t>(std::floor(xy.x()));
     const auto iy = static_cast<int64_t>(std::floor(xy.y()));
-    const uint64_t key = (static_cast<uint64_t>(ix + (1 << 30)) << 32) ^
-                         static_cast<uint64_t>(iy + (1 << 30));
+    const uint64_t key =
+        (static_cast<uint64_t>(ix + (1 << 30)) << 32) ^ static_cast<uint64_t>(iy + (1 << 30));
     const auto [it, inserted] = by_pixel.emplace(key, static_cast<uint32_t>(keypoints.size()));
     if (inserted) keypoints.push_back(xy);
     return it->second;
@@ -76,8 +76,8 @@ double KeypointDraw(image_t image_id, uint32_t keypoint) {
 
 }  // namespace
 
-size_t CapMatchesPerPair(const std::vector<ImagePairCoordinateMatches>& pairs,
-                         size_t max_per_pair, QuantizedMatches* quantized) {
+size_t CapMatchesPerPair(const std::vector<ImagePairCoordinateMatches>& pairs, size_t max_per_pair,
+                         QuantizedMatches* quantized) {
   if (quantized == nullptr || pairs.size() != quantized->matches.size()) {
     ThrowError("match cap: {} pairs for {} match lists", pairs.size(),
                quantized == nullptr ? 0 : quantized->matches.size());

@@ -37,7 +37,7 @@ QuantizedMatches QuantizeMatches(const std::vector<ImagePairCoordinateMatches>& 
 // tracks instead does not cap anything: quantized keypoints chain most
 // matches of a scene into a few giant components.) `pairs` gives the image ids
 // of quantized.matches (same order). Returns the number of matches removed.
-size_t CapMatchesPerPair(const std::vector<ImagePairCoordinateMatches>& pairs,
-                         size_t max_per_pair, QuantizedMatches* quantized);
+size_t CapMatchesPerPair(const std::vector<ImagePairCoordinateMatches>& pairs, size_t max_per_pair,
+                         QuantizedMatches* quantized);
 
 }  // namespace densesfm

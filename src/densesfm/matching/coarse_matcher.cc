@@ -92,7 +92,8 @@ std::vector<CoarseMatch> MatchGridFeatures(const GridFeatures& a, const GridFeat
   std::vector<int> cell_rotation(nb);
   for (int i0 = 0; i0 < na; i0 += kGridRowBlock) {
     const int rows = std::min(kGridRowBlock, na - i0);
-    descriptor_dots::Dots(da.ptr<float>(i0), rows, stacked.ptr<float>(), cols, kGridDim, dots.data());
+    descriptor_dots::Dots(da.ptr<float>(i0), rows, stacked.ptr<float>(), cols, kGridDim,
+                          dots.data());
     for (int r = 0; r < rows; ++r) {
       const float* row = dots.data() + static_cast<size_t>(r) * cols;
       // A cell of B at its best rotation: the ratio test compares cells, not
@@ -153,8 +154,8 @@ TwoViewGeometry EstimateCoarseGeometry(const GridFeatures& a, const GridFeatures
   const int rotations = std::max<int>(1, static_cast<int>(b.descriptors.size()));
   std::vector<int> histogram(rotations, 0);
   for (const CoarseMatch& m : matches) ++histogram[m.rotation];
-  const int mode = static_cast<int>(std::max_element(histogram.begin(), histogram.end()) -
-                                    histogram.begin());
+  const int mode =
+      static_cast<int>(std::max_element(histogram.begin(), histogram.end()) - histogram.begin());
   std::vector<Eigen::Vector2f> xa, xb;
   for (const CoarseMatch& m : matches) {
     const int step = std::abs(m.rotation - mode);

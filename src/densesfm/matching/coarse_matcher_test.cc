@@ -62,9 +62,8 @@ TEST(CoarseMatcher, GridFeaturesSkipFlatCellsAndDescribeEveryRotation) {
 TEST(CoarseMatcher, UprightAndUpsideDownPairsGiveTheTrueF) {
   const MatchingOptions options;
   for (const bool turned : {false, true}) {
-    const test::TestPair pair =
-        turned ? TurnB(test::MakeCornerPair(cv::Size(320, 240), 3))
-               : test::MakeCornerPair(cv::Size(320, 240), 3);
+    const test::TestPair pair = turned ? TurnB(test::MakeCornerPair(cv::Size(320, 240), 3))
+                                       : test::MakeCornerPair(cv::Size(320, 240), 3);
     const GridFeatures a = ExtractGridFeatures(pair.a, options);
     const GridFeatures b = ExtractGridFeatures(pair.b, options);
     const TwoViewGeometry g = EstimateCoarseGeometry(a, b, options);
@@ -76,8 +75,10 @@ TEST(CoarseMatcher, UprightAndUpsideDownPairsGiveTheTrueF) {
 
 TEST(CoarseMatcher, UnrelatedTexturesFail) {
   const MatchingOptions options;
-  const GridFeatures a = ExtractGridFeatures(test::ProceduralTexture(cv::Size(320, 240), 11), options);
-  const GridFeatures b = ExtractGridFeatures(test::ProceduralTexture(cv::Size(320, 240), 12), options);
+  const GridFeatures a =
+      ExtractGridFeatures(test::ProceduralTexture(cv::Size(320, 240), 11), options);
+  const GridFeatures b =
+      ExtractGridFeatures(test::ProceduralTexture(cv::Size(320, 240), 12), options);
   EXPECT_FALSE(EstimateCoarseGeometry(a, b, options).ok());
 }
 

@@ -5,8 +5,7 @@
 
 namespace densesfm::descriptor_dots {
 
-void DESCRIPTOR_DOTS_NAME(const float* a, int rows, const float* b, int cols, int dim,
-                          float* out) {
+void DESCRIPTOR_DOTS_NAME(const float* a, int rows, const float* b, int cols, int dim, float* out) {
   using RowMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   const Eigen::Map<const RowMajor> a_map(a, rows, dim);
   const Eigen::Map<const RowMajor> b_map(b, cols, dim);

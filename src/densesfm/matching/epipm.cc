@@ -24,7 +24,7 @@
 namespace densesfm {
 namespace {
 
-constexpr int kHalfWindow = 3;  // 7x7 ZNCC window.
+constexpr int kHalfWindow = 3;   // 7x7 ZNCC window.
 constexpr int kMinSamples = 25;  // At least half the window must land inside B.
 constexpr int kWindowArea = (2 * kHalfWindow + 1) * (2 * kHalfWindow + 1);
 constexpr float kInvalidCost = 3.f;
@@ -206,8 +206,7 @@ class DirectionSolver {
  public:
   DirectionSolver(const std::vector<cv::Mat>& pyr_a, const std::vector<cv::Mat>& pyr_b,
                   const Model& model, int threads, uint32_t seed, bool simd)
-      : pyr_a_(pyr_a), pyr_b_(pyr_b), model_(model), threads_(threads), seed_(seed),
-        simd_(simd) {}
+      : pyr_a_(pyr_a), pyr_b_(pyr_b), model_(model), threads_(threads), seed_(seed), simd_(simd) {}
 
   // Runs the coarse-to-fine optimisation; leaves the level-0 states and costs.
   void Solve(const std::vector<Eigen::Vector2d>& inliers_a,
@@ -404,8 +403,8 @@ void DirectionSolver::ForEachGatedCell(const cv::Mat& gate, Body&& body) const {
   }
 }
 
-float DirectionSolver::RhoFromTarget(const LevelGeometry& g, float px, float py, float tx,
-                                     float ty, float* tau) const {
+float DirectionSolver::RhoFromTarget(const LevelGeometry& g, float px, float py, float tx, float ty,
+                                     float* tau) const {
   const float* h = g.h;
   const Eigen::Vector3f hp(h[0] * px + h[1] * py + h[2], h[3] * px + h[4] * py + h[5],
                            h[6] * px + h[7] * py + h[8]);
@@ -483,8 +482,8 @@ void DirectionSolver::InitCoarsest(int level, const std::vector<Eigen::Vector2d>
       if (!flow.empty()) {
         const cv::Vec2f d = flow.at<cv::Vec2f>(y, x);
         State guess;
-        guess.rho = RhoFromTarget(g, x + 0.5f, y + 0.5f, x + 0.5f + d[0], y + 0.5f + d[1],
-                                  &guess.tau);
+        guess.rho =
+            RhoFromTarget(g, x + 0.5f, y + 0.5f, x + 0.5f + d[0], y + 0.5f + d[1], &guess.tau);
         Clamp(&guess);
         const float c = Cost(level, x, y, guess);
         if (c < best_cost) {
@@ -702,9 +701,8 @@ void DirectionSolver::Outputs(cv::Mat* warp, cv::Mat* zncc, cv::Mat* jacobian) c
       const float cxx = h[0] + s.w1 * g.e.x, cxy = h[3] + s.w1 * g.e.y, cxz = h[6] + s.w1 * g.e.z;
       const float cyx = h[1] + s.w2 * g.e.x, cyy = h[4] + s.w2 * g.e.y, cyz = h[7] + s.w2 * g.e.z;
       const float inv = 1.f / nz;
-      jacobian->at<cv::Vec4f>(y, x) =
-          cv::Vec4f((cxx - u * cxz) * inv, (cyx - u * cyz) * inv, (cxy - v * cxz) * inv,
-                    (cyy - v * cyz) * inv);
+      jacobian->at<cv::Vec4f>(y, x) = cv::Vec4f((cxx - u * cxz) * inv, (cyx - u * cyz) * inv,
+                                                (cxy - v * cxz) * inv, (cyy - v * cyz) * inv);
     }
   }
 }
@@ -958,10 +956,10 @@ bool BuildModel(const Eigen::Matrix3d& F, const Eigen::Matrix3d& H, bool homogra
   // Typical |d x_B / d rho| converts a minimum span of 8 px into rho units.
   std::vector<double> jac;
   for (size_t k = 0; k < n; ++k) {
-    const Eigen::Vector3d nq = model->H0 * Eigen::Vector3d(ia[k].x(), ia[k].y(), 1) +
-                               rhos[k] * model->e;
-    const Eigen::Vector2d d = (model->e.head<2>() * nq.z() - nq.head<2>() * model->e.z()) /
-                              (nq.z() * nq.z());
+    const Eigen::Vector3d nq =
+        model->H0 * Eigen::Vector3d(ia[k].x(), ia[k].y(), 1) + rhos[k] * model->e;
+    const Eigen::Vector2d d =
+        (model->e.head<2>() * nq.z() - nq.head<2>() * model->e.z()) / (nq.z() * nq.z());
     jac.push_back(d.norm());
   }
   std::nth_element(jac.begin(), jac.begin() + n / 2, jac.end());

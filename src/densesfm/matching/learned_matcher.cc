@@ -16,8 +16,7 @@ namespace {
 void CheckDirection(const NetworkDirection& d, const char* name) {
   if (d.flow.empty() || d.flow.type() != CV_32FC2 || d.logits.type() != CV_32F ||
       d.logits.size() != d.flow.size()) {
-    ThrowError("learned matcher: {} output must be flow (H, W, 2) and logits (H, W) float32",
-               name);
+    ThrowError("learned matcher: {} output must be flow (H, W, 2) and logits (H, W) float32", name);
   }
   if (!d.coarse_logits.empty() && d.coarse_logits.type() != CV_32F) {
     ThrowError("learned matcher: {} coarse certainty must be float32", name);
@@ -105,8 +104,7 @@ LearnedMatcherConfig ReadLearnedMatcherConfig(const std::filesystem::path& path)
     if (!(s > 0.f)) ThrowError("{}: 'std' entries must be positive", path.string());
   }
   if (c.resize != "bicubic" && c.resize != "bilinear" && c.resize != "area") {
-    ThrowError("{}: 'resize' must be bicubic, bilinear or area, got '{}'", path.string(),
-               c.resize);
+    ThrowError("{}: 'resize' must be bicubic, bilinear or area, got '{}'", path.string(), c.resize);
   }
   if (!(c.attenuation >= 0.f)) ThrowError("{}: 'attenuation' must be >= 0", path.string());
   if (!(c.sample_threshold >= 0.f && c.sample_threshold <= 1.f)) {

@@ -18,7 +18,7 @@ namespace densesfm {
 
 // The JSON sidecar MODEL.pt.json; every key is optional except width/height.
 struct LearnedMatcherConfig {
-  int width = 0, height = 0;  // Network input size (both images).
+  int width = 0, height = 0;                          // Network input size (both images).
   std::array<float, 3> mean{0.485f, 0.456f, 0.406f};  // RGB, on [0, 1] values.
   std::array<float, 3> std{0.229f, 0.224f, 0.225f};
   // "bicubic" (default; area when shrinking, approximating PIL's antialias),

@@ -121,8 +121,8 @@ class ImageCache {
 }  // namespace
 
 std::vector<std::string> ListImages(const std::filesystem::path& dir) {
-  static const std::set<std::string> kExtensions = {".jpg", ".jpeg", ".png", ".tif",
-                                                    ".tiff", ".bmp", ".pgm", ".ppm"};
+  static const std::set<std::string> kExtensions = {".jpg",  ".jpeg", ".png", ".tif",
+                                                    ".tiff", ".bmp",  ".pgm", ".ppm"};
   std::error_code ec;
   if (!std::filesystem::is_directory(dir, ec)) {
     ThrowError("{}: image directory does not exist", dir.string());
@@ -374,9 +374,8 @@ struct PairMatching {
 }  // namespace
 
 MatchSummary MatchImages(const std::filesystem::path& image_dir,
-                         const std::vector<std::string>& names,
-                         const std::vector<ImagePair>& pairs, const MatchingOptions& options,
-                         const MatchStore& store) {
+                         const std::vector<std::string>& names, const std::vector<ImagePair>& pairs,
+                         const MatchingOptions& options, const MatchStore& store) {
   options.Check();
   (void)names;  // Pairs name the images; kept for callers that validate names.
   MatchSummary summary;

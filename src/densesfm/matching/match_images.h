@@ -51,8 +51,7 @@ struct MatchSummary {
 };
 
 MatchSummary MatchImages(const std::filesystem::path& image_dir,
-                         const std::vector<std::string>& names,
-                         const std::vector<ImagePair>& pairs, const MatchingOptions& options,
-                         const MatchStore& store);
+                         const std::vector<std::string>& names, const std::vector<ImagePair>& pairs,
+                         const MatchingOptions& options, const MatchStore& store);
 
 }  // namespace densesfm

@@ -36,7 +36,8 @@ TEST(ImageLoader, ConvertsGreyRgba16BitAndReportsCorruptFiles) {
 
 TEST(Pairs, ReadPairsFileAndExhaustive) {
   const auto dir = testing::MakeScratchDir();
-  WriteFileAtomically(dir / "pairs.txt", "# comment\na.png b.png\n\nb.png a.png\nc.png c.png\nb.png c.png\n");
+  WriteFileAtomically(dir / "pairs.txt",
+                      "# comment\na.png b.png\n\nb.png a.png\nc.png c.png\nb.png c.png\n");
   const auto pairs = ReadPairsFile(dir / "pairs.txt", {"a.png", "b.png", "c.png"});
   ASSERT_EQ(pairs.size(), 2u);
   EXPECT_EQ(pairs[1], ImagePair("b.png", "c.png"));
@@ -64,8 +65,8 @@ TEST(MatchImages, StoresMatchesRecordsFailuresAndResumes) {
   WriteFileAtomically(images / "corrupt.jpg", "garbage");
   const auto names = ListImages(images);
   ASSERT_EQ(names, (std::vector<std::string>{"a.png", "b.png", "black.png", "corrupt.jpg"}));
-  const std::vector<ImagePair> pairs = {{"a.png", "b.png"}, {"a.png", "black.png"},
-                                        {"corrupt.jpg", "b.png"}};
+  const std::vector<ImagePair> pairs = {
+      {"a.png", "b.png"}, {"a.png", "black.png"}, {"corrupt.jpg", "b.png"}};
   MatchStore store(root / "matches");
   MatchingOptions options;
   const MatchSummary first = MatchImages(images, names, pairs, options, store);

@@ -1,9 +1,9 @@
 #include "densesfm/matching/match_store.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cstdint>
 #include <cstring>
-#include <cctype>
 #include <tuple>
 
 #include <fmt/format.h>
@@ -52,7 +52,8 @@ class Reader {
   }
   std::string GetString(const char* what) {
     const uint32_t size = Get<uint32_t>(what);
-    if (size > 1u << 16) ThrowError("{}: corrupt match file ({} length {})", path_.string(), what, size);
+    if (size > 1u << 16)
+      ThrowError("{}: corrupt match file ({} length {})", path_.string(), what, size);
     Need(size, what);
     std::string s = data_.substr(pos_, size);
     pos_ += size;
@@ -74,7 +75,8 @@ class Reader {
 
 std::string SafeStem(const std::string& name) {
   std::string s;
-  for (char c : name) s += (std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '.') ? c : '_';
+  for (char c : name)
+    s += (std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '.') ? c : '_';
   if (s.size() > 60) s = s.substr(s.size() - 60);
   return s;
 }

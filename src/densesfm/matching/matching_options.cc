@@ -13,9 +13,10 @@ MatcherName ParseMatcherName(const std::string& name) {
     out.path = name.substr(kTorch.size());
     return out;
   }
-  ThrowError("invalid matching option: unknown matcher '{}' (expected 'epipm' or "
-             "'torchscript:PATH')",
-             name);
+  ThrowError(
+      "invalid matching option: unknown matcher '{}' (expected 'epipm' or "
+      "'torchscript:PATH')",
+      name);
 }
 
 int MatchingOptions::EffectiveNmsRadius(double original_pixels) const {

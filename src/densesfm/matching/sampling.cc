@@ -11,8 +11,8 @@ namespace {
 
 cv::Mat MaxPool(const cv::Mat& m, int radius) {
   cv::Mat out;
-  cv::dilate(m, out, cv::getStructuringElement(cv::MORPH_RECT,
-                                               cv::Size(2 * radius + 1, 2 * radius + 1)),
+  cv::dilate(m, out,
+             cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * radius + 1, 2 * radius + 1)),
              cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, cv::Scalar(-1e30));
   return out;
 }
@@ -45,8 +45,7 @@ SamplingOptions MakeSamplingOptions(const MatchingOptions& options, const DenseW
   const double cells = warp.original_a.width > 0
                            ? warp.grid_a.width * warp.match_pixel_a / warp.original_a.width
                            : 1.0;
-  out.nms_radius_grid =
-      radius > 0 ? std::max(1, static_cast<int>(std::lround(radius * cells))) : 0;
+  out.nms_radius_grid = radius > 0 ? std::max(1, static_cast<int>(std::lround(radius * cells))) : 0;
   out.certainty_threshold = options.certainty_threshold >= 0
                                 ? static_cast<float>(options.certainty_threshold)
                                 : sample_threshold;

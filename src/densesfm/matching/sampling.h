@@ -18,7 +18,7 @@ struct PointMatch {
 };
 
 struct SamplingOptions {
-  int nms_radius_grid = 1;       // Radius in warp-grid cells (kernel 2r+1); 0 = no NMS.
+  int nms_radius_grid = 1;  // Radius in warp-grid cells (kernel 2r+1); 0 = no NMS.
   float certainty_threshold = 0.5f;
   int max_matches = 0;           // 0 = no cap; else the most certain are kept.
   double mutual_check_px = 3.0;  // In ORIGINAL pixels of A.

@@ -64,8 +64,8 @@ SiftFeatures ExtractSiftFeatures(const cv::Mat& image, const MatchingOptions& op
     threshold = options.sift_fallback_contrast_threshold;
     keypoints.clear();
     descriptors.release();
-    cv::SIFT::create(n, 3, threshold)->detectAndCompute(grey, cv::noArray(), keypoints,
-                                                        descriptors);
+    cv::SIFT::create(n, 3, threshold)
+        ->detectAndCompute(grey, cv::noArray(), keypoints, descriptors);
   }
   features.contrast_threshold = threshold;
   // OpenCV may return slightly more than requested on response ties.
@@ -195,8 +195,8 @@ TwoViewGeometry VerifyCorrespondences(const std::vector<Eigen::Vector2f>& xa,
   TwoViewGeometry geometry;
   geometry.num_matches = static_cast<int>(xa.size());
   if (geometry.num_matches < options.min_inliers) {
-    geometry.failure = fmt::format("pair failed: only {} matches (need {})",
-                                   geometry.num_matches, options.min_inliers);
+    geometry.failure = fmt::format("pair failed: only {} matches (need {})", geometry.num_matches,
+                                   options.min_inliers);
     return geometry;
   }
   std::vector<cv::Point2f> pa, pb;
@@ -216,8 +216,8 @@ TwoViewGeometry VerifyCorrespondences(const std::vector<Eigen::Vector2f>& xa,
   // inliers most F are wrong (consistent but wrong matches on repeated or
   // featureless structure), so a bare count is kept as the first gate.
   if (inliers < options.min_inliers) {
-    geometry.failure = fmt::format("pair failed: only {} F inliers (need {})", inliers,
-                                   options.min_inliers);
+    geometry.failure =
+        fmt::format("pair failed: only {} F inliers (need {})", inliers, options.min_inliers);
     return geometry;
   }
   if (ratio < options.min_inlier_ratio) {
@@ -240,8 +240,8 @@ TwoViewGeometry VerifyCorrespondences(const std::vector<Eigen::Vector2f>& xa,
   // A plane (or pure rotation) makes F ill-posed; then H plus a small 2-D
   // residual search is the better model.
   cv::Mat hmask;
-  cv::Mat H = cv::findHomography(fit.ia, fit.ib, cv::USAC_MAGSAC, ransac_threshold_px, hmask,
-                                 10000, 0.9999);
+  cv::Mat H = cv::findHomography(fit.ia, fit.ib, cv::USAC_MAGSAC, ransac_threshold_px, hmask, 10000,
+                                 0.9999);
   if (H.rows == 3 && H.cols == 3 && !hmask.empty()) {
     const int h_inliers = cv::countNonZero(hmask);
     for (int r = 0; r < 3; ++r) {
@@ -272,8 +272,7 @@ TwoViewGeometry EstimateTwoViewGeometry(const SiftFeatures& a, const SiftFeature
                                options);
 }
 
-std::shared_ptr<const SiftFeatures> FeatureCache::Get(const std::string& name,
-                                                      const cv::Mat& image,
+std::shared_ptr<const SiftFeatures> FeatureCache::Get(const std::string& name, const cv::Mat& image,
                                                       const MatchingOptions& options) {
   const std::string key = fmt::format("{}@{}x{}", name, image.cols, image.rows);
   {

@@ -39,12 +39,12 @@ std::vector<std::pair<int, int>> MatchSiftFeatures(const SiftFeatures& a, const 
                                                    double ratio);
 
 struct TwoViewGeometry {
-  std::string failure;   // Empty on success.
+  std::string failure;                          // Empty on success.
   Eigen::Matrix3d F = Eigen::Matrix3d::Zero();  // x_b^T F x_a = 0 (COLMAP px).
   Eigen::Matrix3d H = Eigen::Matrix3d::Identity();
   bool homography_mode = false;
-  int num_matches = 0;   // Mutual NN + ratio matches.
-  int num_inliers = 0;   // MAGSAC F inliers among them (also set on failure).
+  int num_matches = 0;  // Mutual NN + ratio matches.
+  int num_inliers = 0;  // MAGSAC F inliers among them (also set on failure).
   // Smaller of the two images' inlier convex-hull areas over the image area.
   double hull_share = 0;
   std::vector<Eigen::Vector2d> inliers_a, inliers_b;

@@ -64,7 +64,8 @@ bool LocalAffine(const cv::Mat& warp, cv::Size grid, cv::Size original, int i, i
       if (ci < 0 || cj < 0 || ci >= grid.width || cj >= grid.height) continue;
       const cv::Vec2f q = warp.at<cv::Vec2f>(cj, ci);
       if (!std::isfinite(q[0]) || !std::isfinite(q[1])) continue;
-      src[n] = {(ci + 0.5) * original.width / grid.width, (cj + 0.5) * original.height / grid.height};
+      src[n] = {(ci + 0.5) * original.width / grid.width,
+                (cj + 0.5) * original.height / grid.height};
       dst[n] = {q[0], q[1]};
       ++n;
     }
@@ -84,8 +85,9 @@ void SubpixelOptions::Check() const {
   DENSESFM_CHECK_OPTION("matching", min_eigen_ratio >= 0.0 && min_eigen_ratio <= 1.0);
 }
 
-bool FitLocalAffine(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst,
-                    Eigen::Matrix2d* affine, double* rms_residual) {
+bool FitLocalAffine(const std::vector<Eigen::Vector2d>& src,
+                    const std::vector<Eigen::Vector2d>& dst, Eigen::Matrix2d* affine,
+                    double* rms_residual) {
   const size_t n = std::min(src.size(), dst.size());
   if (n < 3) return false;
   Eigen::Vector2d mean_src = Eigen::Vector2d::Zero(), mean_dst = Eigen::Vector2d::Zero();

@@ -71,16 +71,17 @@ class PatchAligner {
 // Least-squares affine map dst ~ A src + b of point correspondences (centred);
 // false with fewer than 3 points, a degenerate spread or a folding map.
 // rms_residual, when given, receives the fit's RMS residual in dst units.
-bool FitLocalAffine(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst,
-                    Eigen::Matrix2d* affine, double* rms_residual = nullptr);
+bool FitLocalAffine(const std::vector<Eigen::Vector2d>& src,
+                    const std::vector<Eigen::Vector2d>& dst, Eigen::Matrix2d* affine,
+                    double* rms_residual = nullptr);
 
 struct SubpixelStats {
-  int refined = 0;  // Moved to the refined position.
-  int kept = 0;     // Failed a gate, left where the matcher put it; of these:
-  int no_affine = 0;     // off both grids, or too few valid warp neighbours;
-  int left_window = 0;   // window left the image or moved beyond max_shift_px;
-  int aperture = 0;      // gradients along one direction only;
-  int low_zncc = 0;      // correlation below min_zncc or below the start's.
+  int refined = 0;      // Moved to the refined position.
+  int kept = 0;         // Failed a gate, left where the matcher put it; of these:
+  int no_affine = 0;    // off both grids, or too few valid warp neighbours;
+  int left_window = 0;  // window left the image or moved beyond max_shift_px;
+  int aperture = 0;     // gradients along one direction only;
+  int low_zncc = 0;     // correlation below min_zncc or below the start's.
 };
 
 // Refines each match's position in the image that is not on its warp grid

@@ -75,8 +75,8 @@ double MedianError(const Fixture& f, const std::vector<PointMatch>& matches) {
   for (size_t k = 0; k < matches.size(); ++k) {
     const PointMatch& m = matches[k];
     const Eigen::Vector2d gt = f.a_on_grid[k] ? Apply(h, m.xa, m.ya) : Apply(h_inv, m.xb, m.yb);
-    const Eigen::Vector2d got = f.a_on_grid[k] ? Eigen::Vector2d(m.xb, m.yb)
-                                               : Eigen::Vector2d(m.xa, m.ya);
+    const Eigen::Vector2d got =
+        f.a_on_grid[k] ? Eigen::Vector2d(m.xb, m.yb) : Eigen::Vector2d(m.xa, m.ya);
     errors.push_back((gt - got).norm());
   }
   std::nth_element(errors.begin(), errors.begin() + errors.size() / 2, errors.end());
@@ -117,8 +117,8 @@ TEST(Subpixel, RefinesOnDownscaledImagesInOriginalPixels) {
   cv::resize(f.pair.a, a, small, 0, 0, cv::INTER_AREA);
   cv::resize(f.pair.b, b, small, 0, 0, cv::INTER_AREA);
   auto matches = f.matches;
-  const SubpixelStats stats = RefineMatchesSubpixel(
-      f.warp, MakeSubpixelImage(a, size), MakeSubpixelImage(b, size), {}, &matches);
+  const SubpixelStats stats = RefineMatchesSubpixel(f.warp, MakeSubpixelImage(a, size),
+                                                    MakeSubpixelImage(b, size), {}, &matches);
   EXPECT_GE(stats.refined, static_cast<int>(0.9 * matches.size()));
   EXPECT_LT(MedianError(f, matches), 0.12);
 }
@@ -129,9 +129,9 @@ TEST(Subpixel, KeepsMatchesWhereTheGatesFail) {
   const Fixture f = MakeFixture(cv::Size(320, 240));
   const cv::Mat flat(f.pair.b.size(), CV_8UC3, cv::Scalar(90, 90, 90));
   auto matches = f.matches;
-  const SubpixelStats stats = RefineMatchesSubpixel(
-      f.warp, MakeSubpixelImage(f.pair.a, f.pair.a.size()), MakeSubpixelImage(flat, flat.size()),
-      {}, &matches);
+  const SubpixelStats stats =
+      RefineMatchesSubpixel(f.warp, MakeSubpixelImage(f.pair.a, f.pair.a.size()),
+                            MakeSubpixelImage(flat, flat.size()), {}, &matches);
   EXPECT_EQ(stats.refined, 0);
   for (size_t k = 0; k < matches.size(); ++k) {
     EXPECT_EQ(matches[k].xa, f.matches[k].xa);

@@ -48,8 +48,7 @@ PairQuality Measure(const SyntheticSceneOptions& scene_options, const char* labe
     spdlog::info("{}: {}", label, warp.failure);
     return q;
   }
-  auto matches =
-      SampleMatches(warp, MakeSamplingOptions(options, warp, matcher.SampleThreshold()));
+  auto matches = SampleMatches(warp, MakeSamplingOptions(options, warp, matcher.SampleThreshold()));
   if (subpixel) {
     RefineMatchesSubpixel(warp, MakeSubpixelImage(va.image, va.image.size()),
                           MakeSubpixelImage(vb.image, vb.image.size()), SubpixelOptions{},
@@ -103,13 +102,14 @@ PairQuality Measure(const SyntheticSceneOptions& scene_options, const char* labe
     (ab ? q.coverage_precision3 : q.coverage_ba_precision3) =
         covered ? static_cast<double>(covered_good) / covered : 0;
   }
-  spdlog::info("{}: {} verified matches, median error {:.3f} px, {:.1f}% within 1 px, {:.1f}% within 3 px; coverage "
-               "of covisible cells A->B {:.1f}% ({:.1f}% within 3 px), B->A {:.1f}% ({:.1f}%)",
-               label, q.matches, q.median_error, 100 * q.within1, 100 * q.within3, 100 * q.coverage,
-               100 * q.coverage_precision3, 100 * q.coverage_ba, 100 * q.coverage_ba_precision3);
+  spdlog::info(
+      "{}: {} verified matches, median error {:.3f} px, {:.1f}% within 1 px, {:.1f}% within 3 px; "
+      "coverage "
+      "of covisible cells A->B {:.1f}% ({:.1f}% within 3 px), B->A {:.1f}% ({:.1f}%)",
+      label, q.matches, q.median_error, 100 * q.within1, 100 * q.within3, 100 * q.coverage,
+      100 * q.coverage_precision3, 100 * q.coverage_ba, 100 * q.coverage_ba_precision3);
   return q;
 }
-
 
 TEST(SyntheticAccuracy, TexturedOrbitPair) {
   SyntheticSceneOptions o = test::TwoSyntheticViews();

@@ -51,8 +51,7 @@ cv::Mat ToMat(const torch::Tensor& t) {
 class TorchScriptMatcher : public DenseMatcher {
  public:
   TorchScriptMatcher(const std::filesystem::path& path, int num_threads)
-      : path_(path.string()),
-        config_(ReadLearnedMatcherConfig(path_ + ".json")) {
+      : path_(path.string()), config_(ReadLearnedMatcherConfig(path_ + ".json")) {
     // LibTorch defaults to one intra-op thread here.
     at::set_num_threads(std::max(1, num_threads));
     std::error_code ec;
@@ -96,7 +95,8 @@ class TorchScriptMatcher : public DenseMatcher {
   // [, coarse certainty logits (N,1,h,w)]), N = batch.
   std::vector<NetworkDirection> Run(const torch::Tensor& a, const torch::Tensor& b, int batch) {
     const c10::IValue out = module_.forward({a, b});
-    if (!out.isTuple()) ThrowError("{}: forward must return a tuple (flow, certainty[, coarse])", path_);
+    if (!out.isTuple())
+      ThrowError("{}: forward must return a tuple (flow, certainty[, coarse])", path_);
     const auto& elements = out.toTuple()->elements();
     if (elements.size() < 2 || elements.size() > 3) {
       ThrowError("{}: forward returned {} outputs, expected 2 or 3", path_, elements.size());

@@ -9,9 +9,10 @@ bool HaveTorchMatcher() { return false; }
 
 std::unique_ptr<DenseMatcher> CreateTorchScriptMatcher(const std::filesystem::path& model_path,
                                                        int /*num_threads*/) {
-  ThrowError("{}: this densesfm was built without LibTorch (configure with "
-             "-DDENSESFM_WITH_TORCH=ON)",
-             model_path.string());
+  ThrowError(
+      "{}: this densesfm was built without LibTorch (configure with "
+      "-DDENSESFM_WITH_TORCH=ON)",
+      model_path.string());
 }
 
 }  // namespace densesfm

@@ -101,9 +101,8 @@ TEST(TorchMatcher, ReflectionModuleTwoCalls) {
 
 TEST(TorchMatcher, SymmetricModuleWithAttenuationGivesExactMatches) {
   const auto dir = testing::MakeScratchDir();
-  const auto path =
-      SaveModule(dir, "affine.pt", kAffineSymmetric,
-                 R"({"width": 40, "height": 24, "symmetric": true, "attenuation": 0.5,
+  const auto path = SaveModule(dir, "affine.pt", kAffineSymmetric,
+                               R"({"width": 40, "height": 24, "symmetric": true, "attenuation": 0.5,
                      "sample_threshold": 0.2})");
   const auto matcher = Load(path);
   EXPECT_FLOAT_EQ(matcher->SampleThreshold(), 0.2f);
@@ -125,8 +124,7 @@ TEST(TorchMatcher, SymmetricModuleWithAttenuationGivesExactMatches) {
       const cv::Vec2f pab = w.warp_ab.at<cv::Vec2f>(j, i);
       EXPECT_NEAR(pab[0], 20 * (std::clamp(fab, -1.0, 1.0) + 1), 1e-4);
       EXPECT_NEAR(pab[1], 12 * (0.9 * yn + 1), 1e-4);
-      EXPECT_NEAR(w.cert_ab.at<float>(j, i), std::abs(fab) > 1 ? 0.f : Sigmoid(red_a + att),
-                  1e-5);
+      EXPECT_NEAR(w.cert_ab.at<float>(j, i), std::abs(fab) > 1 ? 0.f : Sigmoid(red_a + att), 1e-5);
       const bool out_ba = std::abs(fba) > 1 || std::abs(yn / 0.9) > 1;
       EXPECT_NEAR(w.cert_ba.at<float>(j, i), out_ba ? 0.f : Sigmoid(red_b + att), 1e-5);
       const cv::Vec2f pba = w.warp_ba.at<cv::Vec2f>(j, i);
@@ -155,7 +153,8 @@ TEST(TorchMatcher, BadModulesAreClearErrors) {
   const auto path = SaveModule(dir, "bad.pt", R"(
 def forward(self, a, b):
     return torch.zeros(1, 3, 4, 4), torch.zeros(1, 1, 4, 4)
-)", R"({"width": 32, "height": 24})");
+)",
+                               R"({"width": 32, "height": 24})");
   const auto matcher = Load(path);
   const MatchImage a{"a", cv::Mat(24, 32, CV_8UC3, cv::Scalar(1, 2, 3)), {}};
   try {

@@ -44,9 +44,10 @@ std::string CameraFocalPrior::Report() const {
 void CameraSetupOptions::Check() const {
   const CameraModelId id = CameraModelNameToId(camera_model);
   if (id == CameraModelId::kInvalid) {
-    ThrowError("unknown camera model '{}' (use SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, "
-               "OPENCV, OPENCV_FISHEYE or FULL_OPENCV)",
-               camera_model);
+    ThrowError(
+        "unknown camera model '{}' (use SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, "
+        "OPENCV, OPENCV_FISHEYE or FULL_OPENCV)",
+        camera_model);
   }
   if (!camera_params.empty() &&
       static_cast<int>(camera_params.size()) != CameraModelNumParams(id)) {
@@ -70,12 +71,8 @@ CameraSetup SetUpCameras(const CameraSetupOptions& options,
       case CameraSetupOptions::Sharing::kPerFolder:
         key = {image.folder, image.width, image.height};
         break;
-      case CameraSetupOptions::Sharing::kSingle:
-        key = {"", 0, 0};
-        break;
-      case CameraSetupOptions::Sharing::kPerImage:
-        key = {image.name, 0, 0};
-        break;
+      case CameraSetupOptions::Sharing::kSingle: key = {"", 0, 0}; break;
+      case CameraSetupOptions::Sharing::kPerImage: key = {image.name, 0, 0}; break;
     }
     auto it = groups.find(key);
     if (it == groups.end()) {
@@ -107,9 +104,10 @@ CameraSetup SetUpCameras(const CameraSetupOptions& options,
       const Camera& shared = setup.cameras[it->second - 1];
       if (options.sharing == CameraSetupOptions::Sharing::kSingle &&
           (shared.width != image.width || shared.height != image.height)) {
-        ThrowError("{}: size {}x{} differs from {}x{} of the first image; a single camera needs "
-                   "one image size",
-                   image.name, image.width, image.height, shared.width, shared.height);
+        ThrowError(
+            "{}: size {}x{} differs from {}x{} of the first image; a single camera needs "
+            "one image size",
+            image.name, image.width, image.height, shared.width, shared.height);
       }
     }
     const camera_t camera_id = it->second;

@@ -56,10 +56,10 @@ struct CameraFocalPrior {
 };
 
 struct CameraSetup {
-  std::vector<Camera> cameras;                   // camera_id 1..N
+  std::vector<Camera> cameras;  // camera_id 1..N
   std::map<std::string, camera_t> camera_of_image;
-  bool intrinsics_known = false;                 // User-given parameters.
-  std::vector<CameraFocalPrior> focal_priors;    // One per camera, in camera order.
+  bool intrinsics_known = false;               // User-given parameters.
+  std::vector<CameraFocalPrior> focal_priors;  // One per camera, in camera order.
 };
 
 // Throws Error for an unknown model, a wrong parameter count, or kSingle

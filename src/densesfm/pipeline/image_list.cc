@@ -9,8 +9,8 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "densesfm/util/jpeg_structure.h"
 #include "densesfm/util/error.h"
+#include "densesfm/util/jpeg_structure.h"
 #include "densesfm/util/string_util.h"
 
 namespace densesfm {
@@ -138,11 +138,10 @@ ImageListResult ListInputImages(const std::filesystem::path& dir, size_t min_ima
   }
   if (result.images.size() < min_images) {
     // The error is the only line the user sees, so it names what was skipped.
-    const std::string skipped =
-        result.warnings.empty()
-            ? std::string()
-            : fmt::format(" ({} file(s) skipped; first: {})", result.warnings.size(),
-                          result.warnings.front());
+    const std::string skipped = result.warnings.empty()
+                                    ? std::string()
+                                    : fmt::format(" ({} file(s) skipped; first: {})",
+                                                  result.warnings.size(), result.warnings.front());
     ThrowError("{}: found {} usable image(s), need at least {}{}", dir.string(),
                result.images.size(), min_images, skipped);
   }

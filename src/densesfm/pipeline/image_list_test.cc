@@ -130,9 +130,10 @@ TEST(ImageList, ErrorsForMissingFolderAndTooFewImages) {
 }
 
 TEST(CameraSetup, SharesPerFolderAndSize) {
-  std::vector<ListedImage> images = {
-      {"a.png", "", 640, 480}, {"b.png", "", 640, 480}, {"c.png", "", 480, 640},
-      {"x/d.png", "x", 640, 480}};
+  std::vector<ListedImage> images = {{"a.png", "", 640, 480},
+                                     {"b.png", "", 640, 480},
+                                     {"c.png", "", 480, 640},
+                                     {"x/d.png", "x", 640, 480}};
   const CameraSetup setup = SetUpCameras({}, images);
   ASSERT_EQ(setup.cameras.size(), 3u);
   EXPECT_EQ(setup.camera_of_image.at("a.png"), setup.camera_of_image.at("b.png"));

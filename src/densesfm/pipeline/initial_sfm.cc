@@ -65,7 +65,8 @@ void ExtractColors(const fs::path& image_dir, Reconstruction* model) {
     const Image& image = model->GetImage(image_id);
     const cv::Mat bgr = cv::imread((image_dir / image.name).string(), cv::IMREAD_COLOR);
     if (bgr.empty()) {
-      spdlog::warn("{}: cannot read the image for point colours", (image_dir / image.name).string());
+      spdlog::warn("{}: cannot read the image for point colours",
+                   (image_dir / image.name).string());
       continue;
     }
     for (const point3D_t point_id : point_ids) {
@@ -133,10 +134,9 @@ void InitialSfmOptions::Check() const {
 
 std::string InitialSfmSummary::Report() const {
   const InitialSfmTimings& t = timings;
-  std::string text = fmt::format(
-      "{} mode: {} of {} images registered, {} pairs, {} raw matches\n",
-      known_poses ? "known-pose" : "unknown-pose", num_registered_images, num_input_images,
-      num_pairs, num_matches);
+  std::string text = fmt::format("{} mode: {} of {} images registered, {} pairs, {} raw matches\n",
+                                 known_poses ? "known-pose" : "unknown-pose", num_registered_images,
+                                 num_input_images, num_pairs, num_matches);
   if (!unregistered_images.empty()) {
     text += fmt::format("not registered: {}\n", JoinNames(unregistered_images));
   }
@@ -181,9 +181,10 @@ std::vector<PairMatches> UsableMatches(const fs::path& image_dir,
   for (const PairMatches& pair : matches) {
     for (const std::string* name : {&pair.name_a, &pair.name_b}) {
       if (folder_names.count(*name) == 0) {
-        ThrowError("{}: matched image '{}' is not in the image folder (matches of another "
-                   "folder?)",
-                   image_dir.string(), *name);
+        ThrowError(
+            "{}: matched image '{}' is not in the image folder (matches of another "
+            "folder?)",
+            image_dir.string(), *name);
       }
     }
     if (pair.ok()) {
@@ -221,10 +222,11 @@ std::map<std::string, image_t> UseKnownPoses(const Reconstruction& known_poses,
     }
   }
   if (id_of_name.empty()) {
-    ThrowError("{}: no image of the known-pose model ({} images, e.g. '{}') is in the image "
-               "folder; names must match",
-               image_dir.string(), model.Images().size(),
-               model.Images().empty() ? "" : model.Images().begin()->second.name);
+    ThrowError(
+        "{}: no image of the known-pose model ({} images, e.g. '{}') is in the image "
+        "folder; names must match",
+        image_dir.string(), model.Images().size(),
+        model.Images().empty() ? "" : model.Images().begin()->second.name);
   }
   if (!outside.empty()) {
     spdlog::warn("{} images of the known-pose model are not in {} and are ignored: {}",
@@ -321,11 +323,11 @@ void TriangulateRawMatches(const InitialSfmOptions& options, const fs::path& ima
   summary.num_triangulated_points = summary.triangulation.num_points;
   summary.timings.triangulation_seconds = clock->Lap();
   if (result->model.Points3D().empty()) {
-    ThrowError("{}: no point could be triangulated from {} tracks ({} rejected by angle, {} by "
-               "error, {} by cheirality)",
-               image_dir.string(), tracks.tracks.size(), summary.triangulation.num_rejected_angle,
-               summary.triangulation.num_rejected_error,
-               summary.triangulation.num_rejected_cheirality);
+    ThrowError(
+        "{}: no point could be triangulated from {} tracks ({} rejected by angle, {} by "
+        "error, {} by cheirality)",
+        image_dir.string(), tracks.tracks.size(), summary.triangulation.num_rejected_angle,
+        summary.triangulation.num_rejected_error, summary.triangulation.num_rejected_cheirality);
   }
 }
 
@@ -385,9 +387,9 @@ InitialSfmResult RunInitialSfm(const InitialSfmOptions& options, const fs::path&
 
   // Image ids of the model the raw matches are triangulated into.
   const std::map<std::string, image_t> id_of_name =
-      known_poses ? UseKnownPoses(*known_poses, image_dir, folder_names, &result)
-                  : MapUnknownPoses(options, image_dir, images, ok_matches, work_dir, &clock,
-                                    &result);
+      known_poses
+          ? UseKnownPoses(*known_poses, image_dir, folder_names, &result)
+          : MapUnknownPoses(options, image_dir, images, ok_matches, work_dir, &clock, &result);
   for (const ListedImage& image : images) {
     if (id_of_name.count(image.name) == 0) summary.unregistered_images.push_back(image.name);
   }

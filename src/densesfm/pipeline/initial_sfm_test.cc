@@ -37,8 +37,8 @@ const Fixture& SharedFixture() {
     options.seed = 3;
     Fixture f{GenerateSyntheticScene(options), {}, {}};
     // Not MakeScratchDir(): that folder belongs to (and is wiped by) one test.
-    const fs::path dir = fs::temp_directory_path() /
-                         ("densesfm-initial-sfm-fixture-" + std::to_string(::getpid()));
+    const fs::path dir =
+        fs::temp_directory_path() / ("densesfm-initial-sfm-fixture-" + std::to_string(::getpid()));
     fs::remove_all(dir);
     static const struct Cleanup {
       fs::path dir;
@@ -77,8 +77,8 @@ void ExpectOneObservationPerImage(const Reconstruction& model) {
   for (const auto& [point_id, point] : model.Points3D()) {
     std::set<image_t> seen;
     for (const TrackElement& el : point.track) {
-      EXPECT_TRUE(seen.insert(el.image_id).second) << "point " << point_id << " image "
-                                                   << el.image_id;
+      EXPECT_TRUE(seen.insert(el.image_id).second)
+          << "point " << point_id << " image " << el.image_id;
     }
   }
 }

@@ -422,7 +422,7 @@ class JsonReader {
     *out = j.get<double>();
   }
   template <typename T>
-    requires std::is_integral_v<T>
+  requires std::is_integral_v<T>
   void Read(const json& j, const std::string& key, T* out) const {
     if (!j.is_number_integer()) Wrong(key, "an integer");
     if constexpr (std::is_unsigned_v<T>) {
@@ -440,7 +440,8 @@ class JsonReader {
   void Read(const json& j, const std::string& key, std::vector<T>* out) const {
     if (!j.is_array()) Wrong(key, "an array");
     std::vector<T> values(j.size());
-    for (size_t i = 0; i < j.size(); ++i) Read(j[i], key + "[" + std::to_string(i) + "]", &values[i]);
+    for (size_t i = 0; i < j.size(); ++i)
+      Read(j[i], key + "[" + std::to_string(i) + "]", &values[i]);
     *out = std::move(values);
   }
 
@@ -557,7 +558,8 @@ void ApplyPipelineConfigFile(const std::filesystem::path& path, PipelineConfig* 
     parsed = json::parse(text, check_keys);
   } catch (const json::exception& e) {
     // parse_error, or out_of_range for a number that overflows a double (found
-    // by fuzz_pipeline_config). nlohmann reports "[json.exception.parse_error.101] parse error at line L, column C: ...".
+    // by fuzz_pipeline_config). nlohmann reports "[json.exception.parse_error.101] parse error at
+    // line L, column C: ...".
     std::string what = e.what();
     const size_t pos = what.find("] ");
     ThrowError("{}: invalid JSON: {}", path.string(),

@@ -64,19 +64,19 @@ TEST(PipelineConfig, PaperPresetSetsThePapersScheduleAndRefiner) {
     ApplyPipelinePreset("papr", &config);
     ADD_FAILURE() << "unknown preset accepted";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("--preset 'papr': unknown (known: paper"), std::string::npos)
+    EXPECT_NE(std::string(e.what()).find("--preset 'papr': unknown (known: paper"),
+              std::string::npos)
         << e.what();
   }
 }
 
 TEST(PipelineConfig, OverridesNestedOptions) {
   PipelineConfig config;
-  ApplyPipelineConfigJson(
-      json::parse(R"({"seed": 7, "threads": 3, "skip_extension": true,
+  ApplyPipelineConfigJson(json::parse(R"({"seed": 7, "threads": 3, "skip_extension": true,
         "gaussians": {"num_iterations": 50, "resolution_scale": 1},
         "initial_sfm": {"camera": {"sharing": "single", "camera_params": [300, 160, 120]}},
         "refinement": {"bundle_adjustment": {"loss": "huber"}, "search_windows": [13]}})"),
-      "cfg", &config);
+                          "cfg", &config);
   EXPECT_EQ(config.seed, 7u);
   EXPECT_TRUE(config.skip_extension);
   EXPECT_EQ(config.gaussians.num_iterations, 50);
@@ -146,8 +146,9 @@ TEST(PipelineConfig, BadKeysAndValuesNameTheKey) {
             "cfg.json: option 'skip_extension' must be true or false");
   EXPECT_EQ(ErrorOf(json::parse(R"({"refinement": {"search_windows": [15, "x"]}})")),
             "cfg.json: option 'refinement.search_windows[1]' must be an integer");
-  EXPECT_EQ(ErrorOf(json::parse(R"({"initial_sfm": {"ba": {"loss": "l2"}}})")),
-            "cfg.json: option 'initial_sfm.ba.loss' must be one of trivial, cauchy, huber, soft_l1");
+  EXPECT_EQ(
+      ErrorOf(json::parse(R"({"initial_sfm": {"ba": {"loss": "l2"}}})")),
+      "cfg.json: option 'initial_sfm.ba.loss' must be one of trivial, cauchy, huber, soft_l1");
   EXPECT_EQ(ErrorOf(json::parse(R"({"gaussians": 3})")),
             "cfg.json: option 'gaussians' must be a JSON object");
   EXPECT_EQ(ErrorOf(json::parse("[1]")), "cfg.json: option '' must be a JSON object");
@@ -203,8 +204,9 @@ TEST(PipelineConfig, FileErrorsNameTheFile) {
               std::string::npos)
         << e.what();
   }
-  WriteFileAtomically(dir / "nested.json",
-                      R"({"gaussians": {"max_image_size": 800}, "matching": {"max_image_size": 800}})");
+  WriteFileAtomically(
+      dir / "nested.json",
+      R"({"gaussians": {"max_image_size": 800}, "matching": {"max_image_size": 800}})");
   PipelineConfig other;
   EXPECT_NO_THROW(ApplyPipelineConfigFile(dir / "nested.json", &other));
 }

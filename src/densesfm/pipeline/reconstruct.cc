@@ -54,8 +54,8 @@ constexpr const char* kDoneFile = "DONE";
 // Everything RunReconstruct writes at the top of the output folder; only these
 // are removed by --overwrite.
 const std::vector<std::string> kOwnedEntries = {
-    kMarkerFile,     "stages",       "sparse",      "sparse-txt", "sparse.tmp", "sparse-txt.tmp",
-    "points.ply",    "gaussians.ply", "summary.json", "report.html", "logs"};
+    kMarkerFile,  "stages",        "sparse",       "sparse-txt",  "sparse.tmp", "sparse-txt.tmp",
+    "points.ply", "gaussians.ply", "summary.json", "report.html", "logs"};
 
 double SecondsSince(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -155,7 +155,8 @@ class StageClock {
  public:
   StageClock() : start_(std::chrono::steady_clock::now()) { ResetPeakRss(); }
   json Finish(json stats) const {
-    return {{"wall_seconds", SecondsSince(start_)}, {"peak_rss_mb", PeakRssMegabytes()},
+    return {{"wall_seconds", SecondsSince(start_)},
+            {"peak_rss_mb", PeakRssMegabytes()},
             {"stats", std::move(stats)}};
   }
 
@@ -216,12 +217,12 @@ json RunIdentity(const ReconstructOptions& options, const std::vector<ListedImag
     hashes[image.name] = fmt::format("{:016x}", image.content_hash);
   }
   json identity = {{"images", fs::weakly_canonical(options.image_dir).string()},
-          {"image_names", std::move(names)},
-          {"image_hashes", std::move(hashes)},
-          {"known_poses", options.known_poses.empty()
-                              ? std::string()
-                              : fs::weakly_canonical(options.known_poses).string()},
-          {"config", config}};
+                   {"image_names", std::move(names)},
+                   {"image_hashes", std::move(hashes)},
+                   {"known_poses", options.known_poses.empty()
+                                       ? std::string()
+                                       : fs::weakly_canonical(options.known_poses).string()},
+                   {"config", config}};
   if (!options.match_store.empty()) {
     identity["match_store"] = fs::weakly_canonical(options.match_store).string();
   }
@@ -250,7 +251,8 @@ std::optional<std::string> IdentityDifference(const json& previous, const json& 
   }
   const json hashes = part(current, "image_hashes");
   const json old_hashes = part(previous, "image_hashes");
-  if (old_hashes.is_null()) return "that run did not record the images' contents (an older densesfm)";
+  if (old_hashes.is_null())
+    return "that run did not record the images' contents (an older densesfm)";
   for (const auto& [name, hash] : hashes.items()) {
     if (!old_hashes.contains(name) || old_hashes.at(name) != hash) {
       return fmt::format("image '{}' changed since that run", name);
@@ -305,7 +307,8 @@ json RunMatchingStage(const ReconstructOptions& options, const PipelineConfig& c
 json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& config,
                      const std::vector<ListedImage>& images, const StageStore& store,
                      const Stage& stage) {
-  spdlog::info("stage initial: {} mode", options.known_poses.empty() ? "unknown-pose" : "known-pose");
+  spdlog::info("stage initial: {} mode",
+               options.known_poses.empty() ? "unknown-pose" : "known-pose");
   StageClock clock;
   std::optional<Reconstruction> known;
   if (!options.known_poses.empty()) known = ReadColmapModel(options.known_poses);
@@ -322,8 +325,8 @@ json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& co
       RunInitialSfm(sfm_options, options.image_dir, images, matches, known, work);
   json rescue;
   if (config.rescue_images) {
-    const SparseRescueSummary r = RescueInitialModel(config.rescue, config.matching,
-                                                     options.image_dir, images, &result);
+    const SparseRescueSummary r =
+        RescueInitialModel(config.rescue, config.matching, options.image_dir, images, &result);
     if (r.num_candidates > 0) rescue = SparseRescueJson(r);
   }
   const InitialSfmSummary& s = result.summary;
@@ -393,8 +396,12 @@ json RunExtensionStage(const ReconstructOptions& options, const PipelineConfig& 
                 {"final_loss", last_loss},
                 {"gaussians", trainer.gaussians().size()},
                 {"sfm_gaussians", trainer.gaussians().num_fixed},
-                {"training_ms", {{"forward", t.forward}, {"backward", t.backward},
-                                 {"loss", t.loss}, {"adam", t.adam}, {"densify", t.densify}}},
+                {"training_ms",
+                 {{"forward", t.forward},
+                  {"backward", t.backward},
+                  {"loss", t.loss},
+                  {"adam", t.adam},
+                  {"densify", t.densify}}},
                 {"visible_candidates", r.visible_candidates},
                 {"rejected_projection", r.rejected_projection},
                 {"rejected_geometry", r.rejected_geometry},
@@ -407,9 +414,10 @@ json RunExtensionStage(const ReconstructOptions& options, const PipelineConfig& 
                 {"visibility_ms_per_view", r.visibility_ms_per_view}};
   const json info = clock.Finish(std::move(stats));
   stage.Commit(info);
-  spdlog::info("stage extended: {} observations added to {} tracks, mean track length {:.2f} -> {:.2f}",
-               r.observations_added, r.tracks_extended, r.mean_track_length_before,
-               r.mean_track_length_after);
+  spdlog::info(
+      "stage extended: {} observations added to {} tracks, mean track length {:.2f} -> {:.2f}",
+      r.observations_added, r.tracks_extended, r.mean_track_length_before,
+      r.mean_track_length_after);
   return info;
 }
 
@@ -477,8 +485,8 @@ void RunRefinementShard(const ReconstructOptions& options, const PipelineConfig&
   }
   const IterativeRefinementOptions one =
       RefinementStageOptions(options, config, iteration, model, store);
-  const RefinedTrackChunk chunk = MatchTrackShard(
-      one.refinement, ModelImageLoader(options.image_dir, &model), model, shard);
+  const RefinedTrackChunk chunk =
+      MatchTrackShard(one.refinement, ModelImageLoader(options.image_dir, &model), model, shard);
   CreateDirectories(TrackShardDir(stage));
   WriteRefinedTrackChunk(path, chunk);
   spdlog::info("stage {}: track shard {}: {}", stage.name(), shard.ToString(),
@@ -528,22 +536,24 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
   const ObservationErrors errors_before = ComputeObservationErrors(*model);
   std::unique_ptr<ProgressBar> bar;
   std::mutex bar_mutex;
-  const IterativeRefinementSummary s =
-      RunIterativeRefinement(one, loader, model, [&](size_t done, size_t total) {
+  const IterativeRefinementSummary s = RunIterativeRefinement(
+      one, loader, model,
+      [&](size_t done, size_t total) {
         const std::lock_guard<std::mutex> lock(bar_mutex);
-        if (!bar) bar = std::make_unique<ProgressBar>(fmt::format("refinement {}", iteration + 1), total);
+        if (!bar)
+          bar = std::make_unique<ProgressBar>(fmt::format("refinement {}", iteration + 1), total);
         if (done > bar->done()) bar->Tick(done - bar->done());
         // Finished with the matching, before the bundle adjustment logs.
         if (done >= total) bar->Finish();
-      }, {}, sharded);
+      },
+      {}, sharded);
   if (bar) bar->Finish();
   // Unknown-pose runs, after the first iteration (as the release does).
   json reregistration;
   if (iteration == 0 && config.reregister_images && !one.known_poses) {
     const BundleAdjustmentOptions ba = one.BundleAdjustmentForIteration(0);
     reregistration = ReregistrationJson(ReregisterAndAdjust(
-        config.reregistration, images,
-        [&store] { return ReadStoredMatches(store.Matches()); },
+        config.reregistration, images, [&store] { return ReadStoredMatches(store.Matches()); },
         one.run_bundle_adjustment ? &ba : nullptr, model));
   }
   const fs::path temp = stage.BeginTemp();
@@ -577,9 +587,9 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
     if (one.ray_refinement) stats["ray_refinement"] = RayRefinementJson(it.ray);
     if (one.photometric_polish) {
       const PhotometricPolishStats& p = it.polish;
-      stats["polish"] = {{"queries", p.num_queries},       {"aligned", p.num_aligned},
-                         {"no_affine", p.num_no_affine},   {"left_window", p.num_left_window},
-                         {"aperture", p.num_aperture},     {"low_zncc", p.num_low_zncc},
+      stats["polish"] = {{"queries", p.num_queries},         {"aligned", p.num_aligned},
+                         {"no_affine", p.num_no_affine},     {"left_window", p.num_left_window},
+                         {"aperture", p.num_aperture},       {"low_zncc", p.num_low_zncc},
                          {"mean_shift_px", p.mean_shift_px}, {"seconds", p.seconds}};
     }
   }
@@ -642,13 +652,15 @@ bool PrepareOutputFolder(const fs::path& output, bool resume, bool overwrite) {
   if (previous && resume && !overwrite) return true;
   if (!entries.empty() && !overwrite) {
     if (previous) {
-      ThrowError("{}: holds a previous densesfm reconstruction; pass --resume to continue it or "
-                 "--overwrite to replace it",
-                 output.string());
+      ThrowError(
+          "{}: holds a previous densesfm reconstruction; pass --resume to continue it or "
+          "--overwrite to replace it",
+          output.string());
     }
-    ThrowError("{}: folder is not empty and is not a densesfm output (it holds '{}'); choose a "
-               "new or empty folder, or pass --overwrite",
-               output.string(), entries.front());
+    ThrowError(
+        "{}: folder is not empty and is not a densesfm output (it holds '{}'); choose a "
+        "new or empty folder, or pass --overwrite",
+        output.string(), entries.front());
   }
   for (const std::string& name : kOwnedEntries) RemoveAll(output / name);
   if (resume) spdlog::info("{}: nothing to resume, starting a new reconstruction", output.string());
@@ -687,12 +699,9 @@ json SparseRescueJson(const SparseRescueSummary& summary) {
 json CameraFocalPriorsJson(const std::vector<CameraFocalPrior>& priors) {
   json cameras = json::array();
   for (const CameraFocalPrior& prior : priors) {
-    json camera = {{"camera_id", prior.camera_id},
-                   {"width", prior.width},
-                   {"height", prior.height},
-                   {"images", prior.num_images},
-                   {"focal_px", prior.focal_px},
-                   {"focal_source", FocalSourceName(prior.source)}};
+    json camera = {{"camera_id", prior.camera_id}, {"width", prior.width},
+                   {"height", prior.height},       {"images", prior.num_images},
+                   {"focal_px", prior.focal_px},   {"focal_source", FocalSourceName(prior.source)}};
     if (prior.source == FocalSource::kExif35mm || prior.source == FocalSource::kExifSensorTable) {
       camera["exif_image"] = prior.image;
       camera["exif_make"] = prior.make;
@@ -747,18 +756,20 @@ void CheckInputsBeforeWriting(const ReconstructOptions& options, const PipelineC
     size_t found = 0;
     for (const ListedImage& image : images) found += known.FindImageWithName(image.name) != nullptr;
     if (found < 2) {
-      ThrowError("{}: only {} of its {} images are among the {} photos of {} (do the names "
-                 "match?)",
-                 options.known_poses.string(), found, known.Images().size(), images.size(),
-                 options.image_dir.string());
+      ThrowError(
+          "{}: only {} of its {} images are among the {} photos of {} (do the names "
+          "match?)",
+          options.known_poses.string(), found, known.Images().size(), images.size(),
+          options.image_dir.string());
     }
   }
   const MatcherName matcher = ParseMatcherName(config.matching.matcher);
   if (matcher.kind == MatcherName::Kind::kTorchScript) {
     if (!HaveTorchMatcher()) {
-      ThrowError("--matcher {}: this densesfm was built without LibTorch (configure with "
-                 "-DDENSESFM_WITH_TORCH=ON)",
-                 config.matching.matcher);
+      ThrowError(
+          "--matcher {}: this densesfm was built without LibTorch (configure with "
+          "-DDENSESFM_WITH_TORCH=ON)",
+          config.matching.matcher);
     }
     if (!fs::is_regular_file(matcher.path)) {
       ThrowError("{}: matcher model file does not exist", matcher.path);
@@ -810,16 +821,14 @@ class ReconstructRun {
   bool RefineTrackShard(int iteration) {
     const Stage stage = store_.Get(RefinedStage(iteration));
     if (!options_.refine_shard || stage.Done()) return false;
-    RunRefinementShard(options_, config_, iteration, *options_.refine_shard, store_, model_,
-                       stage);
+    RunRefinementShard(options_, config_, iteration, *options_.refine_shard, store_, model_, stage);
     return true;
   }
 
   void MatchImages() {
     std::vector<std::string> names;
     for (const ListedImage& image : listing_.images) names.push_back(image.name);
-    RunOrReuse(store_.Get(kMatchesStage),
-               [&](const Stage& stage) {
+    RunOrReuse(store_.Get(kMatchesStage), [&](const Stage& stage) {
       return RunMatchingStage(options_, config_, names, store_.Matches(), stage);
     });
   }
@@ -904,9 +913,8 @@ class ReconstructRun {
     for (const std::string& warning : listing_.warnings) spdlog::warn("{}", warning);
     const fs::path stages_dir = output_ / "stages";
     CreateDirectories(stages_dir);
-    store_ = StageStore(stages_dir, options_.match_store.empty()
-                                        ? fs::path()
-                                        : fs::absolute(options_.match_store));
+    store_ = StageStore(
+        stages_dir, options_.match_store.empty() ? fs::path() : fs::absolute(options_.match_store));
     const json identity = RunIdentity(options_, listing_.images);
     const fs::path identity_file = stages_dir / "inputs.json";
     if (resumed_run_ && fs::exists(identity_file)) {
@@ -944,10 +952,10 @@ class ReconstructRun {
   void RunOrReuse(const Stage& stage, const std::function<json(const Stage&)>& run) {
     const bool resumed = stage.Done();
     if (options_.refine_shard && !resumed) {
-      ThrowError("{}: --refine-shard needs stage {} finished (run reconstruct --resume "
-                 "--stop-after {} first)",
-                 output_.string(), stage.name(),
-                 config_.skip_extension ? kInitialStage : kExtendedStage);
+      ThrowError(
+          "{}: --refine-shard needs stage {} finished (run reconstruct --resume "
+          "--stop-after {} first)",
+          output_.string(), stage.name(), config_.skip_extension ? kInitialStage : kExtendedStage);
     }
     json info;
     if (resumed) {
@@ -972,9 +980,10 @@ class ReconstructRun {
     if (spaced_name.empty()) {
       WriteModelDir(model_, output_ / "sparse-txt", ModelFormat::kText);
     } else {
-      spdlog::warn("sparse-txt not written: the COLMAP text format cannot hold image names "
-                   "with whitespace such as '{}'; sparse/ has the model",
-                   spaced_name);
+      spdlog::warn(
+          "sparse-txt not written: the COLMAP text format cannot hold image names "
+          "with whitespace such as '{}'; sparse/ has the model",
+          spaced_name);
       RemoveAll(output_ / "sparse-txt");
     }
   }

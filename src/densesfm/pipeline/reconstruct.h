@@ -59,7 +59,7 @@ struct ReconstructResult {
   // then model and summary are empty.
   std::string stopped;
   Reconstruction model;
-  nlohmann::json summary;  // As written to summary.json.
+  nlohmann::json summary;      // As written to summary.json.
   std::string Report() const;  // A few lines for the terminal.
 };
 

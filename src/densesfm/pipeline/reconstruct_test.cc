@@ -58,8 +58,8 @@ TEST(Reconstruct, OutputFolderRules) {
   EXPECT_FALSE(PrepareOutputFolder(dir / "mine", false, true));
   EXPECT_TRUE(fs::exists(dir / "mine" / "thesis.tex"));
   WriteFileAtomically(dir / "file", "x");
-  EXPECT_TRUE(Contains(ErrorOf([&] { PrepareOutputFolder(dir / "file", false, false); }),
-                       "not a folder"));
+  EXPECT_TRUE(
+      Contains(ErrorOf([&] { PrepareOutputFolder(dir / "file", false, false); }), "not a folder"));
 }
 
 // Stores `image` as a JPEG whose EXIF orientation 6 ("rotate 90 degrees
@@ -70,9 +70,9 @@ void WriteExifRotatedJpeg(const cv::Mat& image, const fs::path& path) {
   std::vector<uchar> jpeg;
   ASSERT_TRUE(cv::imencode(".jpg", stored, jpeg, {cv::IMWRITE_JPEG_QUALITY, 98}));
   // APP1 "Exif": little-endian TIFF, one IFD entry Orientation (0x0112) = 6.
-  const std::vector<uchar> payload = {'E', 'x', 'i', 'f', 0, 0, 'I', 'I', 42, 0, 8, 0, 0, 0,
-                                      1, 0, 0x12, 0x01, 3, 0, 1, 0, 0, 0, 6, 0, 0, 0,
-                                      0, 0, 0, 0};
+  const std::vector<uchar> payload = {'E', 'x', 'i', 'f', 0, 0,    'I',  'I', 42, 0, 8,
+                                      0,   0,   0,   1,   0, 0x12, 0x01, 3,   0,  1, 0,
+                                      0,   0,   6,   0,   0, 0,    0,    0,   0,  0};
   const size_t length = payload.size() + 2;
   std::vector<uchar> app1 = {0xFF, 0xE1, static_cast<uchar>(length >> 8),
                              static_cast<uchar>(length & 0xFF)};
@@ -131,9 +131,9 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
   const ReconstructResult result = RunReconstruct(options);
 
   const fs::path out = options.output_dir;
-  for (const char* f : {"sparse/points3D.bin", "sparse-txt/points3D.txt", "points.ply",
-                        "gaussians.ply", "summary.json", "logs/reconstruct.log", "report.html",
-                        "stages/refined-2/DONE"}) {
+  for (const char* f :
+       {"sparse/points3D.bin", "sparse-txt/points3D.txt", "points.ply", "gaussians.ply",
+        "summary.json", "logs/reconstruct.log", "report.html", "stages/refined-2/DONE"}) {
     EXPECT_TRUE(fs::exists(out / f)) << f;
   }
   for (const auto& entry : fs::directory_iterator(out / "stages")) {
@@ -144,8 +144,8 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
   ASSERT_EQ(model.Images().size(), 5u);
   for (const auto& [id, image] : model.Images()) {
     const Image& gt = *known.FindImageWithName(image.name);
-    EXPECT_LT((image.cam_from_world.rotation.coeffs() - gt.cam_from_world.rotation.coeffs())
-                  .norm(), 1e-12);
+    EXPECT_LT((image.cam_from_world.rotation.coeffs() - gt.cam_from_world.rotation.coeffs()).norm(),
+              1e-12);
     EXPECT_LT((image.cam_from_world.translation - gt.cam_from_world.translation).norm(), 1e-12);
   }
   EXPECT_GT(model.Points3D().size(), 500u);

@@ -36,8 +36,8 @@ struct ImageFeatures {
 };
 
 std::optional<ImageFeatures> LoadFeatures(const std::filesystem::path& image_dir,
-                                          const std::string& name,
-                                          const MatchingOptions& matching, bool keep_pixels) {
+                                          const std::string& name, const MatchingOptions& matching,
+                                          bool keep_pixels) {
   std::optional<MatchImage> image = LoadMatchImage(image_dir, name, matching.max_image_size);
   if (!image) return std::nullopt;
   ImageFeatures features;
@@ -108,7 +108,8 @@ struct PhotometricScore {
 };
 
 PhotometricScore ScorePhotometrically(const Reconstruction& model, const Camera& camera,
-                                      const Rigid3d& cam_from_world, const ImageFeatures& features) {
+                                      const Rigid3d& cam_from_world,
+                                      const ImageFeatures& features) {
   constexpr int kCell = 4, kShift = 16;
   constexpr size_t kMinCells = 100;
   cv::Mat grey;
@@ -229,9 +230,10 @@ void SparseRescueOptions::Check() const {
 }
 
 std::string SparseRescueSummary::Report() const {
-  std::string text = fmt::format("sparse rescue: {} of {} unregistered images registered, {} points "
-                                 "added, {:.1f} s",
-                                 registered.size(), num_candidates, num_points_added, seconds);
+  std::string text = fmt::format(
+      "sparse rescue: {} of {} unregistered images registered, {} points "
+      "added, {:.1f} s",
+      registered.size(), num_candidates, num_points_added, seconds);
   for (const std::string& r : registered) text += "; " + r;
   for (const std::string& f : failed) text += "; " + f;
   return text;
@@ -269,8 +271,9 @@ SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
     const std::optional<ImageFeatures>& mine = features[registered_ids.size() + m];
     const Camera* camera = model->Cameras().find(candidate.camera_id);
     if (camera == nullptr || !mine) {
-      summary.failed.push_back(candidate.name + (mine ? ": its camera has no intrinsics in the model"
-                                                      : ": cannot read the image"));
+      summary.failed.push_back(candidate.name + (mine
+                                                     ? ": its camera has no intrinsics in the model"
+                                                     : ": cannot read the image"));
       continue;
     }
     std::vector<Lifted> lifted;
@@ -282,7 +285,8 @@ SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
           3.0, options.neighbour_radius_fraction *
                    static_cast<double>(std::max(partner_camera.width, partner_camera.height)));
       const DepthLifter lifter(*model, partner, radius);
-      for (const auto& [i, j] : MatchSiftFeatures(mine->sift, features[r]->sift, matching.sift_ratio)) {
+      for (const auto& [i, j] :
+           MatchSiftFeatures(mine->sift, features[r]->sift, matching.sift_ratio)) {
         const Eigen::Vector2d& partner_xy = features[r]->xy[static_cast<size_t>(j)];
         const std::optional<Eigen::Vector3d> xyz =
             lifter.Lift(partner_xy, options.min_neighbours, options.max_depth_spread);
@@ -309,9 +313,9 @@ SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
       pose.failure = std::string("OpenCV: ") + e.what();
     }
     if (pose.ok() && static_cast<int>(pose.inliers.size()) < pnp.min_num_inliers) {
-      pose.failure = fmt::format("{} correspondences within {:.1f} px after refinement (need {})",
-                                 pose.inliers.size(), pnp.max_observation_error_px,
-                                 pnp.min_num_inliers);
+      pose.failure =
+          fmt::format("{} correspondences within {:.1f} px after refinement (need {})",
+                      pose.inliers.size(), pnp.max_observation_error_px, pnp.min_num_inliers);
     }
     std::string photometric;
     if (pose.ok()) {
@@ -347,8 +351,7 @@ SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
                                              candidate.name, pose.inliers.size(), lifted.size(),
                                              photometric));
   }
-  summary.seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
 }
 

@@ -112,15 +112,16 @@ TEST(SparseRescue, RegistersAnImageWithoutVerifiedPairsFromLiftedSiftMatches) {
   EXPECT_LT(r.model.ComputeMeanReprojectionError(), 1.0);
   EXPECT_NO_THROW(r.model.Validate("rescued model"));
   // Nothing left to rescue.
-  EXPECT_EQ(RescueUnregisteredImages({}, MatchingAt320(), r.image_dir, r.listed, &r.model)
-                .num_candidates,
-            0u);
+  EXPECT_EQ(
+      RescueUnregisteredImages({}, MatchingAt320(), r.image_dir, r.listed, &r.model).num_candidates,
+      0u);
 }
 
 TEST(SparseRescue, LeavesTheModelAloneWhenTheImageShowsSomethingElse) {
   RescueScene r = MakeRescueScene(11, testing::MakeScratchDir() / "scene");
   // Another scene's view under the missing image's name.
-  const RescueScene other = MakeRescueScene(12345, r.image_dir.parent_path().parent_path() / "other");
+  const RescueScene other =
+      MakeRescueScene(12345, r.image_dir.parent_path().parent_path() / "other");
   const cv::Mat foreign = cv::imread((other.image_dir / other.listed.back().name).string());
   ASSERT_FALSE(foreign.empty());
   ASSERT_TRUE(cv::imwrite((r.image_dir / r.listed.back().name).string(), foreign));
@@ -165,8 +166,9 @@ TEST(SparseRescue, RejectsFewerInliersWhenThePointsDoNotLookLikeTheImage) {
       RescueUnregisteredImages(PhotometricOnly(), MatchingAt320(), r.image_dir, r.listed, &r.model);
   EXPECT_TRUE(summary.registered.empty());
   ASSERT_EQ(summary.failed.size(), 1u);
-  EXPECT_NE(summary.failed[0].find("photometric correlation >= 0.25 and contrast >= 0.05: they are"),
-            std::string::npos)
+  EXPECT_NE(
+      summary.failed[0].find("photometric correlation >= 0.25 and contrast >= 0.05: they are"),
+      std::string::npos)
       << summary.failed[0];
   EXPECT_EQ(r.model.Images().size(), 3u);
 }

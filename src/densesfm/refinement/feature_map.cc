@@ -172,12 +172,10 @@ void FeatureMap::SetImageSize(int image_width, int image_height) {
 }
 
 FeatureMap::FeatureMap(int width, int height, int channels)
-    : width_(width),
-      height_(height),
-      channels_(channels),
-      codes_(static_cast<size_t>(width) * static_cast<size_t>(height) *
-                 static_cast<size_t>(channels),
-             0),
+    : width_(width), height_(height), channels_(channels),
+      codes_(
+          static_cast<size_t>(width) * static_cast<size_t>(height) * static_cast<size_t>(channels),
+          0),
       scales_(static_cast<size_t>(width) * static_cast<size_t>(height), 0.0f) {}
 
 void FeatureMap::SetPixel(int col, int row, const float* values) {

@@ -127,11 +127,11 @@ void SolveRows(const float* L, int n, int ld, float* rows, int stride) {
     const int i = kForward ? step : n - 1 - step;
     float* out = rows + static_cast<size_t>(i) * stride;
     if (kForward) {
-      SubtractCombinationSpan(out, stride / kLanes, 0, i,
-                              [&entry, i](int k) { return entry(i, k); }, row);
+      SubtractCombinationSpan(
+          out, stride / kLanes, 0, i, [&entry, i](int k) { return entry(i, k); }, row);
     } else {
-      SubtractCombinationSpan(out, stride / kLanes, i + 1, n,
-                              [&entry, i](int k) { return entry(k, i); }, row);
+      SubtractCombinationSpan(
+          out, stride / kLanes, i + 1, n, [&entry, i](int k) { return entry(k, i); }, row);
     }
     const Vec inverse = Splat(1.0f / entry(i, i));
     for (int v = 0; v < stride / kLanes; ++v) {
@@ -163,8 +163,9 @@ void GP_SOLVE_NAME(const GpInput& in, const GpOutput& out) {
   using Matrix = Eigen::MatrixXf;
   using ConstMap = Eigen::Map<const Matrix>;
   using StridedMap = Eigen::Map<Matrix, 0, Eigen::OuterStride<>>;
-  using RowMajorMap = Eigen::Map<Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>,
-                                 0, Eigen::OuterStride<>>;
+  using RowMajorMap =
+      Eigen::Map<Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>, 0,
+                 Eigen::OuterStride<>>;
   const ConstMap train(in.train, in.channels, in.num_train);
   const ConstMap test(in.test, in.channels, in.num_test);
   const ConstMap anchor_kernel(in.anchor_kernel, in.num_train, in.num_anchors);

@@ -49,8 +49,8 @@ Reference SolveInDouble(const Eigen::MatrixXf& train, const Eigen::MatrixXf& tes
 // vector loops: sizes below, at and above one vector, a chunk (8 vectors)
 // and two chunks.
 TEST(GpSolve, BothBuildsMatchADoublePrecisionSolve) {
-  const std::vector<std::pair<int, int>> sizes = {{64, 49}, {64, 9},  {49, 1},  {1, 1},
-                                                  {3, 5},   {8, 8},   {9, 17},  {10, 70},
+  const std::vector<std::pair<int, int>> sizes = {{64, 49}, {64, 9},    {49, 1}, {1, 1},
+                                                  {3, 5},   {8, 8},     {9, 17}, {10, 70},
                                                   {65, 33}, {100, 130}, {140, 3}};
   for (const auto& [num_train, num_test] : sizes) {
     SCOPED_TRACE(testing::Message() << num_train << " training, " << num_test << " test columns");
@@ -97,7 +97,8 @@ TEST(GpSolve, ResultDoesNotDependOnThreadOrEarlierCalls) {
       for (const int num_test : {1, 9, 26, 49, 70}) {
         std::thread([&] {
           SolveGpProblem(MakeGpProblem(num_train, num_test, 13), avx2);
-          EXPECT_TRUE(SolveGpProblem(coarse, avx2) == first) << "after " << num_train << " x " << num_test;
+          EXPECT_TRUE(SolveGpProblem(coarse, avx2) == first)
+              << "after " << num_train << " x " << num_test;
         }).join();
       }
     }

@@ -86,8 +86,7 @@ class MultiViewKernelMatcher {
   // Floor-thresholded weighted mean of the anchors (offset from the centre);
   // false when no score is positive.
   bool DecodeAnchors(const Eigen::Ref<const VectorXf>& scores,
-                     const std::vector<Eigen::Vector2d>& anchors,
-                     Eigen::Vector2d* offset) const;
+                     const std::vector<Eigen::Vector2d>& anchors, Eigen::Vector2d* offset) const;
 
   KernelMatcherOptions options_;
   bool use_avx2_ = false;

@@ -30,8 +30,9 @@ struct ObservedPoints {
     return false;
   }
 };
-using KdTree2 = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, ObservedPoints>,
-                                                    ObservedPoints, 2, size_t>;
+using KdTree2 =
+    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, ObservedPoints>,
+                                        ObservedPoints, 2, size_t>;
 
 struct PolishImage {
   SubpixelImage pixels;
@@ -64,7 +65,8 @@ void PhotometricPolishOptions::Check() const {
   DENSESFM_CHECK_OPTION("photometric polish", max_image_size >= 0);
   DENSESFM_CHECK_OPTION("photometric polish", max_shift_px > 0.0);
   DENSESFM_CHECK_OPTION("photometric polish", num_neighbours >= 3);
-  DENSESFM_CHECK_OPTION("photometric polish", min_neighbours >= 3 && min_neighbours <= num_neighbours);
+  DENSESFM_CHECK_OPTION("photometric polish",
+                        min_neighbours >= 3 && min_neighbours <= num_neighbours);
   DENSESFM_CHECK_OPTION("photometric polish", neighbour_radius_px > 0.0);
   DENSESFM_CHECK_OPTION("photometric polish", max_affine_residual_px > 0.0);
 }
@@ -264,7 +266,8 @@ PhotometricPolishStats PolishTracks(const PhotometricPolishOptions& options,
       reconstruction->GetImage(r.image_id).points2D[r.point2D_idx].xy = r.xy;
     }
   }
-  if (stats.num_aligned > 0) stats.mean_shift_px = shift_sum / static_cast<double>(stats.num_aligned);
+  if (stats.num_aligned > 0)
+    stats.mean_shift_px = shift_sum / static_cast<double>(stats.num_aligned);
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return stats;
 }

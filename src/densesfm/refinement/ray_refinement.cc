@@ -48,7 +48,9 @@ cv::Mat ToGrayFloat(const cv::Mat& image) {
   } else {
     gray = image;
   }
-  const double unit = gray.depth() == CV_8U ? 1.0 / 255.0 : gray.depth() == CV_16U ? 1.0 / 65535.0 : 1.0;
+  const double unit = gray.depth() == CV_8U    ? 1.0 / 255.0
+                      : gray.depth() == CV_16U ? 1.0 / 65535.0
+                                               : 1.0;
   cv::Mat result;
   gray.convertTo(result, CV_32F, unit);
   return result;
@@ -95,8 +97,8 @@ using PointTree =
 // Normal of the points around xyz (smallest principal direction), facing
 // `toward`; the viewing direction when the neighbourhood is degenerate.
 Eigen::Vector3d EstimateNormal(const PointTree& tree, const PointCloudAdaptor& cloud,
-                               const Eigen::Vector3d& xyz, const Eigen::Vector3d& toward,
-                               size_t k, std::vector<size_t>* idx, std::vector<double>* d2) {
+                               const Eigen::Vector3d& xyz, const Eigen::Vector3d& toward, size_t k,
+                               std::vector<size_t>* idx, std::vector<double>* d2) {
   idx->resize(k);
   d2->resize(k);
   const size_t found = tree.knnSearch(xyz.data(), k, idx->data(), d2->data());
@@ -126,8 +128,14 @@ struct RayTrackResult {
   std::vector<Eigen::Vector2d> new_xy;  // Per track element; unchanged where kept.
   std::vector<size_t> uncorrelated;     // Track elements below min_view_zncc.
   double score = 0.0;
-  enum class Outcome { kRefined, kFlat, kLowScore, kAmbiguous, kAtRangeEnd, kNoViews } outcome =
-      Outcome::kNoViews;
+  enum class Outcome {
+    kRefined,
+    kFlat,
+    kLowScore,
+    kAmbiguous,
+    kAtRangeEnd,
+    kNoViews
+  } outcome = Outcome::kNoViews;
 };
 
 // One thread's refinement of tracks along their reference rays.
@@ -167,7 +175,7 @@ class RayTrackRefiner {
     size_t element = 0;
     const Camera* camera = nullptr;
     const RayImage* image = nullptr;
-    Eigen::Vector3d centre;            // Reference camera centre in this camera's frame.
+    Eigen::Vector3d centre;             // Reference camera centre in this camera's frame.
     std::vector<Eigen::Vector3d> dirs;  // Patch ray directions (scaled, see SetUpQueries).
   };
 
@@ -292,7 +300,8 @@ class RayTrackRefiner {
     for (int i = -half + 1; i < half; ++i) {
       if (std::abs(i - best) < separation) continue;
       const size_t k = static_cast<size_t>(i + half);
-      if (scores_[k] >= scores_[k - 1] && scores_[k] >= scores_[k + 1] && scores_[k] > rival_above) {
+      if (scores_[k] >= scores_[k - 1] && scores_[k] >= scores_[k + 1] &&
+          scores_[k] > rival_above) {
         return true;
       }
     }
@@ -305,7 +314,8 @@ class RayTrackRefiner {
     const double rate = LargestPixelRate();
     if (!(rate > 0.0)) return;
     const double step = options_.coarse_step_px / rate;
-    const int half = static_cast<int>(std::ceil(options_.search_range_px / options_.coarse_step_px));
+    const int half =
+        static_cast<int>(std::ceil(options_.search_range_px / options_.coarse_step_px));
     int best = 0;
     double best_score = -2.0;
     scores_.assign(static_cast<size_t>(2 * half + 1), -2.0);
@@ -326,7 +336,8 @@ class RayTrackRefiner {
       return;
     }
     const size_t b = static_cast<size_t>(best + half);
-    double depth = depth0_ + step * (best + ParabolaPeak(scores_[b - 1], scores_[b], scores_[b + 1]));
+    double depth =
+        depth0_ + step * (best + ParabolaPeak(scores_[b - 1], scores_[b], scores_[b + 1]));
     const double fine = 0.25 * step;
     const double lo = Score(depth - fine, nullptr), mid = Score(depth, nullptr),
                  hi = Score(depth + fine, nullptr);
@@ -382,7 +393,8 @@ class RayTrackRefiner {
     projected_.clear();
     for (const Eigen::Vector3d& dir : query.dirs) {
       Eigen::Vector2d xy;
-      if (!query.camera->ProjectPoint(query.centre + depth_ * dir, &xy)) return Eigen::Vector2d::Zero();
+      if (!query.camera->ProjectPoint(query.centre + depth_ * dir, &xy))
+        return Eigen::Vector2d::Zero();
       projected_.push_back(xy);
     }
     const double step = options_.measure_step_px;
@@ -459,7 +471,8 @@ double SecondsSinceStart(std::chrono::steady_clock::time_point start) {
 void RayRefinementOptions::Check() const {
   DENSESFM_CHECK_OPTION("ray refinement", patch_radius >= 1 && patch_radius <= 15);
   DENSESFM_CHECK_OPTION("ray refinement", search_range_px > 0.0);
-  DENSESFM_CHECK_OPTION("ray refinement", coarse_step_px > 0.0 && coarse_step_px <= search_range_px);
+  DENSESFM_CHECK_OPTION("ray refinement",
+                        coarse_step_px > 0.0 && coarse_step_px <= search_range_px);
   DENSESFM_CHECK_OPTION("ray refinement", min_score >= -1.0 && min_score <= 1.0);
   DENSESFM_CHECK_OPTION("ray refinement", min_view_zncc >= -1.0 && min_view_zncc <= 1.0);
   DENSESFM_CHECK_OPTION("ray refinement", min_peak_margin >= 0.0 && rival_separation_px > 0.0);
@@ -472,11 +485,12 @@ void RayRefinementOptions::Check() const {
 std::string RayRefinementStats::Report() const {
   return fmt::format(
       "ray refinement: {} of {} tracks refined (mean ZNCC {:.3f}), {} observations moved by "
-      "{:.3f} px on average, {} views kept, {} removed; not refined: {} flat, {} low score, {} ambiguous, "
+      "{:.3f} px on average, {} views kept, {} removed; not refined: {} flat, {} low score, {} "
+      "ambiguous, "
       "{} at the range end ({} of them deleted); {:.2f} s",
-      num_refined, num_tracks, mean_score, num_observations_moved, mean_movement_px,
-      num_views_kept, num_views_removed, num_flat, num_low_score, num_ambiguous, num_at_range_end,
-      num_deleted, seconds);
+      num_refined, num_tracks, mean_score, num_observations_moved, mean_movement_px, num_views_kept,
+      num_views_removed, num_flat, num_low_score, num_ambiguous, num_at_range_end, num_deleted,
+      seconds);
 }
 
 RayRefinementStats RefineTracksAlongRays(const RayRefinementOptions& options,
@@ -547,7 +561,8 @@ RayRefinementStats RefineTracksAlongRays(const RayRefinementOptions& options,
     }
     stats.num_views_removed += leaving.size();
   }
-  if (stats.num_observations_moved > 0) stats.mean_movement_px = movement / stats.num_observations_moved;
+  if (stats.num_observations_moved > 0)
+    stats.mean_movement_px = movement / stats.num_observations_moved;
   if (stats.num_refined > 0) stats.mean_score = score / stats.num_refined;
   stats.seconds = SecondsSinceStart(start);
   return stats;

@@ -22,18 +22,18 @@
 namespace densesfm {
 
 struct RayRefinementOptions {
-  int patch_radius = 3;            // (2r+1)^2 reference pixels.
+  int patch_radius = 3;  // (2r+1)^2 reference pixels.
   // Depths searched: the current one +- the depth that moves the point this
   // far in the view where it moves most.
   double search_range_px = 3.0;
-  double coarse_step_px = 0.5;     // Sample spacing of the first pass (same view).
-  double min_score = 0.6;          // Mean ZNCC over the views at the best depth.
+  double coarse_step_px = 0.5;  // Sample spacing of the first pass (same view).
+  double min_score = 0.6;       // Mean ZNCC over the views at the best depth.
   // A second local maximum of the coarse scores, at least rival_separation_px
   // (in the view where the point moves most) from the best, within this of the
   // best makes the track ambiguous (repeated texture along the ray); 0: off.
   double min_peak_margin = 0.05;
   double rival_separation_px = 1.0;
-  double min_view_zncc = 0.3;      // A view below keeps its keypoint.
+  double min_view_zncc = 0.3;  // A view below keeps its keypoint.
   // Reference patches flatter than this (std. dev. of intensity in [0, 1])
   // carry no depth information.
   double min_patch_std = 0.01;
@@ -56,35 +56,35 @@ struct RayRefinementOptions {
   // Measured keypoints of an image with an index below its bound here keep
   // their position (the initial SfM's sub-pixel matches). Set by the caller,
   // not from JSON (see IterativeRefinementOptions::keep_matched_keypoints).
-  std::unordered_map<image_t, point2D_t> fixed_keypoints_below;  // 3-D points whose spread gives the normal.
+  std::unordered_map<image_t, point2D_t>
+      fixed_keypoints_below;  // 3-D points whose spread gives the normal.
   // Images are read downscaled to this longest side (0: full size).
   int max_image_size = 1600;
-  int num_threads = -1;            // -1: all cores.
+  int num_threads = -1;  // -1: all cores.
   void Check() const;
 };
 
 struct RayRefinementStats {
-  size_t num_tracks = 0;         // Tracks with >= 2 views.
-  size_t num_refined = 0;        // Moved to the best depth.
-  size_t num_flat = 0;           // Reference patch without texture.
-  size_t num_low_score = 0;      // Best depth correlates below min_score.
-  size_t num_ambiguous = 0;      // A rival peak within min_peak_margin.
-  size_t num_at_range_end = 0;   // Best depth at the end of the range.
+  size_t num_tracks = 0;        // Tracks with >= 2 views.
+  size_t num_refined = 0;       // Moved to the best depth.
+  size_t num_flat = 0;          // Reference patch without texture.
+  size_t num_low_score = 0;     // Best depth correlates below min_score.
+  size_t num_ambiguous = 0;     // A rival peak within min_peak_margin.
+  size_t num_at_range_end = 0;  // Best depth at the end of the range.
   size_t num_observations_moved = 0;
-  size_t num_views_kept = 0;     // Views below min_view_zncc that keep their keypoint.
-  size_t num_views_removed = 0;  // Views below min_view_zncc removed from their track.
-  size_t num_deleted = 0;        // Tracks deleted (delete_inconsistent, delete_flat).
+  size_t num_views_kept = 0;      // Views below min_view_zncc that keep their keypoint.
+  size_t num_views_removed = 0;   // Views below min_view_zncc removed from their track.
+  size_t num_deleted = 0;         // Tracks deleted (delete_inconsistent, delete_flat).
   double mean_movement_px = 0.0;  // Over moved observations.
   double mean_score = 0.0;        // Over refined tracks.
   double seconds = 0.0;
-  std::string Report() const;    // One line for the log.
+  std::string Report() const;  // One line for the log.
 };
 
 // Refines every track of >= 2 views; writes the points and keypoints into the
 // model. Throws Error when the loader returns an empty image or one whose size
 // differs from the camera's.
 RayRefinementStats RefineTracksAlongRays(const RayRefinementOptions& options,
-                                         const ImageLoader& loader,
-                                         Reconstruction* reconstruction);
+                                         const ImageLoader& loader, Reconstruction* reconstruction);
 
 }  // namespace densesfm

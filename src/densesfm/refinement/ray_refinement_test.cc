@@ -110,7 +110,8 @@ std::vector<cv::Mat> StripedViews(const SyntheticScene& scene) {
         const float depth = view.depth.at<float>(y, x);
         if (!(depth > 0.0f)) continue;
         const Eigen::Vector2d uv = camera.CamFromImg(Eigen::Vector2d(x + 0.5, y + 0.5));
-        const Eigen::Vector3d world = world_from_cam * (depth * Eigen::Vector3d(uv.x(), uv.y(), 1.0));
+        const Eigen::Vector3d world =
+            world_from_cam * (depth * Eigen::Vector3d(uv.x(), uv.y(), 1.0));
         Eigen::Vector2d in_first;
         if (!model.CameraOf(first).ProjectPoint(first.cam_from_world * world, &in_first)) continue;
         striped.at<uint8_t>(y, x) =

@@ -108,7 +108,7 @@ struct IterationSummary {
   size_t num_retriangulated = 0;  // Points whose DLT position was kept.
   int num_refiner_rounds = 0;
   double bundle_adjustment_seconds = 0.0;  // All rounds.
-  LoopStatistics after;                  // After the refiner.
+  LoopStatistics after;                    // After the refiner.
   std::string Report() const;
 };
 
@@ -119,7 +119,7 @@ struct IterativeRefinementSummary {
   std::vector<IterationSummary> iterations;
   std::vector<TrackRefinementStats> refinement;            // One per iteration.
   std::vector<BundleAdjustmentSummary> bundle_adjustment;  // Every refiner round.
-  bool stopped_early = false;  // min_mean_movement_px reached.
+  bool stopped_early = false;                              // min_mean_movement_px reached.
 };
 
 using IterationCallback = std::function<void(int iteration, const IterationSummary&)>;

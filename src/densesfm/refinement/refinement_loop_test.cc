@@ -89,8 +89,7 @@ TEST(RefinementLoop, RefineThenBundleAdjustBeatsBundleAdjustmentAlone) {
   EXPECT_GT(summary.feature_seconds, 0.0);
   EXPECT_GT(summary.feature_bytes, 0u);
   EXPECT_EQ(summary.before.num_points, 120u);
-  EXPECT_NEAR(summary.before.mean_reprojection_error, noisy.ComputeMeanReprojectionError(),
-              1e-12);
+  EXPECT_NEAR(summary.before.mean_reprojection_error, noisy.ComputeMeanReprojectionError(), 1e-12);
   for (const IterationSummary& it : summary.iterations) {
     EXPECT_GE(it.num_refiner_rounds, 1);
     EXPECT_LE(it.num_refiner_rounds, options.max_refiner_rounds);

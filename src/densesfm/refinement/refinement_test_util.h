@@ -95,7 +95,7 @@ inline void PerturbKeypoints(double sigma, unsigned seed, Reconstruction* model)
 }
 
 struct QueryError {
-  double error = 0.0;       // Pixels, against the GT correspondence of the reference.
+  double error = 0.0;  // Pixels, against the GT correspondence of the reference.
   double confidence = 0.0;
 };
 
@@ -147,8 +147,8 @@ inline std::vector<double> QueryErrors(const SyntheticScene& scene, const Recons
       if (element.image_id == reference.image_id) continue;
       const auto gt = scene.Correspondence(reference.image_id, element.image_id, ref_xy);
       if (!gt) continue;
-      errors.push_back((model.GetImage(element.image_id).points2D[element.point2D_idx].xy - *gt)
-                           .norm());
+      errors.push_back(
+          (model.GetImage(element.image_id).points2D[element.point2D_idx].xy - *gt).norm());
     }
   }
   return errors;

@@ -31,8 +31,7 @@ std::vector<double> TrackScales(const Reconstruction& reconstruction, const Poin
   for (const TrackElement& element : point.track) {
     const Image& image = reconstruction.GetImage(element.image_id);
     const double depth = (image.cam_from_world * point.xyz).z();
-    scales.push_back(depth > 0.0 ? reconstruction.CameraOf(image).MeanFocalLength() / depth
-                                 : 0.0);
+    scales.push_back(depth > 0.0 ? reconstruction.CameraOf(image).MeanFocalLength() / depth : 0.0);
   }
   return scales;
 }
@@ -87,7 +86,6 @@ void ApplyConsistencyGate(const Reconstruction& model, const Point3D& point, dou
   }
 }
 
-
 // Refinement of one track: its observations matched bag by bag
 // against a reference view, in feature-map pixels (maps may be downscaled),
 // gated by the distance to the point's projection and by the consistency of
@@ -133,9 +131,8 @@ class TrackRefiner {
       const auto it = feature_maps.find(element.image_id);
       const FeatureMap* map = it == feature_maps.end() ? nullptr : &it->second;
       const Eigen::Vector2d& xy = observation.old_xy;
-      views_[k] = {map, map == nullptr
-                            ? xy
-                            : Eigen::Vector2d(map->ToMapX(xy.x()), map->ToMapY(xy.y()))};
+      views_[k] = {map,
+                   map == nullptr ? xy : Eigen::Vector2d(map->ToMapX(xy.x()), map->ToMapY(xy.y()))};
     }
   }
 
@@ -219,12 +216,8 @@ class ChunkRefiner {
  public:
   ChunkRefiner(const TrackRefinementOptions& options, const FeatureMapSet& feature_maps,
                const Reconstruction& model, size_t num_tracks, const RefinementProgress& progress)
-      : options_(options),
-        feature_maps_(feature_maps),
-        model_(model),
-        num_tracks_(num_tracks),
-        progress_(progress),
-        num_threads_(ResolveThreadCount(options.num_threads)),
+      : options_(options), feature_maps_(feature_maps), model_(model), num_tracks_(num_tracks),
+        progress_(progress), num_threads_(ResolveThreadCount(options.num_threads)),
         matchers_(static_cast<size_t>(num_threads_)) {}
 
   void Refine(std::span<const point3D_t> point_ids, std::vector<TrackResult>* results) {
@@ -326,8 +319,8 @@ std::string TrackRefinementStats::Report() const {
       "{} by the projection gate, {} by the consistency gate), mean confidence {:.3f}, features "
       "{:.2f} s, matching {:.2f} s ({:.0f} tracks/s)",
       num_tracks_refined, num_tracks, num_observations_moved, num_observations, mean_movement_px,
-      num_rejected_far, num_rejected_inconsistent, mean_confidence, feature_seconds,
-      match_seconds, TracksPerSecond());
+      num_rejected_far, num_rejected_inconsistent, mean_confidence, feature_seconds, match_seconds,
+      TracksPerSecond());
 }
 
 void ForEachLoadedImage(const ImageLoader& loader, const Reconstruction& reconstruction,
@@ -352,8 +345,8 @@ void ForEachLoadedImage(const ImageLoader& loader, const Reconstruction& reconst
       }
       if (static_cast<uint64_t>(pixels.cols) != camera.width ||
           static_cast<uint64_t>(pixels.rows) != camera.height) {
-        ThrowError("{}: image '{}' is {}x{} but its camera is {}x{}", what, image.name,
-                   pixels.cols, pixels.rows, camera.width, camera.height);
+        ThrowError("{}: image '{}' is {}x{} but its camera is {}x{}", what, image.name, pixels.cols,
+                   pixels.rows, camera.width, camera.height);
       }
       use(k, image, pixels);
     } catch (...) {
@@ -422,8 +415,7 @@ std::vector<std::vector<size_t>> MakeTrackBags(const Reconstruction& reconstruct
 }
 
 TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
-                                  const FeatureMapSet& feature_maps,
-                                  Reconstruction* reconstruction,
+                                  const FeatureMapSet& feature_maps, Reconstruction* reconstruction,
                                   const RefinementProgress& progress,
                                   std::vector<ObservationRefinement>* details) {
   options.Check();
@@ -450,8 +442,8 @@ TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
   return stats;
 }
 
-TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
-                                  const ImageLoader& loader, Reconstruction* reconstruction,
+TrackRefinementStats RefineTracks(const TrackRefinementOptions& options, const ImageLoader& loader,
+                                  Reconstruction* reconstruction,
                                   const RefinementProgress& progress) {
   options.Check();
   if (reconstruction == nullptr) ThrowError("refinement: no reconstruction given");

@@ -50,17 +50,17 @@ struct TrackRefinementOptions {
 };
 
 struct TrackRefinementStats {
-  size_t num_tracks = 0;             // Tracks with >= 2 observations.
-  size_t num_rejected_far = 0;       // Refined positions kept back by the projection gate.
+  size_t num_tracks = 0;                 // Tracks with >= 2 observations.
+  size_t num_rejected_far = 0;           // Refined positions kept back by the projection gate.
   size_t num_rejected_inconsistent = 0;  // Moves undone by the consistency gate.
-  size_t num_tracks_refined = 0;     // Tracks with at least one accepted query.
-  size_t num_observations = 0;       // Observations of those tracks.
+  size_t num_tracks_refined = 0;         // Tracks with at least one accepted query.
+  size_t num_observations = 0;           // Observations of those tracks.
   size_t num_observations_moved = 0;
-  double mean_movement_px = 0.0;     // Over moved observations.
-  double mean_confidence = 0.0;      // Over matched query observations.
-  double feature_seconds = 0.0;      // Computing feature maps (0 if given).
-  size_t feature_bytes = 0;          // Memory of those maps (0 if given).
-  double match_seconds = 0.0;        // Matching and writing back.
+  double mean_movement_px = 0.0;  // Over moved observations.
+  double mean_confidence = 0.0;   // Over matched query observations.
+  double feature_seconds = 0.0;   // Computing feature maps (0 if given).
+  size_t feature_bytes = 0;       // Memory of those maps (0 if given).
+  double match_seconds = 0.0;     // Matching and writing back.
 
   double TracksPerSecond() const {
     return match_seconds > 0.0 ? static_cast<double>(num_tracks) / match_seconds : 0.0;
@@ -114,12 +114,11 @@ std::vector<std::vector<size_t>> MakeTrackBags(const Reconstruction& reconstruct
 // Refines every track and writes the new xy into the model. `details`, when
 // given, receives one entry per observation of each track (any order).
 TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
-                                  const FeatureMapSet& feature_maps,
-                                  Reconstruction* reconstruction,
+                                  const FeatureMapSet& feature_maps, Reconstruction* reconstruction,
                                   const RefinementProgress& progress = {},
                                   std::vector<ObservationRefinement>* details = nullptr);
-TrackRefinementStats RefineTracks(const TrackRefinementOptions& options,
-                                  const ImageLoader& loader, Reconstruction* reconstruction,
+TrackRefinementStats RefineTracks(const TrackRefinementOptions& options, const ImageLoader& loader,
+                                  Reconstruction* reconstruction,
                                   const RefinementProgress& progress = {});
 // images[image_id] is the image of that id (the vector may have gaps for ids
 // without observations).

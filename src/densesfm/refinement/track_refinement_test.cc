@@ -21,7 +21,7 @@ using refinement_test::Median;
 struct Outcome {
   double median_before = 0.0;
   double median_after = 0.0;
-  double median_top_half = 0.0;     // Queries with the higher confidences.
+  double median_top_half = 0.0;  // Queries with the higher confidences.
   double median_bottom_half = 0.0;
   double tracks_per_second = 0.0;
   TrackRefinementStats stats;
@@ -201,8 +201,8 @@ TEST(TrackRefinement, FixedKeypointsKeepTheirPosition) {
     for (const TrackElement& element : point.track) {
       const Eigen::Vector2d a = before.GetImage(element.image_id).points2D[element.point2D_idx].xy;
       const Eigen::Vector2d b = model.GetImage(element.image_id).points2D[element.point2D_idx].xy;
-      const bool fixed = (element.image_id == ids[0] && element.point2D_idx < half) ||
-                         element.image_id == ids[1];
+      const bool fixed =
+          (element.image_id == ids[0] && element.point2D_idx < half) || element.image_id == ids[1];
       if (fixed) {
         EXPECT_EQ(a, b) << "image " << element.image_id << " keypoint " << element.point2D_idx;
       } else {
@@ -271,8 +271,8 @@ TEST(TrackRefinement, Throughput) {
     const std::clock_t cpu_start = std::clock();
     const TrackRefinementStats stats = RefineTracks(options, maps, &model);
     const double cpu_seconds = static_cast<double>(std::clock() - cpu_start) / CLOCKS_PER_SEC;
-    std::printf("%s: %zu tracks, %.0f tracks/s wall, %.0f tracks per CPU second\n",
-                setting.label, stats.num_tracks, stats.TracksPerSecond(),
+    std::printf("%s: %zu tracks, %.0f tracks/s wall, %.0f tracks per CPU second\n", setting.label,
+                stats.num_tracks, stats.TracksPerSecond(),
                 static_cast<double>(stats.num_tracks) / cpu_seconds);
     EXPECT_EQ(stats.num_tracks, 2000u);
   }

@@ -112,13 +112,13 @@ void WriteRefinedTrackChunk(const std::filesystem::path& path, const RefinedTrac
   out.Write<uint32_t>(static_cast<uint32_t>(chunk.shard.count));
   out.Write<uint64_t>(chunk.model_fingerprint);
   const TrackRefinementStats& s = chunk.stats;
-  for (const size_t n : {s.num_tracks, s.num_rejected_far, s.num_rejected_inconsistent,
-                         s.num_tracks_refined, s.num_observations, s.num_observations_moved,
-                         s.feature_bytes, chunk.num_confident}) {
+  for (const size_t n :
+       {s.num_tracks, s.num_rejected_far, s.num_rejected_inconsistent, s.num_tracks_refined,
+        s.num_observations, s.num_observations_moved, s.feature_bytes, chunk.num_confident}) {
     out.Write<uint64_t>(n);
   }
-  for (const double x : {s.feature_seconds, s.match_seconds, chunk.movement_sum_px,
-                         chunk.confidence_sum}) {
+  for (const double x :
+       {s.feature_seconds, s.match_seconds, chunk.movement_sum_px, chunk.confidence_sum}) {
     out.Write<double>(x);
   }
   out.Write<uint64_t>(chunk.moves.size());
@@ -156,18 +156,17 @@ RefinedTrackChunk ReadRefinedTrackChunk(const std::filesystem::path& path) {
   chunk.shard.index = static_cast<int>(in.Read<uint32_t>("shard index"));
   chunk.shard.count = static_cast<int>(in.Read<uint32_t>("shard count"));
   if (chunk.shard.count < 1 || chunk.shard.index >= chunk.shard.count) {
-    ThrowError("{}: corrupt refined-track chunk (shard {})", path.string(),
-               chunk.shard.ToString());
+    ThrowError("{}: corrupt refined-track chunk (shard {})", path.string(), chunk.shard.ToString());
   }
   chunk.model_fingerprint = in.Read<uint64_t>("model fingerprint");
   TrackRefinementStats& s = chunk.stats;
-  for (size_t* n : {&s.num_tracks, &s.num_rejected_far, &s.num_rejected_inconsistent,
-                    &s.num_tracks_refined, &s.num_observations, &s.num_observations_moved,
-                    &s.feature_bytes, &chunk.num_confident}) {
+  for (size_t* n :
+       {&s.num_tracks, &s.num_rejected_far, &s.num_rejected_inconsistent, &s.num_tracks_refined,
+        &s.num_observations, &s.num_observations_moved, &s.feature_bytes, &chunk.num_confident}) {
     *n = in.Read<uint64_t>("statistics");
   }
-  for (double* x : {&s.feature_seconds, &s.match_seconds, &chunk.movement_sum_px,
-                    &chunk.confidence_sum}) {
+  for (double* x :
+       {&s.feature_seconds, &s.match_seconds, &chunk.movement_sum_px, &chunk.confidence_sum}) {
     *x = in.Read<double>("statistics");
   }
   chunk.moves.resize(in.ReadCount(24, "moved keypoints"));
@@ -233,7 +232,8 @@ TrackRefinementStats ApplyRefinedTrackChunks(const std::vector<RefinedTrackChunk
   if (stats.num_observations_moved > 0) {
     stats.mean_movement_px = movement_sum / static_cast<double>(stats.num_observations_moved);
   }
-  if (num_confident > 0) stats.mean_confidence = confidence_sum / static_cast<double>(num_confident);
+  if (num_confident > 0)
+    stats.mean_confidence = confidence_sum / static_cast<double>(num_confident);
   return stats;
 }
 

@@ -97,7 +97,8 @@ TEST(TrackShards, IncompleteMixedForeignOrCorruptChunksAreRefused) {
   std::string bytes = ReadFileToString(path);
   bytes[bytes.size() / 2] ^= 1;
   WriteFileAtomically(path, bytes);
-  ExpectShardError([&] { ReadRefinedTrackChunk(path); }, "a.dsfm-tracks: corrupt refined-track chunk");
+  ExpectShardError([&] { ReadRefinedTrackChunk(path); },
+                   "a.dsfm-tracks: corrupt refined-track chunk");
   WriteFileAtomically(path, "nonsense");
   ExpectShardError([&] { ReadRefinedTrackChunk(path); }, "not a densesfm refined-track chunk");
 }

@@ -67,16 +67,16 @@ class SummaryReader {
       if (!v->is_string() && !v->is_number()) Fail("version", "a string");
       out["version"] = v->is_string() ? v->get<std::string>() : v->dump();
     }
-    for (const char* key : {"registered_images", "num_images", "points", "observations",
-                            "mean_track_length"}) {
+    for (const char* key :
+         {"registered_images", "num_images", "points", "observations", "mean_track_length"}) {
       if (const json* v = Find(key)) {
         if (!v->is_number()) Fail(key, "a number");
         out[key] = *v;
       }
     }
     if (const json* v = Find("stages")) out["stages"] = Stages(*v);
-    for (const char* key : {"track_length_histogram_before_extension",
-                            "track_length_histogram_after_extension"}) {
+    for (const char* key :
+         {"track_length_histogram_before_extension", "track_length_histogram_after_extension"}) {
       if (const json* v = Find(key)) out[key] = Histogram(key, *v);
     }
     if (const json* v = Find("reprojection_error_per_iteration")) {
@@ -144,42 +144,43 @@ class SummaryReader {
   // observations the stage added, and the error of the observations it kept
   // before and after the stage.
   json StageErrors(const json& entries) const {
-    return EachObject("reprojection_error", entries,
-                      [this](const json& e, const std::string& key, size_t) {
-      json entry = json::object();
-      if (!e.contains("stage") || !e["stage"].is_string()) Fail(key + ".stage", "a string");
-      entry["stage"] = e["stage"];
-      for (const char* field : {"mean_px", "observations", "observations_added"}) {
-        entry[field] = OptionalNumber(e, field, key);
-      }
-      if (e.contains("same_observations") && !e["same_observations"].is_null()) {
-        const json& same = e["same_observations"];
-        const std::string same_key = key + ".same_observations";
-        if (!same.is_object()) Fail(same_key, "an object");
-        entry["same_observations"] = {{"count", OptionalNumber(same, "count", same_key)},
-                                      {"before_px", OptionalNumber(same, "before_px", same_key)},
-                                      {"after_px", OptionalNumber(same, "after_px", same_key)}};
-      }
-      return entry;
-    });
+    return EachObject(
+        "reprojection_error", entries, [this](const json& e, const std::string& key, size_t) {
+          json entry = json::object();
+          if (!e.contains("stage") || !e["stage"].is_string()) Fail(key + ".stage", "a string");
+          entry["stage"] = e["stage"];
+          for (const char* field : {"mean_px", "observations", "observations_added"}) {
+            entry[field] = OptionalNumber(e, field, key);
+          }
+          if (e.contains("same_observations") && !e["same_observations"].is_null()) {
+            const json& same = e["same_observations"];
+            const std::string same_key = key + ".same_observations";
+            if (!same.is_object()) Fail(same_key, "an object");
+            entry["same_observations"] = {
+                {"count", OptionalNumber(same, "count", same_key)},
+                {"before_px", OptionalNumber(same, "before_px", same_key)},
+                {"after_px", OptionalNumber(same, "after_px", same_key)}};
+          }
+          return entry;
+        });
   }
 
   // Per camera: its size, images and starting focal length with its source
   // (and, from EXIF, the photo and device it was read from).
   json CameraSetup(const json& cameras) const {
-    return EachObject("camera_setup", cameras,
-                      [this](const json& c, const std::string& key, size_t) {
-      json camera = json::object();
-      for (const char* field : {"camera_id", "width", "height", "images", "focal_px"}) {
-        camera[field] = OptionalNumber(c, field, key);
-      }
-      for (const char* field : {"focal_source", "exif_image", "exif_make", "exif_model"}) {
-        if (!c.contains(field) || c[field].is_null()) continue;
-        if (!c[field].is_string()) Fail(key + "." + field, "a string");
-        camera[field] = c[field];
-      }
-      return camera;
-    });
+    return EachObject(
+        "camera_setup", cameras, [this](const json& c, const std::string& key, size_t) {
+          json camera = json::object();
+          for (const char* field : {"camera_id", "width", "height", "images", "focal_px"}) {
+            camera[field] = OptionalNumber(c, field, key);
+          }
+          for (const char* field : {"focal_source", "exif_image", "exif_make", "exif_model"}) {
+            if (!c.contains(field) || c[field].is_null()) continue;
+            if (!c[field].is_string()) Fail(key + "." + field, "a string");
+            camera[field] = c[field];
+          }
+          return camera;
+        });
   }
 
   // object[field] if it is a number, null if absent (or null: a non-finite value).
@@ -429,12 +430,10 @@ std::string EscapeHtml(std::string_view text) {
 
 }  // namespace
 
-void ReportOptions::Check() const {
-  DENSESFM_CHECK_OPTION("report", max_points > 0);
-}
+void ReportOptions::Check() const { DENSESFM_CHECK_OPTION("report", max_points > 0); }
 
-std::string RenderReportHtml(const std::filesystem::path& summary_json,
-                             const Reconstruction& model, const ReportOptions& options) {
+std::string RenderReportHtml(const std::filesystem::path& summary_json, const Reconstruction& model,
+                             const ReportOptions& options) {
   options.Check();
   json data = ModelData(model, options);
   data["summary"] = SummaryReader(summary_json).Normalized();
@@ -453,28 +452,30 @@ std::string RenderReportHtml(const std::filesystem::path& summary_json,
   html += report_assets::ReportCss();
   // Installed before any other script so errors in three.js are recorded too;
   // the markers let a headless browser test tell success from failure.
-  html += "</style>\n<script>\n"
-          "window.__reportErrors = [];\n"
-          "window.__reportRecord = function (kind, message) {\n"
-          "  window.__reportErrors.push(kind + ': ' + message);\n"
-          "  document.documentElement.setAttribute('data-report-errors',"
-          " window.__reportErrors.join(' | '));\n"
-          "};\n"
-          "window.addEventListener('error', function (e) {"
-          " window.__reportRecord('error', e.message || String(e)); });\n"
-          "window.addEventListener('unhandledrejection', function (e) {"
-          " window.__reportRecord('unhandled rejection', String(e.reason)); });\n"
-          "(function () {\n"
-          "  var error = console.error, warn = console.warn;\n"
-          "  console.error = function () { window.__reportRecord('console.error',"
-          " Array.prototype.join.call(arguments, ' ')); error.apply(console, arguments); };\n"
-          "  console.warn = function () { window.__reportRecord('console.warn',"
-          " Array.prototype.join.call(arguments, ' ')); warn.apply(console, arguments); };\n"
-          "})();\n</script>\n";
+  html +=
+      "</style>\n<script>\n"
+      "window.__reportErrors = [];\n"
+      "window.__reportRecord = function (kind, message) {\n"
+      "  window.__reportErrors.push(kind + ': ' + message);\n"
+      "  document.documentElement.setAttribute('data-report-errors',"
+      " window.__reportErrors.join(' | '));\n"
+      "};\n"
+      "window.addEventListener('error', function (e) {"
+      " window.__reportRecord('error', e.message || String(e)); });\n"
+      "window.addEventListener('unhandledrejection', function (e) {"
+      " window.__reportRecord('unhandled rejection', String(e.reason)); });\n"
+      "(function () {\n"
+      "  var error = console.error, warn = console.warn;\n"
+      "  console.error = function () { window.__reportRecord('console.error',"
+      " Array.prototype.join.call(arguments, ' ')); error.apply(console, arguments); };\n"
+      "  console.warn = function () { window.__reportRecord('console.warn',"
+      " Array.prototype.join.call(arguments, ' ')); warn.apply(console, arguments); };\n"
+      "})();\n</script>\n";
   html += "<script id=\"report-data\" type=\"application/json\">";
   html += data_text;
   html += "</script>\n";
-  html += "<!-- three.js " DENSESFM_THREE_VERSION " (MIT License, Copyright 2010-2023 Three.js Authors) -->\n";
+  html += "<!-- three.js " DENSESFM_THREE_VERSION
+          " (MIT License, Copyright 2010-2023 Three.js Authors) -->\n";
   html += "<script>\n";
   html += report_assets::ThreeJs();
   html += "\n</script>\n</head>\n<body>\n<script>\n";

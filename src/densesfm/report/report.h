@@ -30,7 +30,7 @@ void WriteReport(const std::filesystem::path& summary_json, const Reconstruction
                  const std::filesystem::path& html_out, const ReportOptions& options);
 
 // The page as a string (what WriteReport writes).
-std::string RenderReportHtml(const std::filesystem::path& summary_json,
-                             const Reconstruction& model, const ReportOptions& options);
+std::string RenderReportHtml(const std::filesystem::path& summary_json, const Reconstruction& model,
+                             const ReportOptions& options);
 
 }  // namespace densesfm

@@ -64,8 +64,7 @@ std::vector<int> Camera::ExtraParamsIdxs() const {
   return VisitCameraModel(model_id, [](auto m) { return ToVector(decltype(m)::kExtraIdxs); });
 }
 std::string Camera::ParamsInfo() const {
-  return VisitCameraModel(model_id,
-                          [](auto m) { return std::string(decltype(m)::kParamsInfo); });
+  return VisitCameraModel(model_id, [](auto m) { return std::string(decltype(m)::kParamsInfo); });
 }
 
 double Camera::FocalLengthX() const { return params.at(FocalLengthIdxs().front()); }

@@ -158,8 +158,7 @@ struct OpenCVFisheyeModel {
 struct FullOpenCVModel {
   static constexpr CameraModelId kId = CameraModelId::kFullOpenCV;
   static constexpr std::string_view kName = "FULL_OPENCV";
-  static constexpr std::string_view kParamsInfo =
-      "fx, fy, cx, cy, k1, k2, p1, p2, k3, k4, k5, k6";
+  static constexpr std::string_view kParamsInfo = "fx, fy, cx, cy, k1, k2, p1, p2, k3, k4, k5, k6";
   static constexpr int kNumParams = 12;
   static constexpr std::array<int, 2> kFocalIdxs{0, 1};
   static constexpr std::array<int, 2> kPrincipalPointIdxs{2, 3};

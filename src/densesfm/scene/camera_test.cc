@@ -46,7 +46,8 @@ TEST_P(CameraModelTest, JacobianMatchesFiniteDifferences) {
     Eigen::Vector2d plus = uv, minus = uv;
     plus[k] += kStep;
     minus[k] -= kStep;
-    const Eigen::Vector2d numeric = (camera.ImgFromCam(plus) - camera.ImgFromCam(minus)) / (2 * kStep);
+    const Eigen::Vector2d numeric =
+        (camera.ImgFromCam(plus) - camera.ImgFromCam(minus)) / (2 * kStep);
     EXPECT_LT((numeric - d_uv.col(k)).norm(), 1e-4);
   }
   for (size_t p = 0; p < camera.params.size(); ++p) {

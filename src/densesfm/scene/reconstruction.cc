@@ -197,8 +197,8 @@ void Reconstruction::Validate(const std::string& source) const {
   std::unordered_set<std::string> names;
   for (const auto& [id, image] : images_) {
     if (!cameras_.contains(image.camera_id)) {
-      ThrowError("{}: image {} ('{}') refers to camera {}, which is not in the model", source,
-                 id, image.name, image.camera_id);
+      ThrowError("{}: image {} ('{}') refers to camera {}, which is not in the model", source, id,
+                 image.name, image.camera_id);
     }
     if (!names.insert(image.name).second) {
       ThrowError("{}: image name '{}' appears twice", source, image.name);
@@ -233,8 +233,8 @@ void Reconstruction::Validate(const std::string& source) const {
     for (const TrackElement& el : point.track) {
       const Image* image = images_.find(el.image_id);
       if (image == nullptr) {
-        ThrowError("{}: point {} has an observation in image {}, which is not in the model",
-                   source, id, el.image_id);
+        ThrowError("{}: point {} has an observation in image {}, which is not in the model", source,
+                   id, el.image_id);
       }
       if (el.point2D_idx >= image->points2D.size() ||
           image->points2D[el.point2D_idx].point3D_id != id) {

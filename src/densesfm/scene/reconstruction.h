@@ -49,8 +49,7 @@ class Reconstruction {
   void AddObservation(point3D_t id, const TrackElement& element);
   // Removes one observation; deletes the point if fewer than two remain
   // when delete_short_tracks is true.
-  void DeleteObservation(image_t image_id, point2D_t point2D_idx,
-                         bool delete_short_tracks = true);
+  void DeleteObservation(image_t image_id, point2D_t point2D_idx, bool delete_short_tracks = true);
   // Removes an image and every observation in it.
   void DeleteImage(image_t id);
 

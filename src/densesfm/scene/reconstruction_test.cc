@@ -40,7 +40,7 @@ TEST(Reconstruction, LinksAndStatistics) {
   const point3D_t id = rec.Points3D().begin()->first;
   EXPECT_EQ(rec.GetImage(1).points2D[0].point3D_id, id);
   EXPECT_THROW(rec.AddObservation(id, {1, 0}), Error);  // Already linked.
-  rec.AddObservation(id, {1, 1});                        // Second obs in image 1 is allowed here.
+  rec.AddObservation(id, {1, 1});                       // Second obs in image 1 is allowed here.
   rec.UpdatePoint3DErrors();
   EXPECT_NEAR(rec.GetPoint3D(id).error, 5.0 / 3.0, 1e-9);
   EXPECT_EQ(rec.TrackLengthHistogram().at(3), 1u);

@@ -25,7 +25,8 @@ Rigid3d Rigid3d::Inverse() const {
 }
 
 Rigid3d operator*(const Rigid3d& a, const Rigid3d& b) {
-  return Rigid3d((a.rotation * b.rotation).normalized(), a.rotation * b.translation + a.translation);
+  return Rigid3d((a.rotation * b.rotation).normalized(),
+                 a.rotation * b.translation + a.translation);
 }
 
 Rigid3d LookAt(const Eigen::Vector3d& centre, const Eigen::Vector3d& target) {
@@ -56,8 +57,8 @@ Sim3d Sim3d::Inverse() const {
   return inv;
 }
 
-bool EstimateSim3d(const std::vector<Eigen::Vector3d>& src,
-                   const std::vector<Eigen::Vector3d>& dst, Sim3d* target_from_source) {
+bool EstimateSim3d(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
+                   Sim3d* target_from_source) {
   if (src.size() != dst.size() || src.size() < 3) return false;
   Eigen::Matrix3Xd a(3, src.size()), b(3, dst.size());
   for (size_t i = 0; i < src.size(); ++i) {

@@ -47,7 +47,7 @@ struct Sim3d {
 
 // Least-squares similarity (Umeyama) mapping src onto dst; needs >= 3 points
 // that are not collinear. Returns false when the problem is degenerate.
-bool EstimateSim3d(const std::vector<Eigen::Vector3d>& src,
-                   const std::vector<Eigen::Vector3d>& dst, Sim3d* target_from_source);
+bool EstimateSim3d(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
+                   Sim3d* target_from_source);
 
 }  // namespace densesfm

@@ -107,8 +107,7 @@ std::string RegisterOne(const ImageRegistrationOptions& options, const Unregiste
   }
   if (static_cast<int>(by_pixel.size()) < options.min_num_inliers) {
     return fmt::format("{} observations within {} px after pose refinement (need {})",
-                       by_pixel.size(), options.max_observation_error_px,
-                       options.min_num_inliers);
+                       by_pixel.size(), options.max_observation_error_px, options.min_num_inliers);
   }
   Image image;
   image.image_id = candidate.image_id;
@@ -135,7 +134,8 @@ AbsolutePose EstimateAbsolutePose(const ImageRegistrationOptions& options, const
                                   const std::vector<Eigen::Vector2d>& xy,
                                   const std::vector<Eigen::Vector3d>& xyz) {
   AbsolutePose result;
-  if (xy.size() != xyz.size()) ThrowError("absolute pose: {} pixels but {} points", xy.size(), xyz.size());
+  if (xy.size() != xyz.size())
+    ThrowError("absolute pose: {} pixels but {} points", xy.size(), xyz.size());
   if (static_cast<int>(xy.size()) < options.min_num_inliers) {
     result.failure =
         fmt::format("{} 2D-3D correspondences (need {})", xy.size(), options.min_num_inliers);
@@ -152,13 +152,12 @@ AbsolutePose EstimateAbsolutePose(const ImageRegistrationOptions& options, const
   const double threshold = options.max_error_px / camera.MeanFocalLength();
   cv::Mat rvec, tvec;
   std::vector<int> ransac_inliers;
-  const bool found = cv::solvePnPRansac(object, normalised, cv::Mat::eye(3, 3, CV_64F),
-                                        cv::noArray(), rvec, tvec, false,
-                                        options.ransac_iterations, static_cast<float>(threshold),
-                                        options.ransac_confidence, ransac_inliers, cv::SOLVEPNP_AP3P);
+  const bool found =
+      cv::solvePnPRansac(object, normalised, cv::Mat::eye(3, 3, CV_64F), cv::noArray(), rvec, tvec,
+                         false, options.ransac_iterations, static_cast<float>(threshold),
+                         options.ransac_confidence, ransac_inliers, cv::SOLVEPNP_AP3P);
   result.num_ransac_inliers = ransac_inliers.size();
-  const double ratio =
-      static_cast<double>(ransac_inliers.size()) / static_cast<double>(xy.size());
+  const double ratio = static_cast<double>(ransac_inliers.size()) / static_cast<double>(xy.size());
   if (!found || static_cast<int>(ransac_inliers.size()) < options.min_num_inliers ||
       ratio < options.min_inlier_ratio) {
     result.failure = fmt::format("{} of {} correspondences are PnP inliers (need {} and {:.0f} %)",
@@ -173,8 +172,8 @@ AbsolutePose EstimateAbsolutePose(const ImageRegistrationOptions& options, const
       object_in.push_back(object[static_cast<size_t>(i)]);
       normalised_in.push_back(normalised[static_cast<size_t>(i)]);
     }
-    cv::solvePnPRefineLM(object_in, normalised_in, cv::Mat::eye(3, 3, CV_64F), cv::noArray(),
-                         rvec, tvec);
+    cv::solvePnPRefineLM(object_in, normalised_in, cv::Mat::eye(3, 3, CV_64F), cv::noArray(), rvec,
+                         tvec);
   };
   auto pose = [&] {
     cv::Mat rotation_cv;
@@ -201,7 +200,8 @@ AbsolutePose EstimateAbsolutePose(const ImageRegistrationOptions& options, const
   const std::vector<int> close = close_to(pose());
   if (static_cast<int>(close.size()) >= options.min_num_inliers) refine(close);
   result.cam_from_world = pose();
-  for (const int i : close_to(result.cam_from_world)) result.inliers.push_back(static_cast<size_t>(i));
+  for (const int i : close_to(result.cam_from_world))
+    result.inliers.push_back(static_cast<size_t>(i));
   return result;
 }
 
@@ -216,8 +216,9 @@ void ImageRegistrationOptions::Check() const {
 }
 
 std::string ImageRegistrationSummary::Report() const {
-  std::string text = fmt::format("re-registration: {} of {} images registered, {} observations added",
-                                 registered.size(), num_candidates, num_observations_added);
+  std::string text =
+      fmt::format("re-registration: {} of {} images registered, {} observations added",
+                  registered.size(), num_candidates, num_observations_added);
   for (const std::string& f : failed) text += "; " + f;
   return text;
 }

@@ -16,7 +16,7 @@ namespace densesfm {
 
 struct ImageRegistrationOptions {
   // Thresholds of the release's image_registrator call (docs/DESIGN.md, "Refinement").
-  double max_error_px = 12.0;   // RANSAC inlier threshold.
+  double max_error_px = 12.0;  // RANSAC inlier threshold.
   int min_num_inliers = 30;
   double min_inlier_ratio = 0.25;
   // A match links to a model keypoint of the registered image within this

@@ -13,7 +13,6 @@
 namespace densesfm {
 namespace {
 
-
 constexpr image_t kNewImage = 4;
 
 Rigid3d PoseOnArc(int i) {
@@ -76,7 +75,8 @@ Problem MakeProblem(double keypoint_shift, double outlier_fraction, bool split_t
     to_first.matches.push_back({project(PoseOnArc(1), xyz), in_new});
     // Without split tracks image 3 has no keypoints: its matches link nothing.
     to_third.matches.push_back({in_new, project(PoseOnArc(3), xyz)});
-    if (outlier(rng)) to_first.matches.push_back({project(PoseOnArc(1), xyz), {pixel(rng), pixel(rng)}});
+    if (outlier(rng))
+      to_first.matches.push_back({project(PoseOnArc(1), xyz), {pixel(rng), pixel(rng)}});
   }
   p.pairs = {to_first, to_third};
   return p;

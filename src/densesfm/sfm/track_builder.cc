@@ -34,8 +34,8 @@ struct Node {
 };
 
 struct Edge {
-  uint32_t a, b;  // a < b
-  uint32_t weight;  // How often the pair was matched (e.g. both directions).
+  uint32_t a, b;         // a < b
+  uint32_t weight;       // How often the pair was matched (e.g. both directions).
   uint32_t support = 0;  // Common neighbours of a and b (triangles through the edge).
 };
 
@@ -43,7 +43,10 @@ bool Disjoint(const std::vector<image_t>& a, const std::vector<image_t>& b) {
   size_t i = 0, j = 0;
   while (i < a.size() && j < b.size()) {
     if (a[i] == b[j]) return false;
-    if (a[i] < b[j]) ++i; else ++j;
+    if (a[i] < b[j])
+      ++i;
+    else
+      ++j;
   }
   return true;
 }
@@ -91,9 +94,10 @@ MatchGraph BuildMatchGraph(const KeypointMap& keypoints, const std::vector<Image
     for (const auto& [idx1, idx2] : pair.matches) {
       ++result->num_matches;
       if (idx1 >= it1->second.size() || idx2 >= it2->second.size()) {
-        ThrowError("track builder: pair {} ({}, {}) matches keypoint {}-{}, but the images have "
-                   "{} and {} keypoints", p, pair.image_id1, pair.image_id2, idx1, idx2,
-                   it1->second.size(), it2->second.size());
+        ThrowError(
+            "track builder: pair {} ({}, {}) matches keypoint {}-{}, but the images have "
+            "{} and {} keypoints",
+            p, pair.image_id1, pair.image_id2, idx1, idx2, it1->second.size(), it2->second.size());
       }
       if (pair.image_id1 == pair.image_id2) {
         ++result->num_self_matches;
@@ -150,8 +154,8 @@ void CountTriangleSupport(std::vector<Edge>* edges) {
 // that sees an image twice is split (SplitConflicting).
 class TrackAssembler {
  public:
-  TrackAssembler(const TrackBuilderOptions& options, const KeypointMap& keypoints,
-                 MatchGraph graph, TrackBuilderResult* result)
+  TrackAssembler(const TrackBuilderOptions& options, const KeypointMap& keypoints, MatchGraph graph,
+                 TrackBuilderResult* result)
       : options_(options), keypoints_(keypoints), graph_(std::move(graph)),
         root_(ComponentRoots(graph_)), groups_(graph_.nodes.size()), result_(*result) {}
 
@@ -220,8 +224,8 @@ class TrackAssembler {
     track.reserve(members.size());
     for (const uint32_t n : members) {
       const Node& node = graph_.nodes[n];
-      track.push_back({node.image_id, node.keypoint_idx,
-                       keypoints_.at(node.image_id)[node.keypoint_idx]});
+      track.push_back(
+          {node.image_id, node.keypoint_idx, keypoints_.at(node.image_id)[node.keypoint_idx]});
     }
     std::sort(track.begin(), track.end(), [](const TrackObservation& x, const TrackObservation& y) {
       return x.image_id < y.image_id;
@@ -270,8 +274,7 @@ TrackBuilderResult BuildTracks(const TrackBuilderOptions& options, const Keypoin
                                const std::vector<ImagePairMatches>& pairs) {
   options.Check();
   TrackBuilderResult result;
-  TrackAssembler assembler(options, keypoints, BuildMatchGraph(keypoints, pairs, &result),
-                           &result);
+  TrackAssembler assembler(options, keypoints, BuildMatchGraph(keypoints, pairs, &result), &result);
   assembler.EmitComponents();
   assembler.SplitConflicting();
   return result;

@@ -46,11 +46,11 @@ struct TrackBuilderOptions {
 };
 
 struct TrackBuilderResult {
-  std::vector<Track> tracks;  // Observations sorted by image id.
-  KeypointMap keypoints;      // Deduplicated keypoints (coordinate input only).
-  size_t num_matches = 0;           // Matches read.
-  size_t num_self_matches = 0;      // Ignored: a keypoint matched to itself or within one image.
-  size_t num_components = 0;        // Connected components with >= 2 observations.
+  std::vector<Track> tracks;    // Observations sorted by image id.
+  KeypointMap keypoints;        // Deduplicated keypoints (coordinate input only).
+  size_t num_matches = 0;       // Matches read.
+  size_t num_self_matches = 0;  // Ignored: a keypoint matched to itself or within one image.
+  size_t num_components = 0;    // Connected components with >= 2 observations.
   size_t num_conflicting_components = 0;  // Components with two keypoints in one image.
   size_t num_tracks_from_splits = 0;      // Tracks produced by splitting those.
   size_t num_dropped_observations = 0;    // Left alone after splitting or in short tracks.

@@ -35,7 +35,8 @@ TEST(TrackBuilder, ChainsMatchesIntoTracks) {
   ASSERT_EQ(result.tracks.size(), 2u);
   EXPECT_EQ(Elements(result.tracks[0]),
             (std::vector<std::pair<image_t, point2D_t>>{{1, 0}, {2, 1}, {3, 0}}));
-  EXPECT_EQ(Elements(result.tracks[1]), (std::vector<std::pair<image_t, point2D_t>>{{1, 2}, {2, 2}}));
+  EXPECT_EQ(Elements(result.tracks[1]),
+            (std::vector<std::pair<image_t, point2D_t>>{{1, 2}, {2, 2}}));
   EXPECT_EQ(result.tracks[0][2].xy, keypoints.at(3)[0]);
   EXPECT_EQ(result.num_matches, 3u);
   EXPECT_EQ(result.num_components, 2u);

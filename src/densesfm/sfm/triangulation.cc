@@ -60,8 +60,7 @@ bool TriangulateViews(const std::vector<View>& views, const std::vector<size_t>&
 }
 
 // Levenberg-Marquardt on the pixel reprojection error of the given views.
-void Refine(const std::vector<View>& views, const std::vector<size_t>& idxs,
-            Eigen::Vector3d* xyz) {
+void Refine(const std::vector<View>& views, const std::vector<size_t>& idxs, Eigen::Vector3d* xyz) {
   const auto cost = [&](const Eigen::Vector3d& x) {
     double sum = 0.0;
     for (const size_t i : idxs) {
@@ -82,8 +81,7 @@ void Refine(const std::vector<View>& views, const std::vector<size_t>& idxs,
       Eigen::Matrix2d d_uv;
       view.camera->ImgFromCamJacobian(uv, &d_uv, nullptr);
       Eigen::Matrix<double, 2, 3> d_p;
-      d_p << 1.0 / p.z(), 0.0, -p.x() / (p.z() * p.z()), 0.0, 1.0 / p.z(),
-          -p.y() / (p.z() * p.z());
+      d_p << 1.0 / p.z(), 0.0, -p.x() / (p.z() * p.z()), 0.0, 1.0 / p.z(), -p.y() / (p.z() * p.z());
       const Eigen::Matrix<double, 2, 3> jac =
           d_uv * d_p * view.cam_from_world.rotation.toRotationMatrix();
       const Eigen::Vector2d residual = view.camera->ImgFromCam(uv) - view.observation->xy;
@@ -118,8 +116,7 @@ struct Candidate {
 };
 
 // Views within max_error of xyz (and in front of their camera).
-Candidate Evaluate(const std::vector<View>& views, const Eigen::Vector3d& xyz,
-                   double max_error) {
+Candidate Evaluate(const std::vector<View>& views, const Eigen::Vector3d& xyz, double max_error) {
   Candidate c;
   c.xyz = xyz;
   for (size_t k = 0; k < views.size(); ++k) {

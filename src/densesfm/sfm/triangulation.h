@@ -32,13 +32,13 @@ struct TriangulationOptions {
 
 struct TriangulationSummary {
   size_t num_tracks = 0;
-  size_t num_points = 0;             // Points added.
-  size_t num_observations = 0;       // Observations added (inliers).
+  size_t num_points = 0;                // Points added.
+  size_t num_observations = 0;          // Observations added (inliers).
   size_t num_outlier_observations = 0;  // Observations of added points left out.
-  size_t num_rejected_short = 0;     // Fewer than min_track_length views in the model.
-  size_t num_rejected_cheirality = 0;  // No view pair with the point in front of both.
-  size_t num_rejected_angle = 0;     // Too small a triangulation angle.
-  size_t num_rejected_error = 0;     // Too few views within max_reproj_error.
+  size_t num_rejected_short = 0;        // Fewer than min_track_length views in the model.
+  size_t num_rejected_cheirality = 0;   // No view pair with the point in front of both.
+  size_t num_rejected_angle = 0;        // Too small a triangulation angle.
+  size_t num_rejected_error = 0;        // Too few views within max_reproj_error.
   size_t num_skipped_observations = 0;  // In images that are not in the model.
 };
 

@@ -12,7 +12,6 @@
 namespace densesfm {
 namespace {
 
-
 // Cameras on an arc of `arc` radians at radius 6 around the origin.
 Reconstruction MakeCameras(int num_images, double arc, CameraModelId model, double k1) {
   Reconstruction rec;
@@ -25,9 +24,9 @@ Reconstruction MakeCameras(int num_images, double arc, CameraModelId model, doub
     image.image_id = static_cast<image_t>(i + 1);
     image.name = "img" + std::to_string(i);
     image.camera_id = 1;
-    image.cam_from_world = LookAt(Eigen::Vector3d(6.0 * std::sin(angle), -6.0 * std::cos(angle),
-                                                  0.3 * i),
-                                  Eigen::Vector3d::Zero());
+    image.cam_from_world =
+        LookAt(Eigen::Vector3d(6.0 * std::sin(angle), -6.0 * std::cos(angle), 0.3 * i),
+               Eigen::Vector3d::Zero());
     rec.AddImage(image);
   }
   return rec;
@@ -89,7 +88,8 @@ TEST(Triangulation, DropsAGrossOutlierFromALongTrack) {
   }
   // Reference: the same tracks without their outlier.
   std::vector<Track> clean = tracks;
-  for (size_t i = 0; i < clean.size(); ++i) clean[i].erase(clean[i].begin() + static_cast<long>(i % 8));
+  for (size_t i = 0; i < clean.size(); ++i)
+    clean[i].erase(clean[i].begin() + static_cast<long>(i % 8));
   Reconstruction reference = rec;
   ASSERT_EQ(TriangulateTracks({}, clean, &reference).num_points, points.size());
   // Long tracks go through the sampled-pair path, too.
@@ -192,9 +192,8 @@ TEST(Triangulation, ColoursAndTracksFromMatches) {
   const TrackBuilderResult tracks = BuildTracksFromCoordinates({}, pairs);
   ASSERT_EQ(tracks.tracks.size(), points.size());
   const TriangulationSummary summary = TriangulateTracks(
-      {}, tracks.tracks, &rec, [](image_t id, const Eigen::Vector2d&) {
-        return Vector3ub(static_cast<uint8_t>(id), 2, 3);
-      });
+      {}, tracks.tracks, &rec,
+      [](image_t id, const Eigen::Vector2d&) { return Vector3ub(static_cast<uint8_t>(id), 2, 3); });
   EXPECT_EQ(summary.num_points, points.size());
   for (const auto& [id, point] : rec.Points3D()) {
     EXPECT_EQ(point.color, Vector3ub(1, 2, 3));

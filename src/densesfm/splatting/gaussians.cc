@@ -22,8 +22,7 @@ void GaussiansT<T>::Reserve(size_t n) {
 }
 
 template <typename T>
-void GaussiansT<T>::Append(const T* xyz, const T* log_s, const T* q, T logit,
-                           const T* sh_values) {
+void GaussiansT<T>::Append(const T* xyz, const T* log_s, const T* q, T logit, const T* sh_values) {
   mean.insert(mean.end(), xyz, xyz + 3);
   log_scale.insert(log_scale.end(), log_s, log_s + 3);
   quat.insert(quat.end(), q, q + 4);
@@ -123,8 +122,9 @@ struct CloudAdaptor {
   }
 };
 
-using KdTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CloudAdaptor>,
-                                                   CloudAdaptor, 3, size_t>;
+using KdTree =
+    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CloudAdaptor>,
+                                        CloudAdaptor, 3, size_t>;
 
 }  // namespace
 
@@ -178,8 +178,7 @@ void AppendTrainableGaussians(const std::vector<Eigen::Vector3d>& points,
   }
 }
 
-void WriteGaussiansPly(const std::filesystem::path& path, const Gaussians& g,
-                       bool include_fixed) {
+void WriteGaussiansPly(const std::filesystem::path& path, const Gaussians& g, bool include_fixed) {
   const int num_coeffs = NumShCoeffs(g.sh_degree);
   const int num_rest = 3 * (num_coeffs - 1);
   const size_t begin = include_fixed ? 0 : g.num_fixed;
@@ -189,8 +188,8 @@ void WriteGaussiansPly(const std::filesystem::path& path, const Gaussians& g,
     header += fmt::format("property float {}\n", name);
   }
   for (int i = 0; i < num_rest; ++i) header += fmt::format("property float f_rest_{}\n", i);
-  for (const char* name : {"opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2",
-                           "rot_3"}) {
+  for (const char* name :
+       {"opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"}) {
     header += fmt::format("property float {}\n", name);
   }
   header += "end_header\n";

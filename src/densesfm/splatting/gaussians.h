@@ -23,13 +23,13 @@ inline int NumShCoeffs(int degree) { return (degree + 1) * (degree + 1); }
 
 template <typename T>
 struct GaussiansT {
-  size_t num_fixed = 0;   // Leading SfM Gaussians: opacity exactly 1, never optimised.
-  int sh_degree = 0;      // Storage degree (0 or 1); the active degree is a render argument.
-  std::vector<T> mean;            // 3 per Gaussian.
-  std::vector<T> log_scale;       // 3 per Gaussian.
-  std::vector<T> quat;            // 4 per Gaussian, (w, x, y, z), not necessarily unit.
-  std::vector<T> opacity_logit;   // 1 per Gaussian (ignored for fixed ones).
-  std::vector<T> sh;              // 3 * NumShCoeffs(sh_degree) per Gaussian: [coeff][channel].
+  size_t num_fixed = 0;          // Leading SfM Gaussians: opacity exactly 1, never optimised.
+  int sh_degree = 0;             // Storage degree (0 or 1); the active degree is a render argument.
+  std::vector<T> mean;           // 3 per Gaussian.
+  std::vector<T> log_scale;      // 3 per Gaussian.
+  std::vector<T> quat;           // 4 per Gaussian, (w, x, y, z), not necessarily unit.
+  std::vector<T> opacity_logit;  // 1 per Gaussian (ignored for fixed ones).
+  std::vector<T> sh;             // 3 * NumShCoeffs(sh_degree) per Gaussian: [coeff][channel].
 
   size_t size() const { return opacity_logit.size(); }
   size_t num_trainable() const { return size() - num_fixed; }

@@ -151,8 +151,8 @@ double LossAndGradient(const std::vector<T>& x, const std::vector<T>& y, int wid
 #pragma omp for schedule(static)
       for (int r = 0; r < height; ++r) {
         blur_vertical(r, 3);
-        kern.gradient_row(row_of(x, r), row_of(y, r), acc[0].data(), acc[1].data(),
-                          acc[2].data(), row_len, l1_scale, ssim_scale, row_of_mut(*d_x, r));
+        kern.gradient_row(row_of(x, r), row_of(y, r), acc[0].data(), acc[1].data(), acc[2].data(),
+                          row_len, l1_scale, ssim_scale, row_of_mut(*d_x, r));
       }
     }
   }

@@ -42,9 +42,10 @@ TEST(PhotometricLoss, GradientMatchesFiniteDifferences) {
     std::vector<double> xp = x, xm = x;
     xp[i] += eps;
     xm[i] -= eps;
-    const double fd = (PhotometricLoss(xp, y, w, h, 0.2, static_cast<std::vector<double>*>(nullptr)) -
-                       PhotometricLoss(xm, y, w, h, 0.2, static_cast<std::vector<double>*>(nullptr))) /
-                      (2 * eps);
+    const double fd =
+        (PhotometricLoss(xp, y, w, h, 0.2, static_cast<std::vector<double>*>(nullptr)) -
+         PhotometricLoss(xm, y, w, h, 0.2, static_cast<std::vector<double>*>(nullptr))) /
+        (2 * eps);
     EXPECT_NEAR(grad[i], fd, 1e-8 + 1e-5 * std::abs(fd)) << "pixel value " << i;
     max_grad = std::max(max_grad, std::abs(grad[i]));
   }
@@ -55,9 +56,10 @@ TEST(PhotometricLoss, GradientMatchesFiniteDifferences) {
     std::vector<double> xp = x, xm = x;
     xp[i] += eps;
     xm[i] -= eps;
-    const double fd = (PhotometricLoss(xp, y, w, h, 1.0, static_cast<std::vector<double>*>(nullptr)) -
-                       PhotometricLoss(xm, y, w, h, 1.0, static_cast<std::vector<double>*>(nullptr))) /
-                      (2 * eps);
+    const double fd =
+        (PhotometricLoss(xp, y, w, h, 1.0, static_cast<std::vector<double>*>(nullptr)) -
+         PhotometricLoss(xm, y, w, h, 1.0, static_cast<std::vector<double>*>(nullptr))) /
+        (2 * eps);
     EXPECT_NEAR(grad[i], fd, 1e-9 + 1e-5 * std::abs(fd));
   }
 }

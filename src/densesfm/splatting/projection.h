@@ -48,20 +48,20 @@ Eigen::Matrix<T, 3, 3> QuatToRotation(T w, T x, T y, T z) {
 // Quantities of the projection that forward and backward share.
 template <typename T>
 struct ProjectionState {
-  Eigen::Matrix<T, 3, 1> t_c;      // Camera-space mean.
+  Eigen::Matrix<T, 3, 1> t_c;  // Camera-space mean.
   Eigen::Matrix<T, 3, 3> Rq, M, Sigma_c;
   Eigen::Matrix<T, 3, 1> scale;
   Eigen::Matrix<T, 2, 3> J;
-  T tx, ty;                        // Clamped x, y used in J.
+  T tx, ty;  // Clamped x, y used in J.
   bool clamp_x, clamp_y;
   T qnorm;
   Eigen::Matrix<T, 4, 1> qhat;
-  Eigen::Matrix<T, 2, 2> Sigma2;   // Dilated.
+  Eigen::Matrix<T, 2, 2> Sigma2;  // Dilated.
   T det;
-  Eigen::Matrix<T, 2, 2> Q;        // Conic.
-  Eigen::Matrix<T, 3, 1> dir;      // View direction for SH (unit), dir_norm its length.
+  Eigen::Matrix<T, 2, 2> Q;    // Conic.
+  Eigen::Matrix<T, 3, 1> dir;  // View direction for SH (unit), dir_norm its length.
   T dir_norm;
-  T raw_rgb[3];                    // Before the max(0, .) clamp.
+  T raw_rgb[3];  // Before the max(0, .) clamp.
 };
 
 // The perspective Jacobian at camera-space point t_c with gsplat's clamp of
@@ -104,8 +104,8 @@ void ShColor(const GaussiansT<T>& g, size_t i, const ProjectionConstants<T>& pc,
   for (int ch = 0; ch < 3; ++ch) {
     T value = T(kShC0) * f[ch];
     if (sh_degree >= 1 && g.sh_degree >= 1) {
-      value += T(kShC1) * (-st->dir.y() * f[3 + ch] + st->dir.z() * f[6 + ch] -
-                           st->dir.x() * f[9 + ch]);
+      value +=
+          T(kShC1) * (-st->dir.y() * f[3 + ch] + st->dir.z() * f[6 + ch] - st->dir.x() * f[9 + ch]);
     }
     st->raw_rgb[ch] = value + T(0.5);
   }
@@ -301,7 +301,8 @@ void BackpropGaussian(const GaussiansT<T>& g, size_t i, const RenderCamera<T>& c
   const Mat3 G = dM * st.scale.asDiagonal();
   const T w = st.qhat[0], qx = st.qhat[1], qy = st.qhat[2], qz = st.qhat[3];
   Eigen::Matrix<T, 4, 1> dqhat;
-  dqhat[0] = T(2) * (qx * (G(2, 1) - G(1, 2)) + qy * (G(0, 2) - G(2, 0)) + qz * (G(1, 0) - G(0, 1)));
+  dqhat[0] =
+      T(2) * (qx * (G(2, 1) - G(1, 2)) + qy * (G(0, 2) - G(2, 0)) + qz * (G(1, 0) - G(0, 1)));
   dqhat[1] = T(2) * (T(-2) * qx * (G(1, 1) + G(2, 2)) + qy * (G(1, 0) + G(0, 1)) +
                      qz * (G(2, 0) + G(0, 2)) + w * (G(2, 1) - G(1, 2)));
   dqhat[2] = T(2) * (qx * (G(1, 0) + G(0, 1)) - T(2) * qy * (G(0, 0) + G(2, 2)) +

@@ -27,8 +27,8 @@ inline void Prefetch(const Splat<float>* s) {
 // exp for x in [-30, 0] (Cephes polynomial, ~1 ulp); inputs are clamped.
 inline __m256 Exp(__m256 x) {
   x = _mm256_max_ps(x, _mm256_set1_ps(-30.0f));
-  const __m256 fx = _mm256_floor_ps(_mm256_fmadd_ps(x, _mm256_set1_ps(1.44269504088896341f),
-                                                    _mm256_set1_ps(0.5f)));
+  const __m256 fx = _mm256_floor_ps(
+      _mm256_fmadd_ps(x, _mm256_set1_ps(1.44269504088896341f), _mm256_set1_ps(0.5f)));
   x = _mm256_fnmadd_ps(fx, _mm256_set1_ps(0.693359375f), x);
   x = _mm256_fnmadd_ps(fx, _mm256_set1_ps(-2.12194440e-4f), x);
   __m256 y = _mm256_set1_ps(1.9875691500E-4f);
@@ -38,8 +38,8 @@ inline __m256 Exp(__m256 x) {
   y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(1.6666665459E-1f));
   y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(5.0000001201E-1f));
   y = _mm256_fmadd_ps(y, _mm256_mul_ps(x, x), _mm256_add_ps(x, _mm256_set1_ps(1.0f)));
-  const __m256i n = _mm256_slli_epi32(
-      _mm256_add_epi32(_mm256_cvtps_epi32(fx), _mm256_set1_epi32(127)), 23);
+  const __m256i n =
+      _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(fx), _mm256_set1_epi32(127)), 23);
   return _mm256_mul_ps(y, _mm256_castsi256_ps(n));
 }
 
@@ -95,7 +95,8 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
     const __m256 u = _mm256_set1_ps(s.u), qa = _mm256_set1_ps(s.conic[0]);
     const __m256 qb = _mm256_set1_ps(s.conic[1]);
     const __m256 op = _mm256_set1_ps(s.opacity);
-    const __m256 r = _mm256_set1_ps(s.rgb[0]), g = _mm256_set1_ps(s.rgb[1]), b = _mm256_set1_ps(s.rgb[2]);
+    const __m256 r = _mm256_set1_ps(s.rgb[0]), g = _mm256_set1_ps(s.rgb[1]),
+                 b = _mm256_set1_ps(s.rgb[2]);
     const __m256i kk = _mm256_set1_epi32(k + 1);
     for (int y = ya; y <= yb; ++y) {
       int row_xa = box_xa, row_xb = box_xb;
@@ -110,17 +111,19 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
         const int base = row + 8 * half;
         const __m256i xi = _mm256_add_epi32(lane_i, _mm256_set1_epi32(8 * half));
         // In box: xa <= x <= xb.
-        const __m256i in_box = _mm256_andnot_si256(
-            _mm256_or_si256(_mm256_cmpgt_epi32(_mm256_set1_epi32(xa), xi),
-                            _mm256_cmpgt_epi32(xi, _mm256_set1_epi32(xb))),
-            _mm256_set1_epi32(-1));
+        const __m256i in_box =
+            _mm256_andnot_si256(_mm256_or_si256(_mm256_cmpgt_epi32(_mm256_set1_epi32(xa), xi),
+                                                _mm256_cmpgt_epi32(xi, _mm256_set1_epi32(xb))),
+                                _mm256_set1_epi32(-1));
         const __m256i done_v = _mm256_load_si256(reinterpret_cast<const __m256i*>(done + base));
         __m256 mask = _mm256_castsi256_ps(_mm256_andnot_si256(done_v, in_box));
         if (_mm256_testz_ps(mask, mask)) continue;
-        const __m256 px = _mm256_add_ps(_mm256_set1_ps(static_cast<float>(tile.x0 + 8 * half)), lane);
+        const __m256 px =
+            _mm256_add_ps(_mm256_set1_ps(static_cast<float>(tile.x0 + 8 * half)), lane);
         const __m256 dx = _mm256_sub_ps(u, px);
         // power = -0.5 (a dx² + c dy²) - b dx dy
-        __m256 power = _mm256_fmadd_ps(_mm256_mul_ps(_mm256_set1_ps(-0.5f), qa), _mm256_mul_ps(dx, dx), cdy2);
+        __m256 power =
+            _mm256_fmadd_ps(_mm256_mul_ps(_mm256_set1_ps(-0.5f), qa), _mm256_mul_ps(dx, dx), cdy2);
         power = _mm256_fnmadd_ps(_mm256_mul_ps(qb, dx), dy, power);
         mask = _mm256_and_ps(mask, _mm256_cmp_ps(power, zero, _CMP_LE_OQ));
         const __m256 alpha = _mm256_min_ps(max_alpha, _mm256_mul_ps(op, Exp(power)));
@@ -144,8 +147,8 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
         _mm256_storeu_ps(T_buf + base, _mm256_blendv_ps(T, test_T, comp));
         const __m256i old_last = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(last + base));
         _mm256_storeu_si256(reinterpret_cast<__m256i*>(last + base),
-                            _mm256_castps_si256(_mm256_blendv_ps(
-                                _mm256_castsi256_ps(old_last), _mm256_castsi256_ps(kk), comp)));
+                            _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(old_last),
+                                                                 _mm256_castsi256_ps(kk), comp)));
       }
     }
   }
@@ -153,8 +156,7 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
 
 void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
                       uint32_t first_trainable, const TileRect& tile, const float* final_T,
-                      const int32_t* last, const float* g_C, const float* bg,
-                      float* entry_grads) {
+                      const int32_t* last, const float* g_C, const float* bg, float* entry_grads) {
   alignas(32) float T_cur[kTilePixels];
   alignas(32) float S[3][kTilePixels];
   alignas(32) float bg_term[kTilePixels];
@@ -162,8 +164,8 @@ void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count
   for (int p = 0; p < kTilePixels; ++p) {
     T_cur[p] = final_T[p];
     S[0][p] = S[1][p] = S[2][p] = 0.0f;
-    bg_term[p] = final_T[p] * (bg[0] * g_C[p] + bg[1] * g_C[kTilePixels + p] +
-                               bg[2] * g_C[2 * kTilePixels + p]);
+    bg_term[p] = final_T[p] *
+                 (bg[0] * g_C[p] + bg[1] * g_C[kTilePixels + p] + bg[2] * g_C[2 * kTilePixels + p]);
     max_last = std::max(max_last, last[p]);
   }
   std::fill(entry_grads + static_cast<size_t>(max_last) * kSplatGradSize,
@@ -188,7 +190,8 @@ void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count
       const __m256 u = _mm256_set1_ps(s.u), qa = _mm256_set1_ps(s.conic[0]);
       const __m256 qb = _mm256_set1_ps(s.conic[1]), qc = _mm256_set1_ps(s.conic[2]);
       const __m256 op = _mm256_set1_ps(s.opacity);
-      const __m256 r = _mm256_set1_ps(s.rgb[0]), g = _mm256_set1_ps(s.rgb[1]), b = _mm256_set1_ps(s.rgb[2]);
+      const __m256 r = _mm256_set1_ps(s.rgb[0]), g = _mm256_set1_ps(s.rgb[1]),
+                   b = _mm256_set1_ps(s.rgb[2]);
       const __m256i kk = _mm256_set1_epi32(k);
       for (int y = ya; y <= yb; ++y) {
         int row_xa = box_xa, row_xb = box_xb;
@@ -210,7 +213,8 @@ void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count
               _mm256_load_si256(reinterpret_cast<const __m256i*>(last + base)), kk);
           __m256 mask = _mm256_castsi256_ps(_mm256_andnot_si256(out_box, walked));
           if (_mm256_testz_ps(mask, mask)) continue;
-          const __m256 px = _mm256_add_ps(_mm256_set1_ps(static_cast<float>(tile.x0 + 8 * half)), lane);
+          const __m256 px =
+              _mm256_add_ps(_mm256_set1_ps(static_cast<float>(tile.x0 + 8 * half)), lane);
           const __m256 dx = _mm256_sub_ps(u, px);
           __m256 power = _mm256_fmadd_ps(_mm256_mul_ps(half_neg, qa), _mm256_mul_ps(dx, dx), cdy2);
           power = _mm256_fnmadd_ps(_mm256_mul_ps(qb, dx), dy, power);
@@ -242,8 +246,10 @@ void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count
           const __m256 s0 = _mm256_load_ps(S[0] + base), s1 = _mm256_load_ps(S[1] + base);
           const __m256 s2 = _mm256_load_ps(S[2] + base);
           __m256 d_alpha = _mm256_mul_ps(_mm256_fmsub_ps(r, T_new, _mm256_mul_ps(s0, inv)), gc0);
-          d_alpha = _mm256_fmadd_ps(_mm256_fmsub_ps(g, T_new, _mm256_mul_ps(s1, inv)), gc1, d_alpha);
-          d_alpha = _mm256_fmadd_ps(_mm256_fmsub_ps(b, T_new, _mm256_mul_ps(s2, inv)), gc2, d_alpha);
+          d_alpha =
+              _mm256_fmadd_ps(_mm256_fmsub_ps(g, T_new, _mm256_mul_ps(s1, inv)), gc1, d_alpha);
+          d_alpha =
+              _mm256_fmadd_ps(_mm256_fmsub_ps(b, T_new, _mm256_mul_ps(s2, inv)), gc2, d_alpha);
           d_alpha = _mm256_fnmadd_ps(_mm256_load_ps(bg_term + base), inv, d_alpha);
           _mm256_store_ps(S[0] + base, _mm256_fmadd_ps(w, r, s0));
           _mm256_store_ps(S[1] + base, _mm256_fmadd_ps(w, g, s1));
@@ -285,8 +291,7 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
 
 void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
                       uint32_t first_trainable, const TileRect& tile, const float* final_T,
-                      const int32_t* last, const float* g_C, const float* bg,
-                      float* entry_grads) {
+                      const int32_t* last, const float* g_C, const float* bg, float* entry_grads) {
   BackwardTileScalar(splats, ids, count, first_trainable, tile, final_T, last, g_C, bg,
                      entry_grads);
 }

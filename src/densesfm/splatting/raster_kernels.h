@@ -100,8 +100,8 @@ struct AlphaSupport {
 // Front-to-back compositing of one tile. T_buf/last are kTilePixels long,
 // C_buf 3 * kTilePixels (planar). Writes transmittance, colour, walk length.
 template <typename T>
-void ForwardTileScalar(const Splat<T>* splats, const uint32_t* ids, int count,
-                       const TileRect& tile, T* T_buf, T* C_buf, int32_t* last) {
+void ForwardTileScalar(const Splat<T>* splats, const uint32_t* ids, int count, const TileRect& tile,
+                       T* T_buf, T* C_buf, int32_t* last) {
   bool done[kTilePixels];
   int active = tile.w * tile.h;
   for (int p = 0; p < kTilePixels; ++p) {
@@ -162,8 +162,8 @@ void BackwardTileScalar(const Splat<T>* splats, const uint32_t* ids, int count,
   for (int p = 0; p < kTilePixels; ++p) {
     T_cur[p] = final_T[p];
     S[0][p] = S[1][p] = S[2][p] = T(0);
-    bg_term[p] = final_T[p] * (bg[0] * g_C[p] + bg[1] * g_C[kTilePixels + p] +
-                               bg[2] * g_C[2 * kTilePixels + p]);
+    bg_term[p] = final_T[p] *
+                 (bg[0] * g_C[p] + bg[1] * g_C[kTilePixels + p] + bg[2] * g_C[2 * kTilePixels + p]);
     max_last = std::max(max_last, last[p]);
   }
   std::fill(entry_grads + static_cast<size_t>(max_last) * kSplatGradSize,
@@ -227,8 +227,7 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
                      const TileRect& tile, float* T_buf, float* C_buf, int32_t* last);
 void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
                       uint32_t first_trainable, const TileRect& tile, const float* final_T,
-                      const int32_t* last, const float* g_C, const float* bg,
-                      float* entry_grads);
+                      const int32_t* last, const float* g_C, const float* bg, float* entry_grads);
 bool Avx2Compiled();
 
 }  // namespace densesfm::raster_internal

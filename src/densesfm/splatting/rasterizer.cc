@@ -16,8 +16,7 @@ namespace densesfm {
 using namespace raster_internal;
 
 template <typename T>
-RenderCamera<T> RenderCamera<T>::FromImage(const Camera& camera, const Image& image,
-                                           double scale) {
+RenderCamera<T> RenderCamera<T>::FromImage(const Camera& camera, const Image& image, double scale) {
   RenderCamera<T> cam;
   cam.width = std::max(1, static_cast<int>(std::lround(camera.width * scale)));
   cam.height = std::max(1, static_cast<int>(std::lround(camera.height * scale)));
@@ -50,9 +49,7 @@ void GaussianGradients<T>::Zero() {
   }
 }
 
-bool RasterizerHasAvx2() {
-  return Avx2Compiled() && CpuHasAvx2Fma();
-}
+bool RasterizerHasAvx2() { return Avx2Compiled() && CpuHasAvx2Fma(); }
 
 namespace {
 
@@ -219,8 +216,7 @@ void RenderForward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
   const int num_tiles = r->tiles_x * r->tiles_y;
   const bool simd = UseAvx2<T>(settings);
   const bool parallel = WorthParallel(r->tile_ids.size());
-  const T bg[3] = {T(settings.background[0]), T(settings.background[1]),
-                   T(settings.background[2])};
+  const T bg[3] = {T(settings.background[0]), T(settings.background[1]), T(settings.background[2])};
   auto do_tile = [&](int tile) {
     alignas(64) T T_buf[kTilePixels];
     alignas(64) T C_buf[3 * kTilePixels];
@@ -241,7 +237,8 @@ void RenderForward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
       for (int x = 0; x < rect.w; ++x) {
         const int p = y * kTileSize + x;
         const size_t q = static_cast<size_t>(rect.y0 + y) * cam.width + rect.x0 + x;
-        for (int c = 0; c < 3; ++c) r->color[3 * q + c] = C_buf[c * kTilePixels + p] + T_buf[p] * bg[c];
+        for (int c = 0; c < 3; ++c)
+          r->color[3 * q + c] = C_buf[c * kTilePixels + p] + T_buf[p] * bg[c];
         r->final_T[q] = T_buf[p];
         r->last[q] = last[p];
       }
@@ -264,8 +261,7 @@ void RenderBackward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
   const size_t n = g.size();
   const int num_tiles = r.tiles_x * r.tiles_y;
   const bool simd = UseAvx2<T>(settings);
-  const T bg[3] = {T(settings.background[0]), T(settings.background[1]),
-                   T(settings.background[2])};
+  const T bg[3] = {T(settings.background[0]), T(settings.background[1]), T(settings.background[2])};
   // Per-entry splat gradients, then summed per Gaussian in tile order: the
   // result is bit-identical for any schedule and thread count.
   const size_t num_entries = r.tile_ids.size();
@@ -301,13 +297,13 @@ void RenderBackward(const GaussiansT<T>& g, const RenderCamera<T>& cam,
     T* out = entry_grads.data() + static_cast<size_t>(r.tile_offsets[tile]) * kSplatGradSize;
     if constexpr (std::is_same_v<T, float>) {
       if (simd) {
-        BackwardTileAvx2(r.splats.data(), ids, count, first_trainable, rect, final_T, last, g_C,
-                         bg, out);
+        BackwardTileAvx2(r.splats.data(), ids, count, first_trainable, rect, final_T, last, g_C, bg,
+                         out);
         return;
       }
     }
-    BackwardTileScalar(r.splats.data(), ids, count, first_trainable, rect, final_T, last, g_C,
-                       bg, out);
+    BackwardTileScalar(r.splats.data(), ids, count, first_trainable, rect, final_T, last, g_C, bg,
+                       out);
   };
   if (settings.deterministic) {
 #pragma omp parallel for schedule(static) if (parallel)

@@ -39,20 +39,20 @@ struct RenderCamera {
 };
 
 struct RenderSettings {
-  int sh_degree = 0;                 // Active SH degree (<= the storage degree).
-  float background[3] = {0, 0, 0};   // RGB in [0, 1].
-  double near_plane = 0.01;          // Gaussians with camera z below this are culled.
+  int sh_degree = 0;                // Active SH degree (<= the storage degree).
+  float background[3] = {0, 0, 0};  // RGB in [0, 1].
+  double near_plane = 0.01;         // Gaussians with camera z below this are culled.
   // Static tile schedule. Results are bit-exact for any thread count either
   // way (per-entry gradients are summed in tile order).
   bool deterministic = false;
-  bool use_simd = true;              // AVX2 kernels when the CPU has them.
+  bool use_simd = true;  // AVX2 kernels when the CPU has them.
 };
 
 // One projected Gaussian (AoS, what the raster loops read).
 template <typename T>
 struct Splat {
-  T u, v;            // Pixel position of the mean.
-  T conic[3];        // Inverse 2D covariance (Q00, Q01, Q11).
+  T u, v;      // Pixel position of the mean.
+  T conic[3];  // Inverse 2D covariance (Q00, Q01, Q11).
   T opacity;
   T rgb[3];
   int32_t x0, y0, x1, y1;  // Inclusive pixel-index box; x0 > x1 when culled.
@@ -65,16 +65,16 @@ struct Splat {
 template <typename T>
 struct RenderResult {
   int width = 0, height = 0;
-  std::vector<T> color;          // H*W*3, composited colour plus T*background.
-  std::vector<T> final_T;        // H*W transmittance after the last composited Gaussian.
-  std::vector<int32_t> last;     // H*W: number of tile-list entries the pixel walked.
+  std::vector<T> color;       // H*W*3, composited colour plus T*background.
+  std::vector<T> final_T;     // H*W transmittance after the last composited Gaussian.
+  std::vector<int32_t> last;  // H*W: number of tile-list entries the pixel walked.
   // State kept for the backward pass.
-  std::vector<Splat<T>> splats;         // One per Gaussian.
-  std::vector<T> depth;                 // Camera z per Gaussian.
-  std::vector<uint32_t> tile_offsets;   // Per tile, into tile_ids; size num_tiles + 1.
-  std::vector<uint32_t> tile_ids;       // Gaussian indices, depth-ordered per tile.
-  std::vector<uint32_t> depth_order;    // Visible Gaussians, nearest first.
-  size_t num_visible = 0;               // Gaussians that survived culling.
+  std::vector<Splat<T>> splats;        // One per Gaussian.
+  std::vector<T> depth;                // Camera z per Gaussian.
+  std::vector<uint32_t> tile_offsets;  // Per tile, into tile_ids; size num_tiles + 1.
+  std::vector<uint32_t> tile_ids;      // Gaussian indices, depth-ordered per tile.
+  std::vector<uint32_t> depth_order;   // Visible Gaussians, nearest first.
+  size_t num_visible = 0;              // Gaussians that survived culling.
   int tiles_x = 0, tiles_y = 0;
 };
 
@@ -82,7 +82,7 @@ struct RenderResult {
 template <typename T>
 struct GaussianGradients {
   std::vector<T> mean, log_scale, quat, opacity_logit, sh;
-  void Resize(const GaussiansT<T>& g);   // Zeroed, sized for g's trainable block.
+  void Resize(const GaussiansT<T>& g);  // Zeroed, sized for g's trainable block.
   void Zero();
 };
 

@@ -24,8 +24,9 @@ RenderCamera<T> TestCamera(int w, int h, T f) {
   cam.fy = T(1.1) * f;
   cam.cx = T(0.47) * w;
   cam.cy = T(0.53) * h;
-  cam.rotation = Eigen::AngleAxis<T>(T(0.1), Eigen::Matrix<T, 3, 1>(T(0.3), T(1), T(0.2)).normalized())
-                     .toRotationMatrix();
+  cam.rotation =
+      Eigen::AngleAxis<T>(T(0.1), Eigen::Matrix<T, 3, 1>(T(0.3), T(1), T(0.2)).normalized())
+          .toRotationMatrix();
   cam.translation = Eigen::Matrix<T, 3, 1>(T(0.1), T(-0.05), T(0.2));
   return cam;
 }
@@ -81,8 +82,8 @@ std::vector<double> ReferenceRender(const GaussiansT<double>& g, const RenderCam
     q.normalize();
     const Eigen::Vector3d s(std::exp(g.log_scale[3 * i]), std::exp(g.log_scale[3 * i + 1]),
                             std::exp(g.log_scale[3 * i + 2]));
-    const Eigen::Matrix3d cov = q.toRotationMatrix() * s.cwiseAbs2().asDiagonal() *
-                                q.toRotationMatrix().transpose();
+    const Eigen::Matrix3d cov =
+        q.toRotationMatrix() * s.cwiseAbs2().asDiagonal() * q.toRotationMatrix().transpose();
     Eigen::Matrix<double, 2, 3> J;
     J << cam.fx / tc.z(), 0, -cam.fx * tc.x() / (tc.z() * tc.z()), 0, cam.fy / tc.z(),
         -cam.fy * tc.y() / (tc.z() * tc.z());
@@ -139,7 +140,8 @@ TEST(Rasterizer, ForwardMatchesBruteForceReference) {
   for (int sh_degree : {0, 1}) {
     // Many overlapping Gaussians (some large and opaque) so that early
     // termination and tile borders are exercised.
-    const GaussiansT<double> g = RandomGaussians(40, 160, sh_degree, 0.9, 0.01, 0.25, 7 + sh_degree);
+    const GaussiansT<double> g =
+        RandomGaussians(40, 160, sh_degree, 0.9, 0.01, 0.25, 7 + sh_degree);
     const RenderCamera<double> cam = TestCamera<double>(45, 37, 40.0);
     RenderSettings settings;
     settings.sh_degree = sh_degree;
@@ -152,7 +154,8 @@ TEST(Rasterizer, ForwardMatchesBruteForceReference) {
     RenderForward(g, cam, settings, &rd);
     ASSERT_EQ(rd.color.size(), ref.size());
     double max_err = 0.0;
-    for (size_t i = 0; i < ref.size(); ++i) max_err = std::max(max_err, std::abs(rd.color[i] - ref[i]));
+    for (size_t i = 0; i < ref.size(); ++i)
+      max_err = std::max(max_err, std::abs(rd.color[i] - ref[i]));
     EXPECT_LT(max_err, 1e-9) << "double tiled renderer vs reference";
     // Float path (AVX2 when available, then forced scalar).
     const Gaussians gf = g.Cast<float>();
@@ -194,7 +197,8 @@ TEST(Rasterizer, EarlyCullAndIsotropicPathMatchTheFullProjection) {
         const double u = cam.fx * st.t_c.x() / st.t_c.z() + cam.cx;
         const double v = cam.fy * st.t_c.y() / st.t_c.z() + cam.cy;
         const double mid = 0.5 * (st.Sigma2(0, 0) + st.Sigma2(1, 1));
-        const double rad = std::ceil(3.0 * std::sqrt(mid + std::sqrt(std::max(0.1, mid * mid - st.det))));
+        const double rad =
+            std::ceil(3.0 * std::sqrt(mid + std::sqrt(std::max(0.1, mid * mid - st.det))));
         expect_drawn = std::floor(u + rad - 0.5) >= 0 && std::floor(v + rad - 0.5) >= 0 &&
                        std::ceil(u - rad - 0.5) <= cam.width - 1 &&
                        std::ceil(v - rad - 0.5) <= cam.height - 1;
@@ -305,7 +309,6 @@ TEST(Rasterizer, FixedGaussiansAreOpaqueAndGetNoGradients) {
   EXPECT_TRUE(grads.mean.empty());
   RenderBackward(g, cam, RenderSettings{}, r, std::vector<double>(r.color.size(), 1.0), &grads);
 }
-
 
 // The tight-culling bounds never drop a pixel whose alpha reaches 1/255:
 // random anisotropic splats of every opacity, every pixel of a large box.

@@ -29,7 +29,8 @@ double SampsonDistancePx(const Camera& camera1, const Image& image1, const Eigen
   const Eigen::Matrix3d F = K2.inverse().transpose() * E * K1.inverse();
   const Eigen::Vector3d Fx1 = F * x1, Ftx2 = F.transpose() * x2;
   const double num = x2.dot(Fx1);
-  const double den = Fx1.x() * Fx1.x() + Fx1.y() * Fx1.y() + Ftx2.x() * Ftx2.x() + Ftx2.y() * Ftx2.y();
+  const double den =
+      Fx1.x() * Fx1.x() + Fx1.y() * Fx1.y() + Ftx2.x() * Ftx2.x() + Ftx2.y() * Ftx2.y();
   if (!(den > 0)) return 0.0;  // Pure rotation: no epipolar constraint.
   return std::abs(num) / std::sqrt(den);
 }
@@ -77,8 +78,8 @@ TrackExtensionReport ExtendTracks(const Gaussians& gaussians, const SfmGaussianI
       if (in_track) continue;
       ++report.visible_candidates;
       Eigen::Vector2d xy;
-      if (!camera.ProjectPoint(image.cam_from_world * point.xyz, &xy) || xy.x() < 0 ||
-          xy.y() < 0 || xy.x() >= static_cast<double>(camera.width) ||
+      if (!camera.ProjectPoint(image.cam_from_world * point.xyz, &xy) || xy.x() < 0 || xy.y() < 0 ||
+          xy.x() >= static_cast<double>(camera.width) ||
           xy.y() >= static_cast<double>(camera.height)) {
         ++report.rejected_projection;
         continue;

@@ -23,9 +23,9 @@ struct TrackExtensionOptions {
 
 struct TrackExtensionReport {
   size_t num_points = 0;
-  size_t visible_candidates = 0;        // (point, image) pairs visible outside the track.
-  size_t rejected_projection = 0;       // Behind the camera or outside the image.
-  size_t rejected_geometry = 0;         // Failed the Sampson check.
+  size_t visible_candidates = 0;   // (point, image) pairs visible outside the track.
+  size_t rejected_projection = 0;  // Behind the camera or outside the image.
+  size_t rejected_geometry = 0;    // Failed the Sampson check.
   size_t observations_added = 0;
   size_t tracks_extended = 0;
   double mean_track_length_before = 0;

@@ -50,7 +50,8 @@ TestScene MakeScene(int num_points) {
       track.push_back({image_id, static_cast<point2D_t>(mutable_image.points2D.size() - 1)});
     }
     if (track.size() == 2) {
-      t.model.AddPoint3D(gt.points[i], track, gt.colors.empty() ? Vector3ub(128, 128, 128) : gt.colors[i]);
+      t.model.AddPoint3D(gt.points[i], track,
+                         gt.colors.empty() ? Vector3ub(128, 128, 128) : gt.colors[i]);
     }
   }
   for (const SyntheticView& v : t.scene.views()) t.images.push_back({v.image_id, v.image});
@@ -237,8 +238,8 @@ TEST(TrackExtension, AddsTrulyVisibleObservations) {
   VisibilityOptions literal;
   literal.occluder_depth_margin = 0.0;
   literal.min_sigma_px = 0.0;
-  const VisibilityScore before =
-      ScoreVisibility(original, trainer.sfm_info(), AllViewsVisibility(t, trainer.gaussians(), literal));
+  const VisibilityScore before = ScoreVisibility(
+      original, trainer.sfm_info(), AllViewsVisibility(t, trainer.gaussians(), literal));
   {  // Diagnostic table (printed only): which change buys what.
     Gaussians fixed_only = trainer.gaussians();
     std::vector<char> keep(fixed_only.size(), 0);
@@ -249,9 +250,9 @@ TEST(TrackExtension, AddsTrulyVisibleObservations) {
       VisibilityOptions vo;
       vo.occluder_depth_margin = margin;
       vo.min_sigma_px = sigma;
-      const VisibilityScore s = ScoreVisibility(
-          original, trainer.sfm_info(),
-          AllViewsVisibility(t, only_fixed ? fixed_only : trainer.gaussians(), vo));
+      const VisibilityScore s =
+          ScoreVisibility(original, trainer.sfm_info(),
+                          AllViewsVisibility(t, only_fixed ? fixed_only : trainer.gaussians(), vo));
       std::printf("margin %.2f min_sigma %.1f %s: precision %.3f recall %.3f\n", margin, sigma,
                   only_fixed ? "SfM Gaussians only" : "all Gaussians", s.precision(), s.recall());
     }
@@ -261,13 +262,14 @@ TEST(TrackExtension, AddsTrulyVisibleObservations) {
   const TrackExtensionReport report =
       ExtendTracks(trainer.gaussians(), trainer.sfm_info(), eo, &t.model, &vis);
   const VisibilityScore after = ScoreVisibility(original, trainer.sfm_info(), vis);
-  std::printf("visibility literal: precision %.3f recall %.3f (tp %zu fp %zu fn %zu)\n"
-              "visibility default: precision %.3f recall %.3f (tp %zu fp %zu fn %zu)\n"
-              "%zu observations added, track length %.3f -> %.3f, visibility %.2f ms/view\n",
-              before.precision(), before.recall(), before.tp, before.fp, before.fn,
-              after.precision(), after.recall(), after.tp, after.fp, after.fn,
-              report.observations_added, report.mean_track_length_before,
-              report.mean_track_length_after, report.visibility_ms_per_view);
+  std::printf(
+      "visibility literal: precision %.3f recall %.3f (tp %zu fp %zu fn %zu)\n"
+      "visibility default: precision %.3f recall %.3f (tp %zu fp %zu fn %zu)\n"
+      "%zu observations added, track length %.3f -> %.3f, visibility %.2f ms/view\n",
+      before.precision(), before.recall(), before.tp, before.fp, before.fn, after.precision(),
+      after.recall(), after.tp, after.fp, after.fn, report.observations_added,
+      report.mean_track_length_before, report.mean_track_length_after,
+      report.visibility_ms_per_view);
   EXPECT_NO_THROW(t.model.Validate("extended"));
   EXPECT_GT(report.observations_added, 0u);
   EXPECT_GT(report.mean_track_length_after, report.mean_track_length_before);

@@ -174,7 +174,8 @@ GaussianTrainer::GaussianTrainer(const Reconstruction& reconstruction,
   for (const View& v : views_) mean += v.camera.Center().cast<double>();
   mean /= static_cast<double>(views_.size());
   double radius = 0.0;
-  for (const View& v : views_) radius = std::max(radius, (v.camera.Center().cast<double>() - mean).norm());
+  for (const View& v : views_)
+    radius = std::max(radius, (v.camera.Center().cast<double>() - mean).norm());
   extent_ = radius > 0 ? 1.1 * radius : 1.0;
   grads_.Resize(gaussians_);
   adam_m_.Resize(gaussians_);
@@ -194,7 +195,8 @@ double GaussianTrainer::Step(int iteration) {
   }
   const View& view = views_[view_order_[view_cursor_++]];
   RenderSettings settings;
-  settings.sh_degree = std::min(options_.max_sh_degree, (iteration - 1) / options_.sh_degree_interval);
+  settings.sh_degree =
+      std::min(options_.max_sh_degree, (iteration - 1) / options_.sh_degree_interval);
   const float bg = options_.white_background ? 1.0f : 0.0f;
   settings.background[0] = settings.background[1] = settings.background[2] = bg;
   settings.deterministic = options_.deterministic;
@@ -222,9 +224,11 @@ double GaussianTrainer::Step(int iteration) {
 
   t0 = std::chrono::steady_clock::now();
   ++adam_step_;
-  const double t = std::clamp(static_cast<double>(iteration) / options_.position_lr_max_steps, 0.0, 1.0);
+  const double t =
+      std::clamp(static_cast<double>(iteration) / options_.position_lr_max_steps, 0.0, 1.0);
   const double pos_lr = std::exp((1 - t) * std::log(options_.position_lr_init) +
-                                 t * std::log(options_.position_lr_final)) * extent_;
+                                 t * std::log(options_.position_lr_final)) *
+                        extent_;
   const double b1 = options_.adam_beta1, b2 = options_.adam_beta2, eps = options_.adam_epsilon;
   const size_t rows = gaussians_.num_trainable();
   const size_t stride = static_cast<size_t>(gaussians_.sh_stride());
@@ -242,8 +246,8 @@ double GaussianTrainer::Step(int iteration) {
   adam(gaussians_.mean, grads_.mean, adam_m_.mean, adam_v_.mean, 3, mean_lr);
   adam(gaussians_.log_scale, grads_.log_scale, adam_m_.log_scale, adam_v_.log_scale, 3, scale_lr);
   adam(gaussians_.quat, grads_.quat, adam_m_.quat, adam_v_.quat, 4, quat_lr);
-  adam(gaussians_.opacity_logit, grads_.opacity_logit, adam_m_.opacity_logit,
-       adam_v_.opacity_logit, 1, &options_.opacity_lr);
+  adam(gaussians_.opacity_logit, grads_.opacity_logit, adam_m_.opacity_logit, adam_v_.opacity_logit,
+       1, &options_.opacity_lr);
   adam(gaussians_.sh, grads_.sh, adam_m_.sh, adam_v_.sh, stride, sh_lr.data());
   timings_.adam += Ms(t0);
 

@@ -24,14 +24,14 @@ namespace densesfm {
 
 struct GaussianTrainerOptions {
   int num_iterations = 200;
-  double resolution_scale = 0.5;    // Training images are resized by this factor ...
+  double resolution_scale = 0.5;  // Training images are resized by this factor ...
   // ... and further so that their longest side is at most this (0: no cap).
   // Training cost grows with the pixels while visibility runs at full
   // resolution anyway, so a small training size costs few added observations
   // (docs/BENCHMARKS.md, "Track extension").
   int max_image_size = 560;
-  int max_sh_degree = 1;            // 0 or 1.
-  int sh_degree_interval = 50;      // Active degree += 1 every this many iterations.
+  int max_sh_degree = 1;        // 0 or 1.
+  int sh_degree_interval = 50;  // Active degree += 1 every this many iterations.
   double lambda_dssim = 0.2;
   // Adam learning rates (FSGS); position ones are multiplied by the extent.
   double position_lr_init = 1.6e-4;
@@ -50,18 +50,18 @@ struct GaussianTrainerOptions {
   int densify_from = 50;
   int densify_until = 170;
   int densify_interval = 20;
-  double densify_grad_threshold = 5e-4;   // Mean NDC gradient norm.
-  double percent_dense = 0.01;            // Clone if max scale <= this * extent, else split.
-  double split_knn_threshold = 10.0;      // Also split: mean 3-NN sq. dist > this * extent ...
+  double densify_grad_threshold = 5e-4;  // Mean NDC gradient norm.
+  double percent_dense = 0.01;           // Clone if max scale <= this * extent, else split.
+  double split_knn_threshold = 10.0;     // Also split: mean 3-NN sq. dist > this * extent ...
   // ... and max scale > extent (FSGS).
   bool proximity_unpooling = true;
-  int proximity_until = 170;              // Unpool at densification steps up to here.
-  double proximity_dist_threshold = 5.0;  // Source: mean 3-NN sq. dist > this * extent ...
-  double proximity_scale_threshold = 1.0; // ... and max scale > this * extent.
-  bool proximity_literal_pairing = false; // FSGS's mismatched source/neighbour rows.
+  int proximity_until = 170;               // Unpool at densification steps up to here.
+  double proximity_dist_threshold = 5.0;   // Source: mean 3-NN sq. dist > this * extent ...
+  double proximity_scale_threshold = 1.0;  // ... and max scale > this * extent.
+  bool proximity_literal_pairing = false;  // FSGS's mismatched source/neighbour rows.
   double prune_opacity = 0.005;
   int prune_from = 500;
-  int opacity_reset_start = 101;          // Then every opacity_reset_interval.
+  int opacity_reset_start = 101;  // Then every opacity_reset_interval.
   int opacity_reset_interval = 3000;
   double opacity_reset_value = 0.05;
   // Cap on all Gaussians (fixed included) for densification; it also limits
@@ -124,7 +124,7 @@ class GaussianTrainer {
   // cost page faults and zero-fills worth ~20 % of a step.
   RenderResult<float> render_;
   std::vector<float> d_color_, mean2d_;
-  std::vector<float> grad_accum_;   // Sum of per-view NDC mean-gradient norms.
+  std::vector<float> grad_accum_;  // Sum of per-view NDC mean-gradient norms.
   std::vector<int> grad_count_;
   std::vector<size_t> view_order_;
   size_t view_cursor_ = 0;

@@ -24,10 +24,10 @@
 namespace densesfm {
 
 struct VisibilityOptions {
-  double threshold = 0.5;              // epsilon_v: visible if max alpha*T > this.
-  double stop_transmittance = 0.5;     // Per-pixel early exit (must be <= threshold / 0.99).
-  double occluder_depth_margin = 0.03; // Relative; 0 = plain 3DGS compositing order.
-  double min_sigma_px = 0.5;           // 0 = SfM Gaussians as trained.
+  double threshold = 0.5;               // epsilon_v: visible if max alpha*T > this.
+  double stop_transmittance = 0.5;      // Per-pixel early exit (must be <= threshold / 0.99).
+  double occluder_depth_margin = 0.03;  // Relative; 0 = plain 3DGS compositing order.
+  double min_sigma_px = 0.5;            // 0 = SfM Gaussians as trained.
   void Check() const;
 };
 

@@ -52,8 +52,8 @@ cv::Mat ReadColmapDepthMap(const std::filesystem::path& path) {
   }
   const unsigned long long expected = static_cast<unsigned long long>(width * height) * 4ull;
   if (contents.size() - pos != expected) {
-    ThrowError("{}: depth map {}x{} needs {} data bytes but the file has {}", path.string(),
-               width, height, expected, contents.size() - pos);
+    ThrowError("{}: depth map {}x{} needs {} data bytes but the file has {}", path.string(), width,
+               height, expected, contents.size() - pos);
   }
   cv::Mat depth(static_cast<int>(height), static_cast<int>(width), CV_32F);
   std::memcpy(depth.data, contents.data() + pos, expected);

@@ -6,8 +6,8 @@
 #include <limits>
 #include <numbers>
 
-#include <fmt/format.h>
 #include <Eigen/Geometry>
+#include <fmt/format.h>
 
 #include "densesfm/util/error.h"
 
@@ -112,7 +112,7 @@ struct Primitive {
   PrimitiveType type = PrimitiveType::kBox;
   Vector3d center = Vector3d::Zero();
   Matrix3d world_from_local = Matrix3d::Identity();  // Quad: local +z is the normal.
-  Vector3d half = Vector3d::Ones();  // Quad: half sizes in x, y; sphere: radius in x.
+  Vector3d half = Vector3d::Ones();               // Quad: half sizes in x, y; sphere: radius in x.
   Vector3d base_color = Vector3d::Constant(0.6);  // Linear RGB albedo.
   Texture texture;
 
@@ -200,8 +200,7 @@ bool InsidePrimitive(const Primitive& prim, const Vector3d& point, double margin
   }
   const Vector3d q = prim.world_from_local.transpose() * (point - prim.center);
   if (prim.type == PrimitiveType::kQuad) {
-    return std::abs(q.x()) <= prim.half.x() && std::abs(q.y()) <= prim.half.y() &&
-           q.z() < -margin;
+    return std::abs(q.x()) <= prim.half.x() && std::abs(q.y()) <= prim.half.y() && q.z() < -margin;
   }
   return (q.cwiseAbs() - prim.half).maxCoeff() < -margin;
 }
@@ -252,11 +251,8 @@ struct RayFrame {
 
   RayFrame(const Image& image, const Camera& camera)
       : world_from_cam(image.cam_from_world.rotation.toRotationMatrix().transpose()),
-        center(image.ProjectionCenter()),
-        fx(camera.FocalLengthX()),
-        fy(camera.FocalLengthY()),
-        cx(camera.PrincipalPointX()),
-        cy(camera.PrincipalPointY()) {}
+        center(image.ProjectionCenter()), fx(camera.FocalLengthX()), fy(camera.FocalLengthY()),
+        cx(camera.PrincipalPointX()), cy(camera.PrincipalPointY()) {}
 
   // Camera-space z of the ray at parameter t is exactly t (direction z = 1).
   Vector3d Direction(double x, double y) const {
@@ -295,8 +291,8 @@ struct SceneGeometry {
     double value = 0.9 * Fbm(q * tex.noise_frequency, tex.salt, 4);
     if (tex.checker_cell > 0.0) {
       const Vector3d c = q / tex.checker_cell;
-      const auto parity = static_cast<int64_t>(std::floor(c.x()) + std::floor(c.y()) +
-                                               std::floor(c.z()));
+      const auto parity =
+          static_cast<int64_t>(std::floor(c.x()) + std::floor(c.y()) + std::floor(c.z()));
       value += (parity & 1) ? 0.3 : -0.3;
     }
     if (tex.blob_frequency > 0.0) {
@@ -306,8 +302,7 @@ struct SceneGeometry {
     // Low-frequency hue variation so the colour channels are not redundant.
     const double hue = Fbm(q * (0.5 * tex.noise_frequency), tex.salt + 202, 2);
     const Vector3d modulation(value + 0.35 * hue, value - 0.15 * hue, value - 0.25 * hue);
-    return (prim.base_color.array() *
-            (1.0 + texture_contrast * modulation.array()).max(0.05))
+    return (prim.base_color.array() * (1.0 + texture_contrast * modulation.array()).max(0.05))
         .min(1.0)
         .matrix();
   }
@@ -341,8 +336,7 @@ void SyntheticSceneOptions::Check() const {
   DENSESFM_CHECK_OPTION("synth", orbit_radius >= 2.5 && orbit_radius <= 100.0);
   DENSESFM_CHECK_OPTION("synth", orbit_arc_degrees >= 0.0 && orbit_arc_degrees <= 180.0);
   // The forward path stops before the occluder (at 45% of the radius).
-  DENSESFM_CHECK_OPTION("synth",
-                        forward_distance >= 0.0 && forward_distance <= 0.4 * orbit_radius);
+  DENSESFM_CHECK_OPTION("synth", forward_distance >= 0.0 && forward_distance <= 0.4 * orbit_radius);
   DENSESFM_CHECK_OPTION("synth", texture_contrast >= 0.0 && texture_contrast <= 1.0);
   DENSESFM_CHECK_OPTION("synth", supersampling >= 1 && supersampling <= 8);
   DENSESFM_CHECK_OPTION("synth", noise_sigma >= 0.0 && noise_sigma <= 255.0);
@@ -434,8 +428,8 @@ void BuildGeometry(const SyntheticSceneOptions& options, SceneGeometry* geometry
   wall_frame.col(0) = Vector3d::UnitX();
   wall_frame.col(1) = Vector3d::UnitZ();
   wall_frame.col(2) = -Vector3d::UnitY();
-  prims.push_back(MakeQuad(Vector3d(0.0, 3.0, 2.25), wall_frame, 7.0, 2.25,
-                           Vector3d(0.62, 0.62, 0.68)));
+  prims.push_back(
+      MakeQuad(Vector3d(0.0, 3.0, 2.25), wall_frame, 7.0, 2.25, Vector3d(0.62, 0.62, 0.68)));
   prims.back().texture.blob_frequency = 2.0;
   prims.back().texture.noise_frequency = 3.5;
 
@@ -445,10 +439,10 @@ void BuildGeometry(const SyntheticSceneOptions& options, SceneGeometry* geometry
                           Vector3d(0.4, 0.4, 0.4), Vector3d(0.78, 0.32, 0.26)));
   prims.back().texture.noise_frequency = 6.0;
   prims.back().texture.checker_cell = 0.2;
-  prims.push_back(MakeBox(Vector3d(0.95, 0.7, 0.5) + jitter3(0.05),
-                          RotationFromAngles(-40.0 + rng.Symmetric(10.0),
-                                             12.0 + rng.Symmetric(5.0), 8.0),
-                          Vector3d(0.3, 0.45, 0.55), Vector3d(0.30, 0.66, 0.36)));
+  prims.push_back(
+      MakeBox(Vector3d(0.95, 0.7, 0.5) + jitter3(0.05),
+              RotationFromAngles(-40.0 + rng.Symmetric(10.0), 12.0 + rng.Symmetric(5.0), 8.0),
+              Vector3d(0.3, 0.45, 0.55), Vector3d(0.30, 0.66, 0.36)));
   prims.back().texture.noise_frequency = 5.0;
   prims.back().texture.blob_frequency = 4.0;
   prims.push_back(MakeBox(Vector3d(0.15, -0.55, 0.3) + jitter3(0.05),
@@ -528,8 +522,7 @@ void Render(const SceneGeometry& geometry, const RayFrame& frame,
   }
 }
 
-PointCloud SampleGtPoints(const SceneGeometry& geometry, int num_points,
-                          uint64_t seed) {
+PointCloud SampleGtPoints(const SceneGeometry& geometry, int num_points, uint64_t seed) {
   PointCloud cloud;
   if (num_points == 0) return cloud;
   const auto& prims = geometry.primitives;
@@ -547,10 +540,9 @@ PointCloud SampleGtPoints(const SceneGeometry& geometry, int num_points,
   for (int64_t attempt = 0;
        attempt < max_attempts && static_cast<int>(cloud.points.size()) < num_points; ++attempt) {
     const double pick = rng.Uniform() * total;
-    const int index = static_cast<int>(
-        std::min<ptrdiff_t>(std::upper_bound(cumulative.begin(), cumulative.end(), pick) -
-                                cumulative.begin(),
-                            static_cast<ptrdiff_t>(prims.size()) - 1));
+    const int index = static_cast<int>(std::min<ptrdiff_t>(
+        std::upper_bound(cumulative.begin(), cumulative.end(), pick) - cumulative.begin(),
+        static_cast<ptrdiff_t>(prims.size()) - 1));
     Vector3d point, normal;
     SamplePrimitive(prims[index], rng, &point, &normal);
     // Parts buried in another solid are not surface of the scene.
@@ -593,8 +585,7 @@ SyntheticScene GenerateSyntheticScene(const SyntheticSceneOptions& options) {
     if (options.camera_path == SyntheticSceneOptions::CameraPath::kOrbit) {
       const double azimuth = options.orbit_arc_degrees * (s - 0.5) * kDeg;
       center = target + r * Vector3d(std::cos(elevation) * std::sin(azimuth),
-                                     -std::cos(elevation) * std::cos(azimuth),
-                                     std::sin(elevation));
+                                     -std::cos(elevation) * std::cos(azimuth), std::sin(elevation));
     } else {
       const double elevation0 = 20.0 * kDeg;
       const Vector3d start =

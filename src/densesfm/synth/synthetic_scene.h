@@ -26,16 +26,16 @@ struct SyntheticSceneOptions {
   int height = 240;
   double focal_length = 300.0;  // Pixels; PINHOLE camera, principal point at centre.
   CameraPath camera_path = CameraPath::kOrbit;
-  double orbit_radius = 5.0;         // Distance of the cameras from the scene centre.
-  double orbit_arc_degrees = 60.0;   // Total arc covered by the orbit.
-  double forward_distance = 1.5;     // Total travel along the forward path.
+  double orbit_radius = 5.0;        // Distance of the cameras from the scene centre.
+  double orbit_arc_degrees = 60.0;  // Total arc covered by the orbit.
+  double forward_distance = 1.5;    // Total travel along the forward path.
   // Texture contrast in [0, 1]: 1 is strong photo-like texture, 0.04 is
   // texture-poor (smooth shading only), 0 is flat albedo.
   double texture_contrast = 1.0;
   bool add_occluder = true;
-  int supersampling = 2;        // Rays per pixel along each axis (anti-aliasing).
-  double noise_sigma = 0.0;     // Gaussian image noise in grey levels (0..255).
-  int num_gt_points = 20000;    // Surface samples written as the GT point cloud.
+  int supersampling = 2;      // Rays per pixel along each axis (anti-aliasing).
+  double noise_sigma = 0.0;   // Gaussian image noise in grey levels (0..255).
+  int num_gt_points = 20000;  // Surface samples written as the GT point cloud.
   uint64_t seed = 0;
 
   void Check() const;
@@ -63,8 +63,7 @@ class SyntheticScene {
   bool IsVisible(image_t image_id, const Eigen::Vector3d& point) const;
   // As above: hidden when geometry is hit before (1 - relative_tolerance)
   // times the distance to the point.
-  bool IsVisible(image_t image_id, const Eigen::Vector3d& point,
-                 double relative_tolerance) const;
+  bool IsVisible(image_t image_id, const Eigen::Vector3d& point, double relative_tolerance) const;
   static constexpr double kDefaultVisibilityTolerance = 1e-4;
   // Where pixel xy_a of image_a lands in image_b, if that surface point is
   // visible there.

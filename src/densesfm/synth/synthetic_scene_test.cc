@@ -2,8 +2,8 @@
 
 #include <algorithm>
 #include <chrono>
-#include <ctime>
 #include <cmath>
+#include <ctime>
 #include <functional>
 
 #include <gtest/gtest.h>
@@ -86,7 +86,8 @@ TEST(SyntheticScene, GtPointsReprojectSubpixelConsistently) {
         continue;
       }
       if (!scene.IsVisible(b, point)) continue;
-      for (const auto& [id, xy, depth] : {std::tuple(a, xy_a, depth_a), std::tuple(b, xy_b, depth_b)}) {
+      for (const auto& [id, xy, depth] :
+           {std::tuple(a, xy_a, depth_a), std::tuple(b, xy_b, depth_b)}) {
         const std::optional<Vector3d> hit = scene.CastRay(id, xy);
         ASSERT_TRUE(hit.has_value());
         ASSERT_LE((*hit - point).norm(), 1e-6 * depth) << "image " << id << " point " << p;
@@ -107,7 +108,8 @@ TEST(SyntheticScene, DepthAtPixelCentreIsCastRayZ) {
     for (int i = 0; i < view.depth.rows; i += 7) {
       for (int j = 0; j < view.depth.cols; j += 5) {
         const float depth = view.depth.at<float>(i, j);
-        const std::optional<Vector3d> hit = scene.CastRay(view.image_id, Vector2d(j + 0.5, i + 0.5));
+        const std::optional<Vector3d> hit =
+            scene.CastRay(view.image_id, Vector2d(j + 0.5, i + 0.5));
         if (!hit) {
           ASSERT_EQ(depth, 0.0f);
           ++sky;
@@ -161,9 +163,11 @@ TEST(SyntheticScene, GtPointColoursMatchRenderedPixels) {
     const Vector3d& point = scene.gt_points().points[p];
     Vector2d xy;
     double depth;
-    if (!scene.IsVisible(view.image_id, point) || !Project(scene, view.image_id, point, &xy, &depth))
+    if (!scene.IsVisible(view.image_id, point) ||
+        !Project(scene, view.image_id, point, &xy, &depth))
       continue;
-    const cv::Vec3b bgr = view.image.at<cv::Vec3b>(static_cast<int>(xy.y()), static_cast<int>(xy.x()));
+    const cv::Vec3b bgr =
+        view.image.at<cv::Vec3b>(static_cast<int>(xy.y()), static_cast<int>(xy.x()));
     const Vector3ub& rgb = scene.gt_points().colors[p];
     differences.push_back(std::abs(bgr[2] - rgb[0]) + std::abs(bgr[1] - rgb[1]) +
                           std::abs(bgr[0] - rgb[2]));
@@ -212,8 +216,8 @@ TEST(SyntheticScene, DeterministicFromSeed) {
   options.seed = 7;
   options.noise_sigma = 0.0;
   const SyntheticScene d = GenerateSyntheticScene(options);
-  const double diff = cv::norm(a.views()[0].image, d.views()[0].image, cv::NORM_L2) /
-                      std::sqrt(96.0 * 72.0 * 3.0);
+  const double diff =
+      cv::norm(a.views()[0].image, d.views()[0].image, cv::NORM_L2) / std::sqrt(96.0 * 72.0 * 3.0);
   EXPECT_NEAR(diff, 3.0, 0.6);
   EXPECT_EQ(cv::norm(a.views()[0].depth, d.views()[0].depth, cv::NORM_INF), 0.0);
 }
@@ -285,13 +289,20 @@ TEST(SyntheticScene, GeneratesDefaultSceneQuickly) {
 TEST(SyntheticSceneOptions, CheckRejectsBadValues) {
   EXPECT_NO_THROW(SyntheticSceneOptions().Check());
   const std::vector<std::function<void(SyntheticSceneOptions&)>> bad = {
-      [](auto& o) { o.num_images = 0; },        [](auto& o) { o.width = 0; },
-      [](auto& o) { o.height = -4; },           [](auto& o) { o.focal_length = 0.0; },
-      [](auto& o) { o.focal_length = NAN; },    [](auto& o) { o.orbit_radius = 1.0; },
-      [](auto& o) { o.orbit_arc_degrees = 270; }, [](auto& o) { o.forward_distance = -1; },
-      [](auto& o) { o.forward_distance = 4.0; }, [](auto& o) { o.texture_contrast = 1.5; },
-      [](auto& o) { o.texture_contrast = -0.1; }, [](auto& o) { o.supersampling = 0; },
-      [](auto& o) { o.noise_sigma = -1; },      [](auto& o) { o.num_gt_points = -1; },
+      [](auto& o) { o.num_images = 0; },
+      [](auto& o) { o.width = 0; },
+      [](auto& o) { o.height = -4; },
+      [](auto& o) { o.focal_length = 0.0; },
+      [](auto& o) { o.focal_length = NAN; },
+      [](auto& o) { o.orbit_radius = 1.0; },
+      [](auto& o) { o.orbit_arc_degrees = 270; },
+      [](auto& o) { o.forward_distance = -1; },
+      [](auto& o) { o.forward_distance = 4.0; },
+      [](auto& o) { o.texture_contrast = 1.5; },
+      [](auto& o) { o.texture_contrast = -0.1; },
+      [](auto& o) { o.supersampling = 0; },
+      [](auto& o) { o.noise_sigma = -1; },
+      [](auto& o) { o.num_gt_points = -1; },
   };
   for (size_t k = 0; k < bad.size(); ++k) {
     SyntheticSceneOptions options;

@@ -6,7 +6,6 @@
 #include <optional>
 #include <string>
 
-
 namespace densesfm::testing {
 
 // Repository root (from the DENSESFM_SOURCE_DIR environment set by CTest, or
@@ -28,10 +27,10 @@ bool HaveColmap();
 
 // Skips the test with a message when a shared data set is absent; otherwise
 // declares `var` as its path.
-#define DENSESFM_REQUIRE_SHARED_DATASET(var, name)                                    \
-  const auto var##_optional = ::densesfm::testing::SharedDataset(name);               \
-  if (!var##_optional) {                                                              \
-    GTEST_SKIP() << "shared data set '" << name                                       \
+#define DENSESFM_REQUIRE_SHARED_DATASET(var, name)                                      \
+  const auto var##_optional = ::densesfm::testing::SharedDataset(name);                 \
+  if (!var##_optional) {                                                                \
+    GTEST_SKIP() << "shared data set '" << name                                         \
                  << "' not found (looked in ../shared/data and $DENSESFM_SHARED_DATA)"; \
-  }                                                                                   \
+  }                                                                                     \
   const std::filesystem::path var = *var##_optional

@@ -24,10 +24,9 @@ template <typename... Args>
 }  // namespace densesfm
 
 // Used by every Options::Check(): names the violated condition.
-#define DENSESFM_CHECK_OPTION(options_name, condition)                        \
-  do {                                                                        \
-    if (!(condition)) {                                                       \
-      ::densesfm::ThrowError("invalid {} option: {} does not hold",           \
-                             options_name, #condition);                      \
-    }                                                                         \
+#define DENSESFM_CHECK_OPTION(options_name, condition)                                         \
+  do {                                                                                         \
+    if (!(condition)) {                                                                        \
+      ::densesfm::ThrowError("invalid {} option: {} does not hold", options_name, #condition); \
+    }                                                                                          \
   } while (false)

@@ -40,7 +40,8 @@ TEST(JpegStructure, FindsEveryTruncation) {
   const std::string jpeg = EncodeJpeg(false);
   EXPECT_EQ(JpegStructureProblem(jpeg.substr(0, jpeg.size() / 2)),
             "truncated: ends inside compressed data");
-  EXPECT_EQ(JpegStructureProblem(jpeg.substr(0, 30)), "truncated: ends before the compressed image data");
+  EXPECT_EQ(JpegStructureProblem(jpeg.substr(0, 30)),
+            "truncated: ends before the compressed image data");
   EXPECT_EQ(JpegStructureProblem("random bytes, not an image"),
             "not a JPEG stream (no start-of-image marker)");
   EXPECT_EQ(JpegStructureProblem(""), "not a JPEG stream (no start-of-image marker)");

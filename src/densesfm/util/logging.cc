@@ -14,7 +14,8 @@ namespace {
 // so that log lines do not land in the middle of a bar.
 class ProgressAwareSink final : public spdlog::sinks::sink {
  public:
-  explicit ProgressAwareSink(std::shared_ptr<spdlog::sinks::sink> inner) : inner_(std::move(inner)) {}
+  explicit ProgressAwareSink(std::shared_ptr<spdlog::sinks::sink> inner)
+      : inner_(std::move(inner)) {}
   void log(const spdlog::details::log_msg& message) override {
     ProgressBar::ClearTerminalLine();
     inner_->log(message);

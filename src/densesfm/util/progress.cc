@@ -26,11 +26,8 @@ void ProgressBar::ClearTerminalLine() {
 }
 
 ProgressBar::ProgressBar(std::string label, size_t total, std::FILE* out)
-    : label_(std::move(label)),
-      total_(total),
-      out_(out),
-      is_terminal_(::isatty(::fileno(out)) != 0),
-      start_(std::chrono::steady_clock::now()),
+    : label_(std::move(label)), total_(total), out_(out),
+      is_terminal_(::isatty(::fileno(out)) != 0), start_(std::chrono::steady_clock::now()),
       last_print_(start_) {}
 
 ProgressBar::~ProgressBar() { Finish(); }
@@ -42,8 +39,8 @@ void ProgressBar::Tick(size_t count) {
   if (!lock.owns_lock() || finished_) return;
   const double since_print = std::chrono::duration<double>(now - last_print_).count();
   const size_t decile = total_ > 0 ? done_.load() * 10 / total_ : 0;
-  const bool due = is_terminal_ ? since_print >= 0.1
-                                : (decile > last_printed_decile_ || since_print >= 5.0);
+  const bool due =
+      is_terminal_ ? since_print >= 0.1 : (decile > last_printed_decile_ || since_print >= 5.0);
   if (due) {
     last_printed_decile_ = decile;
     last_print_ = now;

@@ -10,7 +10,9 @@ namespace densesfm {
 std::pair<size_t, size_t> Shard::Range(size_t total) const {
   // floor(total * i / count) without overflow: total = q * count + r.
   const size_t n = static_cast<size_t>(count), q = total / n, r = total % n;
-  const auto bound = [&](int i) { return q * static_cast<size_t>(i) + r * static_cast<size_t>(i) / n; };
+  const auto bound = [&](int i) {
+    return q * static_cast<size_t>(i) + r * static_cast<size_t>(i) / n;
+  };
   return {bound(index), bound(index + 1)};
 }
 

@@ -31,8 +31,7 @@ TEST(StringUtil, ParseIntegers) {
 }
 
 TEST(StringUtil, ParseDoubleList) {
-  EXPECT_EQ(*ParseDoubleList("500,500.5,320,240"),
-            (std::vector<double>{500, 500.5, 320, 240}));
+  EXPECT_EQ(*ParseDoubleList("500,500.5,320,240"), (std::vector<double>{500, 500.5, 320, 240}));
   EXPECT_FALSE(ParseDoubleList("1,,2"));
 }
 
