@@ -411,13 +411,21 @@ class RayTrackRefiner {
         }
       }
     }
-    const Eigen::Vector2d dx(step, 0.0), dy(0.0, step);
-    const double centre = best_value;
-    const Eigen::Vector2d refined(
-        best.x() + step * ParabolaPeak(ShiftedZncc(query, best - dx), centre,
-                                       ShiftedZncc(query, best + dx)),
-        best.y() + step * ParabolaPeak(ShiftedZncc(query, best - dy), centre,
-                                       ShiftedZncc(query, best + dy)));
+    // Parabola fits per axis at the grid step, then at half and a quarter
+    // of it around the previous estimate: the grid step alone leaves a bias
+    // toward the grid that bundle adjustment would take for evidence.
+    Eigen::Vector2d refined = best;
+    double centre = best_value;
+    double h = step;
+    for (int round = 0; round < 3; ++round, h *= 0.5) {
+      if (round > 0) centre = ShiftedZncc(query, refined);
+      const Eigen::Vector2d dx(h, 0.0), dy(0.0, h);
+      refined += Eigen::Vector2d(
+          h * ParabolaPeak(ShiftedZncc(query, refined - dx), centre,
+                           ShiftedZncc(query, refined + dx)),
+          h * ParabolaPeak(ShiftedZncc(query, refined - dy), centre,
+                           ShiftedZncc(query, refined + dy)));
+    }
     return refined;
   }
 

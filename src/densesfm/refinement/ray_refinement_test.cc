@@ -43,7 +43,7 @@ TEST(RayRefinement, FindsTheSurfaceAlongTheReferenceRay) {
   RefineTracksAlongRays(options, f.loader, &measured);
   const double measured_median = Median(QueryErrors(f.scene, measured));
   std::printf("ray refinement, views measured: median query error %.3f px\n", measured_median);
-  EXPECT_LT(measured_median, 0.2);
+  EXPECT_LT(measured_median, 0.15);
   options.project_keypoints = true;
   const RayRefinementStats stats = RefineTracksAlongRays(options, f.loader, &model);
   const std::vector<double> after = QueryErrors(f.scene, model);
