@@ -420,11 +420,10 @@ class RayTrackRefiner {
     for (int round = 0; round < 3; ++round, h *= 0.5) {
       if (round > 0) centre = ShiftedZncc(query, refined);
       const Eigen::Vector2d dx(h, 0.0), dy(0.0, h);
-      refined += Eigen::Vector2d(
-          h * ParabolaPeak(ShiftedZncc(query, refined - dx), centre,
-                           ShiftedZncc(query, refined + dx)),
-          h * ParabolaPeak(ShiftedZncc(query, refined - dy), centre,
-                           ShiftedZncc(query, refined + dy)));
+      refined += Eigen::Vector2d(h * ParabolaPeak(ShiftedZncc(query, refined - dx), centre,
+                                                  ShiftedZncc(query, refined + dx)),
+                                 h * ParabolaPeak(ShiftedZncc(query, refined - dy), centre,
+                                                  ShiftedZncc(query, refined + dy)));
     }
     return refined;
   }
