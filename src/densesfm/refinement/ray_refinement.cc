@@ -365,15 +365,10 @@ class RayTrackRefiner {
       }
       if (options_.project_keypoints) {
         result->new_xy[k] = xy;
-      } else if (!IsFixed(point.track[k])) {
+      } else if (!IsFixedKeypoint(options_.fixed_keypoints_below, point.track[k])) {
         result->new_xy[k] = xy + MeasureShift(queries_[q]);
       }
     }
-  }
-
-  bool IsFixed(const TrackElement& element) const {
-    const auto it = options_.fixed_keypoints_below.find(element.image_id);
-    return it != options_.fixed_keypoints_below.end() && element.point2D_idx < it->second;
   }
 
   // ZNCC of the warped reference patch shifted by `shift` in the query.

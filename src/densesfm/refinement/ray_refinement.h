@@ -14,7 +14,6 @@
 
 #include <cstddef>
 #include <string>
-#include <unordered_map>
 
 #include "densesfm/refinement/track_refinement.h"
 #include "densesfm/scene/reconstruction.h"
@@ -37,7 +36,7 @@ struct RayRefinementOptions {
   // Reference patches flatter than this (std. dev. of intensity in [0, 1])
   // carry no depth information.
   double min_patch_std = 0.01;
-  int num_normal_neighbours = 48;
+  int num_normal_neighbours = 48;  // 3-D points whose spread gives the normal.
   // Tracks that correlate at no depth in range (below min_score, ambiguous,
   // or best at the range's end) are photometrically inconsistent, and so is a view
   // below min_view_zncc at the refined depth (occluded there, or a wrong
@@ -53,11 +52,8 @@ struct RayRefinementOptions {
   bool project_keypoints = false;
   double measure_range_px = 1.0;
   double measure_step_px = 0.25;
-  // Measured keypoints of an image with an index below its bound here keep
-  // their position (the initial SfM's sub-pixel matches). Set by the caller,
-  // not from JSON (see IterativeRefinementOptions::keep_matched_keypoints).
-  std::unordered_map<image_t, point2D_t>
-      fixed_keypoints_below;  // 3-D points whose spread gives the normal.
+  // Keypoints that keep their position instead of being measured.
+  FixedKeypoints fixed_keypoints_below;
   // Images are read downscaled to this longest side (0: full size).
   int max_image_size = 1600;
   int num_threads = -1;  // -1: all cores.

@@ -155,9 +155,7 @@ class TrackRefiner {
   }
 
   bool IsFixed(size_t k) const {
-    if (options_.fixed_keypoints_below.empty()) return false;
-    const auto it = options_.fixed_keypoints_below.find(point_.track[k].image_id);
-    return it != options_.fixed_keypoints_below.end() && point_.track[k].point2D_idx < it->second;
+    return IsFixedKeypoint(options_.fixed_keypoints_below, point_.track[k]);
   }
 
   void MatchBag(MultiViewKernelMatcher& matcher, const std::vector<size_t>& bag) {
@@ -372,6 +370,12 @@ FeatureMapSet ComputeFeatureMaps(const FeatureMapOptions& options, const ImageLo
   FeatureMapSet result;
   for (size_t k = 0; k < image_ids.size(); ++k) result.emplace(image_ids[k], std::move(maps[k]));
   return result;
+}
+
+bool IsFixedKeypoint(const FixedKeypoints& fixed, const TrackElement& element) {
+  if (fixed.empty()) return false;
+  const auto it = fixed.find(element.image_id);
+  return it != fixed.end() && element.point2D_idx < it->second;
 }
 
 size_t SelectReferenceElement(const Reconstruction& reconstruction, const Point3D& point) {

@@ -20,6 +20,12 @@
 
 namespace densesfm {
 
+// Per image, the bound below which its keypoint indices stay where they are
+// (the initial SfM's sub-pixel matches; IterativeRefinementOptions::
+// keep_matched_keypoints). Set by the caller, not from JSON.
+using FixedKeypoints = std::unordered_map<image_t, point2D_t>;
+bool IsFixedKeypoint(const FixedKeypoints& fixed, const TrackElement& element);
+
 struct TrackRefinementOptions {
   KernelMatcherOptions matcher;
   FeatureMapOptions features;
@@ -41,10 +47,8 @@ struct TrackRefinementOptions {
   // Correct refinements agree on one 3D point; feature mismatches do not.
   double max_track_inconsistency_px = 1.5;
   int num_threads = -1;  // -1: all cores.
-  // Keypoints of an image with an index below its bound here keep their
-  // position (a kept reference is matched as fixed). Set by the caller, not
-  // from JSON (see IterativeRefinementOptions::keep_matched_keypoints).
-  std::unordered_map<image_t, point2D_t> fixed_keypoints_below;
+  // Keypoints that keep their position (a kept reference is matched as fixed).
+  FixedKeypoints fixed_keypoints_below;
 
   void Check() const;
 };
