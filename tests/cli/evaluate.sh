@@ -49,6 +49,37 @@ cp "$gt"/*.txt "$scratch/renamed/"
 sed -i 's/\.png$/.jpg/' "$scratch/renamed/images.txt"
 expect_error "none of its 16 image names is in the ground truth" evaluate poses --gt "$gt" \
   --model "$scratch/renamed"
+expect_error "none of its 16 image names is in the ground truth" evaluate cameras --gt "$gt" \
+  --model "$scratch/renamed"
+
+# The GT camera against itself: no error; one against a shifted principal point.
+"$prog" evaluate cameras --gt "$gt" --model "$gt" >"$scratch/cameras" ||
+  fail "evaluate cameras failed: $(cat "$scratch/cameras")"
+grep -q "principal point error (px) *+0.00, +0.00 (0.00)" "$scratch/cameras" ||
+  fail "GT camera against itself: $(cat "$scratch/cameras")"
+mkdir "$scratch/shifted"
+cp "$gt"/*.txt "$scratch/shifted/"
+python3 - "$scratch/shifted/cameras.txt" <<'PY'
+import sys
+path = sys.argv[1]
+lines = open(path).read().split("\n")
+for i, line in enumerate(lines):
+    f = line.split()
+    if f and not line.startswith("#"):
+        f[6] = str(float(f[6]) + 3.0)  # cx of "id PINHOLE w h fx fy cx cy"
+        lines[i] = " ".join(f)
+open(path, "w").write("\n".join(lines))
+PY
+"$prog" evaluate cameras --gt "$gt" --model "$scratch/shifted" --json >"$scratch/cameras.json" ||
+  fail "evaluate cameras --json failed"
+python3 - "$scratch/cameras.json" <<'PY' || fail "cameras JSON check failed"
+import json, sys
+j = json.load(open(sys.argv[1]))
+assert len(j) == 1 and j[0]["num_images"] == 16, j
+assert abs(j[0]["principal_point_error_px"][0] - 3.0) < 1e-6, j
+assert abs(j[0]["principal_point_error_norm_px"] - 3.0) < 1e-6, j
+assert j[0]["max_distortion_px"] == 0.0, j
+PY
 
 "$prog" evaluate poses --gt "$gt" --model "$gt" --json >"$scratch/json" ||
   fail "evaluate poses --json failed"

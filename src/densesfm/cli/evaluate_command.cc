@@ -1,4 +1,4 @@
-// `densesfm evaluate poses|points|model`: the paper's metrics on models and
+// `densesfm evaluate poses|points|observations|cameras|model`: the paper's metrics on models and
 // point clouds, as an aligned table on stdout or as JSON (--json).
 
 #include <algorithm>
@@ -10,9 +10,12 @@
 #include <string>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
+#include "densesfm/ba/intrinsics_uncertainty.h"
 #include "densesfm/cli/commands.h"
 #include "densesfm/eval/eval_json.h"
+#include "densesfm/eval/intrinsics_eval.h"
 #include "densesfm/eval/mesh_distance.h"
 #include "densesfm/eval/model_stats.h"
 #include "densesfm/eval/observation_eval.h"
@@ -207,6 +210,45 @@ void RunObservations(const EvaluateArgs& args) {
              change.mean_before_unmoved_px, change.mean_after_unmoved_px);
 }
 
+void RunCameras(const EvaluateArgs& args) {
+  const Reconstruction gt = ReadModelDir(args.gt);
+  const Reconstruction estimate = ReadModelDir(args.model);
+  const std::vector<CameraIntrinsicsError> errors = EvaluateIntrinsics(gt, estimate);
+  if (errors.empty() && !estimate.Images().empty()) {
+    ThrowError("{}: none of its {} image names is in the ground truth {}", args.model,
+               estimate.Images().size(), args.gt);
+  }
+  const IntrinsicsUncertainty uncertainty = EstimateIntrinsicsUncertainty({}, estimate);
+  if (args.json) {
+    nlohmann::json j = ToJson(errors);
+    for (nlohmann::json& camera : j) {
+      const CameraIntrinsicsUncertainty* u = uncertainty.Find(camera["camera_id"].get<camera_t>());
+      camera["sigma"] = u != nullptr ? nlohmann::json(u->sigma) : nlohmann::json();
+    }
+    fmt::print("{}\n", j.dump(2));
+    return;
+  }
+  fmt::print("Intrinsics against the GT camera of the same images (estimate - GT)\n");
+  for (const CameraIntrinsicsError& e : errors) {
+    fmt::print("  camera {} {} against GT camera {} {}, {} images\n", e.camera_id, e.model_name,
+               e.gt_camera_id, e.gt_model_name, e.num_images);
+    fmt::print("    {:<38}{:+.3f} / {:+.3f} / {:+.3f}\n", "focal x / y / mean error (%)",
+               e.focal_x_error_percent, e.focal_y_error_percent, e.mean_focal_error_percent);
+    fmt::print("    {:<38}{:+.2f}, {:+.2f} ({:.2f})\n", "principal point error (px)",
+               e.principal_point_error_px.x(), e.principal_point_error_px.y(),
+               e.principal_point_error_px.norm());
+    fmt::print("    {:<38}{}\n", "distortion parameters",
+               e.extra_params.empty() ? std::string("none")
+                                      : fmt::format("{}", fmt::join(e.extra_params, ", ")));
+    fmt::print("    {:<38}{:.2f} (GT {:.2f})\n", "largest distortion in the image (px)",
+               e.max_distortion_px, e.gt_max_distortion_px);
+    if (const CameraIntrinsicsUncertainty* u = uncertainty.Find(e.camera_id)) {
+      fmt::print("    {:<38}{}\n", "standard deviations (model's own data)",
+                 fmt::format("{:.3g}", fmt::join(u->sigma, ", ")));
+    }
+  }
+}
+
 void RunModel(const EvaluateArgs& args) {
   const ModelStatistics stats = ComputeModelStatistics(ReadModelDir(args.model));
   if (args.json) {
@@ -282,6 +324,13 @@ void RegisterEvaluateCommand(CLI::App& app) {
                            "An earlier model of the same observations: also report the change");
   observations->add_flag("--json", args->json, "Print JSON instead of a table");
   observations->callback([args] { RunObservations(*args); });
+
+  CLI::App* cameras = evaluate->add_subcommand(
+      "cameras", "Focal length, principal point and distortion of --model against --gt");
+  cameras->add_option("--gt", args->gt, "Ground-truth COLMAP model directory")->required();
+  cameras->add_option("--model", args->model, "Estimated COLMAP model directory")->required();
+  cameras->add_flag("--json", args->json, "Print JSON instead of a table");
+  cameras->callback([args] { RunCameras(*args); });
 
   CLI::App* model = evaluate->add_subcommand("model", "Statistics of a COLMAP model");
   model->add_option("--model", args->model, "COLMAP model directory")->required();

@@ -105,4 +105,25 @@ nlohmann::json ToJson(const ModelStatistics& stats) {
   return j;
 }
 
+nlohmann::json ToJson(const std::vector<CameraIntrinsicsError>& errors) {
+  nlohmann::json j = nlohmann::json::array();
+  for (const CameraIntrinsicsError& e : errors) {
+    j.push_back({{"camera_id", e.camera_id},
+                 {"model", e.model_name},
+                 {"gt_camera_id", e.gt_camera_id},
+                 {"gt_model", e.gt_model_name},
+                 {"num_images", e.num_images},
+                 {"focal_x_error_percent", e.focal_x_error_percent},
+                 {"focal_y_error_percent", e.focal_y_error_percent},
+                 {"mean_focal_error_percent", e.mean_focal_error_percent},
+                 {"principal_point_error_px",
+                  {e.principal_point_error_px.x(), e.principal_point_error_px.y()}},
+                 {"principal_point_error_norm_px", e.principal_point_error_px.norm()},
+                 {"extra_params", e.extra_params},
+                 {"max_distortion_px", e.max_distortion_px},
+                 {"gt_max_distortion_px", e.gt_max_distortion_px}});
+  }
+  return j;
+}
+
 }  // namespace densesfm

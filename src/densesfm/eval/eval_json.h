@@ -4,6 +4,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "densesfm/eval/intrinsics_eval.h"
 #include "densesfm/eval/model_stats.h"
 #include "densesfm/eval/observation_eval.h"
 #include "densesfm/eval/point_cloud_eval.h"
@@ -19,5 +20,6 @@ nlohmann::json ToJson(const PointCloudEvaluation& evaluation);
 nlohmann::json ToJson(const ModelStatistics& stats);
 nlohmann::json ToJson(const ObservationEvaluation& evaluation);
 nlohmann::json ToJson(const ObservationChange& change);
+nlohmann::json ToJson(const std::vector<CameraIntrinsicsError>& errors);
 
 }  // namespace densesfm
