@@ -259,6 +259,8 @@ void Visit(V& v, RayRefinementOptions& o) {
   v("delete_inconsistent", o.delete_inconsistent);
   v("delete_flat", o.delete_flat);
   v("project_keypoints", o.project_keypoints);
+  v("measure_keypoints", o.measure_keypoints);
+  v("min_measure_gain", o.min_measure_gain);
   v("measure_range_px", o.measure_range_px);
   v("measure_step_px", o.measure_step_px);
   v("max_image_size", o.max_image_size);

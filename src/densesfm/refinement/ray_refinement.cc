@@ -365,10 +365,22 @@ class RayTrackRefiner {
       }
       if (options_.project_keypoints) {
         result->new_xy[k] = xy;
-      } else if (!IsFixedKeypoint(options_.fixed_keypoints_below, point.track[k])) {
-        result->new_xy[k] = xy + MeasureShift(queries_[q]);
+      } else if (options_.measure_keypoints &&
+                 !IsFixedKeypoint(options_.fixed_keypoints_below, point.track[k])) {
+        const Eigen::Vector2d shift = MeasureShift(queries_[q]);
+        if (KeepsKeypoint(queries_[q], shift, result->new_xy[k] - xy)) continue;
+        result->new_xy[k] = xy + shift;
       }
     }
+  }
+
+  // Whether the keypoint at `kept` (from the projection) stays: the warped
+  // patch correlates there within min_measure_gain of the measured shift.
+  // Call after MeasureShift, whose projection of the patch it reuses.
+  bool KeepsKeypoint(const Query& query, const Eigen::Vector2d& measured,
+                     const Eigen::Vector2d& kept) {
+    if (!(options_.min_measure_gain > 0.0) || projected_.size() != patch_.size()) return false;
+    return ShiftedZncc(query, measured) - ShiftedZncc(query, kept) < options_.min_measure_gain;
   }
 
   // ZNCC of the warped reference patch shifted by `shift` in the query.
@@ -482,6 +494,7 @@ void RayRefinementOptions::Check() const {
   DENSESFM_CHECK_OPTION("ray refinement", num_normal_neighbours >= 6);
   DENSESFM_CHECK_OPTION("ray refinement", max_image_size >= 0);
   DENSESFM_CHECK_OPTION("ray refinement", measure_step_px > 0.0 && measure_range_px >= 0.0);
+  DENSESFM_CHECK_OPTION("ray refinement", min_measure_gain >= 0.0);
 }
 
 std::string RayRefinementStats::Report() const {

@@ -50,6 +50,12 @@ struct RayRefinementOptions {
   // of the projection (false; for poses and intrinsics that bundle adjustment
   // still refines). The refinement loop projects whenever poses are known.
   bool project_keypoints = false;
+  // Without projection: false keeps every keypoint where matching and the
+  // track extension put it, so the refinement only moves and deletes tracks.
+  bool measure_keypoints = true;
+  // A measured keypoint replaces the old one only when the warped patch
+  // correlates better by at least this much at the new position (0: always).
+  double min_measure_gain = 0.0;
   double measure_range_px = 1.0;
   double measure_step_px = 0.25;
   // Keypoints that keep their position instead of being measured.

@@ -67,6 +67,41 @@ TEST(RayRefinement, FindsTheSurfaceAlongTheReferenceRay) {
   }
 }
 
+// Without measurement (or with a gain no correlation can reach) the
+// refinement moves the points and leaves every keypoint where it was.
+TEST(RayRefinement, KeypointsCanStayWhereTheyWere) {
+  RayFixture f;
+  Reconstruction model = MakeGtTracks(f.scene, 400, 3, 6, 13);
+  ShiftPointsAlongReferenceRays(0.04, 3, &model);
+  RayRefinementOptions options;
+  options.delete_inconsistent = options.delete_flat = false;
+  const auto keypoints_moved = [&](const Reconstruction& refined) {
+    size_t moved = 0;
+    for (const auto& [id, image] : refined.Images()) {
+      for (size_t k = 0; k < image.points2D.size(); ++k) {
+        moved += (image.points2D[k].xy - model.GetImage(id).points2D[k].xy).norm() > 0.0 ? 1 : 0;
+      }
+    }
+    return moved;
+  };
+  Reconstruction measured = model;
+  RefineTracksAlongRays(options, f.loader, &measured);
+  EXPECT_GT(keypoints_moved(measured), 100u);
+  for (const bool by_gain : {false, true}) {
+    RayRefinementOptions kept = options;
+    if (by_gain) {
+      kept.min_measure_gain = 2.5;  // ZNCC differences are at most 2.
+    } else {
+      kept.measure_keypoints = false;
+    }
+    Reconstruction refined = model;
+    const RayRefinementStats stats = RefineTracksAlongRays(kept, f.loader, &refined);
+    EXPECT_GT(stats.num_refined, stats.num_tracks * 8 / 10);
+    EXPECT_EQ(stats.num_observations_moved, 0u);
+    EXPECT_EQ(keypoints_moved(refined), 0u) << (by_gain ? "gain" : "no measurement");
+  }
+}
+
 // A point moved far beyond the searched range finds no depth that
 // correlates and is deleted; with deletion off it stays as it was.
 TEST(RayRefinement, DeletesTracksThatCorrelateNowhereInRange) {
