@@ -17,10 +17,23 @@
 #include <fmt/format.h>
 
 #include "densesfm/ba/reprojection_cost.h"
+#include "densesfm/ba/robust_loss.h"
 #include "densesfm/util/error.h"
 #include "densesfm/util/threads.h"
 
 namespace densesfm {
+
+ceres::LossFunction* ba_internal::MakeLoss(BundleAdjustmentOptions::Loss loss, double scale) {
+  using Loss = BundleAdjustmentOptions::Loss;
+  switch (loss) {
+    case Loss::kTrivial: return nullptr;
+    case Loss::kCauchy: return new ceres::CauchyLoss(scale);
+    case Loss::kHuber: return new ceres::HuberLoss(scale);
+    case Loss::kSoftL1: return new ceres::SoftLOneLoss(scale);
+  }
+  return nullptr;
+}
+
 namespace {
 
 // The quaternion (Eigen order x, y, z, w) then the translation.
@@ -41,14 +54,7 @@ void FromPoseBlock(const PoseBlock& pose, Rigid3d* cam_from_world) {
 }
 
 ceres::LossFunction* MakeLoss(const BundleAdjustmentOptions& options) {
-  using Loss = BundleAdjustmentOptions::Loss;
-  switch (options.loss) {
-    case Loss::kTrivial: return nullptr;
-    case Loss::kCauchy: return new ceres::CauchyLoss(options.loss_scale);
-    case Loss::kHuber: return new ceres::HuberLoss(options.loss_scale);
-    case Loss::kSoftL1: return new ceres::SoftLOneLoss(options.loss_scale);
-  }
-  return nullptr;
+  return ba_internal::MakeLoss(options.loss, options.loss_scale);
 }
 
 double MeanError(const Reconstruction& rec, const std::vector<point3D_t>& point_ids) {

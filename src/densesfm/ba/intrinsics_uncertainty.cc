@@ -5,29 +5,25 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <memory>
 #include <unordered_map>
 
 #include <Eigen/Dense>
 
+#include "densesfm/ba/robust_loss.h"
 #include "densesfm/util/error.h"
 #include "densesfm/util/threads.h"
 
 namespace densesfm {
 namespace {
 
-using Loss = BundleAdjustmentOptions::Loss;
-
 // The loss's derivative rho'(s) at squared residual norm s: the weight of the
-// observation in the Gauss-Newton information.
-double RobustWeight(Loss loss, double scale, double squared_norm) {
-  const double c2 = scale * scale;
-  switch (loss) {
-    case Loss::kTrivial: return 1.0;
-    case Loss::kCauchy: return 1.0 / (1.0 + squared_norm / c2);
-    case Loss::kHuber: return squared_norm <= c2 ? 1.0 : scale / std::sqrt(squared_norm);
-    case Loss::kSoftL1: return 1.0 / std::sqrt(1.0 + squared_norm / c2);
-  }
-  return 1.0;
+// observation in the Gauss-Newton information (1 without a loss).
+double RobustWeight(const ceres::LossFunction* loss, double squared_norm) {
+  if (loss == nullptr) return 1.0;
+  double rho[3];
+  loss->Evaluate(squared_norm, rho);
+  return rho[1];
 }
 
 Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
@@ -67,9 +63,8 @@ struct Linearised {
   int pose_column = 0, camera_column = 0;
 };
 
-bool Linearise(const IntrinsicsUncertaintyOptions& options, const Reconstruction& model,
-               const Layout& layout, const Point3D& point, const TrackElement& element,
-               Linearised* out) {
+bool Linearise(const ceres::LossFunction* loss, const Reconstruction& model, const Layout& layout,
+               const Point3D& point, const TrackElement& element, Linearised* out) {
   const Image& image = model.GetImage(element.image_id);
   const Camera& camera = model.CameraOf(image);
   const Eigen::Vector3d rotated = image.cam_from_world.rotation * point.xyz;
@@ -87,7 +82,7 @@ bool Linearise(const IntrinsicsUncertaintyOptions& options, const Reconstruction
   const Eigen::Vector2d residual =
       camera.ImgFromCam(uv) - image.points2D.at(element.point2D_idx).xy;
   const double s = residual.squaredNorm();
-  out->weight = RobustWeight(options.loss, options.loss_scale, s);
+  out->weight = RobustWeight(loss, s);
   out->weighted_squared_residual = out->weight * s;
   out->pose_column = layout.pose_column.at(element.image_id);
   out->camera_column = layout.camera_column.at(image.camera_id);
@@ -155,6 +150,8 @@ IntrinsicsUncertainty EstimateIntrinsicsUncertainty(const IntrinsicsUncertaintyO
   IntrinsicsUncertainty result;
   if (model.Images().size() < 2 || model.Images().size() > options.max_images) return result;
   const Layout layout = MakeLayout(model);
+  const std::unique_ptr<ceres::LossFunction> loss(
+      ba_internal::MakeLoss(options.loss, options.loss_scale));
   std::vector<point3D_t> point_ids;
   for (const auto& [id, point] : model.Points3D()) {
     if (point.track.size() >= 2) point_ids.push_back(id);
@@ -180,7 +177,7 @@ IntrinsicsUncertainty EstimateIntrinsicsUncertainty(const IntrinsicsUncertaintyO
       obs.clear();
       for (const TrackElement& el : point.track) {
         Linearised o;
-        if (!Linearise(options, model, layout, point, el, &o)) continue;
+        if (!Linearise(loss.get(), model, layout, point, el, &o)) continue;
         weighted_residuals[t] += o.weighted_squared_residual;
         ++observations[t];
         obs.push_back(std::move(o));

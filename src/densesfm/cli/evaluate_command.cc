@@ -232,18 +232,18 @@ void RunCameras(const EvaluateArgs& args) {
   for (const CameraIntrinsicsError& e : errors) {
     fmt::print("  camera {} {} against GT camera {} {}, {} images\n", e.camera_id, e.model_name,
                e.gt_camera_id, e.gt_model_name, e.num_images);
-    fmt::print("    {:<38}{:+.3f} / {:+.3f} / {:+.3f}\n", "focal x / y / mean error (%)",
+    fmt::print("    {:<40}{:+.3f} / {:+.3f} / {:+.3f}\n", "focal x / y / mean error (%)",
                e.focal_x_error_percent, e.focal_y_error_percent, e.mean_focal_error_percent);
-    fmt::print("    {:<38}{:+.2f}, {:+.2f} ({:.2f})\n", "principal point error (px)",
+    fmt::print("    {:<40}{:+.2f}, {:+.2f} ({:.2f})\n", "principal point error (px)",
                e.principal_point_error_px.x(), e.principal_point_error_px.y(),
                e.principal_point_error_px.norm());
-    fmt::print("    {:<38}{}\n", "distortion parameters",
+    fmt::print("    {:<40}{}\n", "distortion parameters",
                e.extra_params.empty() ? std::string("none")
                                       : fmt::format("{}", fmt::join(e.extra_params, ", ")));
-    fmt::print("    {:<38}{:.2f} (GT {:.2f})\n", "largest distortion in the image (px)",
+    fmt::print("    {:<40}{:.2f} (GT {:.2f})\n", "largest distortion in the image (px)",
                e.max_distortion_px, e.gt_max_distortion_px);
     if (const CameraIntrinsicsUncertainty* u = uncertainty.Find(e.camera_id)) {
-      fmt::print("    {:<38}{}\n", "standard deviations (model's own data)",
+      fmt::print("    {:<40}{}\n", "standard deviations (model's own data)",
                  fmt::format("{:.3g}", fmt::join(u->sigma, ", ")));
     }
   }
