@@ -138,6 +138,8 @@ EOF
       k="$("$prog" evaluate model --model "$m" --json | python3 -c 'import json,sys; print(json.load(sys.stdin)["num_registered_images"])')"
       if [ "$k" -gt "$best" ]; then best="$k"; colmap_model="$m"; fi
     done
+    # The model scored here, for scripts that tabulate the same runs further.
+    echo "$colmap_model" >"$work/colmap/scored-model.txt"
     read -r colmap_wall colmap_peak < <(awk '$1 ~ /^colmap_/ {w += $2; if ($3 > p) p = $3} END {printf "%.0f %.0f\n", w, p / 1024}' "$work/times.txt")
 
     # --- densesfm ---

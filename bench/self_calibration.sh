@@ -36,10 +36,8 @@ for scene in $scenes; do
   for mode in $modes; do
     work="$out/runs/$scene-$mode"
     [ -d "$work" ] || continue
-    colmap_model=""
-    for m in "$work"/colmap/sparse/*/; do
-      [ -f "$m/images.bin" ] && { colmap_model="$m"; break; }
-    done
+    # The COLMAP model compare_colmap.sh scored (its largest).
+    colmap_model="$(cat "$work/colmap/scored-model.txt" 2>/dev/null || true)"
     for entry in "COLMAP SIFT:$colmap_model" "densesfm initial SfM:$work/densesfm/stages/initial/model" \
                  "densesfm final:$work/densesfm/sparse"; do
       label="${entry%%:*}" model="${entry#*:}"
