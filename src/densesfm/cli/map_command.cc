@@ -16,6 +16,7 @@
 #include "densesfm/pipeline/image_list.h"
 #include "densesfm/pipeline/initial_sfm.h"
 #include "densesfm/pipeline/reconstruct.h"
+#include "densesfm/pipeline/pose_guided_matching.h"
 #include "densesfm/pipeline/sparse_rescue.h"
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
@@ -36,6 +37,7 @@ struct MapArgs {
   bool single_camera = false;
   bool camera_per_image = false;
   bool rescue = true;
+  bool pose_guided = true;
   InitialSfmOptions options;
 };
 
@@ -100,16 +102,28 @@ void RunMap(MapArgs& args) {
   const fs::path work_dir =
       own_work_dir ? fs::path(output.string() + ".work") : fs::path(args.work_dir);
   InitialSfmResult result = RunInitialSfm(options, args.images, matches, known, work_dir);
-  nlohmann::json summary = SummaryJson(result.summary);
+  // SIFT and EpiPM as the matching stage's defaults.
+  MatchingOptions matching;
+  matching.max_image_size = options.matching_max_image_size;
+  if (options.num_threads > 0) matching.num_threads = options.num_threads;
+  nlohmann::json rescue, pose_guided;
   if (args.rescue && !known && !result.summary.unregistered_images.empty()) {
-    MatchingOptions matching;  // SIFT as the matching stage's defaults.
-    matching.max_image_size = options.matching_max_image_size;
-    if (options.num_threads > 0) matching.num_threads = options.num_threads;
-    const SparseRescueSummary rescue =
-        RescueInitialModel({}, matching, args.images, ListInputImages(args.images).images, &result);
-    summary = SummaryJson(result.summary);
-    summary["rescue"] = SparseRescueJson(rescue);
+    rescue = SparseRescueJson(RescueInitialModel({}, matching, args.images,
+                                                 ListInputImages(args.images).images, &result));
   }
+  if (args.pose_guided) {
+    const PoseGuidedSummary p = MatchPoseGuidedPairs(PoseGuidedMatchingOptions{}, matching,
+                                                     options, args.images, matches, work_dir,
+                                                     &result);
+    fmt::print("{}\n", p.Report());
+    pose_guided = {{"candidate_pairs", p.num_candidates},
+                   {"matched_pairs", p.num_matched},
+                   {"matches", p.num_matches},
+                   {"seconds", p.seconds}};
+  }
+  nlohmann::json summary = SummaryJson(result.summary);
+  if (!rescue.is_null()) summary["rescue"] = std::move(rescue);
+  if (!pose_guided.is_null()) summary["pose_guided_matching"] = std::move(pose_guided);
 
   WriteFolderAtomically(output, [&](const fs::path& temp) {
     WriteColmapModel(result.model, temp, ModelFormat::kBinary);
@@ -177,6 +191,10 @@ void RegisterMapCommand(CLI::App& app) {
   cmd->add_option("--rescue", args->rescue,
                   "Unknown poses: register images the mapper left out by PnP on their SIFT "
                   "matches lifted through the model (1/0)")
+      ->capture_default_str();
+  cmd->add_option("--pose-guided", args->pose_guided,
+                  "Match overlapping registered pairs without matches along the model's "
+                  "epipolar lines, then triangulate and adjust again (1/0)")
       ->capture_default_str();
   cmd->add_option("--threads", o.num_threads,
                   "Threads of Ceres and the rescue (-1: all; COLMAP runs on one)")

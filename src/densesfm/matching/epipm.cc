@@ -1079,6 +1079,15 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
   const auto since = [&t0] {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
+  if (known_) {
+    const auto known = known_->find({a.name, b.name});
+    if (known != known_->end()) {
+      MatchKnownGeometry(known->second, ma, mb, &result);
+      spdlog::debug("EpiPM {} - {}: seeded by the known geometry ({:.2f} s)", a.name, b.name,
+                    since());
+      return result;
+    }
+  }
   const auto fa = cache_->Get(a.name, ma, options_);
   const auto fb = cache_->Get(b.name, mb, options_);
   const TwoViewGeometry geometry = EstimateTwoViewGeometry(*fa, *fb, options_);
@@ -1116,6 +1125,31 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
   spdlog::debug("EpiPM {} - {}: coarse-seeded dense stage done ({:.2f} s)", a.name, b.name,
                 since());
   return result;
+}
+
+void EpiPMMatcher::MatchKnownGeometry(const KnownPairGeometry& known, const cv::Mat& ma,
+                                     const cv::Mat& mb, DenseWarp* result) const {
+  // Matching px = original px * S (per axis: sizes are rounded to even).
+  const auto scale = [](cv::Size matching, cv::Size original) {
+    return Eigen::DiagonalMatrix<double, 3>(
+        static_cast<double>(matching.width) / original.width,
+        static_cast<double>(matching.height) / original.height, 1.0);
+  };
+  const Eigen::DiagonalMatrix<double, 3> sa = scale(ma.size(), result->original_a);
+  const Eigen::DiagonalMatrix<double, 3> sb = scale(mb.size(), result->original_b);
+  TwoViewGeometry geometry;
+  geometry.F = sb.inverse() * known.F * sa.inverse();
+  const size_t n = std::min(known.points_a.size(), known.points_b.size());
+  for (size_t k = 0; k < n; ++k) {
+    geometry.inliers_a.push_back(sa.diagonal().head<2>().cwiseProduct(known.points_a[k]));
+    geometry.inliers_b.push_back(sb.diagonal().head<2>().cwiseProduct(known.points_b[k]));
+  }
+  geometry.num_matches = geometry.num_inliers = static_cast<int>(n);
+  if (n < 8) {
+    result->failure = fmt::format("pair failed: the known geometry has {} correspondences", n);
+    return;
+  }
+  result->failure = DenseStage(geometry, ma, mb, result);
 }
 
 void EpiPMMatcher::RefitAndRematch(const cv::Mat& ma, const cv::Mat& mb, DenseWarp* result) const {

@@ -244,15 +244,16 @@ std::vector<ImagePair> SelectPairs(const std::filesystem::path& image_dir,
   return pairs;
 }
 
-std::unique_ptr<DenseMatcher> CreateDenseMatcher(const MatchingOptions& options,
-                                                 std::shared_ptr<FeatureCache> cache,
-                                                 int num_threads) {
+std::unique_ptr<DenseMatcher> CreateDenseMatcher(
+    const MatchingOptions& options, std::shared_ptr<FeatureCache> cache, int num_threads,
+    std::shared_ptr<const KnownPairGeometries> known) {
   const MatcherName name = ParseMatcherName(options.matcher);
   if (name.kind == MatcherName::Kind::kTorchScript) {
     return CreateTorchScriptMatcher(name.path, num_threads);
   }
   auto matcher = std::make_unique<EpiPMMatcher>(options, std::move(cache));
   matcher->set_num_threads(num_threads);
+  if (known) matcher->set_known_geometries(std::move(known));
   return matcher;
 }
 
@@ -375,7 +376,8 @@ struct PairMatching {
 
 MatchSummary MatchImages(const std::filesystem::path& image_dir,
                          const std::vector<std::string>& names, const std::vector<ImagePair>& pairs,
-                         const MatchingOptions& options, const MatchStore& store) {
+                         const MatchingOptions& options, const MatchStore& store,
+                         std::shared_ptr<const KnownPairGeometries> known) {
   options.Check();
   (void)names;  // Pairs name the images; kept for callers that validate names.
   MatchSummary summary;
@@ -396,7 +398,7 @@ MatchSummary MatchImages(const std::filesystem::path& image_dir,
   // Load the model up front so a bad model file fails before any pair runs.
   std::vector<std::unique_ptr<DenseMatcher>> matchers;
   for (int t = 0; t < workers; ++t) {
-    matchers.push_back(CreateDenseMatcher(options, features, inner_threads));
+    matchers.push_back(CreateDenseMatcher(options, features, inner_threads, known));
   }
   ProgressBar bar("matching", todo.size());
   std::atomic<size_t> next{0};

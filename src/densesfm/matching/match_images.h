@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "densesfm/matching/dense_matcher.h"
+#include "densesfm/matching/epipm.h"
 #include "densesfm/matching/match_store.h"
 #include "densesfm/matching/matching_options.h"
 
@@ -37,10 +38,11 @@ std::vector<ImagePair> SelectPairs(const std::filesystem::path& image_dir,
 class FeatureCache;
 
 // The matcher options.matcher names, using num_threads threads inside a pair;
-// cache (EpiPM's SIFT features) may be shared between matchers.
-std::unique_ptr<DenseMatcher> CreateDenseMatcher(const MatchingOptions& options,
-                                                 std::shared_ptr<FeatureCache> cache,
-                                                 int num_threads);
+// cache (EpiPM's SIFT features) may be shared between matchers. EpiPM seeds
+// the pairs `known` holds with their geometry; learned matchers ignore it.
+std::unique_ptr<DenseMatcher> CreateDenseMatcher(
+    const MatchingOptions& options, std::shared_ptr<FeatureCache> cache, int num_threads,
+    std::shared_ptr<const KnownPairGeometries> known = nullptr);
 
 struct MatchSummary {
   int num_pairs = 0;
@@ -50,8 +52,11 @@ struct MatchSummary {
   size_t num_matches = 0;  // Over the computed pairs.
 };
 
+// known: geometry that seeds EpiPM for the pairs it holds (pose-guided
+// matching), instead of SIFT's.
 MatchSummary MatchImages(const std::filesystem::path& image_dir,
                          const std::vector<std::string>& names, const std::vector<ImagePair>& pairs,
-                         const MatchingOptions& options, const MatchStore& store);
+                         const MatchingOptions& options, const MatchStore& store,
+                         std::shared_ptr<const KnownPairGeometries> known = nullptr);
 
 }  // namespace densesfm

@@ -368,6 +368,37 @@ void AdjustInitialModel(const InitialSfmOptions& options, InitialSfmResult* resu
   }
 }
 
+// The points of `previous` that observe an image outside `reached`, added to
+// `model` with their tracks (new 2-D observations in every image they touch).
+void CarryOverUnreachedPoints(const Reconstruction& previous, const std::set<image_t>& reached,
+                              Reconstruction* model) {
+  for (const auto& [point_id, point] : previous.Points3D()) {
+    const bool unreached =
+        std::any_of(point.track.begin(), point.track.end(),
+                    [&](const TrackElement& e) { return reached.count(e.image_id) == 0; });
+    if (!unreached) continue;
+    std::vector<TrackElement> track;
+    for (const TrackElement& element : point.track) {
+      Image& image = model->GetImage(element.image_id);
+      Point2D observation;
+      observation.xy = previous.GetImage(element.image_id).points2D[element.point2D_idx].xy;
+      image.points2D.push_back(observation);
+      track.push_back({element.image_id, static_cast<point2D_t>(image.points2D.size() - 1)});
+    }
+    model->AddPoint3D(point.xyz, std::move(track), point.color);
+  }
+}
+
+void UpdateModelCounts(InitialSfmResult* result) {
+  InitialSfmSummary& summary = result->summary;
+  result->model.UpdatePoint3DErrors();
+  summary.num_registered_images = result->model.Images().size();
+  summary.num_points = result->model.Points3D().size();
+  summary.num_observations = result->model.NumObservations();
+  summary.mean_track_length = result->model.MeanTrackLength();
+  summary.mean_reprojection_error = result->model.ComputeMeanReprojectionError();
+}
+
 }  // namespace
 
 InitialSfmResult RunInitialSfm(const InitialSfmOptions& options, const fs::path& image_dir,
@@ -410,13 +441,36 @@ InitialSfmResult RunInitialSfm(const InitialSfmOptions& options, const fs::path&
   if (options.extract_colors) ExtractColors(image_dir, &result.model);
   summary.timings.colors_seconds = clock.Lap();
 
-  result.model.UpdatePoint3DErrors();
-  summary.num_points = result.model.Points3D().size();
-  summary.num_observations = result.model.NumObservations();
-  summary.mean_track_length = result.model.MeanTrackLength();
-  summary.mean_reprojection_error = result.model.ComputeMeanReprojectionError();
+  UpdateModelCounts(&result);
   summary.timings.total_seconds = clock.Total();
   return result;
+}
+
+void RetriangulateInitialModel(const InitialSfmOptions& options, const fs::path& image_dir,
+                               const std::vector<PairMatches>& matches, InitialSfmResult* result) {
+  options.Check();
+  Stopwatch clock;
+  std::map<std::string, image_t> id_of_name;
+  for (const auto& [image_id, image] : result->model.Images()) id_of_name[image.name] = image_id;
+  std::vector<PairMatches> ok_matches;
+  for (const PairMatches& pair : matches) {
+    if (pair.ok() && !pair.matches.empty()) ok_matches.push_back(pair);
+  }
+  const std::vector<ImagePairCoordinateMatches> pairs = ToCoordinatePairs(ok_matches, id_of_name);
+  ok_matches.clear();
+  std::set<image_t> reached;
+  for (const ImagePairCoordinateMatches& pair : pairs) {
+    reached.insert(pair.image_id1);
+    reached.insert(pair.image_id2);
+  }
+  const Reconstruction previous = result->model;
+  result->model.ClearPoints();
+  TriangulateRawMatches(options, image_dir, pairs, &clock, result);
+  CarryOverUnreachedPoints(previous, reached, &result->model);
+  AdjustInitialModel(options, result);
+  spdlog::info("{}", result->summary.ba.Report());
+  if (options.extract_colors) ExtractColors(image_dir, &result->model);
+  UpdateModelCounts(result);
 }
 
 }  // namespace densesfm

@@ -117,4 +117,14 @@ InitialSfmResult RunInitialSfm(const InitialSfmOptions& options,
                                const std::optional<Reconstruction>& known_poses,
                                const std::filesystem::path& work_dir);
 
+// Triangulates `matches` (raw, all pairs) again into result's poses and
+// cameras and bundle-adjusts as RunInitialSfm does, e.g. after pose-guided
+// matching added pairs. Points of images that no successful pair of
+// `matches` reaches (those registered by the sparse rescue alone) are carried
+// over, so no registered image loses its observations. Updates the summary's
+// model counts and its triangulation and BA parts.
+void RetriangulateInitialModel(const InitialSfmOptions& options,
+                               const std::filesystem::path& image_dir,
+                               const std::vector<PairMatches>& matches, InitialSfmResult* result);
+
 }  // namespace densesfm

@@ -315,6 +315,15 @@ void Visit(V& v, SparseRescueOptions& o) {
 }
 
 template <typename V>
+void Visit(V& v, PoseGuidedMatchingOptions& o) {
+  v("enabled", o.enabled);
+  v("min_shared_fraction", o.min_shared_fraction);
+  v("min_shared_points", o.min_shared_points);
+  v("max_ray_angle_deg", o.max_ray_angle_deg);
+  v("max_points_per_image", o.max_points_per_image);
+}
+
+template <typename V>
 void Visit(V& v, PipelineConfig& o) {
   v("threads", o.num_threads);
   v("seed", o.seed);
@@ -324,6 +333,7 @@ void Visit(V& v, PipelineConfig& o) {
   v.Nested("initial_sfm", o.initial_sfm);
   v("rescue_images", o.rescue_images);
   v.Nested("rescue", o.rescue);
+  v.Nested("pose_guided_matching", o.pose_guided);
   v.Nested("gaussians", o.gaussians);
   v.Nested("extension", o.extension);
   v.Nested("refinement", o.refinement);
@@ -488,6 +498,7 @@ void PipelineConfig::Check() const {
   copy.refinement.Check();
   copy.reregistration.Check();
   copy.rescue.Check();
+  copy.pose_guided.Check();
 }
 
 nlohmann::json PipelineConfigToJson(const PipelineConfig& config) {

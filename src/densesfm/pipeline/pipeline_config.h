@@ -14,6 +14,7 @@
 
 #include "densesfm/matching/matching_options.h"
 #include "densesfm/pipeline/initial_sfm.h"
+#include "densesfm/pipeline/pose_guided_matching.h"
 #include "densesfm/pipeline/sparse_rescue.h"
 #include "densesfm/refinement/refinement_loop.h"
 #include "densesfm/sfm/image_registration.h"
@@ -29,6 +30,10 @@ struct PipelineConfig {
   // lifted SIFT matches before the track extension (SparseRescueOptions).
   bool rescue_images = true;
   SparseRescueOptions rescue;
+  // After the initial SfM (and the rescue): overlapping registered pairs
+  // without matches are matched along the model's epipolar lines, and the
+  // model is triangulated and adjusted again (PoseGuidedMatchingOptions).
+  PoseGuidedMatchingOptions pose_guided;
   GaussianTrainerOptions gaussians;
   TrackExtensionOptions extension;
   IterativeRefinementOptions refinement;

@@ -329,6 +329,18 @@ json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& co
         RescueInitialModel(config.rescue, config.matching, options.image_dir, images, &result);
     if (r.num_candidates > 0) rescue = SparseRescueJson(r);
   }
+  json pose_guided;
+  if (config.pose_guided.enabled) {
+    const PoseGuidedSummary p = MatchPoseGuidedPairs(config.pose_guided, config.matching,
+                                                     sfm_options, options.image_dir, matches,
+                                                     work, &result);
+    spdlog::info("{}", p.Report());
+    pose_guided = {{"candidate_pairs", p.num_candidates},
+                   {"matched_pairs", p.num_matched},
+                   {"matches", p.num_matches},
+                   {"seconds", p.seconds}};
+    if (!p.skipped.empty()) pose_guided["skipped"] = p.skipped;
+  }
   const InitialSfmSummary& s = result.summary;
   const fs::path temp = stage.BeginTemp();
   WriteColmapModel(result.model, temp / "model", ModelFormat::kBinary);
@@ -355,6 +367,7 @@ json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& co
                 {"mapping_fixed_intrinsics_retry", s.mapping_fixed_intrinsics_retry}};
   if (!s.focal_priors.empty()) stats["cameras"] = CameraFocalPriorsJson(s.focal_priors);
   if (!rescue.is_null()) stats["rescue"] = std::move(rescue);
+  if (!pose_guided.is_null()) stats["pose_guided_matching"] = std::move(pose_guided);
   const json info = clock.Finish(std::move(stats));
   stage.Commit(info);
   RemoveAll(work);

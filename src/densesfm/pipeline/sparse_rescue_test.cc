@@ -4,6 +4,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "densesfm/eval/pose_auc.h"
+#include "densesfm/pipeline/posed_model_test_util.h"
 #include "densesfm/synth/synthetic_scene.h"
 #include "densesfm/testing/testing.h"
 #include "densesfm/util/error.h"
@@ -37,7 +38,6 @@ RescueScene MakeRescueScene(uint64_t seed, const fs::path& dir) {
   r.scene.Write(dir);
   r.image_dir = dir / "images";
   const Reconstruction& gt = r.scene.model();
-  for (const auto& [id, camera] : gt.Cameras()) r.model.AddCamera(camera);
   std::vector<image_t> ids;
   for (const auto& [id, image] : gt.Images()) {
     ids.push_back(id);
@@ -45,36 +45,9 @@ RescueScene MakeRescueScene(uint64_t seed, const fs::path& dir) {
   }
   r.missing_id = ids.back();
   ids.pop_back();
-  for (const image_t id : ids) {
-    Image image = gt.GetImage(id);
-    image.points2D.clear();
-    r.model.AddImage(image);
-  }
-  const image_t first = ids.front();
   // Point colours from the first view, as the initial SfM extracts them.
-  const cv::Mat first_pixels = cv::imread((r.image_dir / gt.GetImage(first).name).string());
-  for (int y = 2; y < options.height; y += 3) {
-    for (int x = 2; x < options.width; x += 3) {
-      const Eigen::Vector2d xy(x + 0.5, y + 0.5);
-      const std::optional<Eigen::Vector3d> xyz = r.scene.CastRay(first, xy);
-      if (!xyz) continue;
-      std::vector<TrackElement> track;
-      for (const image_t id : ids) {
-        Image& image = r.model.GetImage(id);
-        Eigen::Vector2d projected;
-        if (!r.scene.IsVisible(id, *xyz) ||
-            !r.model.CameraOf(image).ProjectPoint(image.cam_from_world * *xyz, &projected)) {
-          continue;
-        }
-        Point2D p;
-        p.xy = projected;
-        image.points2D.push_back(p);
-        track.push_back({id, static_cast<point2D_t>(image.points2D.size() - 1)});
-      }
-      const cv::Vec3b bgr = first_pixels.at<cv::Vec3b>(y, x);
-      if (track.size() >= 2) r.model.AddPoint3D(*xyz, track, Vector3ub(bgr[2], bgr[1], bgr[0]));
-    }
-  }
+  const cv::Mat first_pixels = cv::imread((r.image_dir / gt.GetImage(ids.front()).name).string());
+  r.model = testing::ModelWithCastPoints(r.scene, ids, ids.front(), 3, first_pixels);
   return r;
 }
 
