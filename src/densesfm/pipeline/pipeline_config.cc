@@ -321,6 +321,7 @@ void Visit(V& v, PoseGuidedMatchingOptions& o) {
   v("min_shared_points", o.min_shared_points);
   v("max_ray_angle_deg", o.max_ray_angle_deg);
   v("max_points_per_image", o.max_points_per_image);
+  v("ba_rounds", o.ba_rounds);
 }
 
 template <typename V>

@@ -116,6 +116,7 @@ void PoseGuidedMatchingOptions::Check() const {
   DENSESFM_CHECK_OPTION("pose_guided_matching",
                         max_ray_angle_deg > 0 && max_ray_angle_deg <= 180);
   DENSESFM_CHECK_OPTION("pose_guided_matching", max_points_per_image > 0);
+  DENSESFM_CHECK_OPTION("pose_guided_matching", ba_rounds >= 0);
 }
 
 std::string PoseGuidedSummary::Report() const {
@@ -191,7 +192,9 @@ PoseGuidedSummary MatchPoseGuidedPairs(const PoseGuidedMatchingOptions& options,
       all.push_back(std::move(pair));
     }
     if (summary.num_matched > 0) {
-      RetriangulateInitialModel(sfm_options, image_dir, all, result);
+      InitialSfmOptions retriangulation = sfm_options;
+      if (options.ba_rounds > 0) retriangulation.ba_rounds = options.ba_rounds;
+      RetriangulateInitialModel(retriangulation, image_dir, all, result);
       result->summary.num_pairs += summary.num_matched;
       result->summary.num_matches += summary.num_matches;
     }

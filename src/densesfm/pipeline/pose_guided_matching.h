@@ -33,6 +33,9 @@ struct PoseGuidedMatchingOptions {
   // Points sampled per image for the overlap test; the shared ones seed the
   // dense search.
   int max_points_per_image = 2000;
+  // Bundle adjustment + filter rounds after the new pairs are triangulated
+  // (0: as many as the initial SfM's ba_rounds).
+  int ba_rounds = 0;
   void Check() const;
 };
 
