@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# `densesfm pairs` + `densesfm match --pairs --shard I/N`: three shards filling
-# one store at once give the same files as one unsharded run; a shard killed
-# with kill -9 and run again skips its finished pairs and leaves no temporary
-# file; `reconstruct --matches STORE` matches nothing more and gives the same
-# model as a reconstruct that matched itself. Argument 1 is the densesfm program.
+# `densesfm pairs` (exhaustive, sequential, retrieval) + `densesfm match --pairs
+# --shard I/N`: three shards filling one store at once give the same files as one
+# unsharded run; a shard killed with kill -9 and run again skips its finished
+# pairs and leaves no temporary file; `reconstruct --matches STORE` matches
+# nothing more and gives the same model as a reconstruct that matched itself.
+# Argument 1 is the densesfm program.
 set -euo pipefail
 prog="$1"
 tmp="$(mktemp -d)"
@@ -18,6 +19,16 @@ images="$tmp/scene/images"
 
 "$prog" pairs "$images" "$tmp/pairs.txt" >"$tmp/pairs.log" || fail "pairs: $(cat "$tmp/pairs.log")"
 [ "$(grep -vc '^#' "$tmp/pairs.txt")" -eq 10 ] || fail "5 images, not 10 pairs: $(cat "$tmp/pairs.txt")"
+# Video-style pairs; retrieval over 5 images with 2 partners each; a bad mode names itself.
+"$prog" pairs "$images" "$tmp/seq.txt" --pair-selection sequential:2 >/dev/null
+[ "$(grep -vc '^#' "$tmp/seq.txt")" -eq 7 ] || fail "sequential:2 of 5 images: $(cat "$tmp/seq.txt")"
+"$prog" --log-level warn pairs "$images" "$tmp/ret.txt" --pair-selection retrieval --top-k 2 >/dev/null
+n=$(grep -vc '^#' "$tmp/ret.txt")
+[ "$n" -ge 5 ] && [ "$n" -le 10 ] || fail "retrieval with 2 partners each: $(cat "$tmp/ret.txt")"
+set +e
+"$prog" pairs "$images" "$tmp/bad.txt" --pair-selection sequential:0 2>"$tmp/err"; code=$?
+set -e
+[ "$code" -eq 1 ] && grep -q "pair selection 'sequential:0'" "$tmp/err" || fail "$(cat "$tmp/err")"
 set +e
 "$prog" match --images "$images" --output "$tmp/x" --shard 0/2 2>"$tmp/err"; code=$?
 "$prog" match --images "$images" --output "$tmp/x" --pairs "$tmp/pairs.txt" --shard 2/2 \

@@ -15,8 +15,8 @@
 #include "densesfm/io/colmap_model.h"
 #include "densesfm/pipeline/image_list.h"
 #include "densesfm/pipeline/initial_sfm.h"
-#include "densesfm/pipeline/reconstruct.h"
 #include "densesfm/pipeline/pose_guided_matching.h"
+#include "densesfm/pipeline/reconstruct.h"
 #include "densesfm/pipeline/sparse_rescue.h"
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
@@ -112,9 +112,8 @@ void RunMap(MapArgs& args) {
                                                  ListInputImages(args.images).images, &result));
   }
   if (args.pose_guided) {
-    const PoseGuidedSummary p = MatchPoseGuidedPairs(PoseGuidedMatchingOptions{}, matching,
-                                                     options, args.images, matches, work_dir,
-                                                     &result);
+    const PoseGuidedSummary p = MatchPoseGuidedPairs(PoseGuidedMatchingOptions{}, matching, options,
+                                                     args.images, matches, work_dir, &result);
     fmt::print("{}\n", p.Report());
     pose_guided = {{"candidate_pairs", p.num_candidates},
                    {"matched_pairs", p.num_matched},

@@ -98,12 +98,17 @@ void RunMatch(const MatchArgs& args, const CLI::App& cmd) {
 void RunPairs(const MatchArgs& args, const CLI::App& cmd) {
   const MatchingOptions options = ResolveMatchingOptions(args, cmd);
   const auto names = InputImageNames(args.images);
-  const std::vector<ImagePair> pairs = SelectPairs(args.images, names, options);
+  PairSelectionSummary selection;
+  const std::vector<ImagePair> pairs = SelectPairs(args.images, names, options, &selection);
   std::string text =
       fmt::format("# densesfm pairs of {} images: NAME_A NAME_B per line\n", names.size());
   for (const auto& [a, b] : pairs) text += a + ' ' + b + '\n';
   WriteFileAtomically(args.output, text);
-  fmt::print("{} pairs of {} images written to {}\n", pairs.size(), names.size(), args.output);
+  fmt::print("{} pairs of {} images written to {} ({}, {:.1f} s{})\n", pairs.size(), names.size(),
+             args.output, selection.method, selection.seconds,
+             selection.num_verified_candidates > 0
+                 ? fmt::format(", {} retrieved pairs verified", selection.num_verified_candidates)
+                 : "");
 }
 
 // The options that choose the pairs, shared by `match` and `pairs`.
@@ -117,7 +122,11 @@ void AddPairSelectionOptions(CLI::App* cmd, MatchArgs* args) {
       ->capture_default_str();
   cmd->add_option("--max-image-size", o.max_image_size, "Longest side at matching resolution")
       ->capture_default_str();
-  cmd->add_option("--top-k", o.pair_top_k, "Partners per image above 40 images")
+  cmd->add_option("--pair-selection", o.pair_selection,
+                  "auto (exhaustive up to 40 images, else retrieval), exhaustive, retrieval (VLAD "
+                  "shortlists ranked by SIFT inliers) or sequential:K (the next K images by name)")
+      ->capture_default_str();
+  cmd->add_option("--top-k", o.pair_top_k, "Partners per image with retrieval")
       ->capture_default_str();
   cmd->add_option("--threads", args->threads, "Worker threads (-1: all cores)")
       ->capture_default_str();

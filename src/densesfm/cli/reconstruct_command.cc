@@ -38,6 +38,7 @@ struct ReconstructArgs {
   bool single_camera = false;
   bool fix_intrinsics = false;
   std::string matcher;
+  std::string pair_selection;
   int max_image_size = 0;
   int threads = -1;
   uint64_t seed = 0;
@@ -50,6 +51,7 @@ struct Given {
   CLI::Option* camera_model;
   CLI::Option* camera_params;
   CLI::Option* matcher;
+  CLI::Option* pair_selection;
   CLI::Option* max_image_size;
   CLI::Option* threads;
   CLI::Option* seed;
@@ -71,6 +73,7 @@ void Run(const ReconstructArgs& args, const Given& given) {
   if (args.single_camera) config.initial_sfm.camera.sharing = CameraSetupOptions::Sharing::kSingle;
   if (args.fix_intrinsics) config.fix_intrinsics = true;
   if (given.matcher->count() > 0) config.matching.matcher = args.matcher;
+  if (given.pair_selection->count() > 0) config.matching.pair_selection = args.pair_selection;
   if (given.max_image_size->count() > 0) config.matching.max_image_size = args.max_image_size;
   if (given.threads->count() > 0) config.num_threads = args.threads;
   if (given.seed->count() > 0) config.seed = args.seed;
@@ -144,6 +147,10 @@ void RegisterReconstructCommand(CLI::App& app) {
                 "given in every bundle adjustment; without it they are refined");
   given->matcher = cmd->add_option("--matcher", args->matcher,
                                    "epipm (built-in) or torchscript:PATH (default epipm)");
+  given->pair_selection =
+      cmd->add_option("--pair-selection", args->pair_selection,
+                      "auto (exhaustive up to 40 images, else retrieval), exhaustive, retrieval "
+                      "or sequential:K (video: each image with the next K by name)");
   given->max_image_size = cmd->add_option("--max-image-size", args->max_image_size,
                                           "Longest side at matching resolution (default 840)");
   given->threads = cmd->add_option("--threads", args->threads, "Threads (default: all cores)");
@@ -154,8 +161,9 @@ void RegisterReconstructCommand(CLI::App& app) {
   given->refine_iterations = cmd->add_option("--refine-iterations", args->refine_iterations,
                                              "Refinement iterations (default 2; 0: none)");
   cmd->add_option("--preset", args->preset,
-                  fmt::format("Named option set under --config ({}; paper: the paper's kernelized "
-                              "track refinement)",
+                  fmt::format("Named option set under --config ({}; paper: the paper's schedule "
+                              "and kernelized track refinement; fast: half the splatting, one "
+                              "refinement iteration)",
                               fmt::join(PipelinePresetNames(), ", ")));
   cmd->add_option("--config", args->config_file, "JSON file overriding any stage option");
   cmd->add_flag("--print-config", args->print_config,

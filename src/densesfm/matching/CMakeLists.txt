@@ -7,7 +7,7 @@ else()
 endif()
 
 densesfm_add_library(NAME densesfm_matching
-  SRCS matching_options.cc sparse_geometry.cc coarse_matcher.cc descriptor_dots.cc epipm.cc sampling.cc subpixel.cc match_store.cc
+  SRCS matching_options.cc sparse_geometry.cc coarse_matcher.cc descriptor_dots.cc epipm.cc sampling.cc subpixel.cc match_store.cc retrieval.cc
        image_loader.cc match_images.cc learned_matcher.cc ${DENSESFM_TORCH_MATCHER_SRC}
   PUBLIC_DEPS densesfm_scene ${OpenCV_LIBS}
   PRIVATE_DEPS OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json)
@@ -28,7 +28,7 @@ endif()
 densesfm_add_test(NAME matching_test
   SRCS test_scenes.cc epipm_test.cc sampling_test.cc match_store_test.cc match_images_test.cc
        learned_matcher_test.cc synthetic_accuracy_test.cc sparse_geometry_test.cc
-       subpixel_test.cc coarse_matcher_test.cc
+       subpixel_test.cc coarse_matcher_test.cc retrieval_test.cc
   DEPS densesfm_matching densesfm_synth)
 
 # The test builds its own TorchScript module, so it needs LibTorch headers too.

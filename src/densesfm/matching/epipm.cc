@@ -1128,12 +1128,12 @@ DenseWarp EpiPMMatcher::Match(const MatchImage& a, const MatchImage& b) {
 }
 
 void EpiPMMatcher::MatchKnownGeometry(const KnownPairGeometry& known, const cv::Mat& ma,
-                                     const cv::Mat& mb, DenseWarp* result) const {
+                                      const cv::Mat& mb, DenseWarp* result) const {
   // Matching px = original px * S (per axis: sizes are rounded to even).
   const auto scale = [](cv::Size matching, cv::Size original) {
-    return Eigen::DiagonalMatrix<double, 3>(
-        static_cast<double>(matching.width) / original.width,
-        static_cast<double>(matching.height) / original.height, 1.0);
+    return Eigen::DiagonalMatrix<double, 3>(static_cast<double>(matching.width) / original.width,
+                                            static_cast<double>(matching.height) / original.height,
+                                            1.0);
   };
   const Eigen::DiagonalMatrix<double, 3> sa = scale(ma.size(), result->original_a);
   const Eigen::DiagonalMatrix<double, 3> sb = scale(mb.size(), result->original_b);

@@ -18,6 +18,7 @@
 #include "densesfm/matching/epipm.h"
 #include "densesfm/matching/image_loader.h"
 #include "densesfm/matching/learned_matcher.h"
+#include "densesfm/matching/retrieval.h"
 #include "densesfm/matching/sampling.h"
 #include "densesfm/matching/sparse_geometry.h"
 #include "densesfm/matching/subpixel.h"
@@ -176,60 +177,108 @@ std::vector<ImagePair> ExhaustivePairs(const std::vector<std::string>& names) {
   return pairs;
 }
 
+std::vector<ImagePair> SequentialPairs(const std::vector<std::string>& names, int neighbours) {
+  std::vector<ImagePair> pairs;
+  for (size_t i = 0; i < names.size(); ++i) {
+    for (size_t j = i + 1; j < names.size() && j <= i + neighbours; ++j) {
+      pairs.emplace_back(names[i], names[j]);
+    }
+  }
+  return pairs;
+}
+
+namespace {
+
+// Runs work(k) for k in [0, count) on num_threads threads, ticking `bar`.
+template <typename Work>
+void ParallelFor(size_t count, int num_threads, ProgressBar* bar, const Work& work) {
+  std::atomic<size_t> next{0};
+  auto run = [&] {
+    for (size_t k; (k = next++) < count;) {
+      work(k);
+      bar->Tick();
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int t = 0; t < num_threads; ++t) threads.emplace_back(run);
+  for (auto& t : threads) t.join();
+}
+
+}  // namespace
+
 std::vector<ImagePair> SelectPairs(const std::filesystem::path& image_dir,
                                    const std::vector<std::string>& names,
-                                   const MatchingOptions& options) {
-  if (static_cast<int>(names.size()) <= options.exhaustive_max_images) {
-    return ExhaustivePairs(names);
-  }
+                                   const MatchingOptions& options, PairSelectionSummary* summary) {
+  const PairSelection selection = ParsePairSelection(options.pair_selection);
+  const auto start = std::chrono::steady_clock::now();
+  const auto finish = [&](std::vector<ImagePair> pairs, const char* method) {
+    if (summary) {
+      summary->method = method;
+      summary->num_pairs = pairs.size();
+      summary->seconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    }
+    return pairs;
+  };
   const int n = static_cast<int>(names.size());
+  if (selection.kind == PairSelection::Kind::kSequential) {
+    return finish(SequentialPairs(names, selection.sequential_neighbours), "sequential");
+  }
+  if (selection.kind == PairSelection::Kind::kExhaustive ||
+      (selection.kind == PairSelection::Kind::kAuto && n <= options.exhaustive_max_images)) {
+    return finish(ExhaustivePairs(names), "exhaustive");
+  }
   const int num_threads = ResolveThreadCount(options.num_threads);
   std::vector<SiftFeatures> features(n);
   {
     ProgressBar bar("retrieval features", n);
-    std::atomic<int> next{0};
-    auto work = [&] {
-      for (int i; (i = next++) < n;) {
-        if (auto image = LoadMatchImage(image_dir, names[i], options.max_image_size)) {
-          features[i] = ExtractSiftFeatures(image->image, options, 1024);
-        }
-        bar.Tick();
+    ParallelFor(n, num_threads, &bar, [&](size_t i) {
+      if (auto image = LoadMatchImage(image_dir, names[i], options.max_image_size)) {
+        features[i] = ExtractSiftFeatures(image->image, options, 1024);
       }
-    };
-    std::vector<std::thread> threads;
-    for (int t = 0; t < num_threads; ++t) threads.emplace_back(work);
-    for (auto& t : threads) t.join();
+    });
   }
-  // Inlier counts for all pairs of the small feature sets.
+  // Candidates: each image's most similar images by VLAD, both directions.
+  std::vector<cv::Mat> descriptors;
+  for (const SiftFeatures& f : features) descriptors.push_back(f.descriptors);
+  size_t total_features = 0;
+  for (const cv::Mat& d : descriptors) total_features += d.rows;
+  if (total_features < 2) {
+    spdlog::warn("pair selection: {} SIFT features in {} images, too few for retrieval; all pairs",
+                 total_features, n);
+    return finish(ExhaustivePairs(names), "exhaustive");
+  }
+  RetrievalOptions retrieval;
+  retrieval.num_words = static_cast<int>(std::min<size_t>(retrieval.num_words, total_features));
+  retrieval.max_training_descriptors =
+      std::max(retrieval.max_training_descriptors, retrieval.num_words);
+  cv::Mat vlad;
+  {
+    const cv::Mat vocabulary = TrainVocabulary(descriptors, retrieval);
+    for (const cv::Mat& d : descriptors) vlad.push_back(VladDescriptor(d, vocabulary));
+  }
+  std::set<std::pair<int, int>> candidate_set;
+  const std::vector<std::vector<int>> nearest = NearestImages(vlad, options.retrieval_shortlist);
+  for (int i = 0; i < n; ++i) {
+    for (const int j : nearest[i]) candidate_set.insert(std::minmax(i, j));
+  }
+  const std::vector<std::pair<int, int>> candidates(candidate_set.begin(), candidate_set.end());
+  // SIFT F inliers of every candidate pair's small feature sets rank the partners.
   std::vector<std::vector<std::pair<int, int>>> scores(n);  // (inliers, partner)
   std::mutex mutex;
   {
-    const auto all = ExhaustivePairs(names);
-    ProgressBar bar("retrieval", all.size());
-    std::atomic<size_t> next{0};
+    ProgressBar bar("retrieval", candidates.size());
     MatchingOptions relaxed = options;
     relaxed.min_inliers = 8;
     relaxed.min_inlier_ratio = 0;
-    auto work = [&] {
-      for (size_t k; (k = next++) < static_cast<size_t>(n) * (n - 1) / 2;) {
-        // Decode the k-th (i, j), i < j.
-        int i = 0;
-        size_t rest = k;
-        while (rest >= static_cast<size_t>(n - 1 - i)) rest -= n - 1 - i++;
-        const int j = i + 1 + static_cast<int>(rest);
-        const auto geometry = EstimateTwoViewGeometry(features[i], features[j], relaxed);
-        const int inliers = geometry.ok() ? static_cast<int>(geometry.inliers_a.size()) : 0;
-        {
-          std::lock_guard lock(mutex);
-          scores[i].emplace_back(inliers, j);
-          scores[j].emplace_back(inliers, i);
-        }
-        bar.Tick();
-      }
-    };
-    std::vector<std::thread> threads;
-    for (int t = 0; t < num_threads; ++t) threads.emplace_back(work);
-    for (auto& t : threads) t.join();
+    ParallelFor(candidates.size(), num_threads, &bar, [&](size_t k) {
+      const auto [i, j] = candidates[k];
+      const auto geometry = EstimateTwoViewGeometry(features[i], features[j], relaxed);
+      const int inliers = geometry.ok() ? static_cast<int>(geometry.inliers_a.size()) : 0;
+      std::lock_guard lock(mutex);
+      scores[i].emplace_back(inliers, j);
+      scores[j].emplace_back(inliers, i);
+    });
   }
   std::set<std::pair<int, int>> chosen;
   for (int i = 0; i < n; ++i) {
@@ -241,12 +290,14 @@ std::vector<ImagePair> SelectPairs(const std::filesystem::path& image_dir,
   }
   std::vector<ImagePair> pairs;
   for (const auto& [i, j] : chosen) pairs.emplace_back(names[i], names[j]);
-  return pairs;
+  if (summary) summary->num_verified_candidates = candidates.size();
+  return finish(std::move(pairs), "retrieval");
 }
 
-std::unique_ptr<DenseMatcher> CreateDenseMatcher(
-    const MatchingOptions& options, std::shared_ptr<FeatureCache> cache, int num_threads,
-    std::shared_ptr<const KnownPairGeometries> known) {
+std::unique_ptr<DenseMatcher> CreateDenseMatcher(const MatchingOptions& options,
+                                                 std::shared_ptr<FeatureCache> cache,
+                                                 int num_threads,
+                                                 std::shared_ptr<const KnownPairGeometries> known) {
   const MatcherName name = ParseMatcherName(options.matcher);
   if (name.kind == MatcherName::Kind::kTorchScript) {
     return CreateTorchScriptMatcher(name.path, num_threads);

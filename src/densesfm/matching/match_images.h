@@ -29,11 +29,23 @@ std::vector<ImagePair> ReadPairsFile(const std::filesystem::path& path,
 
 std::vector<ImagePair> ExhaustivePairs(const std::vector<std::string>& names);
 
-// Exhaustive up to options.exhaustive_max_images; else every image with its
-// top-k partners by SIFT inlier count (cheap 1024-feature retrieval).
+// Each image with the next `neighbours` in the given order.
+std::vector<ImagePair> SequentialPairs(const std::vector<std::string>& names, int neighbours);
+
+struct PairSelectionSummary {
+  std::string method;  // "exhaustive", "retrieval" or "sequential".
+  size_t num_pairs = 0;
+  size_t num_verified_candidates = 0;  // Retrieval: pairs SIFT-verified to rank partners.
+  double seconds = 0.0;
+};
+
+// The pairs options.pair_selection asks for (MatchingOptions). Retrieval
+// verifies only the VLAD shortlists, so its cost grows with images times
+// retrieval_shortlist rather than with all pairs.
 std::vector<ImagePair> SelectPairs(const std::filesystem::path& image_dir,
                                    const std::vector<std::string>& names,
-                                   const MatchingOptions& options);
+                                   const MatchingOptions& options,
+                                   PairSelectionSummary* summary = nullptr);
 
 class FeatureCache;
 

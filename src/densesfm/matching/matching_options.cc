@@ -19,6 +19,33 @@ MatcherName ParseMatcherName(const std::string& name) {
       name);
 }
 
+PairSelection ParsePairSelection(const std::string& text) {
+  PairSelection out;
+  static const std::string kSequential = "sequential:";
+  if (text == "auto") return out;
+  if (text == "exhaustive") {
+    out.kind = PairSelection::Kind::kExhaustive;
+    return out;
+  }
+  if (text == "retrieval") {
+    out.kind = PairSelection::Kind::kRetrieval;
+    return out;
+  }
+  if (text.rfind(kSequential, 0) == 0) {
+    const std::string k = text.substr(kSequential.size());
+    if (!k.empty() && k.size() <= 6 && k.find_first_not_of("0123456789") == std::string::npos &&
+        std::stoi(k) >= 1) {
+      out.kind = PairSelection::Kind::kSequential;
+      out.sequential_neighbours = std::stoi(k);
+      return out;
+    }
+  }
+  ThrowError(
+      "invalid matching option: pair selection '{}' (expected 'auto', 'exhaustive', 'retrieval' "
+      "or 'sequential:K' with K >= 1)",
+      text);
+}
+
 int MatchingOptions::EffectiveNmsRadius(double original_pixels) const {
   if (nms_radius >= 0) return nms_radius;
   return original_pixels >= 1.0e6 ? 4 : 2;
@@ -26,6 +53,8 @@ int MatchingOptions::EffectiveNmsRadius(double original_pixels) const {
 
 void MatchingOptions::Check() const {
   ParseMatcherName(matcher);
+  ParsePairSelection(pair_selection);
+  DENSESFM_CHECK_OPTION("matching", retrieval_shortlist >= 1);
   DENSESFM_CHECK_OPTION("matching", max_image_size >= 64);
   DENSESFM_CHECK_OPTION("matching", nms_radius >= -1);
   DENSESFM_CHECK_OPTION("matching", certainty_threshold <= 1.0);

@@ -15,6 +15,15 @@ struct MatcherName {
 // Throws Error for an unknown name or an empty path.
 MatcherName ParseMatcherName(const std::string& name);
 
+// "auto", "exhaustive", "retrieval" or "sequential:K" (MatchingOptions::pair_selection).
+struct PairSelection {
+  enum class Kind { kAuto, kExhaustive, kRetrieval, kSequential };
+  Kind kind = Kind::kAuto;
+  int sequential_neighbours = 0;  // K of "sequential:K".
+};
+// Throws Error naming the value and the accepted forms.
+PairSelection ParsePairSelection(const std::string& text);
+
 struct MatchingOptions {
   // Dense matcher, see ParseMatcherName.
   std::string matcher = "epipm";
@@ -84,9 +93,15 @@ struct MatchingOptions {
   // default: it doubles those pairs' time for no measured precision gain.
   int dense_refit_max_inliers = 0;
 
-  // Pair selection: exhaustive up to this many images, else top-k partners.
+  // Pair selection: "auto" is exhaustive up to exhaustive_max_images images,
+  // else retrieval; "retrieval" ranks each image's retrieval_shortlist most
+  // similar images (VLAD over 1,024 RootSIFT features, matching/retrieval.h)
+  // by SIFT F inliers and keeps its pair_top_k best; "sequential:K" pairs
+  // each image with the next K in name order (video frames).
+  std::string pair_selection = "auto";
   int exhaustive_max_images = 40;
   int pair_top_k = 20;
+  int retrieval_shortlist = 40;
 
   // Resolves nms_radius = -1 for an image of the given pixel count.
   int EffectiveNmsRadius(double original_pixels) const;

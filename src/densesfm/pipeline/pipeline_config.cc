@@ -69,8 +69,10 @@ void Visit(V& v, MatchingOptions& o) {
   v("coarse_ransac_threshold_px", o.coarse_ransac_threshold_px);
   v("coarse_min_texture", o.coarse_min_texture);
   v("dense_refit_max_inliers", o.dense_refit_max_inliers);
+  v("pair_selection", o.pair_selection);
   v("exhaustive_max_images", o.exhaustive_max_images);
   v("pair_top_k", o.pair_top_k);
+  v("retrieval_shortlist", o.retrieval_shortlist);
 }
 
 template <typename V>
@@ -522,6 +524,14 @@ namespace {
 // Each preset as the JSON a --config file would hold.
 const std::map<std::string, std::string>& PipelinePresets() {
   static const std::map<std::string, std::string> presets = {
+      // Half the Gaussian-splatting schedule and one refinement iteration
+      // (docs/BENCHMARKS.md, "Presets"): 10-20 % less wall time for 2.5-5
+      // AUC@1 on the weakly textured scenes.
+      {"fast", R"({"gaussians": {"num_iterations": 100, "position_lr_max_steps": 100,
+                                 "sh_degree_interval": 25, "densify_from": 25,
+                                 "densify_until": 85, "densify_interval": 10,
+                                 "proximity_until": 85, "opacity_reset_start": 51},
+                   "refinement": {"num_iterations": 1}})"},
       // Supplementary §B.1's Gaussian-splatting schedule and the kernelized
       // track refinement of §3.3.
       {"paper", R"({"gaussians": {"num_iterations": 6000, "position_lr_max_steps": 6000,

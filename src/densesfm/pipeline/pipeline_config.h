@@ -58,8 +58,10 @@ struct PipelineConfig {
 };
 
 // Named option sets, applied over the defaults and under --config:
-//   paper  the paper's schedule: kernelized GP track refinement (§3.3.1)
-//          instead of the default ray refinement.
+//   paper  the paper's schedule: supplementary §B.1's 6,000 Gaussian-splatting
+//          iterations and the kernelized GP track refinement (§3.3.1)
+//          instead of the default ray refinement;
+//   fast   100 Gaussian-splatting iterations and one refinement iteration.
 std::vector<std::string> PipelinePresetNames();
 // Throws Error naming the preset and the known ones for an unknown name.
 void ApplyPipelinePreset(const std::string& name, PipelineConfig* config);

@@ -64,10 +64,21 @@ TEST(PipelineConfig, PaperPresetSetsThePapersScheduleAndRefiner) {
     ApplyPipelinePreset("papr", &config);
     ADD_FAILURE() << "unknown preset accepted";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("--preset 'papr': unknown (known: paper"),
+    EXPECT_NE(std::string(e.what()).find("--preset 'papr': unknown (known: fast, paper)"),
               std::string::npos)
         << e.what();
   }
+}
+
+TEST(PipelineConfig, FastPresetHalvesTheSplattingAndRefinesOnce) {
+  PipelineConfig config;
+  ApplyPipelinePreset("fast", &config);
+  EXPECT_EQ(config.gaussians.num_iterations, 100);
+  EXPECT_EQ(config.gaussians.position_lr_max_steps, 100);
+  EXPECT_LT(config.gaussians.densify_until, config.gaussians.num_iterations);
+  EXPECT_EQ(config.refinement.num_iterations, 1);
+  EXPECT_TRUE(config.refinement.ray_refinement);
+  EXPECT_NO_THROW(config.Check());
 }
 
 TEST(PipelineConfig, OverridesNestedOptions) {

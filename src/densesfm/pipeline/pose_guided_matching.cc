@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <memory>
+#include <numbers>
 
 #include <Eigen/Dense>
 #include <fmt/format.h>
@@ -72,7 +73,7 @@ Eigen::Matrix3d FundamentalFromPoses(const PosedView& a, const PosedView& b) {
 // views do not overlap enough.
 bool OverlapOf(const PoseGuidedMatchingOptions& options, const PosedView& a, const PosedView& b,
                PoseGuidedPair* pair) {
-  const double min_cos = std::cos(options.max_ray_angle_deg * M_PI / 180.0);
+  const double min_cos = std::cos(options.max_ray_angle_deg * std::numbers::pi / 180.0);
   std::vector<std::pair<point3D_t, std::pair<Eigen::Vector2d, Eigen::Vector2d>>> shared;
   const auto count_shared = [&](const PosedView& view) {
     size_t count = 0;
@@ -113,8 +114,7 @@ void PoseGuidedMatchingOptions::Check() const {
   DENSESFM_CHECK_OPTION("pose_guided_matching",
                         min_shared_fraction >= 0 && min_shared_fraction <= 1);
   DENSESFM_CHECK_OPTION("pose_guided_matching", min_shared_points >= 8);
-  DENSESFM_CHECK_OPTION("pose_guided_matching",
-                        max_ray_angle_deg > 0 && max_ray_angle_deg <= 180);
+  DENSESFM_CHECK_OPTION("pose_guided_matching", max_ray_angle_deg > 0 && max_ray_angle_deg <= 180);
   DENSESFM_CHECK_OPTION("pose_guided_matching", max_points_per_image > 0);
   DENSESFM_CHECK_OPTION("pose_guided_matching", ba_rounds >= 0);
 }
@@ -199,8 +199,7 @@ PoseGuidedSummary MatchPoseGuidedPairs(const PoseGuidedMatchingOptions& options,
       result->summary.num_matches += summary.num_matches;
     }
   }
-  summary.seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
 }
 

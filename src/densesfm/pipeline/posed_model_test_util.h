@@ -17,8 +17,8 @@ namespace densesfm::testing {
 // of `ids` that sees it (points seen by fewer than two are left out). Colours
 // come from `source_pixels` (BGR, the source view's image).
 inline Reconstruction ModelWithCastPoints(const SyntheticScene& scene,
-                                          const std::vector<image_t>& ids, image_t source,
-                                          int step, const cv::Mat& source_pixels) {
+                                          const std::vector<image_t>& ids, image_t source, int step,
+                                          const cv::Mat& source_pixels) {
   const Reconstruction& gt = scene.model();
   Reconstruction model;
   for (const auto& [id, camera] : gt.Cameras()) model.AddCamera(camera);

@@ -290,9 +290,19 @@ json RunMatchingStage(const ReconstructOptions& options, const PipelineConfig& c
   // The store itself is resumable pair by pair, so it lives in the stage
   // folder directly; DONE marks that every pair was attempted.
   CreateDirectories(stage.dir());
-  const std::vector<ImagePair> pairs = SelectPairs(options.image_dir, names, config.matching);
+  PairSelectionSummary selection;
+  const std::vector<ImagePair> pairs =
+      SelectPairs(options.image_dir, names, config.matching, &selection);
+  spdlog::info("pair selection ({}): {} pairs in {:.1f} s{}", selection.method, selection.num_pairs,
+               selection.seconds,
+               selection.num_verified_candidates > 0
+                   ? fmt::format(", {} retrieved pairs verified", selection.num_verified_candidates)
+                   : "");
   const MatchSummary s = MatchImages(options.image_dir, names, pairs, config.matching, store);
   json info = clock.Finish({{"pairs", s.num_pairs},
+                            {"pair_selection", selection.method},
+                            {"pair_selection_seconds", selection.seconds},
+                            {"retrieval_verified_pairs", selection.num_verified_candidates},
                             {"computed", s.num_computed},
                             {"already_stored", s.num_skipped},
                             {"failed", s.num_failed},
@@ -331,9 +341,9 @@ json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& co
   }
   json pose_guided;
   if (config.pose_guided.enabled) {
-    const PoseGuidedSummary p = MatchPoseGuidedPairs(config.pose_guided, config.matching,
-                                                     sfm_options, options.image_dir, matches,
-                                                     work, &result);
+    const PoseGuidedSummary p =
+        MatchPoseGuidedPairs(config.pose_guided, config.matching, sfm_options, options.image_dir,
+                             matches, work, &result);
     spdlog::info("{}", p.Report());
     pose_guided = {{"candidate_pairs", p.num_candidates},
                    {"matched_pairs", p.num_matched},
