@@ -115,10 +115,7 @@ void RunMap(MapArgs& args) {
     const PoseGuidedSummary p = MatchPoseGuidedPairs(PoseGuidedMatchingOptions{}, matching, options,
                                                      args.images, matches, work_dir, &result);
     fmt::print("{}\n", p.Report());
-    pose_guided = {{"candidate_pairs", p.num_candidates},
-                   {"matched_pairs", p.num_matched},
-                   {"matches", p.num_matches},
-                   {"seconds", p.seconds}};
+    pose_guided = PoseGuidedJson(p);
   }
   nlohmann::json summary = SummaryJson(result.summary);
   if (!rescue.is_null()) summary["rescue"] = std::move(rescue);

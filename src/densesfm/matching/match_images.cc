@@ -250,8 +250,6 @@ std::vector<ImagePair> SelectPairs(const std::filesystem::path& image_dir,
   }
   RetrievalOptions retrieval;
   retrieval.num_words = static_cast<int>(std::min<size_t>(retrieval.num_words, total_features));
-  retrieval.max_training_descriptors =
-      std::max(retrieval.max_training_descriptors, retrieval.num_words);
   cv::Mat vlad;
   {
     const cv::Mat vocabulary = TrainVocabulary(descriptors, retrieval);

@@ -19,6 +19,7 @@ namespace {
 // A registered image as the overlap test sees it.
 struct PosedView {
   const Image* image = nullptr;
+  const Camera* camera = nullptr;
   Eigen::Matrix3d K, R;  // Pinhole calibration; rotation cam_from_world.
   Eigen::Vector3d t, centre;
   double width = 0, height = 0;
@@ -31,6 +32,7 @@ std::vector<PosedView> PosedViews(const Reconstruction& model, int max_points) {
     const Camera& camera = model.CameraOf(image);
     PosedView view;
     view.image = &image;
+    view.camera = &camera;
     view.K = camera.CalibrationMatrix();
     view.R = image.cam_from_world.rotation.toRotationMatrix();
     view.t = image.cam_from_world.translation;
@@ -58,15 +60,6 @@ bool ProjectInside(const PosedView& view, const Eigen::Vector3d& xyz, Eigen::Vec
   const Eigen::Vector3d h = view.K * cam;
   *xy = h.head<2>() / h.z();
   return xy->x() >= 0 && xy->y() >= 0 && xy->x() < view.width && xy->y() < view.height;
-}
-
-// x_b^T F x_a = 0 from the two poses (distortion ignored).
-Eigen::Matrix3d FundamentalFromPoses(const PosedView& a, const PosedView& b) {
-  const Eigen::Matrix3d R = b.R * a.R.transpose();
-  const Eigen::Vector3d t = b.t - R * a.t;
-  Eigen::Matrix3d tx;
-  tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
-  return b.K.inverse().transpose() * tx * R * a.K.inverse();
 }
 
 // Fills `pair` with the overlap and the seed correspondences; false when the
@@ -100,7 +93,7 @@ bool OverlapOf(const PoseGuidedMatchingOptions& options, const PosedView& a, con
   pair->name_a = a.image->name;
   pair->name_b = b.image->name;
   pair->shared_fraction = share;
-  pair->geometry.F = FundamentalFromPoses(a, b);
+  pair->geometry.F = FundamentalMatrix(*a.camera, *a.image, *b.camera, *b.image);
   for (const auto& [id, xy] : shared) {
     pair->geometry.points_a.push_back(xy.first);
     pair->geometry.points_b.push_back(xy.second);

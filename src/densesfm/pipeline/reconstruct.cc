@@ -345,11 +345,7 @@ json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& co
         MatchPoseGuidedPairs(config.pose_guided, config.matching, sfm_options, options.image_dir,
                              matches, work, &result);
     spdlog::info("{}", p.Report());
-    pose_guided = {{"candidate_pairs", p.num_candidates},
-                   {"matched_pairs", p.num_matched},
-                   {"matches", p.num_matches},
-                   {"seconds", p.seconds}};
-    if (!p.skipped.empty()) pose_guided["skipped"] = p.skipped;
+    pose_guided = PoseGuidedJson(p);
   }
   const InitialSfmSummary& s = result.summary;
   const fs::path temp = stage.BeginTemp();
@@ -717,6 +713,15 @@ json SparseRescueJson(const SparseRescueSummary& summary) {
           {"failed", summary.failed},
           {"points_added", summary.num_points_added},
           {"seconds", summary.seconds}};
+}
+
+json PoseGuidedJson(const PoseGuidedSummary& summary) {
+  json out = {{"candidate_pairs", summary.num_candidates},
+              {"matched_pairs", summary.num_matched},
+              {"matches", summary.num_matches},
+              {"seconds", summary.seconds}};
+  if (!summary.skipped.empty()) out["skipped"] = summary.skipped;
+  return out;
 }
 
 json CameraFocalPriorsJson(const std::vector<CameraFocalPrior>& priors) {

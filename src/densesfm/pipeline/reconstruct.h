@@ -76,6 +76,8 @@ nlohmann::json RayRefinementJson(const RayRefinementStats& stats);
 nlohmann::json ReregistrationJson(const ReregistrationResult& result);
 // What stage.json (initial) and `densesfm map`'s summary.json say of a sparse rescue.
 nlohmann::json SparseRescueJson(const SparseRescueSummary& summary);
+// The same for pose-guided matching.
+nlohmann::json PoseGuidedJson(const PoseGuidedSummary& summary);
 // What they say of each camera's starting focal length ("cameras"): id, size,
 // images, focal_px, focal_source and, for EXIF sources, the image and device.
 nlohmann::json CameraFocalPriorsJson(const std::vector<CameraFocalPrior>& priors);

@@ -250,4 +250,15 @@ void Reconstruction::ClearPoints() {
   for (auto& [id, image] : images_) image.points2D.clear();
 }
 
+Eigen::Matrix3d FundamentalMatrix(const Camera& camera1, const Image& image1, const Camera& camera2,
+                                  const Image& image2) {
+  const Rigid3d cam2_from_cam1 = image2.cam_from_world * image1.cam_from_world.Inverse();
+  const Eigen::Vector3d t = cam2_from_cam1.translation;
+  Eigen::Matrix3d tx;
+  tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
+  const Eigen::Matrix3d E = tx * cam2_from_cam1.rotation.toRotationMatrix();
+  return camera2.CalibrationMatrix().inverse().transpose() * E *
+         camera1.CalibrationMatrix().inverse();
+}
+
 }  // namespace densesfm

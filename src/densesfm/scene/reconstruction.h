@@ -79,4 +79,10 @@ class Reconstruction {
   point3D_t next_point3D_id_ = 1;
 };
 
+// The fundamental matrix of two posed images, x2^T F x1 = 0, in undistorted
+// pixels (K times normalised camera coordinates; exact for any camera model
+// once the distortion is removed).
+Eigen::Matrix3d FundamentalMatrix(const Camera& camera1, const Image& image1, const Camera& camera2,
+                                  const Image& image2);
+
 }  // namespace densesfm

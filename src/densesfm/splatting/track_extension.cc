@@ -21,12 +21,7 @@ double SampsonDistancePx(const Camera& camera1, const Image& image1, const Eigen
   const Eigen::Matrix3d K1 = camera1.CalibrationMatrix(), K2 = camera2.CalibrationMatrix();
   const Eigen::Vector3d x1 = K1 * camera1.CamFromImg(xy1).homogeneous();
   const Eigen::Vector3d x2 = K2 * camera2.CamFromImg(xy2).homogeneous();
-  const Rigid3d cam2_from_cam1 = image2.cam_from_world * image1.cam_from_world.Inverse();
-  const Eigen::Vector3d t = cam2_from_cam1.translation;
-  Eigen::Matrix3d tx;
-  tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
-  const Eigen::Matrix3d E = tx * cam2_from_cam1.rotation.toRotationMatrix();
-  const Eigen::Matrix3d F = K2.inverse().transpose() * E * K1.inverse();
+  const Eigen::Matrix3d F = FundamentalMatrix(camera1, image1, camera2, image2);
   const Eigen::Vector3d Fx1 = F * x1, Ftx2 = F.transpose() * x2;
   const double num = x2.dot(Fx1);
   const double den =
