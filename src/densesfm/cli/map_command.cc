@@ -118,6 +118,9 @@ void RunMap(MapArgs& args) {
     pose_guided = PoseGuidedJson(p);
   }
   nlohmann::json summary = SummaryJson(result.summary);
+  if (result.summary.merging.num_models > 0) {
+    summary["model_merging"] = ModelMergingJson(result.summary.merging);
+  }
   if (!rescue.is_null()) summary["rescue"] = std::move(rescue);
   if (!pose_guided.is_null()) summary["pose_guided_matching"] = std::move(pose_guided);
 

@@ -21,22 +21,29 @@ namespace {
 std::string Arg(double value) { return fmt::format("{}", value); }
 std::string Arg(int value) { return std::to_string(value); }
 
-// Keeps the model folder with the most registered images.
-Reconstruction ReadLargestModel(const std::filesystem::path& sparse_dir, size_t* num_models) {
-  Reconstruction best;
-  *num_models = 0;
-  if (!std::filesystem::is_directory(sparse_dir)) return best;
+// Every model folder, the one with the most registered images first (ties
+// keep COLMAP's order).
+std::vector<Reconstruction> ReadModelsBySize(const std::filesystem::path& sparse_dir) {
+  std::vector<Reconstruction> models;
+  if (!std::filesystem::is_directory(sparse_dir)) return models;
   std::vector<std::filesystem::path> dirs;
   for (const auto& entry : std::filesystem::directory_iterator(sparse_dir)) {
     if (entry.is_directory() && IsColmapModelDir(entry.path())) dirs.push_back(entry.path());
   }
   std::sort(dirs.begin(), dirs.end());
-  for (const auto& dir : dirs) {
-    ++*num_models;
-    Reconstruction model = ReadColmapModel(dir);
-    if (model.Images().size() > best.Images().size()) best = std::move(model);
-  }
-  return best;
+  for (const auto& dir : dirs) models.push_back(ReadColmapModel(dir));
+  std::stable_sort(models.begin(), models.end(), [](const auto& a, const auto& b) {
+    return a.Images().size() > b.Images().size();
+  });
+  return models;
+}
+
+// The largest model into result->model, the others into other_models.
+void KeepModels(std::vector<Reconstruction> models, IncrementalMappingResult* result) {
+  result->num_models = models.size();
+  result->model = models.empty() ? Reconstruction() : std::move(models.front());
+  result->other_models.clear();
+  for (size_t i = 1; i < models.size(); ++i) result->other_models.push_back(std::move(models[i]));
 }
 
 // COLMAP's pair list (matches_importer) splits lines at whitespace, so an image
@@ -228,24 +235,34 @@ void RunMapper(const MappingRun& run, const std::filesystem::path& image_dir,
             run.log_file);
 }
 
+// Images in any of the models.
+size_t NumImagesInModels(const IncrementalMappingResult& result) {
+  std::set<image_t> ids;
+  for (const auto& [id, image] : result.model.Images()) ids.insert(id);
+  for (const Reconstruction& other : result.other_models) {
+    for (const auto& [id, image] : other.Images()) ids.insert(id);
+  }
+  return ids.size();
+}
+
 // Maps again with the intrinsics fixed at the first model's focal length
-// when unregistered images have verified pairs with registered ones; the
-// larger model is kept, and the first one stands if the retry fails.
+// when images outside the largest model have verified pairs (with it, or
+// among themselves: a group the mapper split or lost); the retry's models are
+// kept when their largest one is larger, or as large and the models hold more
+// images together. The first result stands if the retry fails.
 void RetryWithFixedIntrinsics(const MappingRun& run, const std::vector<Camera>& cameras,
                               const std::filesystem::path& image_dir,
                               const std::vector<std::pair<image_t, image_t>>& verified_pairs,
                               IncrementalMappingResult* result) {
-  // Only images verified against a registered image can join the model.
   std::set<image_t> registrable_ids;
   for (const auto& [a, b] : verified_pairs) {
-    const bool has_a = result->model.Images().contains(a),
-               has_b = result->model.Images().contains(b);
-    if (has_a != has_b) registrable_ids.insert(has_a ? b : a);
+    if (!result->model.Images().contains(a)) registrable_ids.insert(a);
+    if (!result->model.Images().contains(b)) registrable_ids.insert(b);
   }
   const size_t registrable = registrable_ids.size();
   if (registrable == 0) return;
   spdlog::info(
-      "mapping: {} unregistered images have verified pairs with registered ones; "
+      "mapping: {} images outside the largest model have verified pairs; "
       "mapping again with the intrinsics fixed at the first model's focal length",
       registrable);
   try {
@@ -258,13 +275,20 @@ void RetryWithFixedIntrinsics(const MappingRun& run, const std::vector<Camera>& 
     const std::filesystem::path retry_dir = run.work_dir / "sparse-fixed-intrinsics";
     std::filesystem::remove_all(retry_dir);
     RunMapper(run, image_dir, retry_dir, /*refine_intrinsics=*/false);
-    size_t retry_models = 0;
-    Reconstruction retry = ReadLargestModel(retry_dir, &retry_models);
-    spdlog::info("mapping: {} images registered with intrinsics refined, {} with them fixed",
-                 result->first_pass_registered, retry.Images().size());
-    if (retry.Images().size() > result->model.Images().size()) {
-      result->model = std::move(retry);
-      result->num_models = retry_models;
+    IncrementalMappingResult retry;
+    KeepModels(ReadModelsBySize(retry_dir), &retry);
+    const size_t retry_registered = retry.model.Images().size();
+    spdlog::info(
+        "mapping: {} images in the largest model with intrinsics refined ({} in all models), {} "
+        "with them fixed ({})",
+        result->first_pass_registered, NumImagesInModels(*result), retry_registered,
+        NumImagesInModels(retry));
+    const size_t registered = result->model.Images().size();
+    if (retry_registered > registered ||
+        (retry_registered == registered && NumImagesInModels(retry) > NumImagesInModels(*result))) {
+      result->model = std::move(retry.model);
+      result->other_models = std::move(retry.other_models);
+      result->num_models = retry.num_models;
       result->fixed_intrinsics_pass = true;
     }
   } catch (const Error& e) {
@@ -273,17 +297,22 @@ void RetryWithFixedIntrinsics(const MappingRun& run, const std::vector<Camera>& 
   }
 }
 
-// Gives the registered images their real names back and lists the others.
+// Gives the registered images their real names back and lists the images
+// outside the largest model.
 void FinishModel(const MappingRun& run, const std::vector<MappingImage>& images,
                  const std::map<image_t, const MappingImage*>& by_id, size_t num_pairs,
                  IncrementalMappingResult* result) {
-  for (const auto& [image_id, image] : result->model.Images()) {
-    const auto it = by_id.find(image_id);
-    if (it == by_id.end()) {
-      ThrowError("{}: COLMAP returned unknown image id {}", run.sparse_dir.string(), image_id);
+  auto rename = [&](Reconstruction* model) {
+    for (const auto& [image_id, image] : model->Images()) {
+      const auto it = by_id.find(image_id);
+      if (it == by_id.end()) {
+        ThrowError("{}: COLMAP returned unknown image id {}", run.sparse_dir.string(), image_id);
+      }
+      model->GetImage(image_id).name = it->second->name;
     }
-    result->model.GetImage(image_id).name = it->second->name;
-  }
+  };
+  rename(&result->model);
+  for (Reconstruction& other : result->other_models) rename(&other);
   if (result->model.Images().empty()) {
     ThrowError("COLMAP registered no images ({} images, {} matched pairs); see {}", images.size(),
                num_pairs, run.log_file.string());
@@ -297,8 +326,9 @@ void FinishModel(const MappingRun& run, const std::vector<MappingImage>& images,
     std::string names;
     for (const std::string& n : result->unregistered_images)
       names += (names.empty() ? "" : ", ") + n;
-    spdlog::warn("{} of {} images did not register: {}", result->unregistered_images.size(),
-                 images.size(), names);
+    spdlog::warn("{} of {} images are not in the largest model ({} other models): {}",
+                 result->unregistered_images.size(), images.size(), result->other_models.size(),
+                 names);
   }
 }
 
@@ -334,7 +364,7 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
   }
   spdlog::info("COLMAP incremental mapping of {} images", images.size());
   RunMapper(run, image_dir, run.sparse_dir, options.refine_intrinsics);
-  result.model = ReadLargestModel(run.sparse_dir, &result.num_models);
+  KeepModels(ReadModelsBySize(run.sparse_dir), &result);
   result.first_pass_registered = result.model.Images().size();
   // Not with user-given intrinsics: those are kept as given.
   if (options.refine_intrinsics && options.retry_with_fixed_intrinsics && !prior_focal_length &&

@@ -41,9 +41,11 @@ struct IncrementalMappingOptions {
   double ba_global_ratio = 1.1;
   int ba_global_max_refinements = 5;
   bool refine_intrinsics = true;  // False keeps user-given intrinsics fixed.
-  // When the mapper refined intrinsics and left images that have verified
-  // pairs unregistered, map again with the intrinsics fixed at the first
-  // model's focal length (no distortion) and keep the model with more images.
+  // When the mapper refined intrinsics and images outside its largest model
+  // have verified pairs (with it or among themselves), map again with the
+  // intrinsics fixed at the first model's focal length (no distortion); the
+  // retry's models are kept when their largest is larger, or as large and
+  // they hold more images together.
   // Self-calibration drifts with narrow fields of view and then registers few
   // images; densesfm's own BA refines the intrinsics afterwards.
   bool retry_with_fixed_intrinsics = true;
@@ -67,7 +69,9 @@ struct MappingImage {
 
 struct IncrementalMappingResult {
   Reconstruction model;  // Cameras, registered images, COLMAP's (quantized) points.
-  std::vector<std::string> unregistered_images;
+  // COLMAP's other models, largest first (they may share images with `model`).
+  std::vector<Reconstruction> other_models;
+  std::vector<std::string> unregistered_images;  // Images outside `model`.
   size_t num_models = 0;
   size_t num_keypoints = 0;
   size_t num_verified_pairs = 0;

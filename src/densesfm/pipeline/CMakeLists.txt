@@ -1,13 +1,13 @@
 densesfm_add_library(NAME densesfm_pipeline
   SRCS image_list.cc exif_focal.cc camera_sensors.cc camera_setup.cc initial_sfm.cc
-       reregistration.cc sparse_rescue.cc pose_guided_matching.cc
+       reregistration.cc sparse_rescue.cc pose_guided_matching.cc model_merging.cc
   PUBLIC_DEPS densesfm_scene densesfm_matching densesfm_mapping densesfm_sfm densesfm_ba
   PRIVATE_DEPS ${OpenCV_LIBS} OpenMP::OpenMP_CXX PkgConfig::EXIV2)
 
 # Exiv2 also writes the EXIF tags of the test photos.
 densesfm_add_test(NAME pipeline_test
   SRCS image_list_test.cc exif_focal_test.cc reregistration_test.cc sparse_rescue_test.cc
-       pose_guided_matching_test.cc
+       pose_guided_matching_test.cc model_merging_test.cc
   DEPS densesfm_pipeline densesfm_synth densesfm_eval ${OpenCV_LIBS} PkgConfig::EXIV2)
 
 # Separate binary: it renders scenes and runs COLMAP (seconds, not milliseconds).

@@ -124,6 +124,7 @@ BundleAdjustmentOptions InitialSfmOptions::DefaultBundleAdjustmentOptions() {
 void InitialSfmOptions::Check() const {
   camera.Check();
   mapping.Check();
+  merging.Check();
   triangulation.Check();
   ba.Check();
   DENSESFM_CHECK_OPTION("initial_sfm", matching_max_image_size > 0);
@@ -298,6 +299,15 @@ std::map<std::string, image_t> MapUnknownPoses(const InitialSfmOptions& options,
   summary.mapping_log = (work_dir / "colmap.log").string();
   summary.mapping_first_pass_registered = mapped.first_pass_registered;
   summary.mapping_fixed_intrinsics_retry = mapped.fixed_intrinsics_pass;
+  if (options.merging.enabled && !mapped.other_models.empty()) {
+    MatchingOptions matching;
+    matching.max_image_size = options.matching_max_image_size;
+    matching.num_threads = options.num_threads;
+    summary.merging = MergeModels(options.merging, matching, image_dir,
+                                  std::move(mapped.other_models), &mapped.model,
+                                  &result->merge_links);
+    spdlog::info("{}", summary.merging.Report());
+  }
   summary.timings.mapping_seconds = clock->Lap();
   // COLMAP keeps the database's image ids, but map by name to be safe.
   id_of_name.clear();
@@ -431,6 +441,7 @@ InitialSfmResult RunInitialSfm(const InitialSfmOptions& options, const fs::path&
   summary.num_registered_images = result.model.Images().size();
   if (summary.known_poses) summary.timings.read_matches_seconds = clock.Lap();
 
+  ok_matches.insert(ok_matches.end(), result.merge_links.begin(), result.merge_links.end());
   const std::vector<ImagePairCoordinateMatches> pairs = ToCoordinatePairs(ok_matches, id_of_name);
   ok_matches.clear();
   TriangulateRawMatches(options, image_dir, pairs, &clock, &result);

@@ -15,6 +15,7 @@
 #include "densesfm/mapping/incremental_mapping.h"
 #include "densesfm/matching/match_store.h"
 #include "densesfm/pipeline/camera_setup.h"
+#include "densesfm/pipeline/model_merging.h"
 #include "densesfm/scene/reconstruction.h"
 #include "densesfm/sfm/triangulation.h"
 
@@ -23,6 +24,9 @@ namespace densesfm {
 struct InitialSfmOptions {
   CameraSetupOptions camera;
   IncrementalMappingOptions mapping;
+  // Unknown poses: the mapper's further models joined to the largest one
+  // (SIFT at the matching resolution, default settings).
+  ModelMergingOptions merging;
   TriangulationOptions triangulation;
   // Defaults of InitialSfmOptions() (not of BundleAdjustmentOptions): Cauchy
   // loss at 1 px, eps_f = 3 px, minimum track length 2.
@@ -75,6 +79,7 @@ struct InitialSfmSummary {
   // with fixed intrinsics gave the model (IncrementalMappingOptions).
   size_t mapping_first_pass_registered = 0;
   bool mapping_fixed_intrinsics_retry = false;
+  ModelMergingSummary merging;  // Unknown poses, when the mapper made several models.
   // Unknown poses: each camera's starting focal length and where it came
   // from (EXIF, the default guess or --camera-params).
   std::vector<CameraFocalPrior> focal_priors;
@@ -90,6 +95,9 @@ struct InitialSfmResult {
   // COLMAP's model from quantized matches (unknown poses), or the known-pose
   // input restricted to the image folder; with COLMAP's points.
   Reconstruction coarse_model;
+  // Matches the initial SfM found itself and triangulated with the stored
+  // ones: the SIFT matches that joined the mapper's models (model merging).
+  std::vector<PairMatches> merge_links;
   InitialSfmSummary summary;
 };
 

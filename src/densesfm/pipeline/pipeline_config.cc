@@ -136,6 +136,21 @@ void Visit(V& v, TriangulationOptions& o) {
 }
 
 template <typename V>
+void Visit(V& v, ModelMergingOptions& o) {
+  v("enabled", o.enabled);
+  v("neighbour_radius_fraction", o.neighbour_radius_fraction);
+  v("min_neighbours", o.min_neighbours);
+  v("max_depth_spread", o.max_depth_spread);
+  v("max_error_px", o.max_error_px);
+  v("max_depth_error", o.max_depth_error);
+  v("min_inliers", o.min_inliers);
+  v("min_supporting_pairs", o.min_supporting_pairs);
+  v("ransac_iterations", o.ransac_iterations);
+  v("max_pairs", o.max_pairs);
+  v("max_partners", o.max_partners);
+}
+
+template <typename V>
 void Visit(V& v, InitialSfmOptions& o) {
   v.Nested("camera", o.camera);
   v.Nested("mapping", o.mapping);
@@ -145,6 +160,7 @@ void Visit(V& v, InitialSfmOptions& o) {
   v("fix_intrinsics", o.fix_intrinsics);
   v("refine_intrinsics_known", o.refine_intrinsics_known);
   v("extract_colors", o.extract_colors);
+  v.Nested("model_merging", o.merging);
 }
 
 template <typename V>

@@ -179,6 +179,7 @@ PoseGuidedSummary MatchPoseGuidedPairs(const PoseGuidedMatchingOptions& options,
     const MatchStore store(work_dir / "pose-guided-matches");
     MatchImages(image_dir, {names.begin(), names.end()}, list, matching, store, known);
     std::vector<PairMatches> all = matches;
+    all.insert(all.end(), result->merge_links.begin(), result->merge_links.end());
     for (PairMatches& pair : ReadStoredMatches(store)) {
       ++summary.num_matched;
       summary.num_matches += pair.matches.size();

@@ -372,6 +372,7 @@ json RunInitialStage(const ReconstructOptions& options, const PipelineConfig& co
                 {"mapping_first_pass_registered", s.mapping_first_pass_registered},
                 {"mapping_fixed_intrinsics_retry", s.mapping_fixed_intrinsics_retry}};
   if (!s.focal_priors.empty()) stats["cameras"] = CameraFocalPriorsJson(s.focal_priors);
+  if (s.merging.num_models > 0) stats["model_merging"] = ModelMergingJson(s.merging);
   if (!rescue.is_null()) stats["rescue"] = std::move(rescue);
   if (!pose_guided.is_null()) stats["pose_guided_matching"] = std::move(pose_guided);
   const json info = clock.Finish(std::move(stats));
@@ -712,6 +713,14 @@ json SparseRescueJson(const SparseRescueSummary& summary) {
           {"registered", summary.registered},
           {"failed", summary.failed},
           {"points_added", summary.num_points_added},
+          {"seconds", summary.seconds}};
+}
+
+json ModelMergingJson(const ModelMergingSummary& summary) {
+  return {{"further_models", summary.num_models},
+          {"merged", summary.merged},
+          {"failed", summary.failed},
+          {"images_added", summary.num_images_added},
           {"seconds", summary.seconds}};
 }
 

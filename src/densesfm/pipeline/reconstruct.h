@@ -78,6 +78,8 @@ nlohmann::json ReregistrationJson(const ReregistrationResult& result);
 nlohmann::json SparseRescueJson(const SparseRescueSummary& summary);
 // The same for pose-guided matching.
 nlohmann::json PoseGuidedJson(const PoseGuidedSummary& summary);
+// The initial SfM's model merging, for stage.json and `map`'s summary.
+nlohmann::json ModelMergingJson(const ModelMergingSummary& summary);
 // What they say of each camera's starting focal length ("cameras"): id, size,
 // images, focal_px, focal_source and, for EXIF sources, the image and device.
 nlohmann::json CameraFocalPriorsJson(const std::vector<CameraFocalPrior>& priors);

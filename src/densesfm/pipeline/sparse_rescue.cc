@@ -16,8 +16,8 @@
 #include "densesfm/matching/image_loader.h"
 #include "densesfm/matching/sparse_geometry.h"
 #include "densesfm/pipeline/reregistration.h"
+#include "densesfm/sfm/depth_lifter.h"
 #include "densesfm/sfm/image_registration.h"
-#include "densesfm/sfm/keypoint_grid.h"
 #include "densesfm/sfm/triangulation.h"
 #include "densesfm/util/error.h"
 #include "densesfm/util/threads.h"
@@ -49,36 +49,6 @@ std::optional<ImageFeatures> LoadFeatures(const std::filesystem::path& image_dir
   }
   return features;
 }
-
-// World points on the rays of a registered image's pixels, at the depth of
-// the model around them.
-class DepthLifter {
- public:
-  DepthLifter(const Reconstruction& model, const Image& image, double radius)
-      : model_(model), image_(image), grid_(image, radius) {}
-
-  // The world point on the ray of xy at the median depth of its neighbours.
-  std::optional<Eigen::Vector3d> Lift(const Eigen::Vector2d& xy, int min_neighbours,
-                                      double max_spread) const {
-    std::vector<double> depths;
-    grid_.ForEachWithin(xy, [&](const Point2D& p, double) {
-      const double depth = (image_.cam_from_world * model_.GetPoint3D(p.point3D_id).xyz).z();
-      if (depth > 0.0) depths.push_back(depth);
-    });
-    if (static_cast<int>(depths.size()) < min_neighbours) return std::nullopt;
-    std::sort(depths.begin(), depths.end());
-    const double median = depths[depths.size() / 2];
-    if ((depths.back() - depths.front()) > max_spread * median) return std::nullopt;
-    const Eigen::Vector3d in_cam =
-        median * model_.CameraOf(image_).CamFromImg(xy).homogeneous().eval();
-    return image_.cam_from_world.Inverse() * in_cam;
-  }
-
- private:
-  const Reconstruction& model_;
-  const Image& image_;
-  ObservedKeypointGrid grid_;
-};
 
 // A SIFT match of the new image lifted through one registered image.
 struct Lifted {
