@@ -386,16 +386,7 @@ void CarryOverUnreachedPoints(const Reconstruction& previous, const std::set<ima
     const bool unreached =
         std::any_of(point.track.begin(), point.track.end(),
                     [&](const TrackElement& e) { return reached.count(e.image_id) == 0; });
-    if (!unreached) continue;
-    std::vector<TrackElement> track;
-    for (const TrackElement& element : point.track) {
-      Image& image = model->GetImage(element.image_id);
-      Point2D observation;
-      observation.xy = previous.GetImage(element.image_id).points2D[element.point2D_idx].xy;
-      image.points2D.push_back(observation);
-      track.push_back({element.image_id, static_cast<point2D_t>(image.points2D.size() - 1)});
-    }
-    model->AddPoint3D(point.xyz, std::move(track), point.color);
+    if (unreached) AddPointFrom(previous, point, point.xyz, model);
   }
 }
 

@@ -12,22 +12,15 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
-#include "densesfm/matching/image_loader.h"
 #include "densesfm/matching/retrieval.h"
 #include "densesfm/matching/sparse_geometry.h"
+#include "densesfm/pipeline/image_features.h"
 #include "densesfm/sfm/depth_lifter.h"
 #include "densesfm/util/error.h"
 #include "densesfm/util/threads.h"
 
 namespace densesfm {
 namespace {
-
-// SIFT keypoints of one image, positions in original pixels.
-struct ImageFeatures {
-  SiftFeatures sift;
-  std::vector<Eigen::Vector2d> xy;
-  double scale = 1.0;  // Original pixels per matching pixel.
-};
 
 using FeatureMap = std::map<std::string, std::shared_ptr<const ImageFeatures>>;
 
@@ -41,21 +34,10 @@ void LoadFeatures(const std::filesystem::path& image_dir, const std::vector<std:
   std::vector<std::shared_ptr<const ImageFeatures>> loaded(todo.size());
 #pragma omp parallel for schedule(dynamic, 1) num_threads(ResolveThreadCount(matching.num_threads))
   for (size_t k = 0; k < todo.size(); ++k) {
-    const std::optional<MatchImage> image =
-        LoadMatchImage(image_dir, todo[k], matching.max_image_size);
-    if (!image) continue;
-    auto f = std::make_shared<ImageFeatures>();
-    f->sift = ExtractSiftFeatures(image->image, matching);
-    f->scale = static_cast<double>(image->OriginalSize().width) / image->image.cols;
-    for (const Eigen::Vector2f& xy : f->sift.xy) f->xy.push_back(xy.cast<double>() * f->scale);
-    loaded[k] = std::move(f);
+    std::optional<ImageFeatures> f = LoadImageFeatures(image_dir, todo[k], matching, false);
+    if (f) loaded[k] = std::make_shared<const ImageFeatures>(std::move(*f));
   }
   for (size_t k = 0; k < todo.size(); ++k) (*features)[todo[k]] = loaded[k];
-}
-
-double LiftRadius(const ModelMergingOptions& options, const Camera& camera) {
-  return std::max(3.0, options.neighbour_radius_fraction *
-                           static_cast<double>(std::max(camera.width, camera.height)));
 }
 
 // The pairs (image of main, image of other) to match: every pair of an image
@@ -117,7 +99,7 @@ std::vector<MergeCorrespondence> Correspondences(const ModelMergingOptions& opti
   for (const auto& [id, image] : other.Images()) {
     if (!main.Images().contains(id)) continue;
     const Image& in_main = main.GetImage(id);
-    const DepthLifter lifter(main, in_main, LiftRadius(options, main.CameraOf(in_main)));
+    const DepthLifter lifter(main, in_main, DepthLifter::Radius(main.CameraOf(in_main), options.neighbour_radius_fraction));
     for (const Point2D& p : image.points2D) {
       if (!p.HasPoint3D()) continue;
       const std::optional<Eigen::Vector3d> xyz =
@@ -133,8 +115,8 @@ std::vector<MergeCorrespondence> Correspondences(const ModelMergingOptions& opti
     const Image& b = other.GetImage(pairs[k].second);
     const ImageFeatures& fa = *features.at(a.name);
     const ImageFeatures& fb = *features.at(b.name);
-    const DepthLifter lift_a(main, a, LiftRadius(options, main.CameraOf(a)));
-    const DepthLifter lift_b(other, b, LiftRadius(options, other.CameraOf(b)));
+    const DepthLifter lift_a(main, a, DepthLifter::Radius(main.CameraOf(a), options.neighbour_radius_fraction));
+    const DepthLifter lift_b(other, b, DepthLifter::Radius(other.CameraOf(b), options.neighbour_radius_fraction));
     for (const auto& [i, j] : MatchSiftFeatures(fa.sift, fb.sift, matching.sift_ratio)) {
       const Eigen::Vector2d& xa = fa.xy[static_cast<size_t>(i)];
       const Eigen::Vector2d& xb = fb.xy[static_cast<size_t>(j)];
@@ -339,15 +321,7 @@ void AddTransformedModel(const Reconstruction& other, const Sim3d& main_from_oth
     main->AddImage(std::move(added));
   }
   for (const auto& [point_id, point] : other.Points3D()) {
-    std::vector<TrackElement> track;
-    for (const TrackElement& element : point.track) {
-      Image& image = main->GetImage(element.image_id);
-      Point2D observation;
-      observation.xy = other.GetImage(element.image_id).points2D[element.point2D_idx].xy;
-      image.points2D.push_back(observation);
-      track.push_back({element.image_id, static_cast<point2D_t>(image.points2D.size() - 1)});
-    }
-    main->AddPoint3D(main_from_other * point.xyz, std::move(track), point.color);
+    AddPointFrom(other, point, main_from_other * point.xyz, main);
   }
 }
 
@@ -361,22 +335,22 @@ ModelMergingSummary MergeModels(const ModelMergingOptions& options, const Matchi
   ModelMergingSummary summary;
   summary.num_models = others.size();
   FeatureMap features;
-  std::vector<std::string> failures(others.size());
-  bool merged_any = true;
-  while (merged_any && !others.empty()) {
-    merged_any = false;
-    for (size_t m = 0; m < others.size(); ++m) {
-      const Reconstruction& other = others[m];
-      const bool adds = std::any_of(other.Images().begin(), other.Images().end(), [&](const auto& e) {
-        return !main->Images().contains(e.first);
-      });
-      if (!adds) {
-        failures[m].clear();
-        others.erase(others.begin() + static_cast<std::ptrdiff_t>(m));
-        failures.erase(failures.begin() + static_cast<std::ptrdiff_t>(m));
-        --m;
-        continue;
-      }
+  // Models not merged yet, with why their last try failed.
+  struct Pending {
+    Reconstruction model;
+    std::string failure;
+  };
+  std::vector<Pending> pending;
+  for (Reconstruction& other : others) pending.push_back({std::move(other), {}});
+  for (bool merged = true; merged;) {
+    merged = false;
+    // Models whose images main already holds add nothing.
+    std::erase_if(pending, [&](const Pending& p) {
+      return std::all_of(p.model.Images().begin(), p.model.Images().end(),
+                         [&](const auto& e) { return main->Images().contains(e.first); });
+    });
+    for (auto it = pending.begin(); it != pending.end(); ++it) {
+      const Reconstruction& other = it->model;
       std::vector<std::string> names;
       for (const auto& [id, image] : main->Images()) names.push_back(image.name);
       for (const auto& [id, image] : other.Images()) names.push_back(image.name);
@@ -391,7 +365,7 @@ ModelMergingSummary MergeModels(const ModelMergingOptions& options, const Matchi
           EstimateMergeTransform(options, *main, other, correspondences, pixel_scale);
       const std::string label = fmt::format("a model of {} images", other.Images().size());
       if (!transform.ok()) {
-        failures[m] = label + ": " + transform.failure;
+        it->failure = label + ": " + transform.failure;
         continue;
       }
       if (links != nullptr) AddLinks(*main, other, correspondences, transform.inliers, links);
@@ -402,15 +376,12 @@ ModelMergingSummary MergeModels(const ModelMergingOptions& options, const Matchi
                                            label, transform.inliers.size(),
                                            correspondences.size(),
                                            transform.num_supporting_pairs));
-      others.erase(others.begin() + static_cast<std::ptrdiff_t>(m));
-      failures.erase(failures.begin() + static_cast<std::ptrdiff_t>(m));
-      merged_any = true;
+      pending.erase(it);
+      merged = true;
       break;
     }
   }
-  for (const std::string& f : failures) {
-    if (!f.empty()) summary.failed.push_back(f);
-  }
+  for (const Pending& p : pending) summary.failed.push_back(p.failure);
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
 }

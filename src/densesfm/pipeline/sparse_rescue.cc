@@ -13,8 +13,8 @@
 #include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
-#include "densesfm/matching/image_loader.h"
 #include "densesfm/matching/sparse_geometry.h"
+#include "densesfm/pipeline/image_features.h"
 #include "densesfm/pipeline/reregistration.h"
 #include "densesfm/sfm/depth_lifter.h"
 #include "densesfm/sfm/image_registration.h"
@@ -24,31 +24,6 @@
 
 namespace densesfm {
 namespace {
-
-// SIFT keypoints of one image in its original pixels, and (for the images
-// to register, whose new points need colours) the image at the matching
-// resolution.
-struct ImageFeatures {
-  SiftFeatures sift;
-  std::vector<Eigen::Vector2d> xy;  // Original pixels.
-  cv::Mat pixels;                   // Matching resolution, BGR; may be empty.
-  double scale = 1.0;               // Original pixels per matching pixel.
-};
-
-std::optional<ImageFeatures> LoadFeatures(const std::filesystem::path& image_dir,
-                                          const std::string& name, const MatchingOptions& matching,
-                                          bool keep_pixels) {
-  std::optional<MatchImage> image = LoadMatchImage(image_dir, name, matching.max_image_size);
-  if (!image) return std::nullopt;
-  ImageFeatures features;
-  features.sift = ExtractSiftFeatures(image->image, matching);
-  if (keep_pixels) features.pixels = image->image;
-  features.scale = static_cast<double>(image->OriginalSize().width) / image->image.cols;
-  for (const Eigen::Vector2f& xy : features.sift.xy) {
-    features.xy.push_back(xy.cast<double>() * features.scale);
-  }
-  return features;
-}
 
 // A SIFT match of the new image lifted through one registered image.
 struct Lifted {
@@ -233,7 +208,7 @@ SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
   std::vector<std::optional<ImageFeatures>> features(names.size());
 #pragma omp parallel for schedule(dynamic, 1) num_threads(ResolveThreadCount(matching.num_threads))
   for (size_t k = 0; k < names.size(); ++k) {
-    features[k] = LoadFeatures(image_dir, names[k], matching, k >= registered_ids.size());
+    features[k] = LoadImageFeatures(image_dir, names[k], matching, k >= registered_ids.size());
   }
 
   for (size_t m = 0; m < missing.size(); ++m) {
@@ -251,10 +226,8 @@ SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
       if (!features[r]) continue;
       const Image& partner = model->GetImage(registered_ids[r]);
       const Camera& partner_camera = model->CameraOf(partner);
-      const double radius = std::max(
-          3.0, options.neighbour_radius_fraction *
-                   static_cast<double>(std::max(partner_camera.width, partner_camera.height)));
-      const DepthLifter lifter(*model, partner, radius);
+      const DepthLifter lifter(*model, partner,
+                               DepthLifter::Radius(partner_camera, options.neighbour_radius_fraction));
       for (const auto& [i, j] :
            MatchSiftFeatures(mine->sift, features[r]->sift, matching.sift_ratio)) {
         const Eigen::Vector2d& partner_xy = features[r]->xy[static_cast<size_t>(j)];

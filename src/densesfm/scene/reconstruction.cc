@@ -250,6 +250,19 @@ void Reconstruction::ClearPoints() {
   for (auto& [id, image] : images_) image.points2D.clear();
 }
 
+point3D_t AddPointFrom(const Reconstruction& source, const Point3D& point,
+                       const Eigen::Vector3d& xyz, Reconstruction* target) {
+  std::vector<TrackElement> track;
+  for (const TrackElement& element : point.track) {
+    Image& image = target->GetImage(element.image_id);
+    Point2D observation;
+    observation.xy = source.GetImage(element.image_id).points2D[element.point2D_idx].xy;
+    image.points2D.push_back(observation);
+    track.push_back({element.image_id, static_cast<point2D_t>(image.points2D.size() - 1)});
+  }
+  return target->AddPoint3D(xyz, std::move(track), point.color);
+}
+
 Eigen::Matrix3d FundamentalMatrix(const Camera& camera1, const Image& image1, const Camera& camera2,
                                   const Image& image2) {
   const Rigid3d cam2_from_cam1 = image2.cam_from_world * image1.cam_from_world.Inverse();

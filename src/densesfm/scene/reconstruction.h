@@ -79,6 +79,12 @@ class Reconstruction {
   point3D_t next_point3D_id_ = 1;
 };
 
+// Adds `point` of `source` to `target` at xyz (e.g. the point moved into
+// target's frame): each observation becomes a new keypoint of the image with
+// the same id in target, which must exist. Returns the new point's id.
+point3D_t AddPointFrom(const Reconstruction& source, const Point3D& point,
+                       const Eigen::Vector3d& xyz, Reconstruction* target);
+
 // The fundamental matrix of two posed images, x2^T F x1 = 0, in undistorted
 // pixels (K times normalised camera coordinates; exact for any camera model
 // once the distortion is removed).

@@ -21,6 +21,11 @@ class DepthLifter {
   DepthLifter(const Reconstruction& model, const Image& image, double radius)
       : model_(model), image_(image), grid_(image, radius) {}
 
+  // A radius of this fraction of the camera's longer side, at least 3 px.
+  static double Radius(const Camera& camera, double fraction) {
+    return std::max(3.0, fraction * static_cast<double>(std::max(camera.width, camera.height)));
+  }
+
   // The world point on the ray of xy at the median depth of the observations
   // within the radius: none with fewer than min_neighbours of them, or when
   // their depths spread more than max_spread (relative to the median) as on a
