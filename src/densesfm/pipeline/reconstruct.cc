@@ -485,61 +485,109 @@ fs::path TrackShardDir(const Stage& stage) {
   return stage.dir().parent_path() / (stage.name() + ".shards");
 }
 
-// Matches one shard of the stage's tracks into its chunk file.
+// The per-track step of a refinement stage that its shards split: the
+// kernelized matcher when it is on, else the ray refinement when it runs on
+// the stage's input model (no photometric polish before it).
+enum class ShardedStep { kNone, kTrackMatching, kRayRefinement };
+
+ShardedStep StageShardedStep(const IterativeRefinementOptions& one) {
+  if (one.refine_tracks) return ShardedStep::kTrackMatching;
+  if (one.ray_refinement && !one.photometric_polish) return ShardedStep::kRayRefinement;
+  return ShardedStep::kNone;
+}
+
+constexpr const char* kTrackChunkExtension = ".dsfm-tracks";
+constexpr const char* kRayChunkExtension = ".dsfm-rays";
+
+// Refines one shard of the stage's tracks into its chunk file.
 void RunRefinementShard(const ReconstructOptions& options, const PipelineConfig& config,
                         int iteration, const Shard& shard, const StageStore& store,
                         const Reconstruction& model, const Stage& stage) {
-  if (!config.refinement.refine_tracks) {
-    // Only the kernelized matcher is split; the ray refinement runs whole
-    // when the shards are merged.
-    spdlog::info("stage {}: track shard {}: nothing to match (the kernelized matcher is off)",
+  const IterativeRefinementOptions one =
+      RefinementStageOptions(options, config, iteration, model, store);
+  const ShardedStep step = StageShardedStep(one);
+  if (step == ShardedStep::kNone) {
+    spdlog::info("stage {}: track shard {}: nothing to split (the refinement runs whole when "
+                 "the shards are merged)",
                  stage.name(), shard.ToString());
     return;
   }
+  const bool rays = step == ShardedStep::kRayRefinement;
   const fs::path path =
-      TrackShardDir(stage) / fmt::format("shard-{}-of-{}.dsfm-tracks", shard.index, shard.count);
+      TrackShardDir(stage) / fmt::format("shard-{}-of-{}{}", shard.index, shard.count,
+                                         rays ? kRayChunkExtension : kTrackChunkExtension);
   if (fs::exists(path)) {
     spdlog::info("stage {}: track shard {} finished in a previous run", stage.name(),
                  shard.ToString());
     return;
   }
-  const IterativeRefinementOptions one =
-      RefinementStageOptions(options, config, iteration, model, store);
-  const RefinedTrackChunk chunk =
-      MatchTrackShard(one.refinement, ModelImageLoader(options.image_dir, &model), model, shard);
+  const ImageLoader loader = ModelImageLoader(options.image_dir, &model);
   CreateDirectories(TrackShardDir(stage));
+  if (rays) {
+    const RayTrackChunk chunk =
+        RefineRayTrackShard(one.RayRefinementInLoop(), loader, model, shard);
+    WriteRayTrackChunk(path, chunk);
+    spdlog::info("stage {}: track shard {}: ray refinement of {} tracks in {:.2f} s",
+                 stage.name(), shard.ToString(), chunk.results.size(), chunk.seconds);
+    return;
+  }
+  const RefinedTrackChunk chunk = MatchTrackShard(one.refinement, loader, model, shard);
   WriteRefinedTrackChunk(path, chunk);
   spdlog::info("stage {}: track shard {}: {}", stage.name(), shard.ToString(),
                chunk.stats.Report());
 }
 
-// A refinement stage's track matching from the chunks the shards stored,
-// matching the shards that are missing here; empty when no shard ran.
-TrackMatching ShardedTrackMatching(const Stage& stage, const Reconstruction* model,
-                                   const ImageLoader& loader, int* num_shards) {
-  std::vector<RefinedTrackChunk> chunks;
+// Shard indices 0..count-1 that none of the chunks holds.
+template <typename Chunk>
+std::vector<int> MissingShards(const std::vector<Chunk>& chunks, int count) {
+  std::vector<bool> present(static_cast<size_t>(count), false);
+  for (const Chunk& chunk : chunks) {
+    if (chunk.shard.count == count) present[static_cast<size_t>(chunk.shard.index)] = true;
+  }
+  std::vector<int> missing;
+  for (int i = 0; i < count; ++i) {
+    if (!present[static_cast<size_t>(i)]) missing.push_back(i);
+  }
+  return missing;
+}
+
+// A refinement stage's per-track steps from the chunks the shards stored,
+// refining the shards that are missing here; empty when no shard ran.
+TrackSteps ShardedTrackSteps(const Stage& stage, const ImageLoader& loader, int* num_shards) {
+  std::vector<RefinedTrackChunk> track_chunks;
+  std::vector<RayTrackChunk> ray_chunks;
   std::error_code ec;
   for (const auto& entry : fs::directory_iterator(TrackShardDir(stage), ec)) {
-    if (entry.path().extension() == ".dsfm-tracks") {
-      chunks.push_back(ReadRefinedTrackChunk(entry.path()));
+    if (entry.path().extension() == kTrackChunkExtension) {
+      track_chunks.push_back(ReadRefinedTrackChunk(entry.path()));
+    } else if (entry.path().extension() == kRayChunkExtension) {
+      ray_chunks.push_back(ReadRayTrackChunk(entry.path()));
     }
   }
-  if (chunks.empty()) return {};
-  *num_shards = chunks.front().shard.count;
-  const int count = *num_shards;
-  return [chunks, model, loader, count](const TrackRefinementOptions& refinement,
-                                        Reconstruction* target) mutable {
-    std::vector<bool> present(static_cast<size_t>(count), false);
-    for (const RefinedTrackChunk& chunk : chunks) {
-      if (chunk.shard.count == count) present[static_cast<size_t>(chunk.shard.index)] = true;
-    }
-    for (int i = 0; i < count; ++i) {
-      if (present[static_cast<size_t>(i)]) continue;
-      spdlog::info("track shard {}/{} not stored, matched here", i, count);
-      chunks.push_back(MatchTrackShard(refinement, loader, *model, Shard{i, count}));
-    }
-    return ApplyRefinedTrackChunks(chunks, target);
-  };
+  TrackSteps steps;
+  if (!track_chunks.empty()) {
+    *num_shards = track_chunks.front().shard.count;
+    steps.match_tracks = [chunks = std::move(track_chunks), loader, count = *num_shards](
+                             const TrackRefinementOptions& refinement,
+                             Reconstruction* target) mutable {
+      for (const int i : MissingShards(chunks, count)) {
+        spdlog::info("track shard {}/{} not stored, matched here", i, count);
+        chunks.push_back(MatchTrackShard(refinement, loader, *target, Shard{i, count}));
+      }
+      return ApplyRefinedTrackChunks(chunks, target);
+    };
+  } else if (!ray_chunks.empty()) {
+    *num_shards = ray_chunks.front().shard.count;
+    steps.refine_rays = [chunks = std::move(ray_chunks), loader, count = *num_shards](
+                            const RayRefinementOptions& ray, Reconstruction* target) mutable {
+      for (const int i : MissingShards(chunks, count)) {
+        spdlog::info("track shard {}/{} not stored, refined here", i, count);
+        chunks.push_back(RefineRayTrackShard(ray, loader, *target, Shard{i, count}));
+      }
+      return ApplyRayTrackChunks(ray, std::move(chunks), target);
+    };
+  }
+  return steps;
 }
 
 json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig& config,
@@ -551,7 +599,7 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
       RefinementStageOptions(options, config, iteration, *model, store);
   const ImageLoader loader = ModelImageLoader(options.image_dir, model);
   int num_shards = 0;
-  const TrackMatching sharded = ShardedTrackMatching(stage, model, loader, &num_shards);
+  const TrackSteps sharded = ShardedTrackSteps(stage, loader, &num_shards);
   const double error_before = model->ComputeMeanReprojectionError();
   const ObservationErrors errors_before = ComputeObservationErrors(*model);
   std::unique_ptr<ProgressBar> bar;

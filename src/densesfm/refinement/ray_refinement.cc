@@ -58,11 +58,16 @@ cv::Mat ToGrayFloat(const cv::Mat& image) {
 
 using RayImages = std::unordered_map<image_t, RayImage>;
 
+// The images the tracks observe.
 RayImages LoadRayImages(const RayRefinementOptions& options, const ImageLoader& loader,
-                        const Reconstruction& model, int num_threads) {
+                        const Reconstruction& model, std::span<const point3D_t> point_ids,
+                        int num_threads) {
   std::vector<image_t> image_ids;
-  for (const auto& [image_id, image] : model.Images()) image_ids.push_back(image_id);
+  for (const point3D_t id : point_ids) {
+    for (const TrackElement& e : model.GetPoint3D(id).track) image_ids.push_back(e.image_id);
+  }
   std::sort(image_ids.begin(), image_ids.end());
+  image_ids.erase(std::unique(image_ids.begin(), image_ids.end()), image_ids.end());
   RayImages images;
   for (const image_t id : image_ids) images[id];
   ForEachLoadedImage(loader, model, image_ids, num_threads, "ray refinement",
@@ -121,22 +126,6 @@ Eigen::Vector3d EstimateNormal(const PointTree& tree, const PointCloudAdaptor& c
   if (normal.dot(view) < 0.2) return view;
   return normal;
 }
-
-struct RayTrackResult {
-  point3D_t point_id = kInvalidPoint3DId;
-  Eigen::Vector3d xyz = Eigen::Vector3d::Zero();
-  std::vector<Eigen::Vector2d> new_xy;  // Per track element; unchanged where kept.
-  std::vector<size_t> uncorrelated;     // Track elements below min_view_zncc.
-  double score = 0.0;
-  enum class Outcome {
-    kRefined,
-    kFlat,
-    kLowScore,
-    kAmbiguous,
-    kAtRangeEnd,
-    kNoViews
-  } outcome = Outcome::kNoViews;
-};
 
 // One thread's refinement of tracks along their reference rays.
 class RayTrackRefiner {
@@ -508,24 +497,27 @@ std::string RayRefinementStats::Report() const {
       seconds);
 }
 
-RayRefinementStats RefineTracksAlongRays(const RayRefinementOptions& options,
-                                         const ImageLoader& loader,
-                                         Reconstruction* reconstruction) {
-  options.Check();
-  if (reconstruction == nullptr) ThrowError("ray refinement: no reconstruction given");
-  const auto start = std::chrono::steady_clock::now();
-  const int num_threads = ResolveThreadCount(options.num_threads);
-  Reconstruction& model = *reconstruction;
-  const RayImages images = LoadRayImages(options, loader, model, num_threads);
-  PointCloudAdaptor cloud;
+std::vector<point3D_t> RayRefinementTracks(const Reconstruction& reconstruction) {
   std::vector<point3D_t> point_ids;
+  for (const point3D_t id : reconstruction.Points3D().InsertionOrder()) {
+    if (reconstruction.Points3D().at(id).track.size() >= 2) point_ids.push_back(id);
+  }
+  return point_ids;
+}
+
+std::vector<RayTrackResult> RefineRayTracks(const RayRefinementOptions& options,
+                                            const ImageLoader& loader,
+                                            const Reconstruction& model,
+                                            std::span<const point3D_t> point_ids) {
+  options.Check();
+  if (point_ids.empty()) return {};
+  const int num_threads = ResolveThreadCount(options.num_threads);
+  const RayImages images = LoadRayImages(options, loader, model, point_ids, num_threads);
+  // Normals come from all of the model's points, whichever tracks are refined.
+  PointCloudAdaptor cloud;
   for (const point3D_t id : model.Points3D().InsertionOrder()) {
     cloud.xyz.push_back(model.Points3D().at(id).xyz);
-    if (model.Points3D().at(id).track.size() >= 2) point_ids.push_back(id);
   }
-  RayRefinementStats stats;
-  stats.num_tracks = point_ids.size();
-  if (point_ids.empty()) return stats;
   const PointTree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
   std::vector<RayTrackResult> results(point_ids.size());
 #pragma omp parallel num_threads(num_threads)
@@ -536,9 +528,22 @@ RayRefinementStats RefineTracksAlongRays(const RayRefinementOptions& options,
       results[static_cast<size_t>(i)] = refiner.Refine(point_ids[static_cast<size_t>(i)]);
     }
   }
+  return results;
+}
+
+RayRefinementStats ApplyRayTrackResults(const RayRefinementOptions& options,
+                                        std::span<const RayTrackResult> results,
+                                        Reconstruction* reconstruction) {
+  if (reconstruction == nullptr) ThrowError("ray refinement: no reconstruction given");
+  Reconstruction& model = *reconstruction;
+  RayRefinementStats stats;
+  stats.num_tracks = results.size();
   double movement = 0.0, score = 0.0;
   for (const RayTrackResult& result : results) {
     using Outcome = RayTrackResult::Outcome;
+    if (!model.Points3D().contains(result.point_id)) {
+      ThrowError("ray refinement: result for point {}, which the model lacks", result.point_id);
+    }
     stats.num_flat += result.outcome == Outcome::kFlat ? 1 : 0;
     stats.num_low_score += result.outcome == Outcome::kLowScore ? 1 : 0;
     stats.num_ambiguous += result.outcome == Outcome::kAmbiguous ? 1 : 0;
@@ -551,9 +556,15 @@ RayRefinementStats RefineTracksAlongRays(const RayRefinementOptions& options,
       }
       continue;
     }
+    Point3D& point = model.GetPoint3D(result.point_id);
+    if (result.new_xy.size() != point.track.size() ||
+        std::any_of(result.uncorrelated.begin(), result.uncorrelated.end(),
+                    [&](size_t k) { return k >= point.track.size(); })) {
+      ThrowError("ray refinement: result for point {} does not fit its track of {} views",
+                 result.point_id, point.track.size());
+    }
     ++stats.num_refined;
     score += result.score;
-    Point3D& point = model.GetPoint3D(result.point_id);
     point.xyz = result.xyz;
     for (size_t k = 0; k < point.track.size(); ++k) {
       Point2D& observation =
@@ -579,6 +590,19 @@ RayRefinementStats RefineTracksAlongRays(const RayRefinementOptions& options,
   if (stats.num_observations_moved > 0)
     stats.mean_movement_px = movement / stats.num_observations_moved;
   if (stats.num_refined > 0) stats.mean_score = score / stats.num_refined;
+  return stats;
+}
+
+RayRefinementStats RefineTracksAlongRays(const RayRefinementOptions& options,
+                                         const ImageLoader& loader,
+                                         Reconstruction* reconstruction) {
+  options.Check();
+  if (reconstruction == nullptr) ThrowError("ray refinement: no reconstruction given");
+  const auto start = std::chrono::steady_clock::now();
+  const std::vector<point3D_t> point_ids = RayRefinementTracks(*reconstruction);
+  const std::vector<RayTrackResult> results =
+      RefineRayTracks(options, loader, *reconstruction, point_ids);
+  RayRefinementStats stats = ApplyRayTrackResults(options, results, reconstruction);
   stats.seconds = SecondsSinceStart(start);
   return stats;
 }

@@ -13,7 +13,12 @@
 // evidence for poses and intrinsics. See docs/DESIGN.md, "Track refinement".
 
 #include <cstddef>
+#include <cstdint>
+#include <span>
 #include <string>
+#include <vector>
+
+#include <Eigen/Core>
 
 #include "densesfm/refinement/track_refinement.h"
 #include "densesfm/scene/reconstruction.h"
@@ -83,10 +88,46 @@ struct RayRefinementStats {
   std::string Report() const;  // One line for the log.
 };
 
+// What the refinement found for one track, before it touches the model.
+struct RayTrackResult {
+  enum class Outcome : uint8_t {
+    kRefined,
+    kFlat,
+    kLowScore,
+    kAmbiguous,
+    kAtRangeEnd,
+    kNoViews
+  };
+  point3D_t point_id = kInvalidPoint3DId;
+  Outcome outcome = Outcome::kNoViews;
+  double score = 0.0;  // Mean ZNCC at the refined depth.
+  Eigen::Vector3d xyz = Eigen::Vector3d::Zero();
+  std::vector<Eigen::Vector2d> new_xy;  // Per track element; unchanged where kept.
+  std::vector<size_t> uncorrelated;     // Track elements below min_view_zncc.
+};
+
 // Refines every track of >= 2 views; writes the points and keypoints into the
 // model. Throws Error when the loader returns an empty image or one whose size
 // differs from the camera's.
 RayRefinementStats RefineTracksAlongRays(const RayRefinementOptions& options,
                                          const ImageLoader& loader, Reconstruction* reconstruction);
+
+// The two halves of RefineTracksAlongRays, for refining blocks of tracks in
+// separate processes (track_shards.h). Each track is refined against the
+// model as it is, so the results of any split of the tracks, applied in
+// order, change the model exactly as one call does.
+// The tracks RefineTracksAlongRays refines (>= 2 views), in its order.
+std::vector<point3D_t> RayRefinementTracks(const Reconstruction& reconstruction);
+// Results for the given tracks, in their order; loads only the images they observe.
+std::vector<RayTrackResult> RefineRayTracks(const RayRefinementOptions& options,
+                                            const ImageLoader& loader,
+                                            const Reconstruction& reconstruction,
+                                            std::span<const point3D_t> point_ids);
+// Writes results into the model (moved points and keypoints, deleted tracks
+// and views as the options say); seconds is left 0. Throws Error when a
+// result does not fit the model's track.
+RayRefinementStats ApplyRayTrackResults(const RayRefinementOptions& options,
+                                        std::span<const RayTrackResult> results,
+                                        Reconstruction* reconstruction);
 
 }  // namespace densesfm

@@ -56,6 +56,14 @@ TrackRefinementOptions IterativeRefinementOptions::RefinementForIteration(int it
   return options;
 }
 
+RayRefinementOptions IterativeRefinementOptions::RayRefinementInLoop() const {
+  RayRefinementOptions options = ray;
+  // With known poses the projections are the best keypoints there are.
+  options.project_keypoints = options.project_keypoints || known_poses;
+  if (keep_matched_keypoints) options.fixed_keypoints_below = refinement.fixed_keypoints_below;
+  return options;
+}
+
 BundleAdjustmentOptions IterativeRefinementOptions::BundleAdjustmentForIteration(
     int iteration) const {
   BundleAdjustmentOptions options = bundle_adjustment;
@@ -182,7 +190,7 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
                                                   Reconstruction* reconstruction,
                                                   const RefinementProgress& progress,
                                                   const IterationCallback& on_iteration,
-                                                  const TrackMatching& match_tracks) {
+                                                  const TrackSteps& track_steps) {
   options.Check();
   if (reconstruction == nullptr) ThrowError("refinement: no reconstruction given");
   IterativeRefinementSummary summary;
@@ -196,8 +204,8 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
       // allocations (maps: 44 B per pixel; Ceres: ~0.75 KB per observation)
       // never coexist; the maps take seconds against minutes of matching.
       iteration.refinement =
-          match_tracks
-              ? match_tracks(options.RefinementForIteration(i), reconstruction)
+          track_steps.match_tracks
+              ? track_steps.match_tracks(options.RefinementForIteration(i), reconstruction)
               : RefineTracks(options.RefinementForIteration(i), loader, reconstruction, progress);
       const TrackRefinementStats& r = iteration.refinement;
       summary.feature_seconds += r.feature_seconds;
@@ -211,13 +219,10 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
                    iteration.polish.Report());
     }
     if (options.ray_refinement) {
-      // With known poses the projections are the best keypoints there are.
-      RayRefinementOptions ray = options.ray;
-      ray.project_keypoints = ray.project_keypoints || options.known_poses;
-      if (options.keep_matched_keypoints) {
-        ray.fixed_keypoints_below = options.refinement.fixed_keypoints_below;
-      }
-      iteration.ray = RefineTracksAlongRays(ray, loader, reconstruction);
+      const RayRefinementOptions ray = options.RayRefinementInLoop();
+      iteration.ray = track_steps.refine_rays
+                          ? track_steps.refine_rays(ray, reconstruction)
+                          : RefineTracksAlongRays(ray, loader, reconstruction);
       spdlog::info("refinement iteration {}: {}", options.first_iteration_number + i,
                    iteration.ray.Report());
     }

@@ -70,6 +70,9 @@ struct IterativeRefinementOptions {
   static BundleAdjustmentOptions DefaultBundleAdjustment();
   // Options of iteration i (0-based).
   TrackRefinementOptions RefinementForIteration(int iteration) const;
+  // The ray refinement's options as the loop runs it (keypoints projected
+  // under known poses, matched keypoints kept when asked).
+  RayRefinementOptions RayRefinementInLoop() const;
   BundleAdjustmentOptions BundleAdjustmentForIteration(int iteration) const;
   double FilterThresholdForIteration(int iteration) const;
   void Check() const;
@@ -127,15 +130,22 @@ using IterationCallback = std::function<void(int iteration, const IterationSumma
 // applying the chunks of a sharded matching (track_shards.h).
 using TrackMatching =
     std::function<TrackRefinementStats(const TrackRefinementOptions&, Reconstruction*)>;
+// Changes the model as RefineTracksAlongRays(options, loader, ...) would.
+using RayTrackRefinement =
+    std::function<RayRefinementStats(const RayRefinementOptions&, Reconstruction*)>;
+// Replacements for the per-track steps; empty ones run as usual.
+struct TrackSteps {
+  TrackMatching match_tracks;      // For RefineTracks.
+  RayTrackRefinement refine_rays;  // For RefineTracksAlongRays.
+};
 
-// Feature maps are computed once and reused by every iteration. match_tracks,
-// when given, replaces RefineTracks for the keypoint matching.
+// Feature maps are computed once and reused by every iteration.
 IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptions& options,
                                                   const ImageLoader& loader,
                                                   Reconstruction* reconstruction,
                                                   const RefinementProgress& progress = {},
                                                   const IterationCallback& on_iteration = {},
-                                                  const TrackMatching& match_tracks = {});
+                                                  const TrackSteps& track_steps = {});
 
 // Re-triangulates each point from its current keypoints; returns how many
 // moved (those whose new position has a lower summed reprojection error).

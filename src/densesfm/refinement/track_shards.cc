@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cstring>
+#include <iterator>
+#include <span>
 
 #include <fmt/format.h>
 
@@ -13,7 +15,8 @@
 namespace densesfm {
 namespace {
 
-constexpr char kMagic[8] = {'D', 'S', 'F', 'M', 'T', 'R', 'K', 'S'};
+constexpr char kTrackMagic[8] = {'D', 'S', 'F', 'M', 'T', 'R', 'K', 'S'};
+constexpr char kRayMagic[8] = {'D', 'S', 'F', 'M', 'R', 'A', 'Y', 'S'};
 constexpr uint32_t kVersion = 1;
 
 class Fnv1a {
@@ -34,6 +37,81 @@ class Fnv1a {
  private:
   uint64_t hash_ = 1469598103934665603ull;
 };
+
+// A chunk file: magic, version, shard, model fingerprint, the body, then a
+// checksum of all before it.
+io_detail::BinaryWriter BeginChunk(const char (&magic)[8], const Shard& shard,
+                                   uint64_t fingerprint) {
+  io_detail::BinaryWriter out;
+  out.buffer().append(magic, sizeof(magic));
+  out.Write<uint32_t>(kVersion);
+  out.Write<uint32_t>(static_cast<uint32_t>(shard.index));
+  out.Write<uint32_t>(static_cast<uint32_t>(shard.count));
+  out.Write<uint64_t>(fingerprint);
+  return out;
+}
+
+void FinishChunk(const std::filesystem::path& path, io_detail::BinaryWriter* out) {
+  Fnv1a h;
+  h.Add(out->buffer().data(), out->buffer().size());
+  out->Write<uint64_t>(h.hash());
+  WriteFileAtomically(path, out->buffer());
+}
+
+// Checks magic, checksum and version; reads the shard and fingerprint and
+// leaves the reader at the body.
+io_detail::BinaryReader OpenChunk(const std::filesystem::path& path, const char (&magic)[8],
+                                  const char* kind, Shard* shard, uint64_t* fingerprint) {
+  std::string data = io_detail::ReadBinaryFile(path);
+  if (data.size() < sizeof(magic) + sizeof(uint64_t) ||
+      std::memcmp(data.data(), magic, sizeof(magic)) != 0) {
+    ThrowError("{}: not a densesfm {} chunk", path.string(), kind);
+  }
+  Fnv1a h;
+  h.Add(data.data(), data.size() - sizeof(uint64_t));
+  uint64_t checksum;
+  std::memcpy(&checksum, data.data() + data.size() - sizeof(uint64_t), sizeof(uint64_t));
+  if (checksum != h.hash()) ThrowError("{}: corrupt {} chunk (checksum)", path.string(), kind);
+  data.resize(data.size() - sizeof(uint64_t));
+  io_detail::BinaryReader in(std::move(data), path);
+  in.Skip(sizeof(magic), "magic");
+  const uint32_t version = in.Read<uint32_t>("version");
+  if (version != kVersion) {
+    ThrowError("{}: unsupported {} chunk version {}", path.string(), kind, version);
+  }
+  shard->index = static_cast<int>(in.Read<uint32_t>("shard index"));
+  shard->count = static_cast<int>(in.Read<uint32_t>("shard count"));
+  if (shard->count < 1 || shard->index >= shard->count) {
+    ThrowError("{}: corrupt {} chunk (shard {})", path.string(), kind, shard->ToString());
+  }
+  *fingerprint = in.Read<uint64_t>("model fingerprint");
+  return in;
+}
+
+// Throws Error unless the chunks are shards 0..N-1 of one N, each made on
+// the model with this fingerprint.
+template <typename Chunk>
+void CheckChunkSet(const std::vector<Chunk>& chunks, uint64_t fingerprint) {
+  if (chunks.empty()) ThrowError("refinement: no refined-track chunks given");
+  const int count = chunks.front().shard.count;
+  std::vector<bool> seen(static_cast<size_t>(count), false);
+  for (const Chunk& chunk : chunks) {
+    if (chunk.shard.count != count) {
+      ThrowError("refinement: chunks of {} and of {} shards mixed", count, chunk.shard.count);
+    }
+    if (seen[static_cast<size_t>(chunk.shard.index)]) {
+      ThrowError("refinement: shard {} given twice", chunk.shard.ToString());
+    }
+    seen[static_cast<size_t>(chunk.shard.index)] = true;
+    if (chunk.model_fingerprint != fingerprint) {
+      ThrowError("refinement: shard {} was matched on another model", chunk.shard.ToString());
+    }
+  }
+  const auto missing = std::find(seen.begin(), seen.end(), false);
+  if (missing != seen.end()) {
+    ThrowError("refinement: shard {}/{} is missing", missing - seen.begin(), count);
+  }
+}
 
 }  // namespace
 
@@ -105,12 +183,7 @@ RefinedTrackChunk MatchTrackShard(const TrackRefinementOptions& options, const I
 }
 
 void WriteRefinedTrackChunk(const std::filesystem::path& path, const RefinedTrackChunk& chunk) {
-  io_detail::BinaryWriter out;
-  out.buffer().append(kMagic, sizeof(kMagic));
-  out.Write<uint32_t>(kVersion);
-  out.Write<uint32_t>(static_cast<uint32_t>(chunk.shard.index));
-  out.Write<uint32_t>(static_cast<uint32_t>(chunk.shard.count));
-  out.Write<uint64_t>(chunk.model_fingerprint);
+  io_detail::BinaryWriter out = BeginChunk(kTrackMagic, chunk.shard, chunk.model_fingerprint);
   const TrackRefinementStats& s = chunk.stats;
   for (const size_t n :
        {s.num_tracks, s.num_rejected_far, s.num_rejected_inconsistent, s.num_tracks_refined,
@@ -128,37 +201,13 @@ void WriteRefinedTrackChunk(const std::filesystem::path& path, const RefinedTrac
     out.Write<double>(move.xy.x());
     out.Write<double>(move.xy.y());
   }
-  Fnv1a h;
-  h.Add(out.buffer().data(), out.buffer().size());
-  out.Write<uint64_t>(h.hash());
-  WriteFileAtomically(path, out.buffer());
+  FinishChunk(path, &out);
 }
 
 RefinedTrackChunk ReadRefinedTrackChunk(const std::filesystem::path& path) {
-  std::string data = io_detail::ReadBinaryFile(path);
-  if (data.size() < sizeof(kMagic) + sizeof(uint64_t) ||
-      std::memcmp(data.data(), kMagic, sizeof(kMagic)) != 0) {
-    ThrowError("{}: not a densesfm refined-track chunk", path.string());
-  }
-  Fnv1a h;
-  h.Add(data.data(), data.size() - sizeof(uint64_t));
-  uint64_t checksum;
-  std::memcpy(&checksum, data.data() + data.size() - sizeof(uint64_t), sizeof(uint64_t));
-  if (checksum != h.hash()) ThrowError("{}: corrupt refined-track chunk (checksum)", path.string());
-  data.resize(data.size() - sizeof(uint64_t));
-  io_detail::BinaryReader in(std::move(data), path);
-  in.Skip(sizeof(kMagic), "magic");
-  const uint32_t version = in.Read<uint32_t>("version");
-  if (version != kVersion) {
-    ThrowError("{}: unsupported refined-track chunk version {}", path.string(), version);
-  }
   RefinedTrackChunk chunk;
-  chunk.shard.index = static_cast<int>(in.Read<uint32_t>("shard index"));
-  chunk.shard.count = static_cast<int>(in.Read<uint32_t>("shard count"));
-  if (chunk.shard.count < 1 || chunk.shard.index >= chunk.shard.count) {
-    ThrowError("{}: corrupt refined-track chunk (shard {})", path.string(), chunk.shard.ToString());
-  }
-  chunk.model_fingerprint = in.Read<uint64_t>("model fingerprint");
+  io_detail::BinaryReader in =
+      OpenChunk(path, kTrackMagic, "refined-track", &chunk.shard, &chunk.model_fingerprint);
   TrackRefinementStats& s = chunk.stats;
   for (size_t* n :
        {&s.num_tracks, &s.num_rejected_far, &s.num_rejected_inconsistent, &s.num_tracks_refined,
@@ -183,26 +232,7 @@ RefinedTrackChunk ReadRefinedTrackChunk(const std::filesystem::path& path) {
 TrackRefinementStats ApplyRefinedTrackChunks(const std::vector<RefinedTrackChunk>& chunks,
                                              Reconstruction* reconstruction) {
   if (reconstruction == nullptr) ThrowError("refinement: no reconstruction given");
-  if (chunks.empty()) ThrowError("refinement: no refined-track chunks given");
-  const int count = chunks.front().shard.count;
-  std::vector<bool> seen(static_cast<size_t>(count), false);
-  const uint64_t fingerprint = TrackModelFingerprint(*reconstruction);
-  for (const RefinedTrackChunk& chunk : chunks) {
-    if (chunk.shard.count != count) {
-      ThrowError("refinement: chunks of {} and of {} shards mixed", count, chunk.shard.count);
-    }
-    if (seen[static_cast<size_t>(chunk.shard.index)]) {
-      ThrowError("refinement: shard {} given twice", chunk.shard.ToString());
-    }
-    seen[static_cast<size_t>(chunk.shard.index)] = true;
-    if (chunk.model_fingerprint != fingerprint) {
-      ThrowError("refinement: shard {} was matched on another model", chunk.shard.ToString());
-    }
-  }
-  const auto missing = std::find(seen.begin(), seen.end(), false);
-  if (missing != seen.end()) {
-    ThrowError("refinement: shard {}/{} is missing", missing - seen.begin(), count);
-  }
+  CheckChunkSet(chunks, TrackModelFingerprint(*reconstruction));
   TrackRefinementStats stats;
   double movement_sum = 0.0, confidence_sum = 0.0;
   size_t num_confident = 0;
@@ -234,6 +264,89 @@ TrackRefinementStats ApplyRefinedTrackChunks(const std::vector<RefinedTrackChunk
   }
   if (num_confident > 0)
     stats.mean_confidence = confidence_sum / static_cast<double>(num_confident);
+  return stats;
+}
+
+RayTrackChunk RefineRayTrackShard(const RayRefinementOptions& options, const ImageLoader& loader,
+                                  const Reconstruction& reconstruction, const Shard& shard) {
+  const auto start = std::chrono::steady_clock::now();
+  const std::vector<point3D_t> point_ids = RayRefinementTracks(reconstruction);
+  const auto [begin, end] = shard.Range(point_ids.size());
+  RayTrackChunk chunk;
+  chunk.shard = shard;
+  chunk.model_fingerprint = TrackModelFingerprint(reconstruction);
+  chunk.results =
+      RefineRayTracks(options, loader, reconstruction,
+                      std::span<const point3D_t>(point_ids).subspan(begin, end - begin));
+  chunk.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return chunk;
+}
+
+void WriteRayTrackChunk(const std::filesystem::path& path, const RayTrackChunk& chunk) {
+  io_detail::BinaryWriter out = BeginChunk(kRayMagic, chunk.shard, chunk.model_fingerprint);
+  out.Write<double>(chunk.seconds);
+  out.Write<uint64_t>(chunk.results.size());
+  for (const RayTrackResult& result : chunk.results) {
+    out.Write<uint64_t>(result.point_id);
+    out.Write<uint8_t>(static_cast<uint8_t>(result.outcome));
+    out.Write<double>(result.score);
+    for (int i = 0; i < 3; ++i) out.Write<double>(result.xyz[i]);
+    out.Write<uint64_t>(result.new_xy.size());
+    for (const Eigen::Vector2d& xy : result.new_xy) {
+      out.Write<double>(xy.x());
+      out.Write<double>(xy.y());
+    }
+    out.Write<uint64_t>(result.uncorrelated.size());
+    for (const size_t k : result.uncorrelated) out.Write<uint32_t>(static_cast<uint32_t>(k));
+  }
+  FinishChunk(path, &out);
+}
+
+RayTrackChunk ReadRayTrackChunk(const std::filesystem::path& path) {
+  RayTrackChunk chunk;
+  io_detail::BinaryReader in =
+      OpenChunk(path, kRayMagic, "ray-refinement", &chunk.shard, &chunk.model_fingerprint);
+  chunk.seconds = in.Read<double>("seconds");
+  // A result is at least id, outcome, score, point and two counts.
+  chunk.results.resize(in.ReadCount(8 + 1 + 8 + 24 + 8 + 8, "track results"));
+  for (RayTrackResult& result : chunk.results) {
+    result.point_id = in.Read<uint64_t>("point id");
+    const auto outcome = in.Read<uint8_t>("outcome");
+    if (outcome > static_cast<uint8_t>(RayTrackResult::Outcome::kNoViews)) {
+      ThrowError("{}: corrupt ray-refinement chunk (outcome {})", path.string(), outcome);
+    }
+    result.outcome = static_cast<RayTrackResult::Outcome>(outcome);
+    result.score = in.Read<double>("score");
+    for (int i = 0; i < 3; ++i) result.xyz[i] = in.Read<double>("point");
+    result.new_xy.resize(in.ReadCount(16, "keypoints"));
+    for (Eigen::Vector2d& xy : result.new_xy) {
+      xy.x() = in.Read<double>("keypoint");
+      xy.y() = in.Read<double>("keypoint");
+    }
+    result.uncorrelated.resize(in.ReadCount(4, "views"));
+    for (size_t& k : result.uncorrelated) k = in.Read<uint32_t>("view");
+  }
+  in.ExpectEnd();
+  return chunk;
+}
+
+RayRefinementStats ApplyRayTrackChunks(const RayRefinementOptions& options,
+                                       std::vector<RayTrackChunk> chunks,
+                                       Reconstruction* reconstruction) {
+  if (reconstruction == nullptr) ThrowError("refinement: no reconstruction given");
+  CheckChunkSet(chunks, TrackModelFingerprint(*reconstruction));
+  // Shard order is track order, which the unsharded refinement applies in.
+  std::sort(chunks.begin(), chunks.end(), [](const RayTrackChunk& a, const RayTrackChunk& b) {
+    return a.shard.index < b.shard.index;
+  });
+  std::vector<RayTrackResult> results;
+  double seconds = 0.0;
+  for (RayTrackChunk& chunk : chunks) {
+    std::move(chunk.results.begin(), chunk.results.end(), std::back_inserter(results));
+    seconds += chunk.seconds;
+  }
+  RayRefinementStats stats = ApplyRayTrackResults(options, results, reconstruction);
+  stats.seconds = seconds;
   return stats;
 }
 

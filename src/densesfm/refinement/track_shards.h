@@ -5,6 +5,8 @@
 // a chunk file; applying the chunks of all N shards to the model they were
 // matched on writes exactly the keypoints RefineTracks writes, because each
 // track is matched against the model as it was before any track moved.
+// The ray refinement (ray_refinement.h) is split the same way: a shard
+// refines its block of tracks and keeps each track's result in a chunk.
 
 #include <cstdint>
 #include <filesystem>
@@ -12,6 +14,7 @@
 
 #include <Eigen/Core>
 
+#include "densesfm/refinement/ray_refinement.h"
 #include "densesfm/refinement/track_refinement.h"
 #include "densesfm/util/shard.h"
 
@@ -50,5 +53,28 @@ RefinedTrackChunk ReadRefinedTrackChunk(const std::filesystem::path& path);
 // shards 0..N-1 of one N, each matched on this model.
 TrackRefinementStats ApplyRefinedTrackChunks(const std::vector<RefinedTrackChunk>& chunks,
                                              Reconstruction* reconstruction);
+
+struct RayTrackChunk {
+  Shard shard;
+  uint64_t model_fingerprint = 0;  // TrackModelFingerprint of the model it was refined on.
+  std::vector<RayTrackResult> results;
+  double seconds = 0.0;
+};
+
+// Refines the shard's block of RayRefinementTracks(reconstruction).
+RayTrackChunk RefineRayTrackShard(const RayRefinementOptions& options, const ImageLoader& loader,
+                                  const Reconstruction& reconstruction, const Shard& shard);
+
+// Binary, versioned, checksummed; written atomically. Reading throws Error
+// naming the file when it is missing, truncated or corrupt.
+void WriteRayTrackChunk(const std::filesystem::path& path, const RayTrackChunk& chunk);
+RayTrackChunk ReadRayTrackChunk(const std::filesystem::path& path);
+
+// Applies the chunks' results as RefineTracksAlongRays would (seconds: the
+// shards' sum). Throws Error unless they are shards 0..N-1 of one N, each
+// refined on this model.
+RayRefinementStats ApplyRayTrackChunks(const RayRefinementOptions& options,
+                                       std::vector<RayTrackChunk> chunks,
+                                       Reconstruction* reconstruction);
 
 }  // namespace densesfm

@@ -103,5 +103,69 @@ TEST(TrackShards, IncompleteMixedForeignOrCorruptChunksAreRefused) {
   ExpectShardError([&] { ReadRefinedTrackChunk(path); }, "not a densesfm refined-track chunk");
 }
 
+// Every point, track and keypoint of two models, exactly.
+void ExpectSameModel(const Reconstruction& a, const Reconstruction& b) {
+  ExpectSameKeypoints(a, b);
+  ASSERT_EQ(a.Points3D().InsertionOrder(), b.Points3D().InsertionOrder());
+  for (const auto& [id, point] : a.Points3D()) {
+    const Point3D& other = b.GetPoint3D(id);
+    EXPECT_EQ(point.xyz, other.xyz) << "point " << id;
+    ASSERT_EQ(point.track.size(), other.track.size()) << "point " << id;
+    for (size_t k = 0; k < point.track.size(); ++k) {
+      EXPECT_EQ(point.track[k].image_id, other.track[k].image_id);
+      EXPECT_EQ(point.track[k].point2D_idx, other.track[k].point2D_idx);
+    }
+  }
+}
+
+// Tracks along their reference rays, a third of them moved far enough to be
+// deleted: refined in three shards, the model changes exactly as in one call.
+TEST(TrackShards, RayChunksOfAllShardsGiveTheUnshardedModel) {
+  const TrackShardFixture& s = TrackShardScene();
+  Reconstruction model = refinement_test::MakeGtTracks(s.scene, 240, 2, 6, 11);
+  refinement_test::ShiftPointsAlongReferenceRays(0.03, 4, &model);
+  const std::vector<point3D_t> ids = model.Points3D().InsertionOrder();
+  for (size_t k = 0; k < ids.size(); k += 3) {
+    Point3D& point = model.GetPoint3D(ids[k]);
+    const TrackElement& reference = point.track[SelectReferenceElement(model, point)];
+    const Eigen::Vector3d centre = model.GetImage(reference.image_id).ProjectionCenter();
+    point.xyz = centre + 1.3 * (point.xyz - centre);
+  }
+  RayRefinementOptions options;
+  Reconstruction whole = model;
+  const RayRefinementStats expected = RefineTracksAlongRays(options, s.loader, &whole);
+  ASSERT_GT(expected.num_refined, 60u);
+  ASSERT_GT(expected.num_deleted, 40u);
+
+  const auto dir = testing::MakeScratchDir();
+  std::vector<RayTrackChunk> chunks;
+  for (int i = 0; i < 3; ++i) {
+    const auto path = dir / fmt::format("shard-{}.dsfm-rays", i);
+    WriteRayTrackChunk(path, RefineRayTrackShard(options, s.loader, model, Shard{i, 3}));
+    chunks.push_back(ReadRayTrackChunk(path));
+  }
+  std::swap(chunks[0], chunks[1]);
+  Reconstruction merged = model;
+  const RayRefinementStats stats = ApplyRayTrackChunks(options, chunks, &merged);
+  ExpectSameModel(whole, merged);
+  EXPECT_EQ(stats.num_tracks, expected.num_tracks);
+  EXPECT_EQ(stats.num_refined, expected.num_refined);
+  EXPECT_EQ(stats.num_deleted, expected.num_deleted);
+  EXPECT_EQ(stats.num_views_removed, expected.num_views_removed);
+  EXPECT_EQ(stats.num_observations_moved, expected.num_observations_moved);
+  EXPECT_NEAR(stats.mean_movement_px, expected.mean_movement_px, 1e-12);
+
+  // Results of another model, or a chunk cut short, are refused.
+  ExpectShardError([&] { ApplyRayTrackChunks(options, chunks, &whole); },
+                   "matched on another model");
+  Reconstruction fresh = model;
+  ExpectShardError([&] { ApplyRayTrackChunks(options, {chunks[0], chunks[2]}, &fresh); },
+                   "shard 0/3 is missing");
+  const auto path = dir / "shard-0.dsfm-rays";
+  std::string bytes = ReadFileToString(path);
+  WriteFileAtomically(path, bytes.substr(0, bytes.size() / 2));
+  ExpectShardError([&] { ReadRayTrackChunk(path); }, "shard-0.dsfm-rays: corrupt ray-refinement");
+}
+
 }  // namespace
 }  // namespace densesfm
