@@ -78,6 +78,38 @@ diff <(grep -v '^#' "$tmp/initial_txt/cameras.txt") <(grep -v '^#' "$tmp/fixed_k
 poses() { grep -v '^#' "$1" | awk 'NR % 2 == 1'; }
 [ "$(poses "$tmp/initial_txt/images.txt")" != "$(poses "$tmp/fixed_k_txt/images.txt")" ] ||
   fail "--fix-intrinsics left the poses untouched"
+# Sharded: two shards of the first iteration's tracks, then the merge (which
+# refines the missing shard of a second split itself), each the model of one
+# unsplit run, for the default ray refinement and the kernelized matcher.
+for refiner in "" "--kernel-refinement 1 --ray-refinement 0"; do
+  # shellcheck disable=SC2086  # refiner is a word list on purpose.
+  run() { "$prog" --log-level warn refine --images "$tmp/scene/images" --model "$tmp/initial" \
+    --iterations 2 --threads 1 $refiner "$@" >>"$tmp/shard.log" 2>&1 || fail "refine $*: $(cat "$tmp/shard.log")"; }
+  rm -rf "$tmp/chunks" "$tmp/chunks3"
+  run --output "$tmp/whole"
+  run --shard 0/2 --chunks "$tmp/chunks"
+  run --shard 1/2 --chunks "$tmp/chunks"
+  [ "$(ls "$tmp/chunks" | wc -l)" -eq 2 ] || fail "chunks: $(ls "$tmp/chunks")"
+  run --chunks "$tmp/chunks" --output "$tmp/merged"
+  run --shard 2/3 --chunks "$tmp/chunks3"
+  run --chunks "$tmp/chunks3" --output "$tmp/merged3"
+  for f in cameras.bin images.bin points3D.bin; do
+    cmp -s "$tmp/whole/$f" "$tmp/merged/$f" || fail "sharded refine ($refiner): $f differs"
+    cmp -s "$tmp/whole/$f" "$tmp/merged3/$f" || fail "partly sharded refine ($refiner): $f differs"
+  done
+done
+expect_error "--shard needs --chunks" refine --images "$tmp/scene/images" --model "$tmp/initial" \
+  --shard 0/2
+expect_error "no track shard chunks" refine --images "$tmp/scene/images" --model "$tmp/initial" \
+  --chunks "$tmp/empty-chunks" --output "$tmp/x"
+expect_error "--shard" refine --images "$tmp/scene/images" --model "$tmp/initial" \
+  --shard 2/2 --chunks "$tmp/chunks"
+expect_error "chunks of the kernelized matcher" refine --images "$tmp/scene/images" \
+  --model "$tmp/initial" --chunks "$tmp/chunks" --output "$tmp/x"
+expect_error "matched on another model" refine --images "$tmp/scene/images" \
+  --model "$tmp/refined" --chunks "$tmp/chunks" --kernel-refinement 1 --ray-refinement 0 \
+  --output "$tmp/x"
+
 # A usage error (CLI11's message and --help hint, non-zero exit).
 "$prog" refine --images "$tmp/scene/images" --model "$tmp/initial" --output "$tmp/x" \
   --fix-intrinsics --refine-principal-point >/dev/null 2>"$tmp/err" &&

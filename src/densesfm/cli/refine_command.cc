@@ -16,9 +16,11 @@
 #include "densesfm/pipeline/initial_sfm.h"
 #include "densesfm/pipeline/reconstruct.h"
 #include "densesfm/refinement/refinement_loop.h"
+#include "densesfm/refinement/sharded_refinement.h"
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
 #include "densesfm/util/progress.h"
+#include "densesfm/util/shard.h"
 
 namespace densesfm::cli {
 namespace {
@@ -31,6 +33,8 @@ struct RefineArgs {
   std::string output;
   std::string features = "daisy";
   std::string matches;  // Match store: re-register images without a pose.
+  std::string shard;    // "I/N": refine one block of the first iteration's tracks.
+  std::string chunks;   // Folder of the shards' chunk files.
   bool no_bundle_adjustment = false;
   IterativeRefinementOptions options;
 };
@@ -50,6 +54,8 @@ void RunRefine(RefineArgs& args) {
   options.Check();
   if (!fs::is_directory(args.images)) ThrowError("{}: image directory does not exist", args.images);
   CheckColmapModelDir(args.model);
+  if (args.shard.empty() && args.output.empty()) ThrowError("--output is required");
+  if (!args.shard.empty() && args.chunks.empty()) ThrowError("--shard needs --chunks");
   Reconstruction model = ReadColmapModel(args.model);
   // Checked before the long first iteration; the store is read after it.
   std::vector<ListedImage> listed_images;
@@ -69,6 +75,20 @@ void RunRefine(RefineArgs& args) {
     if (image.empty()) ThrowError("{}: cannot read the image", path.string());
     return image;
   };
+
+  if (!args.shard.empty()) {
+    const Shard shard = ParseShard(args.shard, "--shard");
+    const TrackShardResult result = WriteTrackShard(options, loader, model, shard, args.chunks);
+    fmt::print("track shard {}: {}\n", shard.ToString(), result.report);
+    return;
+  }
+  int num_shards = 0;
+  const TrackSteps track_steps =
+      args.chunks.empty() ? TrackSteps{} : TrackStepsFromChunks(options, args.chunks, loader, &num_shards);
+  if (!args.chunks.empty()) {
+    if (num_shards == 0) ThrowError("{}: no track shard chunks (refine --shard)", args.chunks);
+    fmt::print("iteration 1: tracks from {} shards in {}\n", num_shards, args.chunks);
+  }
 
   size_t num_tracks = 0;
   for (const auto& [point_id, point] : model.Points3D()) num_tracks += point.track.size() >= 2;
@@ -95,7 +115,7 @@ void RunRefine(RefineArgs& args) {
   };
   fmt::print("before: {} ({} tracks)\n", ComputeLoopStatistics(model).Report(), num_tracks);
   const IterativeRefinementSummary summary =
-      RunIterativeRefinement(options, loader, &model, progress, on_iteration);
+      RunIterativeRefinement(options, loader, &model, progress, on_iteration, track_steps);
 
   nlohmann::json iterations = nlohmann::json::array();
   for (const IterationSummary& it : summary.iterations) {
@@ -135,7 +155,8 @@ void RegisterRefineCommand(CLI::App& app) {
       "refine", "Iterative SfM refinement: multi-view kernelized keypoint matching + BA");
   cmd->add_option("--images", args->images, "Image directory")->required();
   cmd->add_option("--model", args->model, "Input COLMAP model (binary or text)")->required();
-  cmd->add_option("--output", args->output, "Output directory for the binary model")->required();
+  cmd->add_option("--output", args->output,
+                  "Output directory for the binary model (required unless --shard)");
   cmd->add_option("--iterations", o.num_iterations, "Refinement iterations")->capture_default_str();
   cmd->add_flag("--known-poses", o.known_poses, "Keep poses and intrinsics fixed (points only)");
   cmd->add_option("--threads", o.refinement.num_threads, "Threads (-1: all)")
@@ -146,6 +167,13 @@ void RegisterRefineCommand(CLI::App& app) {
   cmd->add_option("--matches", args->matches,
                   "Match store (densesfm match): register images without a pose after "
                   "iteration 1");
+  cmd->add_option("--shard", args->shard,
+                  "I/N (0-based): refine the I-th of N blocks of the first iteration's tracks "
+                  "into a chunk in --chunks, then stop (no model is written)");
+  cmd->add_option("--chunks", args->chunks,
+                  "Folder of track shard chunks: with --shard, where the chunk goes; without, "
+                  "the first iteration's tracks come from its chunks (missing shards are "
+                  "refined here)");
   cmd->add_flag(
       "--no-track-refinement", [&o](int64_t) { o.refine_tracks = o.ray_refinement = false; },
       "Bundle adjustment and filter only (ablation)");

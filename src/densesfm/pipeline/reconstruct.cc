@@ -23,7 +23,7 @@
 #include "densesfm/matching/match_store.h"
 #include "densesfm/pipeline/image_list.h"
 #include "densesfm/pipeline/initial_sfm.h"
-#include "densesfm/refinement/track_shards.h"
+#include "densesfm/refinement/sharded_refinement.h"
 #include "densesfm/splatting/gaussians.h"
 #include "densesfm/splatting/track_extension.h"
 #include "densesfm/splatting/trainer.h"
@@ -485,109 +485,15 @@ fs::path TrackShardDir(const Stage& stage) {
   return stage.dir().parent_path() / (stage.name() + ".shards");
 }
 
-// The per-track step of a refinement stage that its shards split: the
-// kernelized matcher when it is on, else the ray refinement when it runs on
-// the stage's input model (no photometric polish before it).
-enum class ShardedStep { kNone, kTrackMatching, kRayRefinement };
-
-ShardedStep StageShardedStep(const IterativeRefinementOptions& one) {
-  if (one.refine_tracks) return ShardedStep::kTrackMatching;
-  if (one.ray_refinement && !one.photometric_polish) return ShardedStep::kRayRefinement;
-  return ShardedStep::kNone;
-}
-
-constexpr const char* kTrackChunkExtension = ".dsfm-tracks";
-constexpr const char* kRayChunkExtension = ".dsfm-rays";
-
 // Refines one shard of the stage's tracks into its chunk file.
 void RunRefinementShard(const ReconstructOptions& options, const PipelineConfig& config,
                         int iteration, const Shard& shard, const StageStore& store,
                         const Reconstruction& model, const Stage& stage) {
   const IterativeRefinementOptions one =
       RefinementStageOptions(options, config, iteration, model, store);
-  const ShardedStep step = StageShardedStep(one);
-  if (step == ShardedStep::kNone) {
-    spdlog::info("stage {}: track shard {}: nothing to split (the refinement runs whole when "
-                 "the shards are merged)",
-                 stage.name(), shard.ToString());
-    return;
-  }
-  const bool rays = step == ShardedStep::kRayRefinement;
-  const fs::path path =
-      TrackShardDir(stage) / fmt::format("shard-{}-of-{}{}", shard.index, shard.count,
-                                         rays ? kRayChunkExtension : kTrackChunkExtension);
-  if (fs::exists(path)) {
-    spdlog::info("stage {}: track shard {} finished in a previous run", stage.name(),
-                 shard.ToString());
-    return;
-  }
-  const ImageLoader loader = ModelImageLoader(options.image_dir, &model);
-  CreateDirectories(TrackShardDir(stage));
-  if (rays) {
-    const RayTrackChunk chunk =
-        RefineRayTrackShard(one.RayRefinementInLoop(), loader, model, shard);
-    WriteRayTrackChunk(path, chunk);
-    spdlog::info("stage {}: track shard {}: ray refinement of {} tracks in {:.2f} s",
-                 stage.name(), shard.ToString(), chunk.results.size(), chunk.seconds);
-    return;
-  }
-  const RefinedTrackChunk chunk = MatchTrackShard(one.refinement, loader, model, shard);
-  WriteRefinedTrackChunk(path, chunk);
-  spdlog::info("stage {}: track shard {}: {}", stage.name(), shard.ToString(),
-               chunk.stats.Report());
-}
-
-// Shard indices 0..count-1 that none of the chunks holds.
-template <typename Chunk>
-std::vector<int> MissingShards(const std::vector<Chunk>& chunks, int count) {
-  std::vector<bool> present(static_cast<size_t>(count), false);
-  for (const Chunk& chunk : chunks) {
-    if (chunk.shard.count == count) present[static_cast<size_t>(chunk.shard.index)] = true;
-  }
-  std::vector<int> missing;
-  for (int i = 0; i < count; ++i) {
-    if (!present[static_cast<size_t>(i)]) missing.push_back(i);
-  }
-  return missing;
-}
-
-// A refinement stage's per-track steps from the chunks the shards stored,
-// refining the shards that are missing here; empty when no shard ran.
-TrackSteps ShardedTrackSteps(const Stage& stage, const ImageLoader& loader, int* num_shards) {
-  std::vector<RefinedTrackChunk> track_chunks;
-  std::vector<RayTrackChunk> ray_chunks;
-  std::error_code ec;
-  for (const auto& entry : fs::directory_iterator(TrackShardDir(stage), ec)) {
-    if (entry.path().extension() == kTrackChunkExtension) {
-      track_chunks.push_back(ReadRefinedTrackChunk(entry.path()));
-    } else if (entry.path().extension() == kRayChunkExtension) {
-      ray_chunks.push_back(ReadRayTrackChunk(entry.path()));
-    }
-  }
-  TrackSteps steps;
-  if (!track_chunks.empty()) {
-    *num_shards = track_chunks.front().shard.count;
-    steps.match_tracks = [chunks = std::move(track_chunks), loader, count = *num_shards](
-                             const TrackRefinementOptions& refinement,
-                             Reconstruction* target) mutable {
-      for (const int i : MissingShards(chunks, count)) {
-        spdlog::info("track shard {}/{} not stored, matched here", i, count);
-        chunks.push_back(MatchTrackShard(refinement, loader, *target, Shard{i, count}));
-      }
-      return ApplyRefinedTrackChunks(chunks, target);
-    };
-  } else if (!ray_chunks.empty()) {
-    *num_shards = ray_chunks.front().shard.count;
-    steps.refine_rays = [chunks = std::move(ray_chunks), loader, count = *num_shards](
-                            const RayRefinementOptions& ray, Reconstruction* target) mutable {
-      for (const int i : MissingShards(chunks, count)) {
-        spdlog::info("track shard {}/{} not stored, refined here", i, count);
-        chunks.push_back(RefineRayTrackShard(ray, loader, *target, Shard{i, count}));
-      }
-      return ApplyRayTrackChunks(ray, std::move(chunks), target);
-    };
-  }
-  return steps;
+  const TrackShardResult result = WriteTrackShard(
+      one, ModelImageLoader(options.image_dir, &model), model, shard, TrackShardDir(stage));
+  spdlog::info("stage {}: track shard {}: {}", stage.name(), shard.ToString(), result.report);
 }
 
 json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig& config,
@@ -599,7 +505,7 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
       RefinementStageOptions(options, config, iteration, *model, store);
   const ImageLoader loader = ModelImageLoader(options.image_dir, model);
   int num_shards = 0;
-  const TrackSteps sharded = ShardedTrackSteps(stage, loader, &num_shards);
+  const TrackSteps sharded = TrackStepsFromChunks(one, TrackShardDir(stage), loader, &num_shards);
   const double error_before = model->ComputeMeanReprojectionError();
   const ObservationErrors errors_before = ComputeObservationErrors(*model);
   std::unique_ptr<ProgressBar> bar;
@@ -1162,7 +1068,7 @@ ReconstructResult RunReconstruct(const ReconstructOptions& options) {
   }
   for (int i = 0; i < run.config().refinement.num_iterations; ++i) {
     if (run.RefineTrackShard(i)) {
-      return Stopped(fmt::format("matched track shard {} of stage {}",
+      return Stopped(fmt::format("refined track shard {} of stage {}",
                                  options.refine_shard->ToString(), RefinedStage(i)));
     }
     run.RefineTracks(i);

@@ -1,6 +1,6 @@
 densesfm_add_library(NAME densesfm_refinement
   SRCS feature_map.cc gp_solve.cc kernel_matcher.cc track_refinement.cc refinement_loop.cc
-       photometric_polish.cc ray_refinement.cc track_shards.cc
+       photometric_polish.cc ray_refinement.cc track_shards.cc sharded_refinement.cc
   PUBLIC_DEPS densesfm_scene densesfm_ba densesfm_sfm densesfm_matching Eigen3::Eigen ${OpenCV_LIBS}
   PRIVATE_DEPS densesfm_io OpenMP::OpenMP_CXX nanoflann::nanoflann)
 # The GP solve (three quarters of the matcher's time) also gets an AVX2/FMA

@@ -204,7 +204,7 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
       // allocations (maps: 44 B per pixel; Ceres: ~0.75 KB per observation)
       // never coexist; the maps take seconds against minutes of matching.
       iteration.refinement =
-          track_steps.match_tracks
+          i == 0 && track_steps.match_tracks
               ? track_steps.match_tracks(options.RefinementForIteration(i), reconstruction)
               : RefineTracks(options.RefinementForIteration(i), loader, reconstruction, progress);
       const TrackRefinementStats& r = iteration.refinement;
@@ -220,7 +220,7 @@ IterativeRefinementSummary RunIterativeRefinement(const IterativeRefinementOptio
     }
     if (options.ray_refinement) {
       const RayRefinementOptions ray = options.RayRefinementInLoop();
-      iteration.ray = track_steps.refine_rays
+      iteration.ray = i == 0 && track_steps.refine_rays
                           ? track_steps.refine_rays(ray, reconstruction)
                           : RefineTracksAlongRays(ray, loader, reconstruction);
       spdlog::info("refinement iteration {}: {}", options.first_iteration_number + i,

@@ -133,7 +133,8 @@ using TrackMatching =
 // Changes the model as RefineTracksAlongRays(options, loader, ...) would.
 using RayTrackRefinement =
     std::function<RayRefinementStats(const RayRefinementOptions&, Reconstruction*)>;
-// Replacements for the per-track steps; empty ones run as usual.
+// Replacements for the per-track steps of the first iteration (e.g. chunks
+// of a sharded run, sharded_refinement.h); empty ones run as usual.
 struct TrackSteps {
   TrackMatching match_tracks;      // For RefineTracks.
   RayTrackRefinement refine_rays;  // For RefineTracksAlongRays.
