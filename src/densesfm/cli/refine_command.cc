@@ -109,7 +109,7 @@ void RunRefine(RefineArgs& args) {
       // Adjusted right away: there may be no next iteration.
       const BundleAdjustmentOptions ba = options.BundleAdjustmentForIteration(0);
       reregistration = ReregistrationJson(ReregisterAndAdjust(
-          {}, listed_images, [&] { return ReadStoredMatches(MatchStore(args.matches)); },
+          {}, args.images, listed_images, [&] { return ReadStoredMatches(MatchStore(args.matches)); },
           options.run_bundle_adjustment ? &ba : nullptr, &model));
     }
   };

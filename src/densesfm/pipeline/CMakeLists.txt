@@ -1,6 +1,7 @@
 densesfm_add_library(NAME densesfm_pipeline
   SRCS image_list.cc image_features.cc exif_focal.cc camera_sensors.cc camera_setup.cc initial_sfm.cc
        reregistration.cc sparse_rescue.cc pose_guided_matching.cc model_merging.cc
+       photometric_check.cc
   PUBLIC_DEPS densesfm_scene densesfm_matching densesfm_mapping densesfm_sfm densesfm_ba
   PRIVATE_DEPS ${OpenCV_LIBS} OpenMP::OpenMP_CXX PkgConfig::EXIV2)
 

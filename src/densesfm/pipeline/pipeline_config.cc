@@ -317,6 +317,14 @@ void Visit(V& v, ImageRegistrationOptions& o) {
 }
 
 template <typename V>
+void Visit(V& v, ReregistrationOptions& o) {
+  Visit(v, o.registration);
+  v("photometric_check", o.photometric_check);
+  v("min_photometric_correlation", o.min_photometric_correlation);
+  v("min_photometric_contrast", o.min_photometric_contrast);
+}
+
+template <typename V>
 void Visit(V& v, SparseRescueOptions& o) {
   v("neighbour_radius_fraction", o.neighbour_radius_fraction);
   v("min_neighbours", o.min_neighbours);

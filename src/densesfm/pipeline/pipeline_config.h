@@ -15,6 +15,7 @@
 #include "densesfm/matching/matching_options.h"
 #include "densesfm/pipeline/initial_sfm.h"
 #include "densesfm/pipeline/pose_guided_matching.h"
+#include "densesfm/pipeline/reregistration.h"
 #include "densesfm/pipeline/sparse_rescue.h"
 #include "densesfm/refinement/refinement_loop.h"
 #include "densesfm/sfm/image_registration.h"
@@ -40,7 +41,7 @@ struct PipelineConfig {
   // Unknown-pose runs: after refinement iteration 1, images without a pose
   // are registered against the refined model (PnP) and bundle-adjusted.
   bool reregister_images = true;
-  ImageRegistrationOptions reregistration;
+  ReregistrationOptions reregistration;
   bool skip_extension = false;
   // Given intrinsics (initial_sfm.camera.camera_params, or the known-pose
   // model's) stay exactly as given in the initial SfM, re-registration and

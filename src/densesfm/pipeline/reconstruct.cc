@@ -526,8 +526,10 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
   json reregistration;
   if (iteration == 0 && config.reregister_images && !one.known_poses) {
     const BundleAdjustmentOptions ba = one.BundleAdjustmentForIteration(0);
+    ReregistrationOptions rereg = config.reregistration;
+    rereg.max_image_size = config.matching.max_image_size;
     reregistration = ReregistrationJson(ReregisterAndAdjust(
-        config.reregistration, images, [&store] { return ReadStoredMatches(store.Matches()); },
+        rereg, options.image_dir, images, [&store] { return ReadStoredMatches(store.Matches()); },
         one.run_bundle_adjustment ? &ba : nullptr, model));
   }
   const fs::path temp = stage.BeginTemp();

@@ -5,12 +5,18 @@
 #include <set>
 #include <string>
 
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "densesfm/matching/image_loader.h"
 #include "densesfm/pipeline/initial_sfm.h"
+#include "densesfm/pipeline/photometric_check.h"
+#include "densesfm/util/error.h"
 
 namespace densesfm {
 namespace {
+
+namespace fs = std::filesystem;
 
 std::string FolderOf(const std::string& name) {
   const size_t slash = name.rfind('/');
@@ -32,6 +38,29 @@ camera_t CameraFor(const ListedImage& image, const Reconstruction& model) {
   return kInvalidCameraId;
 }
 
+// Why the registered image's pose fails the photometric check; empty when
+// it passes.
+std::string PhotometricDoubt(const ReregistrationOptions& options, const fs::path& image_dir,
+                             const UnregisteredImage& candidate, const Reconstruction& model) {
+  const std::optional<MatchImage> pixels =
+      LoadMatchImage(image_dir, candidate.name, options.max_image_size);
+  if (!pixels) return "cannot read the image for the photometric check";
+  const Image& image = model.GetImage(candidate.image_id);
+  const double scale = static_cast<double>(pixels->OriginalSize().width) / pixels->image.cols;
+  const PhotometricScore score = ScorePosePhotometrically(
+      model, model.CameraOf(image), image.cam_from_world, pixels->image, scale);
+  spdlog::debug("re-registration: {}: photometric correlation {:.3f}, contrast {:.3f}",
+                candidate.name, score.correlation, score.contrast);
+  if (score.Passes(options.min_photometric_correlation, options.min_photometric_contrast)) {
+    return {};
+  }
+  return fmt::format(
+      "pose fails the photometric check (correlation {:.2f}, contrast {:.2f}; need {:.2f} and "
+      "{:.2f})",
+      score.correlation, score.contrast, options.min_photometric_correlation,
+      options.min_photometric_contrast);
+}
+
 }  // namespace
 
 std::vector<UnregisteredImage> ListMissingImages(const std::vector<ListedImage>& images,
@@ -50,9 +79,18 @@ std::vector<UnregisteredImage> ListMissingImages(const std::vector<ListedImage>&
   return missing;
 }
 
+void ReregistrationOptions::Check() const {
+  registration.Check();
+  DENSESFM_CHECK_OPTION("reregistration",
+                        min_photometric_correlation <= 1.0 && min_photometric_contrast <= 2.0);
+  DENSESFM_CHECK_OPTION("reregistration", max_image_size >= 64);
+}
+
 ImageRegistrationSummary ReregisterMissingImages(
-    const ImageRegistrationOptions& options, const std::vector<ListedImage>& images,
+    const ReregistrationOptions& options, const fs::path& image_dir,
+    const std::vector<ListedImage>& images,
     const std::function<std::vector<PairMatches>()>& load_matches, Reconstruction* model) {
+  options.Check();
   const std::vector<UnregisteredImage> missing = ListMissingImages(images, *model);
   std::map<std::string, image_t> id_of_name;
   for (const auto& [id, image] : model->Images()) id_of_name[image.name] = id;
@@ -65,15 +103,23 @@ ImageRegistrationSummary ReregisterMissingImages(
   std::erase_if(matches, [&](const PairMatches& pair) {
     return missing_names.count(pair.name_a) == 0 && missing_names.count(pair.name_b) == 0;
   });
-  return RegisterImages(options, missing, ToCoordinatePairs(matches, id_of_name), model);
+  RegistrationCheck check;
+  if (options.photometric_check) {
+    check = [&](const UnregisteredImage& image, const Reconstruction& with_image) {
+      return PhotometricDoubt(options, image_dir, image, with_image);
+    };
+  }
+  return RegisterImages(options.registration, missing, ToCoordinatePairs(matches, id_of_name),
+                        model, check);
 }
 
 ReregistrationResult ReregisterAndAdjust(
-    const ImageRegistrationOptions& options, const std::vector<ListedImage>& images,
+    const ReregistrationOptions& options, const fs::path& image_dir,
+    const std::vector<ListedImage>& images,
     const std::function<std::vector<PairMatches>()>& load_matches,
     const BundleAdjustmentOptions* ba, Reconstruction* model) {
   ReregistrationResult result;
-  result.registration = ReregisterMissingImages(options, images, load_matches, model);
+  result.registration = ReregisterMissingImages(options, image_dir, images, load_matches, model);
   if (result.registration.num_candidates == 0) return result;
   spdlog::info("{}", result.registration.Report());
   if (ba != nullptr && !result.registration.registered.empty()) {

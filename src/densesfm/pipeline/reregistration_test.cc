@@ -32,7 +32,7 @@ TEST(Reregistration, MissingImagesTakeTheCameraOfTheirFolderAndSize) {
     ++loads;
     return std::vector<PairMatches>{};
   };
-  const ImageRegistrationSummary summary = ReregisterMissingImages({}, listed, no_matches, &model);
+  const ImageRegistrationSummary summary = ReregisterMissingImages({}, {}, listed, no_matches, &model);
   EXPECT_EQ(loads, 1);
   EXPECT_EQ(summary.num_candidates, 3u);
   EXPECT_TRUE(summary.registered.empty());
@@ -43,7 +43,7 @@ TEST(Reregistration, MissingImagesTakeTheCameraOfTheirFolderAndSize) {
   EXPECT_EQ(model.Images().size(), 2u);
   // Nothing missing: nothing to do.
   const std::vector<ListedImage> complete = {listed[0], listed[2]};
-  EXPECT_EQ(ReregisterMissingImages({}, complete, no_matches, &model).num_candidates, 0u);
+  EXPECT_EQ(ReregisterMissingImages({}, {}, complete, no_matches, &model).num_candidates, 0u);
   EXPECT_EQ(loads, 1);  // The store is not read when nothing is missing.
 }
 

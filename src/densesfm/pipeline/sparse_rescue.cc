@@ -15,6 +15,7 @@
 
 #include "densesfm/matching/sparse_geometry.h"
 #include "densesfm/pipeline/image_features.h"
+#include "densesfm/pipeline/photometric_check.h"
 #include "densesfm/pipeline/reregistration.h"
 #include "densesfm/sfm/depth_lifter.h"
 #include "densesfm/sfm/image_registration.h"
@@ -38,80 +39,6 @@ Vector3ub ColourAt(const ImageFeatures& features, const Eigen::Vector2d& xy) {
   const int y = std::clamp(static_cast<int>(xy.y() / features.scale), 0, features.pixels.rows - 1);
   const cv::Vec3b bgr = features.pixels.at<cv::Vec3b>(y, x);
   return {bgr[2], bgr[1], bgr[0]};
-}
-
-// How well the model's points, seen from the pose, match the image: the
-// Pearson correlation of the points' grey values with the blurred image at
-// their projections, and its contrast, that minus the mean correlation with
-// the image shifted by 16 px in eight directions (a chance pose, with no real
-// alignment, scores the shifted images as well). Per 4 px cell of the
-// matching resolution only the nearest point counts, so points hidden behind
-// others do not. NaN with fewer than 100 cells.
-struct PhotometricScore {
-  double correlation = std::numeric_limits<double>::quiet_NaN();
-  double contrast = std::numeric_limits<double>::quiet_NaN();
-};
-
-PhotometricScore ScorePhotometrically(const Reconstruction& model, const Camera& camera,
-                                      const Rigid3d& cam_from_world,
-                                      const ImageFeatures& features) {
-  constexpr int kCell = 4, kShift = 16;
-  constexpr size_t kMinCells = 100;
-  cv::Mat grey;
-  cv::cvtColor(features.pixels, grey, cv::COLOR_BGR2GRAY);
-  grey.convertTo(grey, CV_32F);
-  // About the pixel error of a pose from a few inliers.
-  cv::GaussianBlur(grey, grey, cv::Size(0, 0), 2.0);
-  const int cols = (grey.cols + kCell - 1) / kCell, rows = (grey.rows + kCell - 1) / kCell;
-  struct Cell {
-    double depth = std::numeric_limits<double>::infinity();
-    double point_grey = 0.0;
-    int x = 0, y = 0;
-  };
-  std::vector<Cell> cells(static_cast<size_t>(cols) * rows);
-  for (const auto& [id, point] : model.Points3D()) {
-    const Eigen::Vector3d in_cam = cam_from_world * point.xyz;
-    if (in_cam.z() <= 0.0) continue;
-    const Eigen::Vector2d xy = camera.ImgFromCam(in_cam.hnormalized()) / features.scale;
-    const int x = static_cast<int>(std::floor(xy.x())), y = static_cast<int>(std::floor(xy.y()));
-    if (x < 0 || y < 0 || x >= grey.cols || y >= grey.rows) continue;
-    Cell& cell = cells[static_cast<size_t>(y / kCell) * cols + x / kCell];
-    if (in_cam.z() >= cell.depth) continue;
-    cell = {in_cam.z(), (point.color[0] + point.color[1] + point.color[2]) / 3.0, x, y};
-  }
-  std::erase_if(cells, [](const Cell& c) { return !std::isfinite(c.depth); });
-  PhotometricScore score;
-  if (cells.size() < kMinCells) return score;
-  auto correlation = [&](int dx, int dy) {
-    double n = 0, sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
-    for (const Cell& c : cells) {
-      const int x = c.x + dx, y = c.y + dy;
-      if (x < 0 || y < 0 || x >= grey.cols || y >= grey.rows) continue;
-      const double b = grey.at<float>(y, x);
-      n += 1;
-      sa += c.point_grey;
-      sb += b;
-      saa += c.point_grey * c.point_grey;
-      sbb += b * b;
-      sab += c.point_grey * b;
-    }
-    if (n < 2) return 0.0;
-    const double cov = sab / n - sa / n * sb / n;
-    const double va = saa / n - sa / n * sa / n, vb = sbb / n - sb / n * sb / n;
-    return va > 0.0 && vb > 0.0 ? cov / std::sqrt(va * vb) : 0.0;
-  };
-  score.correlation = correlation(0, 0);
-  double shifted = 0.0;
-  int num_shifts = 0;
-  for (int dy = -kShift; dy <= kShift; dy += kShift) {
-    for (int dx = -kShift; dx <= kShift; dx += kShift) {
-      if (dx == 0 && dy == 0) continue;
-      shifted += correlation(dx, dy);
-      ++num_shifts;
-    }
-  }
-  score.contrast = score.correlation - shifted / num_shifts;
-  return score;
 }
 
 // Adds the image with one point per inlier keypoint (tracks through every
@@ -266,13 +193,12 @@ SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
       const bool enough = n >= options.min_num_inliers &&
                           n >= options.min_inlier_ratio * static_cast<double>(xy.size());
       if (!enough) {
-        const PhotometricScore score =
-            ScorePhotometrically(*model, *camera, pose.cam_from_world, *mine);
+        const PhotometricScore score = ScorePosePhotometrically(
+            *model, *camera, pose.cam_from_world, mine->pixels, mine->scale);
         photometric = fmt::format(", photometric correlation {:.2f}, contrast {:.2f}",
                                   score.correlation, score.contrast);
         // NaN (too few points in view) fails both.
-        if (!(score.correlation >= options.min_photometric_correlation &&
-              score.contrast >= options.min_photometric_contrast)) {
+        if (!score.Passes(options.min_photometric_correlation, options.min_photometric_contrast)) {
           pose.failure = fmt::format(
               "{} of {} correspondences are PnP inliers (need {} and {:.0f} %, or {} with a "
               "photometric correlation >= {:.2f} and contrast >= {:.2f}: they are {:.2f} and "

@@ -1,9 +1,12 @@
 #include "densesfm/pipeline/sparse_rescue.h"
 
 #include <gtest/gtest.h>
+#include <cmath>
+#include <cstdio>
 #include <opencv2/imgcodecs.hpp>
 
 #include "densesfm/eval/pose_auc.h"
+#include "densesfm/pipeline/photometric_check.h"
 #include "densesfm/pipeline/posed_model_test_util.h"
 #include "densesfm/synth/synthetic_scene.h"
 #include "densesfm/testing/testing.h"
@@ -144,6 +147,31 @@ TEST(SparseRescue, RejectsFewerInliersWhenThePointsDoNotLookLikeTheImage) {
       std::string::npos)
       << summary.failed[0];
   EXPECT_EQ(r.model.Images().size(), 3u);
+}
+
+// The check the rescue and re-registration apply: the missing view's true
+// pose passes, the same pose turned by 30 degrees does not.
+TEST(PhotometricCheck, TheTruePosePassesATurnedOneDoesNot) {
+  const RescueScene r = MakeRescueScene(11, testing::MakeScratchDir() / "scene");
+  const Image& truth = r.scene.model().GetImage(r.missing_id);
+  const Camera& camera = r.scene.model().CameraOf(truth);
+  const cv::Mat pixels = cv::imread((r.image_dir / truth.name).string());
+  const PhotometricScore right =
+      ScorePosePhotometrically(r.model, camera, truth.cam_from_world, pixels, 1.0);
+  Rigid3d turned = truth.cam_from_world;
+  turned.rotation =
+      Eigen::Quaterniond(Eigen::AngleAxisd(30.0 * M_PI / 180.0, Eigen::Vector3d::UnitY())) *
+      turned.rotation;
+  const PhotometricScore wrong = ScorePosePhotometrically(r.model, camera, turned, pixels, 1.0);
+  std::printf("photometric check: true pose %.3f / %.3f, turned %.3f / %.3f\n", right.correlation,
+              right.contrast, wrong.correlation, wrong.contrast);
+  const ReregistrationOptions defaults;
+  EXPECT_TRUE(right.Passes(defaults.min_photometric_correlation, defaults.min_photometric_contrast));
+  EXPECT_FALSE(wrong.Passes(defaults.min_photometric_correlation, defaults.min_photometric_contrast));
+  // Too few points in view: no score, and no pass.
+  const PhotometricScore none =
+      ScorePosePhotometrically(Reconstruction(), camera, truth.cam_from_world, pixels, 1.0);
+  EXPECT_FALSE(none.Passes(-1.0, -2.0));
 }
 
 TEST(SparseRescue, UnreadableImageFailsWithItsName) {

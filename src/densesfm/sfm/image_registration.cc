@@ -226,14 +226,15 @@ std::string ImageRegistrationSummary::Report() const {
 ImageRegistrationSummary RegisterImages(const ImageRegistrationOptions& options,
                                         const std::vector<UnregisteredImage>& images,
                                         const std::vector<ImagePairCoordinateMatches>& pairs,
-                                        Reconstruction* reconstruction) {
+                                        Reconstruction* reconstruction,
+                                        const RegistrationCheck& check) {
   options.Check();
   ImageRegistrationSummary summary;
   summary.num_candidates = images.size();
   // Passes until nothing more registers: a later image can link through an
   // earlier one's new observations.
   std::vector<UnregisteredImage> pending = images;
-  std::vector<std::string> reasons;
+  std::vector<std::string> reasons, rejected;
   for (bool progress = true; progress && !pending.empty();) {
     progress = false;
     std::vector<UnregisteredImage> still;
@@ -246,6 +247,14 @@ ImageRegistrationSummary RegisterImages(const ImageRegistrationOptions& options,
       } catch (const cv::Exception& e) {
         reason = std::string("OpenCV: ") + e.what();
       }
+      if (reason.empty() && check) {
+        const std::string doubt = check(candidate, *reconstruction);
+        if (!doubt.empty()) {
+          reconstruction->DeleteImage(candidate.image_id);
+          rejected.push_back(candidate.name + ": " + doubt);
+          continue;
+        }
+      }
       if (reason.empty()) {
         summary.registered.push_back(candidate.name);
         summary.num_observations_added += added;
@@ -257,7 +266,8 @@ ImageRegistrationSummary RegisterImages(const ImageRegistrationOptions& options,
     }
     pending = std::move(still);
   }
-  summary.failed = std::move(reasons);
+  summary.failed = std::move(rejected);
+  summary.failed.insert(summary.failed.end(), reasons.begin(), reasons.end());
   return summary;
 }
 

@@ -6,6 +6,7 @@
 // the inlier keypoints join the points' tracks. Bundle adjustment afterwards
 // is the caller's.
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -62,11 +63,18 @@ AbsolutePose EstimateAbsolutePose(const ImageRegistrationOptions& options, const
                                   const std::vector<Eigen::Vector2d>& xy,
                                   const std::vector<Eigen::Vector3d>& xyz);
 
+// Why a newly registered image's pose is not to be trusted; empty when it
+// is. Called with the image in the model, its new observations linked.
+using RegistrationCheck =
+    std::function<std::string(const UnregisteredImage&, const Reconstruction&)>;
+
 // pairs: matches in original pixels between any images (pairs without a
-// candidate, or without a registered partner, are ignored).
+// candidate, or without a registered partner, are ignored). An image that
+// fails `check` (when given) is taken out again and not retried.
 ImageRegistrationSummary RegisterImages(const ImageRegistrationOptions& options,
                                         const std::vector<UnregisteredImage>& images,
                                         const std::vector<ImagePairCoordinateMatches>& pairs,
-                                        Reconstruction* reconstruction);
+                                        Reconstruction* reconstruction,
+                                        const RegistrationCheck& check = {});
 
 }  // namespace densesfm

@@ -131,6 +131,27 @@ TEST(ImageRegistration, OneKeypointPerPixelWhenTracksAreSplit) {
   EXPECT_NO_THROW(p.model.Validate("registered model"));
 }
 
+// A pose the caller's check doubts is taken out again, the model as before.
+TEST(ImageRegistration, APoseTheCheckDoubtsIsTakenOutAgain) {
+  Problem p = MakeProblem(0.0, 0.0);
+  const size_t observations = p.model.NumObservations();
+  int calls = 0;
+  const RegistrationCheck doubt = [&](const UnregisteredImage& image, const Reconstruction& m) {
+    ++calls;
+    EXPECT_GT(m.GetImage(image.image_id).NumPoints3D(), 0u);  // Linked when asked.
+    return std::string("looks wrong");
+  };
+  const ImageRegistrationSummary summary =
+      RegisterImages({}, {{kNewImage, "img4", 1}}, p.pairs, &p.model, doubt);
+  EXPECT_TRUE(summary.registered.empty());
+  EXPECT_EQ(summary.failed, std::vector<std::string>{"img4: looks wrong"});
+  EXPECT_EQ(summary.num_observations_added, 0u);
+  EXPECT_EQ(calls, 1);
+  EXPECT_EQ(p.model.Images().find(kNewImage), nullptr);
+  EXPECT_EQ(p.model.NumObservations(), observations);
+  EXPECT_NO_THROW(p.model.Validate("model after the check"));
+}
+
 TEST(ImageRegistration, FailsWithAReasonInsteadOfAddingABadPose) {
   Problem p = MakeProblem(0.0, 0.0);
   p.pairs[0].matches.resize(20);  // Too few correspondences.
