@@ -177,8 +177,8 @@ EOF
       python3 - "$work/densesfm/summary.json" >"$work/stage_times.txt" <<'EOF2' || true
 import json, sys
 s = json.load(open(sys.argv[1]))
-print(", ".join(f"{st['name']} {st.get('wall_seconds', 0):.0f} s ({st.get('peak_rss_mb', 0):.0f} MB)"
-                for st in s.get("stages", [])))
+print(", ".join(f"{st['name']} {st.get('wall_seconds', 0):.0f} s / {st.get('cpu_seconds', 0):.0f} CPU-s "
+                f"({st.get('peak_rss_mb', 0):.0f} MB)" for st in s.get("stages", [])))
 EOF2
       echo "   densesfm stages: $(cat "$work/stage_times.txt")"
     fi

@@ -1,5 +1,7 @@
 #include "densesfm/pipeline/reconstruct.h"
 
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <chrono>
 #include <fstream>
@@ -153,15 +155,19 @@ class StageStore {
 // Times a stage and records its peak memory.
 class StageClock {
  public:
-  StageClock() : start_(std::chrono::steady_clock::now()) { ResetPeakRss(); }
+  StageClock() : start_(std::chrono::steady_clock::now()), cpu_start_(CpuSeconds()) {
+    ResetPeakRss();
+  }
   json Finish(json stats) const {
     return {{"wall_seconds", SecondsSince(start_)},
+            {"cpu_seconds", CpuSeconds() - cpu_start_},
             {"peak_rss_mb", PeakRssMegabytes()},
             {"stats", std::move(stats)}};
   }
 
  private:
   std::chrono::steady_clock::time_point start_;
+  double cpu_start_;
 };
 
 // Sends the run's log lines to OUTPUT/logs/reconstruct.log as well, at debug
@@ -602,6 +608,19 @@ double PeakRssMegabytes() {
     }
   }
   return 0.0;
+}
+
+double CpuSeconds() {
+  // The process and the programs it ran to completion (COLMAP's mapper).
+  double seconds = 0.0;
+  for (const int who : {RUSAGE_SELF, RUSAGE_CHILDREN}) {
+    rusage usage{};
+    if (getrusage(who, &usage) != 0) continue;
+    for (const timeval& t : {usage.ru_utime, usage.ru_stime}) {
+      seconds += static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_usec);
+    }
+  }
+  return seconds;
 }
 
 bool ResetPeakRss() {

@@ -90,6 +90,8 @@ bool PrepareOutputFolder(const std::filesystem::path& output, bool resume, bool 
 
 // Peak resident set size of this process in MiB (VmHWM), 0 if unknown.
 double PeakRssMegabytes();
+// User + system CPU seconds of this process and of its finished children.
+double CpuSeconds();
 // Restarts the peak-RSS counter (Linux /proc/self/clear_refs), so the next
 // PeakRssMegabytes() is the peak since this call; false if unsupported.
 bool ResetPeakRss();

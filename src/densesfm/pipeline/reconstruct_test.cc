@@ -158,6 +158,10 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
     EXPECT_EQ(s["stages"][i]["name"], names[i]);
     EXPECT_FALSE(s["stages"][i]["resumed"].get<bool>());
     EXPECT_GT(s["stages"][i]["peak_rss_mb"].get<double>(), 0.0);
+    // Busy stages; the CPU time of two threads may exceed the wall time.
+    EXPECT_GT(s["stages"][i]["cpu_seconds"].get<double>(), 0.0);
+    EXPECT_LT(s["stages"][i]["cpu_seconds"].get<double>(),
+              4.0 * s["stages"][i]["wall_seconds"].get<double>() + 1.0);
   }
   const nlohmann::json& ext = s["stages"][2]["stats"];
   EXPECT_GT(ext["observations_added"].get<size_t>(), 0u);

@@ -130,7 +130,7 @@ class SummaryReader {
       } else {
         stage["name"] = "stage " + std::to_string(i + 1);
       }
-      for (const char* field : {"wall_seconds", "peak_rss_mb"}) {
+      for (const char* field : {"wall_seconds", "cpu_seconds", "peak_rss_mb"}) {
         if (s.contains(field) && !s[field].is_null()) {
           if (!s[field].is_number()) Fail(key + "." + field, "a number");
           stage[field] = s[field];

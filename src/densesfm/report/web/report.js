@@ -458,6 +458,7 @@
         labels: stages.map((st) => String(st.name)),
         values: stages.map((st) => st.wall_seconds),
         notes: stages.map((st) => (isNum(st.wall_seconds) ? fmt(st.wall_seconds, 1) + ' s' : '– s') +
+          (isNum(st.cpu_seconds) ? ' · ' + fmt(st.cpu_seconds, 1) + ' CPU-s' : '') +
           (isNum(st.peak_rss_mb) ? ' · ' + fmt(st.peak_rss_mb, 0) + ' MB peak' : '')),
         color: '#2f9f7f',
         xlabel: 'wall time (total ' + fmt(totalSeconds, 1) + ' s)' + (peakRss > 0 ? ', peak memory ' + fmt(peakRss, 0) + ' MB' : ''),
