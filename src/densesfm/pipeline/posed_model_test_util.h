@@ -1,5 +1,5 @@
 #pragma once
-// Test helper: a model of a synthetic scene's views with their GT poses and
+// For tests: a model of a synthetic scene's views with their GT poses and
 // dense points, as the initial SfM would give it.
 
 #include <optional>

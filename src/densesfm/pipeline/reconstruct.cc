@@ -510,6 +510,7 @@ json RunRefinementStage(const ReconstructOptions& options, const PipelineConfig&
   const IterativeRefinementOptions one =
       RefinementStageOptions(options, config, iteration, *model, store);
   const ImageLoader loader = ModelImageLoader(options.image_dir, model);
+  WriteResumableChunks(one, loader, *model, TrackShardDir(stage));
   int num_shards = 0;
   const TrackSteps sharded = TrackStepsFromChunks(one, TrackShardDir(stage), loader, &num_shards);
   const double error_before = model->ComputeMeanReprojectionError();

@@ -1,5 +1,6 @@
 #include "densesfm/refinement/sharded_refinement.h"
 
+#include <cstdio>
 #include <vector>
 
 #include <fmt/format.h>
@@ -70,6 +71,29 @@ TrackShardResult WriteTrackShard(const IterativeRefinementOptions& options,
   WriteRefinedTrackChunk(result.chunk, chunk);
   result.report = chunk.stats.Report();
   return result;
+}
+
+int WriteResumableChunks(const IterativeRefinementOptions& options, const ImageLoader& loader,
+                         const Reconstruction& model, const fs::path& chunk_dir,
+                         size_t chunk_tracks) {
+  if (FirstIterationShardedStep(options) == ShardedStep::kNone || chunk_tracks == 0) return 0;
+  size_t num_tracks = 0;
+  for (const auto& [id, point] : model.Points3D()) num_tracks += point.track.size() >= 2 ? 1 : 0;
+  if (num_tracks <= chunk_tracks) return 0;
+  const int count = static_cast<int>((num_tracks + chunk_tracks - 1) / chunk_tracks);
+  // Chunks of another split (shard tasks of a cluster run) are used as they are.
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(chunk_dir, ec)) {
+    const std::string name = entry.path().filename().string();
+    int index = 0, of = 0;
+    if (std::sscanf(name.c_str(), "shard-%d-of-%d", &index, &of) == 2 && of != count) return 0;
+  }
+  for (int i = 0; i < count; ++i) {
+    const Shard shard{i, count};
+    const TrackShardResult result = WriteTrackShard(options, loader, model, shard, chunk_dir);
+    spdlog::info("refinement chunk {}: {}", shard.ToString(), result.report);
+  }
+  return count;
 }
 
 TrackSteps TrackStepsFromChunks(const IterativeRefinementOptions& options,

@@ -33,6 +33,21 @@ TrackShardResult WriteTrackShard(const IterativeRefinementOptions& options,
                                  const ImageLoader& loader, const Reconstruction& model,
                                  const Shard& shard, const std::filesystem::path& chunk_dir);
 
+// A refinement in one process keeps its work in chunk files as it goes once
+// it has more tracks than this, so that a run resumed after a kill repeats
+// at most one chunk; smaller models refine in one piece (each chunk loads
+// the images of its tracks again).
+constexpr size_t kResumableChunkTracks = 400'000;
+
+// For a refinement of the first iteration of `options` in this process:
+// when its split step has more than chunk_tracks tracks and chunk_dir holds
+// no chunk of another split, refines ceil(tracks / chunk_tracks) chunks into
+// chunk_dir, skipping those already there (from a killed run). Returns the
+// number of chunks, 0 when the refinement runs in one piece.
+int WriteResumableChunks(const IterativeRefinementOptions& options, const ImageLoader& loader,
+                         const Reconstruction& model, const std::filesystem::path& chunk_dir,
+                         size_t chunk_tracks = kResumableChunkTracks);
+
 // The per-track step of the first iteration of `options` from the chunks in
 // chunk_dir; shards without a chunk are refined when the step runs. Empty
 // steps (the iteration runs as usual) when the folder holds no chunk;

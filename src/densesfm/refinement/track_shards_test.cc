@@ -1,10 +1,12 @@
 #include "densesfm/refinement/track_shards.h"
 
+#include <filesystem>
 #include <string>
 
 #include <gtest/gtest.h>
 
 #include "densesfm/refinement/refinement_test_util.h"
+#include "densesfm/refinement/sharded_refinement.h"
 #include "densesfm/testing/testing.h"
 #include "densesfm/util/atomic_file.h"
 #include "densesfm/util/error.h"
@@ -165,6 +167,37 @@ TEST(TrackShards, RayChunksOfAllShardsGiveTheUnshardedModel) {
   std::string bytes = ReadFileToString(path);
   WriteFileAtomically(path, bytes.substr(0, bytes.size() / 2));
   ExpectShardError([&] { ReadRayTrackChunk(path); }, "shard-0.dsfm-rays: corrupt ray-refinement");
+}
+
+// One process keeping its refinement in chunks (for a resume after a kill):
+// the same model as in one piece, and a lost chunk is all that runs again.
+TEST(TrackShards, ResumableChunksGiveTheModelOfOnePiece) {
+  const TrackShardFixture& s = TrackShardScene();
+  const Reconstruction model = refinement_test::MakeGtTracks(s.scene, 240, 2, 6, 12);
+  IterativeRefinementOptions options;
+  options.num_iterations = 1;
+  options.run_bundle_adjustment = false;
+  Reconstruction whole = model;
+  RunIterativeRefinement(options, s.loader, &whole);
+
+  const auto dir = testing::MakeScratchDir() / "chunks";
+  EXPECT_EQ(WriteResumableChunks(options, s.loader, model, dir, 1000), 0);
+  EXPECT_FALSE(std::filesystem::exists(dir));
+  ASSERT_EQ(WriteResumableChunks(options, s.loader, model, dir, 50), 5);
+  const auto lost = dir / "shard-3-of-5.dsfm-rays";
+  ASSERT_TRUE(std::filesystem::exists(lost));
+  const auto kept_time = std::filesystem::last_write_time(dir / "shard-0-of-5.dsfm-rays");
+  std::filesystem::remove(lost);
+  ASSERT_EQ(WriteResumableChunks(options, s.loader, model, dir, 50), 5);
+  EXPECT_TRUE(std::filesystem::exists(lost));
+  EXPECT_EQ(std::filesystem::last_write_time(dir / "shard-0-of-5.dsfm-rays"), kept_time);
+
+  int num_shards = 0;
+  const TrackSteps steps = TrackStepsFromChunks(options, dir, s.loader, &num_shards);
+  EXPECT_EQ(num_shards, 5);
+  Reconstruction chunked = model;
+  RunIterativeRefinement(options, s.loader, &chunked, {}, {}, steps);
+  ExpectSameModel(whole, chunked);
 }
 
 }  // namespace
