@@ -29,6 +29,42 @@ expect_error "--tolerances" evaluate points --gt a.ply --model b.ply --tolerance
 expect_error "--voxel-size" evaluate points --gt a.ply --model b.ply --voxel-size -1
 expect_error "--thresholds" evaluate poses --gt "$scratch" --model "$scratch" --thresholds 0
 
+expect_error "match store not found" evaluate matches --gt "$scratch" --matches "$scratch/none"
+
+# A synthetic scene's match store against its own GT: nearly every match fits
+# the true geometry, and a wrong GT pose makes most of them wrong.
+"$prog" synth --output "$scratch/scene" --num-images 3 --width 320 --height 240 \
+  --orbit-arc 20 --supersampling 1 --num-gt-points 0 --seed 5 >/dev/null 2>&1 ||
+  fail "synth failed"
+"$prog" --log-level warn match --images "$scratch/scene/images" --output "$scratch/matches" \
+  --threads 2 >/dev/null 2>&1 || fail "match failed"
+"$prog" evaluate matches --gt "$scratch/scene/sparse" --matches "$scratch/matches" --json \
+  >"$scratch/matches.json" || fail "evaluate matches failed"
+"$prog" model-convert --input "$scratch/scene/sparse" --output "$scratch/moved" \
+  --output-type txt >/dev/null || fail "model-convert failed"
+# Turn the second image (first pose line after the header) by moving its quaternion.
+python3 - "$scratch/moved/images.txt" <<'PY'
+import sys
+path = sys.argv[1]
+lines = open(path).read().split("\n")
+poses = [i for i, l in enumerate(lines) if l and not l.startswith("#")][::2]
+f = lines[poses[1]].split()
+f[2], f[3] = str(float(f[2]) + 0.2), str(float(f[3]) + 0.1)  # qx, qy (COLMAP normalises)
+lines[poses[1]] = " ".join(f)
+open(path, "w").write("\n".join(lines))
+PY
+"$prog" evaluate matches --gt "$scratch/moved" --matches "$scratch/matches" >"$scratch/moved.txt" ||
+  fail "evaluate matches (moved) failed"
+python3 - "$scratch/matches.json" <<'PY' || fail "matches JSON check failed: $(cat "$scratch/matches.json")"
+import json, sys
+j = json.load(open(sys.argv[1]))
+assert j["matched_pairs"] == 3 and j["matches"] > 1000, j
+assert j["precision"] > 0.97 and j["pairs_below_95_percent"] == 0, j
+assert all(p["view_angle_deg"] > 5 for p in j["pairs"]), j["pairs"]
+PY
+grep -q "pairs below 95 % correct *2$" "$scratch/moved.txt" ||
+  fail "a turned GT view should make its two pairs wrong: $(cat "$scratch/moved.txt")"
+
 gt="$data/middlebury-templeSparseRing/gt-colmap"
 if [ ! -d "$gt" ]; then
   echo "SKIP: shared data set middlebury-templeSparseRing not found at $gt"

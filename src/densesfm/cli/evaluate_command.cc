@@ -1,5 +1,5 @@
-// `densesfm evaluate poses|points|observations|cameras|model`: the paper's metrics on models and
-// point clouds, as an aligned table on stdout or as JSON (--json).
+// `densesfm evaluate poses|points|observations|cameras|matches|model`: the paper's metrics on
+// models, point clouds and match stores, as an aligned table on stdout or as JSON (--json).
 
 #include <algorithm>
 #include <cmath>
@@ -16,6 +16,7 @@
 #include "densesfm/cli/commands.h"
 #include "densesfm/eval/eval_json.h"
 #include "densesfm/eval/intrinsics_eval.h"
+#include "densesfm/eval/match_precision.h"
 #include "densesfm/eval/mesh_distance.h"
 #include "densesfm/eval/model_stats.h"
 #include "densesfm/eval/observation_eval.h"
@@ -23,6 +24,7 @@
 #include "densesfm/eval/pose_auc.h"
 #include "densesfm/io/colmap_model.h"
 #include "densesfm/io/ply.h"
+#include "densesfm/pipeline/initial_sfm.h"
 #include "densesfm/util/error.h"
 #include "densesfm/util/string_util.h"
 
@@ -37,6 +39,8 @@ struct EvaluateArgs {
   std::string mesh;
   std::string depth_dir;
   std::string before;
+  std::string matches;
+  double max_sampson_px = 2.0;
   std::string thresholds = "1,3,5,10,20";
   std::string tolerances = "0.01,0.02,0.05";
   double voxel_size = 0.01;
@@ -249,6 +253,56 @@ void RunCameras(const EvaluateArgs& args) {
   }
 }
 
+void RunMatches(const EvaluateArgs& args) {
+  if (!fs::is_directory(args.matches)) ThrowError("{}: match store not found", args.matches);
+  if (!(args.max_sampson_px > 0.0)) ThrowError("--max-sampson-px must be positive");
+  const Reconstruction gt = ReadModelDir(args.gt);
+  const std::vector<PairMatches> stored = ReadStoredMatches(MatchStore(args.matches));
+  MatchPrecisionSummary summary = EvaluateMatchPrecision(gt, stored, args.max_sampson_px);
+  if (summary.pairs.empty() && summary.num_without_gt > 0) {
+    ThrowError("{}: no matched pair has both images in the ground truth {}", args.matches, args.gt);
+  }
+  // Least precise first: the pairs that would mislead mapping.
+  std::stable_sort(summary.pairs.begin(), summary.pairs.end(),
+                   [](const auto& a, const auto& b) { return a.precision < b.precision; });
+  const double overall = summary.num_matches > 0 ? static_cast<double>(summary.num_correct) /
+                                                       static_cast<double>(summary.num_matches)
+                                                 : 0.0;
+  if (args.json) {
+    nlohmann::json pairs = nlohmann::json::array();
+    for (const PairMatchPrecision& p : summary.pairs) {
+      pairs.push_back({{"image1", p.name_a},
+                       {"image2", p.name_b},
+                       {"view_angle_deg", p.view_angle_deg},
+                       {"matches", p.num_matches},
+                       {"correct", p.num_correct},
+                       {"precision", p.precision},
+                       {"median_sampson_px", p.median_sampson_px}});
+    }
+    const nlohmann::json j = {{"max_sampson_px", summary.max_sampson_px},
+                              {"matched_pairs", summary.pairs.size()},
+                              {"failed_pairs", summary.num_failed},
+                              {"pairs_without_gt", summary.num_without_gt},
+                              {"matches", summary.num_matches},
+                              {"precision", overall},
+                              {"pairs_below_95_percent", summary.NumPairsBelow(0.95)},
+                              {"pairs", pairs}};
+    fmt::print("{}\n", j.dump(2));
+    return;
+  }
+  fmt::print("Matches within {:g} px Sampson distance of the GT geometry\n", args.max_sampson_px);
+  fmt::print("  {:<40}{} ({} failed, {} without GT)\n", "matched pairs", summary.pairs.size(),
+             summary.num_failed, summary.num_without_gt);
+  fmt::print("  {:<40}{} ({:.2f} % correct)\n", "matches", summary.num_matches, 100.0 * overall);
+  fmt::print("  {:<40}{}\n", "pairs below 95 % correct", summary.NumPairsBelow(0.95));
+  fmt::print("  {:<24}{:<24}{:>8}{:>10}{:>11}{:>12}\n", "image 1", "image 2", "angle", "matches",
+             "correct %", "median px");
+  for (const PairMatchPrecision& p : summary.pairs) {
+    fmt::print("  {:<24}{:<24}{:>8.1f}{:>10}{:>11.2f}{:>12.3f}\n", p.name_a, p.name_b,
+               p.view_angle_deg, p.num_matches, 100.0 * p.precision, p.median_sampson_px);
+  }
+}
+
 void RunModel(const EvaluateArgs& args) {
   const ModelStatistics stats = ComputeModelStatistics(ReadModelDir(args.model));
   if (args.json) {
@@ -331,6 +385,18 @@ void RegisterEvaluateCommand(CLI::App& app) {
   cameras->add_option("--model", args->model, "Estimated COLMAP model directory")->required();
   cameras->add_flag("--json", args->json, "Print JSON instead of a table");
   cameras->callback([args] { RunCameras(*args); });
+
+  CLI::App* matches = evaluate->add_subcommand(
+      "matches", "Per image pair, the share of a match store's matches that fit the GT geometry");
+  matches->add_option("--gt", args->gt, "Ground-truth COLMAP model directory")->required();
+  matches->add_option("--matches", args->matches, "Match store (densesfm match)")->required();
+  matches
+      ->add_option("--max-sampson-px", args->max_sampson_px,
+                   "A match is correct within this Sampson distance (px) of the GT epipolar "
+                   "geometry")
+      ->capture_default_str();
+  matches->add_flag("--json", args->json, "Print JSON instead of a table");
+  matches->callback([args] { RunMatches(*args); });
 
   CLI::App* model = evaluate->add_subcommand("model", "Statistics of a COLMAP model");
   model->add_option("--model", args->model, "COLMAP model directory")->required();

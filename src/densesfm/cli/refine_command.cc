@@ -84,7 +84,8 @@ void RunRefine(RefineArgs& args) {
   }
   int num_shards = 0;
   const TrackSteps track_steps =
-      args.chunks.empty() ? TrackSteps{} : TrackStepsFromChunks(options, args.chunks, loader, &num_shards);
+      args.chunks.empty() ? TrackSteps{}
+                          : TrackStepsFromChunks(options, args.chunks, loader, &num_shards);
   if (!args.chunks.empty()) {
     if (num_shards == 0) ThrowError("{}: no track shard chunks (refine --shard)", args.chunks);
     fmt::print("iteration 1: tracks from {} shards in {}\n", num_shards, args.chunks);
@@ -109,7 +110,8 @@ void RunRefine(RefineArgs& args) {
       // Adjusted right away: there may be no next iteration.
       const BundleAdjustmentOptions ba = options.BundleAdjustmentForIteration(0);
       reregistration = ReregistrationJson(ReregisterAndAdjust(
-          {}, args.images, listed_images, [&] { return ReadStoredMatches(MatchStore(args.matches)); },
+          {}, args.images, listed_images,
+          [&] { return ReadStoredMatches(MatchStore(args.matches)); },
           options.run_bundle_adjustment ? &ba : nullptr, &model));
     }
   };

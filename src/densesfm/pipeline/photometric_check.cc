@@ -69,5 +69,4 @@ PhotometricScore ScorePosePhotometrically(const Reconstruction& model, const Cam
   return score;
 }
 
-
 }  // namespace densesfm

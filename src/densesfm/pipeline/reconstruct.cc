@@ -497,8 +497,8 @@ void RunRefinementShard(const ReconstructOptions& options, const PipelineConfig&
                         const Reconstruction& model, const Stage& stage) {
   const IterativeRefinementOptions one =
       RefinementStageOptions(options, config, iteration, model, store);
-  const TrackShardResult result = WriteTrackShard(
-      one, ModelImageLoader(options.image_dir, &model), model, shard, TrackShardDir(stage));
+  const TrackShardResult result = WriteTrackShard(one, ModelImageLoader(options.image_dir, &model),
+                                                  model, shard, TrackShardDir(stage));
   spdlog::info("stage {}: track shard {}: {}", stage.name(), shard.ToString(), result.report);
 }
 

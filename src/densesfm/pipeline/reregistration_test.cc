@@ -32,7 +32,8 @@ TEST(Reregistration, MissingImagesTakeTheCameraOfTheirFolderAndSize) {
     ++loads;
     return std::vector<PairMatches>{};
   };
-  const ImageRegistrationSummary summary = ReregisterMissingImages({}, {}, listed, no_matches, &model);
+  const ImageRegistrationSummary summary =
+      ReregisterMissingImages({}, {}, listed, no_matches, &model);
   EXPECT_EQ(loads, 1);
   EXPECT_EQ(summary.num_candidates, 3u);
   EXPECT_TRUE(summary.registered.empty());

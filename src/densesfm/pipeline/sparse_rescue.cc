@@ -153,8 +153,8 @@ SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
       if (!features[r]) continue;
       const Image& partner = model->GetImage(registered_ids[r]);
       const Camera& partner_camera = model->CameraOf(partner);
-      const DepthLifter lifter(*model, partner,
-                               DepthLifter::Radius(partner_camera, options.neighbour_radius_fraction));
+      const DepthLifter lifter(
+          *model, partner, DepthLifter::Radius(partner_camera, options.neighbour_radius_fraction));
       for (const auto& [i, j] :
            MatchSiftFeatures(mine->sift, features[r]->sift, matching.sift_ratio)) {
         const Eigen::Vector2d& partner_xy = features[r]->xy[static_cast<size_t>(j)];

@@ -1,8 +1,8 @@
 #include "densesfm/pipeline/sparse_rescue.h"
 
-#include <gtest/gtest.h>
 #include <cmath>
 #include <cstdio>
+#include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
 #include "densesfm/eval/pose_auc.h"
@@ -166,8 +166,10 @@ TEST(PhotometricCheck, TheTruePosePassesATurnedOneDoesNot) {
   std::printf("photometric check: true pose %.3f / %.3f, turned %.3f / %.3f\n", right.correlation,
               right.contrast, wrong.correlation, wrong.contrast);
   const ReregistrationOptions defaults;
-  EXPECT_TRUE(right.Passes(defaults.min_photometric_correlation, defaults.min_photometric_contrast));
-  EXPECT_FALSE(wrong.Passes(defaults.min_photometric_correlation, defaults.min_photometric_contrast));
+  EXPECT_TRUE(
+      right.Passes(defaults.min_photometric_correlation, defaults.min_photometric_contrast));
+  EXPECT_FALSE(
+      wrong.Passes(defaults.min_photometric_correlation, defaults.min_photometric_contrast));
   // Too few points in view: no score, and no pass.
   const PhotometricScore none =
       ScorePosePhotometrically(Reconstruction(), camera, truth.cam_from_world, pixels, 1.0);

@@ -506,8 +506,7 @@ std::vector<point3D_t> RayRefinementTracks(const Reconstruction& reconstruction)
 }
 
 std::vector<RayTrackResult> RefineRayTracks(const RayRefinementOptions& options,
-                                            const ImageLoader& loader,
-                                            const Reconstruction& model,
+                                            const ImageLoader& loader, const Reconstruction& model,
                                             std::span<const point3D_t> point_ids) {
   options.Check();
   if (point_ids.empty()) return {};

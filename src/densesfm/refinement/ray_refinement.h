@@ -90,14 +90,7 @@ struct RayRefinementStats {
 
 // What the refinement found for one track, before it touches the model.
 struct RayTrackResult {
-  enum class Outcome : uint8_t {
-    kRefined,
-    kFlat,
-    kLowScore,
-    kAmbiguous,
-    kAtRangeEnd,
-    kNoViews
-  };
+  enum class Outcome : uint8_t { kRefined, kFlat, kLowScore, kAmbiguous, kAtRangeEnd, kNoViews };
   point3D_t point_id = kInvalidPoint3DId;
   Outcome outcome = Outcome::kNoViews;
   double score = 0.0;  // Mean ZNCC at the refined depth.

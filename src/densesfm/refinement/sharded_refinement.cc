@@ -59,11 +59,11 @@ TrackShardResult WriteTrackShard(const IterativeRefinementOptions& options,
   }
   CreateDirectories(chunk_dir);
   if (rays) {
-    const RayTrackChunk chunk = RefineRayTrackShard(options.RayRefinementInLoop(), loader, model,
-                                                    shard);
+    const RayTrackChunk chunk =
+        RefineRayTrackShard(options.RayRefinementInLoop(), loader, model, shard);
     WriteRayTrackChunk(result.chunk, chunk);
-    result.report = fmt::format("ray refinement of {} tracks in {:.2f} s", chunk.results.size(),
-                                chunk.seconds);
+    result.report =
+        fmt::format("ray refinement of {} tracks in {:.2f} s", chunk.results.size(), chunk.seconds);
     return result;
   }
   const RefinedTrackChunk chunk =
@@ -112,9 +112,10 @@ TrackSteps TrackStepsFromChunks(const IterativeRefinementOptions& options,
   }
   const ShardedStep step = FirstIterationShardedStep(options);
   const auto refuse = [&](const char* kind) {
-    ThrowError("{}: chunks of the {}, which this refinement does not split (its options differ "
-               "from the shards')",
-               chunk_dir.string(), kind);
+    ThrowError(
+        "{}: chunks of the {}, which this refinement does not split (its options differ "
+        "from the shards')",
+        chunk_dir.string(), kind);
   };
   if (!track_chunks.empty() && step != ShardedStep::kTrackMatching) refuse("kernelized matcher");
   if (!ray_chunks.empty() && step != ShardedStep::kRayRefinement) refuse("ray refinement");

@@ -161,8 +161,11 @@ TEST(TrackShards, RayChunksOfAllShardsGiveTheUnshardedModel) {
   ExpectShardError([&] { ApplyRayTrackChunks(options, chunks, &whole); },
                    "matched on another model");
   Reconstruction fresh = model;
-  ExpectShardError([&] { ApplyRayTrackChunks(options, {chunks[0], chunks[2]}, &fresh); },
-                   "shard 0/3 is missing");
+  ExpectShardError(
+      [&] {
+        ApplyRayTrackChunks(options, {chunks[0], chunks[2]}, &fresh);
+      },
+      "shard 0/3 is missing");
   const auto path = dir / "shard-0.dsfm-rays";
   std::string bytes = ReadFileToString(path);
   WriteFileAtomically(path, bytes.substr(0, bytes.size() / 2));

@@ -274,4 +274,21 @@ Eigen::Matrix3d FundamentalMatrix(const Camera& camera1, const Image& image1, co
          camera1.CalibrationMatrix().inverse();
 }
 
+double SampsonDistance(const Eigen::Matrix3d& F, const Eigen::Vector3d& x1,
+                       const Eigen::Vector3d& x2) {
+  const Eigen::Vector3d Fx1 = F * x1, Ftx2 = F.transpose() * x2;
+  const double den =
+      Fx1.x() * Fx1.x() + Fx1.y() * Fx1.y() + Ftx2.x() * Ftx2.x() + Ftx2.y() * Ftx2.y();
+  if (!(den > 0)) return 0.0;
+  return std::abs(x2.dot(Fx1)) / std::sqrt(den);
+}
+
+double SampsonDistancePx(const Camera& camera1, const Image& image1, const Eigen::Vector2d& xy1,
+                         const Camera& camera2, const Image& image2, const Eigen::Vector2d& xy2) {
+  // Undistorted pixels: K * normalised coordinates, so F is exact for any model.
+  const Eigen::Vector3d x1 = camera1.CalibrationMatrix() * camera1.CamFromImg(xy1).homogeneous();
+  const Eigen::Vector3d x2 = camera2.CalibrationMatrix() * camera2.CamFromImg(xy2).homogeneous();
+  return SampsonDistance(FundamentalMatrix(camera1, image1, camera2, image2), x1, x2);
+}
+
 }  // namespace densesfm

@@ -91,4 +91,14 @@ point3D_t AddPointFrom(const Reconstruction& source, const Point3D& point,
 Eigen::Matrix3d FundamentalMatrix(const Camera& camera1, const Image& image1, const Camera& camera2,
                                   const Image& image2);
 
+// Sampson distance (pixels) of the match x1 <-> x2 (homogeneous undistorted
+// pixels) from x2^T F x1 = 0; 0 where F constrains nothing (pure rotation).
+double SampsonDistance(const Eigen::Matrix3d& F, const Eigen::Vector3d& x1,
+                       const Eigen::Vector3d& x2);
+
+// Sampson distance (pixels) between observation xy1 in image 1 and xy2 in
+// image 2 under the images' poses, on undistorted pixel coordinates.
+double SampsonDistancePx(const Camera& camera1, const Image& image1, const Eigen::Vector2d& xy1,
+                         const Camera& camera2, const Image& image2, const Eigen::Vector2d& xy2);
+
 }  // namespace densesfm

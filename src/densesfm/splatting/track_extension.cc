@@ -15,21 +15,6 @@ void TrackExtensionOptions::Check() const {
   DENSESFM_CHECK_OPTION("track extension", max_sampson_error_px > 0);
 }
 
-double SampsonDistancePx(const Camera& camera1, const Image& image1, const Eigen::Vector2d& xy1,
-                         const Camera& camera2, const Image& image2, const Eigen::Vector2d& xy2) {
-  // Undistorted pixels: K * normalised coordinates, so F is exact for any model.
-  const Eigen::Matrix3d K1 = camera1.CalibrationMatrix(), K2 = camera2.CalibrationMatrix();
-  const Eigen::Vector3d x1 = K1 * camera1.CamFromImg(xy1).homogeneous();
-  const Eigen::Vector3d x2 = K2 * camera2.CamFromImg(xy2).homogeneous();
-  const Eigen::Matrix3d F = FundamentalMatrix(camera1, image1, camera2, image2);
-  const Eigen::Vector3d Fx1 = F * x1, Ftx2 = F.transpose() * x2;
-  const double num = x2.dot(Fx1);
-  const double den =
-      Fx1.x() * Fx1.x() + Fx1.y() * Fx1.y() + Ftx2.x() * Ftx2.x() + Ftx2.y() * Ftx2.y();
-  if (!(den > 0)) return 0.0;  // Pure rotation: no epipolar constraint.
-  return std::abs(num) / std::sqrt(den);
-}
-
 TrackExtensionReport ExtendTracks(const Gaussians& gaussians, const SfmGaussianInfo& info,
                                   const TrackExtensionOptions& options,
                                   Reconstruction* reconstruction,

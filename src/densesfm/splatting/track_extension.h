@@ -44,9 +44,4 @@ TrackExtensionReport ExtendTracks(const Gaussians& gaussians, const SfmGaussianI
                                   Reconstruction* reconstruction,
                                   std::vector<std::vector<float>>* visibility_out = nullptr);
 
-// Sampson distance (pixels) between observation xy1 in image 1 and xy2 in
-// image 2, on undistorted pixel coordinates.
-double SampsonDistancePx(const Camera& camera1, const Image& image1, const Eigen::Vector2d& xy1,
-                         const Camera& camera2, const Image& image2, const Eigen::Vector2d& xy2);
-
 }  // namespace densesfm
