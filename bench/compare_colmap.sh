@@ -13,7 +13,7 @@
 #   CONFIG   JSON merged into densesfm's options (e.g. fewer GS iterations)
 #   DENSESFM_ARGS  extra reconstruct flags (e.g. "--max-image-size 640")
 #   THREADS  threads for both programs (default 2)
-# Writes OUT/<scene>-<mode>/{images,colmap,densesfm,...} and appends one
+# Writes OUT/<scene>-<mode>/{images,colmap,densesfm,match_precision.json,...} and appends one
 # Markdown row per model to OUT/compare.md (printed at the end). Wall time and
 # peak RSS come from /usr/bin/time: COLMAP's are the sum of its three steps'
 # wall times and the largest step's peak. Both programs share one machine,
@@ -181,6 +181,18 @@ print(", ".join(f"{st['name']} {st.get('wall_seconds', 0):.0f} s / {st.get('cpu_
                 f"({st.get('peak_rss_mb', 0):.0f} MB)" for st in s.get("stages", [])))
 EOF2
       echo "   densesfm stages: $(cat "$work/stage_times.txt")"
+    fi
+    # The stored matches against the GT geometry (docs/BENCHMARKS.md, "Matching").
+    if [ -d "$work/densesfm/stages/matches" ] &&
+      "$prog" evaluate matches --gt "$gt" --matches "$work/densesfm/stages/matches" --json \
+        >"$work/match_precision.json" 2>/dev/null; then
+      python3 - "$work/match_precision.json" >"$work/match_precision.txt" <<'EOF2' || true
+import json, sys
+d = json.load(open(sys.argv[1]))
+print(f"{d['matched_pairs']} pairs, {d['matches']} matches, {100 * d['precision']:.2f} % within "
+      f"{d['max_sampson_px']:g} px of the GT geometry, {d['pairs_below_95_percent']} pairs below 95 %")
+EOF2
+      echo "   densesfm matches: $(cat "$work/match_precision.txt")"
     fi
   done
 done
