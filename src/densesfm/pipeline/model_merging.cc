@@ -99,11 +99,10 @@ std::vector<MergeCorrespondence> Correspondences(const ModelMergingOptions& opti
   for (const auto& [id, image] : other.Images()) {
     if (!main.Images().contains(id)) continue;
     const Image& in_main = main.GetImage(id);
-    const DepthLifter lifter(main, in_main, DepthLifter::Radius(main.CameraOf(in_main), options.neighbour_radius_fraction));
+    const DepthLifter lifter(main, in_main, options.lifting);
     for (const Point2D& p : image.points2D) {
       if (!p.HasPoint3D()) continue;
-      const std::optional<Eigen::Vector3d> xyz =
-          lifter.Lift(p.xy, options.min_neighbours, options.max_depth_spread);
+      const std::optional<Eigen::Vector3d> xyz = lifter.Lift(p.xy);
       if (xyz) result.push_back({id, id, p.xy, p.xy, *xyz, other.GetPoint3D(p.point3D_id).xyz});
     }
   }
@@ -115,14 +114,14 @@ std::vector<MergeCorrespondence> Correspondences(const ModelMergingOptions& opti
     const Image& b = other.GetImage(pairs[k].second);
     const ImageFeatures& fa = *features.at(a.name);
     const ImageFeatures& fb = *features.at(b.name);
-    const DepthLifter lift_a(main, a, DepthLifter::Radius(main.CameraOf(a), options.neighbour_radius_fraction));
-    const DepthLifter lift_b(other, b, DepthLifter::Radius(other.CameraOf(b), options.neighbour_radius_fraction));
+    const DepthLifter lift_a(main, a, options.lifting);
+    const DepthLifter lift_b(other, b, options.lifting);
     for (const auto& [i, j] : MatchSiftFeatures(fa.sift, fb.sift, matching.sift_ratio)) {
       const Eigen::Vector2d& xa = fa.xy[static_cast<size_t>(i)];
       const Eigen::Vector2d& xb = fb.xy[static_cast<size_t>(j)];
-      const auto xyz_a = lift_a.Lift(xa, options.min_neighbours, options.max_depth_spread);
+      const auto xyz_a = lift_a.Lift(xa);
       if (!xyz_a) continue;
-      const auto xyz_b = lift_b.Lift(xb, options.min_neighbours, options.max_depth_spread);
+      const auto xyz_b = lift_b.Lift(xb);
       if (xyz_b) found[k].push_back({a.image_id, b.image_id, xa, xb, *xyz_a, *xyz_b});
     }
   }
@@ -203,9 +202,7 @@ void AddLinks(const Reconstruction& main, const Reconstruction& other,
 }  // namespace
 
 void ModelMergingOptions::Check() const {
-  DENSESFM_CHECK_OPTION("model merging", neighbour_radius_fraction > 0.0);
-  DENSESFM_CHECK_OPTION("model merging", min_neighbours >= 1);
-  DENSESFM_CHECK_OPTION("model merging", max_depth_spread >= 0.0);
+  DENSESFM_CHECK_OPTION("model merging", lifting.Valid());
   DENSESFM_CHECK_OPTION("model merging", max_error_px > 0.0);
   DENSESFM_CHECK_OPTION("model merging", max_depth_error > 0.0);
   DENSESFM_CHECK_OPTION("model merging", min_inliers >= 3);
@@ -216,9 +213,9 @@ void ModelMergingOptions::Check() const {
 }
 
 std::string ModelMergingSummary::Report() const {
-  std::string text = fmt::format(
-      "model merging: {} of {} further models merged, {} images added, {:.1f} s", merged.size(),
-      num_models, num_images_added, seconds);
+  std::string text =
+      fmt::format("model merging: {} of {} further models merged, {} images added, {:.1f} s",
+                  merged.size(), num_models, num_images_added, seconds);
   for (const std::string& m : merged) text += "; merged " + m;
   for (const std::string& f : failed) text += "; not merged " + f;
   return text;
@@ -279,8 +276,7 @@ MergeTransform EstimateMergeTransform(const ModelMergingOptions& options,
       Sim3d refined;
       if (!FitSim3(correspondences, fit, &refined)) break;
       best = refined;
-      std::vector<size_t> next =
-          Inliers(main, other, best, correspondences, all, tighter);
+      std::vector<size_t> next = Inliers(main, other, best, correspondences, all, tighter);
       if (next == fit) break;
       fit = std::move(next);
     }
@@ -373,8 +369,7 @@ ModelMergingSummary MergeModels(const ModelMergingOptions& options, const Matchi
       AddTransformedModel(other, transform.main_from_other, main);
       summary.num_images_added += main->Images().size() - before;
       summary.merged.push_back(fmt::format("{}: {} of {} correspondences over {} image pairs",
-                                           label, transform.inliers.size(),
-                                           correspondences.size(),
+                                           label, transform.inliers.size(), correspondences.size(),
                                            transform.num_supporting_pairs));
       pending.erase(it);
       merged = true;

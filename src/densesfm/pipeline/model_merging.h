@@ -20,17 +20,13 @@
 #include "densesfm/matching/matching_options.h"
 #include "densesfm/scene/reconstruction.h"
 #include "densesfm/scene/rigid3.h"
+#include "densesfm/sfm/depth_lifter.h"
 
 namespace densesfm {
 
 struct ModelMergingOptions {
   bool enabled = true;
-  // Lifting a keypoint to 3D, as in the sparse rescue: the model observations
-  // within this fraction of the image's longer side (at least 3 px) must
-  // number min_neighbours and agree in depth within max_depth_spread.
-  double neighbour_radius_fraction = 0.01;
-  int min_neighbours = 3;
-  double max_depth_spread = 0.03;
+  DepthLiftOptions lifting;  // Each model's keypoints to 3D.
   // A correspondence supports a transform when it reprojects within this
   // many pixels (at the matching resolution) in both of its images, at a
   // depth within max_depth_error (relative) of the point lifted there.
@@ -50,7 +46,7 @@ struct ModelMergingOptions {
 };
 
 struct ModelMergingSummary {
-  size_t num_models = 0;  // Models besides the main one.
+  size_t num_models = 0;            // Models besides the main one.
   std::vector<std::string> merged;  // "N images: K inliers over P pairs".
   std::vector<std::string> failed;  // "N images: reason".
   size_t num_images_added = 0;

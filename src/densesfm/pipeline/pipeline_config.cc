@@ -135,12 +135,18 @@ void Visit(V& v, TriangulationOptions& o) {
   v("num_sampled_pairs", o.num_sampled_pairs);
 }
 
+// The lifting options sit flat among their owner's keys.
 template <typename V>
-void Visit(V& v, ModelMergingOptions& o) {
-  v("enabled", o.enabled);
+void Visit(V& v, DepthLiftOptions& o) {
   v("neighbour_radius_fraction", o.neighbour_radius_fraction);
   v("min_neighbours", o.min_neighbours);
   v("max_depth_spread", o.max_depth_spread);
+}
+
+template <typename V>
+void Visit(V& v, ModelMergingOptions& o) {
+  v("enabled", o.enabled);
+  Visit(v, o.lifting);
   v("max_error_px", o.max_error_px);
   v("max_depth_error", o.max_depth_error);
   v("min_inliers", o.min_inliers);
@@ -326,9 +332,7 @@ void Visit(V& v, ReregistrationOptions& o) {
 
 template <typename V>
 void Visit(V& v, SparseRescueOptions& o) {
-  v("neighbour_radius_fraction", o.neighbour_radius_fraction);
-  v("min_neighbours", o.min_neighbours);
-  v("max_depth_spread", o.max_depth_spread);
+  Visit(v, o.lifting);
   v("max_error_px", o.max_error_px);
   v("max_observation_error_px", o.max_observation_error_px);
   v("min_num_inliers", o.min_num_inliers);

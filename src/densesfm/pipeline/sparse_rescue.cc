@@ -86,9 +86,7 @@ size_t AddRescuedImage(const UnregisteredImage& candidate, const Rigid3d& cam_fr
 }  // namespace
 
 void SparseRescueOptions::Check() const {
-  DENSESFM_CHECK_OPTION("sparse rescue", neighbour_radius_fraction > 0.0);
-  DENSESFM_CHECK_OPTION("sparse rescue", min_neighbours >= 1);
-  DENSESFM_CHECK_OPTION("sparse rescue", max_depth_spread >= 0.0);
+  DENSESFM_CHECK_OPTION("sparse rescue", lifting.Valid());
   DENSESFM_CHECK_OPTION("sparse rescue", max_error_px > 0.0);
   DENSESFM_CHECK_OPTION("sparse rescue", max_observation_error_px > 0.0);
   DENSESFM_CHECK_OPTION("sparse rescue", min_num_inliers >= 4);
@@ -152,14 +150,11 @@ SparseRescueSummary RescueUnregisteredImages(const SparseRescueOptions& options,
     for (size_t r = 0; r < registered_ids.size(); ++r) {
       if (!features[r]) continue;
       const Image& partner = model->GetImage(registered_ids[r]);
-      const Camera& partner_camera = model->CameraOf(partner);
-      const DepthLifter lifter(
-          *model, partner, DepthLifter::Radius(partner_camera, options.neighbour_radius_fraction));
+      const DepthLifter lifter(*model, partner, options.lifting);
       for (const auto& [i, j] :
            MatchSiftFeatures(mine->sift, features[r]->sift, matching.sift_ratio)) {
         const Eigen::Vector2d& partner_xy = features[r]->xy[static_cast<size_t>(j)];
-        const std::optional<Eigen::Vector3d> xyz =
-            lifter.Lift(partner_xy, options.min_neighbours, options.max_depth_spread);
+        const std::optional<Eigen::Vector3d> xyz = lifter.Lift(partner_xy);
         if (xyz) lifted.push_back({static_cast<size_t>(i), partner.image_id, partner_xy, *xyz});
       }
     }

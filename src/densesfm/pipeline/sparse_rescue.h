@@ -17,17 +17,12 @@
 #include "densesfm/pipeline/image_list.h"
 #include "densesfm/pipeline/initial_sfm.h"
 #include "densesfm/scene/reconstruction.h"
+#include "densesfm/sfm/depth_lifter.h"
 
 namespace densesfm {
 
 struct SparseRescueOptions {
-  // Lifting a registered image's keypoint to 3D: the model observations within
-  // this fraction of the image's longer side (at least 3 px) must number
-  // min_neighbours and agree in depth within max_depth_spread (relative, so a
-  // keypoint on a depth edge is not lifted); the median depth is used.
-  double neighbour_radius_fraction = 0.01;
-  int min_neighbours = 3;
-  double max_depth_spread = 0.03;
+  DepthLiftOptions lifting;  // A registered image's keypoints to 3D.
   // PnP thresholds in pixels at the matching resolution (scaled to the image).
   double max_error_px = 4.0;
   double max_observation_error_px = 2.0;
