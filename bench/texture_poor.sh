@@ -26,26 +26,7 @@ out="$(realpath "$out")"
 scenes=""
 for k in ${STEPS:-36 24 12}; do
   scene="dino-every-$k"
-  dir="$out/scenes/$scene"
-  rm -rf "$dir" && mkdir -p "$dir/images" "$dir/gt-colmap"
-  # Views 1, 1 + k, 1 + 2k, ... of the gantry sequence.
-  (cd "$dino" && ls dino*.png | sort | awk -v k="$k" '(NR - 1) % k == 0') >"$dir/names.txt"
-  while read -r name; do ln -s "$dino/$name" "$dir/images/$name"; done <"$dir/names.txt"
-  python3 - "$dino/gt-colmap" "$dir/gt-colmap" "$dir/names.txt" <<'EOF'
-import sys
-src, dst, names = sys.argv[1:4]
-keep = set(open(names).read().split())
-open(f"{dst}/cameras.txt", "w").write(open(f"{src}/cameras.txt").read())
-open(f"{dst}/points3D.txt", "w").write("# empty\n")
-lines = [l for l in open(f"{src}/images.txt").read().split("\n")]
-body = [l for l in lines if not l.startswith("#")]
-with open(f"{dst}/images.txt", "w") as f:
-    f.write("# IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n# POINTS2D[]\n")
-    for i in range(0, len(body) - 1, 2):
-        fields = body[i].split()
-        if len(fields) >= 10 and fields[9] in keep:
-            f.write(body[i] + "\n" + body[i + 1] + "\n")
-EOF
+  python3 "$root/bench/subset_scene.py" "$dino" "$out/scenes/$scene" --step "$k"
   scenes="$scenes $scene"
 done
 if [ "${RING:-1}" = 1 ] && [ -d "$data/middlebury-dinoSparseRing/gt-colmap" ]; then

@@ -100,10 +100,8 @@ void RunPairs(const MatchArgs& args, const CLI::App& cmd) {
   const auto names = InputImageNames(args.images);
   PairSelectionSummary selection;
   const std::vector<ImagePair> pairs = SelectPairs(args.images, names, options, &selection);
-  std::string text =
-      fmt::format("# densesfm pairs of {} images: NAME_A NAME_B per line\n", names.size());
-  for (const auto& [a, b] : pairs) text += a + ' ' + b + '\n';
-  WriteFileAtomically(args.output, text);
+  WritePairsFile(args.output, pairs,
+                 fmt::format("densesfm pairs of {} images: NAME_A NAME_B per line", names.size()));
   fmt::print("{} pairs of {} images written to {} ({}, {:.1f} s{})\n", pairs.size(), names.size(),
              args.output, selection.method, selection.seconds,
              selection.num_verified_candidates > 0

@@ -27,6 +27,11 @@ struct IncrementalMappingOptions {
   // keypoint subsets (see CapMatchesPerPair); 0: no cap. COLMAP only gives the coarse
   // poses: the raw matches are triangulated and adjusted afterwards.
   size_t max_matches_per_pair = 0;
+  // Cap on all quantized matches given to COLMAP: above it, every pair keeps
+  // at most the same number (the largest that fits), so the mapper's time is
+  // bounded on hundreds of images while small scenes, far below it, are
+  // mapped from all their matches. 0: no cap.
+  size_t max_total_matches = 2000000;
   // COLMAP mapper thresholds (px); quantization adds up to r*s/sqrt(2) of error.
   double init_max_error = 4.0;
   double abs_pose_max_error = 12.0;

@@ -100,4 +100,31 @@ size_t CapMatchesPerPair(const std::vector<ImagePairCoordinateMatches>& pairs, s
   return removed;
 }
 
+size_t PerPairCapForTotal(const QuantizedMatches& quantized, size_t max_total) {
+  if (max_total == 0) return 0;
+  std::vector<size_t> counts;
+  size_t total = 0;
+  for (const auto& matches : quantized.matches) {
+    counts.push_back(matches.size());
+    total += matches.size();
+  }
+  if (total <= max_total) return 0;
+  const auto kept = [&](size_t cap) {
+    size_t sum = 0;
+    for (const size_t n : counts) sum += std::min(n, cap);
+    return sum;
+  };
+  // kept() grows with the cap; find the largest cap within the budget.
+  size_t low = 0, high = *std::max_element(counts.begin(), counts.end());
+  while (low < high) {
+    const size_t mid = low + (high - low + 1) / 2;
+    if (kept(mid) <= max_total) {
+      low = mid;
+    } else {
+      high = mid - 1;
+    }
+  }
+  return std::max<size_t>(low, 1);
+}
+
 }  // namespace densesfm

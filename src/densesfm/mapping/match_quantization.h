@@ -40,4 +40,9 @@ QuantizedMatches QuantizeMatches(const std::vector<ImagePairCoordinateMatches>& 
 size_t CapMatchesPerPair(const std::vector<ImagePairCoordinateMatches>& pairs, size_t max_per_pair,
                          QuantizedMatches* quantized);
 
+// The per-pair cap that leaves at most max_total matches over all pairs when
+// every pair keeps min(its matches, cap): the largest such cap, or 0 (no cap)
+// when the pairs hold no more than max_total or max_total is 0.
+size_t PerPairCapForTotal(const QuantizedMatches& quantized, size_t max_total);
+
 }  // namespace densesfm

@@ -91,5 +91,17 @@ TEST(MatchQuantization, CapUsesConsistentKeypointSubsetsAndKeepsSmallPairs) {
   EXPECT_THROW(CapMatchesPerPair(pairs, 500, &again), Error);
 }
 
+TEST(MatchQuantization, PerPairCapFitsTheTotal) {
+  QuantizedMatches q;
+  for (const size_t n : {1000u, 400u, 100u, 0u}) q.matches.emplace_back(n, std::make_pair(0u, 0u));
+  EXPECT_EQ(PerPairCapForTotal(q, 0), 0u);     // No budget: no cap.
+  EXPECT_EQ(PerPairCapForTotal(q, 1500), 0u);  // Everything fits.
+  EXPECT_EQ(PerPairCapForTotal(q, 2000), 0u);
+  // 1000 matches: 500 + 400 + 100 = 1000, and 501 would give 1001.
+  EXPECT_EQ(PerPairCapForTotal(q, 1000), 500u);
+  EXPECT_EQ(PerPairCapForTotal(q, 1499), 999u);
+  EXPECT_EQ(PerPairCapForTotal(q, 3), 1u);  // At least one match per pair.
+}
+
 }  // namespace
 }  // namespace densesfm

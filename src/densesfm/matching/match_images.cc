@@ -169,6 +169,13 @@ std::vector<ImagePair> ReadPairsFile(const std::filesystem::path& path,
   return pairs;
 }
 
+void WritePairsFile(const std::filesystem::path& path, const std::vector<ImagePair>& pairs,
+                    const std::string& header) {
+  std::string text = "# " + header + "\n";
+  for (const auto& [a, b] : pairs) text += a + ' ' + b + '\n';
+  WriteFileAtomically(path, text);
+}
+
 std::vector<ImagePair> ExhaustivePairs(const std::vector<std::string>& names) {
   std::vector<ImagePair> pairs;
   for (size_t i = 0; i < names.size(); ++i) {

@@ -27,6 +27,10 @@ std::vector<std::string> ListImages(const std::filesystem::path& dir);
 std::vector<ImagePair> ReadPairsFile(const std::filesystem::path& path,
                                      const std::vector<std::string>& known_names = {});
 
+// Writes pairs in that format (atomically), after a '#' header line.
+void WritePairsFile(const std::filesystem::path& path, const std::vector<ImagePair>& pairs,
+                    const std::string& header);
+
 std::vector<ImagePair> ExhaustivePairs(const std::vector<std::string>& names);
 
 // Each image with the next `neighbours` in the given order.

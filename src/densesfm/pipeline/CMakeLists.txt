@@ -19,12 +19,12 @@ densesfm_add_test(NAME initial_sfm_test
 # `densesfm reconstruct`: every stage end to end. A library of its own so the
 # stage libraries above stay independent of splatting and refinement.
 densesfm_add_library(NAME densesfm_reconstruct
-  SRCS pipeline_config.cc reconstruct.cc
+  SRCS pipeline_config.cc reconstruct.cc run_forecast.cc
   PUBLIC_DEPS densesfm_pipeline densesfm_splatting densesfm_refinement nlohmann_json::nlohmann_json
   PRIVATE_DEPS densesfm_io densesfm_eval $<TARGET_NAME_IF_EXISTS:densesfm_report> ${OpenCV_LIBS})
 
 densesfm_add_test(NAME reconstruct_test
-  SRCS pipeline_config_test.cc reconstruct_test.cc
+  SRCS pipeline_config_test.cc reconstruct_test.cc run_forecast_test.cc
   DEPS densesfm_reconstruct densesfm_synth densesfm_io densesfm_eval)
 
 if(DENSESFM_BUILD_BENCHMARKS)

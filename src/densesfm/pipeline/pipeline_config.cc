@@ -113,6 +113,7 @@ void Visit(V& v, IncrementalMappingOptions& o) {
   v("verification_min_inlier_ratio", o.verification_min_inlier_ratio);
   v("min_num_matches", o.min_num_matches);
   v("max_matches_per_pair", o.max_matches_per_pair);
+  v("max_total_matches", o.max_total_matches);
   v("init_max_error", o.init_max_error);
   v("abs_pose_max_error", o.abs_pose_max_error);
   v("filter_max_reproj_error", o.filter_max_reproj_error);
@@ -351,6 +352,7 @@ void Visit(V& v, PoseGuidedMatchingOptions& o) {
   v("min_shared_points", o.min_shared_points);
   v("max_ray_angle_deg", o.max_ray_angle_deg);
   v("max_points_per_image", o.max_points_per_image);
+  v("max_partners_per_image", o.max_partners_per_image);
   v("ba_rounds", o.ba_rounds);
 }
 

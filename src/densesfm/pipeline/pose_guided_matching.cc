@@ -3,8 +3,10 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <map>
 #include <memory>
 #include <numbers>
+#include <tuple>
 
 #include <Eigen/Dense>
 #include <fmt/format.h>
@@ -101,7 +103,34 @@ bool OverlapOf(const PoseGuidedMatchingOptions& options, const PosedView& a, con
   return true;
 }
 
+// The candidates, most overlapping first, that keep both images under
+// `max_partners` matched partners; sorted by names again.
+std::vector<PoseGuidedPair> WithinPartnerLimit(
+    int max_partners, const std::set<std::pair<std::string, std::string>>& matched,
+    std::vector<PoseGuidedPair> candidates) {
+  if (max_partners <= 0) return candidates;
+  std::map<std::string, int> partners;
+  for (const auto& [a, b] : matched) ++partners[a], ++partners[b];
+  std::stable_sort(candidates.begin(), candidates.end(),
+                   [](const PoseGuidedPair& x, const PoseGuidedPair& y) {
+                     return x.shared_fraction > y.shared_fraction;
+                   });
+  std::vector<PoseGuidedPair> kept;
+  for (PoseGuidedPair& pair : candidates) {
+    int& partners_a = partners[pair.name_a];
+    int& partners_b = partners[pair.name_b];
+    if (partners_a >= max_partners || partners_b >= max_partners) continue;
+    ++partners_a, ++partners_b;
+    kept.push_back(std::move(pair));
+  }
+  std::sort(kept.begin(), kept.end(), [](const PoseGuidedPair& x, const PoseGuidedPair& y) {
+    return std::tie(x.name_a, x.name_b) < std::tie(y.name_a, y.name_b);
+  });
+  return kept;
+}
+
 }  // namespace
+
 
 void PoseGuidedMatchingOptions::Check() const {
   DENSESFM_CHECK_OPTION("pose_guided_matching",
@@ -109,6 +138,7 @@ void PoseGuidedMatchingOptions::Check() const {
   DENSESFM_CHECK_OPTION("pose_guided_matching", min_shared_points >= 8);
   DENSESFM_CHECK_OPTION("pose_guided_matching", max_ray_angle_deg > 0 && max_ray_angle_deg <= 180);
   DENSESFM_CHECK_OPTION("pose_guided_matching", max_points_per_image > 0);
+  DENSESFM_CHECK_OPTION("pose_guided_matching", max_partners_per_image >= 0);
   DENSESFM_CHECK_OPTION("pose_guided_matching", ba_rounds >= 0);
 }
 
@@ -144,7 +174,7 @@ std::vector<PoseGuidedPair> SelectPoseGuidedPairs(
   for (size_t k = 0; k < todo.size(); ++k) {
     if (ok[k]) pairs.push_back(std::move(found[k]));
   }
-  return pairs;
+  return WithinPartnerLimit(options.max_partners_per_image, matched, std::move(pairs));
 }
 
 PoseGuidedSummary MatchPoseGuidedPairs(const PoseGuidedMatchingOptions& options,

@@ -33,6 +33,12 @@ struct PoseGuidedMatchingOptions {
   // Points sampled per image for the overlap test; the shared ones seed the
   // dense search.
   int max_points_per_image = 2000;
+  // An image gets new pairs only while it has fewer than this many matched
+  // partners (the pairs with matches and those added here), the most
+  // overlapping first, so the step grows with the images rather than with
+  // all overlapping pairs of a large set (the retrieval's partners per image,
+  // MatchingOptions::retrieval_top_k, by default). 0: no limit.
+  int max_partners_per_image = 20;
   // Bundle adjustment + filter rounds after the new pairs are triangulated
   // (0: as many as the initial SfM's ba_rounds).
   int ba_rounds = 0;
@@ -47,7 +53,7 @@ struct PoseGuidedPair {
 
 // Pairs of registered images that overlap and are not in `matched` (pairs,
 // names in either order, that already have matches), with the geometry the
-// model gives them. Sorted by names.
+// model gives them, within max_partners_per_image. Sorted by names.
 std::vector<PoseGuidedPair> SelectPoseGuidedPairs(
     const PoseGuidedMatchingOptions& options, const Reconstruction& model,
     const std::set<std::pair<std::string, std::string>>& matched);

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
@@ -99,6 +100,21 @@ TEST(PoseGuidedMatching, SelectsOverlappingPairsWithoutMatchesAndTheirPoseGeomet
   PoseGuidedMatchingOptions wide;
   wide.max_ray_angle_deg = 120;
   EXPECT_GT(SelectPoseGuidedPairs(wide, s.model, {}).size(), pairs.size() + 1);
+  // One partner per image: image 1 has its matched pair already.
+  PoseGuidedMatchingOptions one_partner;
+  one_partner.max_partners_per_image = 1;
+  const std::vector<PoseGuidedPair> limited =
+      SelectPoseGuidedPairs(one_partner, s.model, {{s.names[1], s.names[0]}});
+  ASSERT_EQ(limited.size(), 1u);
+  EXPECT_EQ(limited[0].name_a, s.names[2]);
+  EXPECT_EQ(limited[0].name_b, s.names[3]);
+  wide.max_partners_per_image = 1;
+  std::map<std::string, int> partners;
+  for (const PoseGuidedPair& pair : SelectPoseGuidedPairs(wide, s.model, {})) {
+    EXPECT_EQ(++partners[pair.name_a], 1) << pair.name_a;
+    EXPECT_EQ(++partners[pair.name_b], 1) << pair.name_b;
+  }
+  EXPECT_FALSE(partners.empty());
 }
 
 TEST(PoseGuidedMatching, KnownGeometryMatchesAPairSiftCannotSeed) {

@@ -25,6 +25,7 @@
 #include "densesfm/matching/match_store.h"
 #include "densesfm/pipeline/image_list.h"
 #include "densesfm/pipeline/initial_sfm.h"
+#include "densesfm/pipeline/run_forecast.h"
 #include "densesfm/refinement/sharded_refinement.h"
 #include "densesfm/splatting/gaussians.h"
 #include "densesfm/splatting/track_extension.h"
@@ -33,6 +34,7 @@
 #include "densesfm/util/error.h"
 #include "densesfm/util/progress.h"
 #include "densesfm/util/string_util.h"
+#include "densesfm/util/threads.h"
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -53,6 +55,9 @@ using nlohmann::json;
 
 constexpr const char* kMarkerFile = ".densesfm";
 constexpr const char* kDoneFile = "DONE";
+// The matching stage's pair list and how it was selected.
+constexpr const char* kPairListFile = "pairs.txt";
+constexpr const char* kPairSelectionFile = "pair_selection.json";
 // Everything RunReconstruct writes at the top of the output folder; only these
 // are removed by --overwrite.
 const std::vector<std::string> kOwnedEntries = {
@@ -287,6 +292,43 @@ cv::Mat LoadImageOrThrow(const fs::path& image_dir, const Image& image, const Ca
   return mat;
 }
 
+// The pair list of the matching stage. It is selected once and kept in the
+// stage folder with its summary, so a resumed run matches the same pairs
+// without repeating the selection (on hundreds of images, minutes of SIFT
+// verification).
+std::vector<ImagePair> SelectOrReusePairs(const ReconstructOptions& options,
+                                          const PipelineConfig& config,
+                                          const std::vector<std::string>& names, const Stage& stage,
+                                          PairSelectionSummary* selection) {
+  const fs::path pair_file = stage.dir() / kPairListFile;
+  const fs::path selection_file = stage.dir() / kPairSelectionFile;
+  if (fs::exists(pair_file) && fs::exists(selection_file)) {
+    std::vector<ImagePair> pairs = ReadPairsFile(pair_file, names);
+    const json stored = ReadJsonFile(selection_file);
+    selection->method = stored.at("method").get<std::string>();
+    selection->seconds = stored.at("seconds").get<double>();
+    selection->num_verified_candidates = stored.at("verified_pairs").get<size_t>();
+    selection->num_pairs = pairs.size();
+    spdlog::info("pair selection ({}): {} pairs, the interrupted run's list ({})",
+                 selection->method, pairs.size(), pair_file.string());
+    return pairs;
+  }
+  std::vector<ImagePair> pairs = SelectPairs(options.image_dir, names, config.matching, selection);
+  spdlog::info("pair selection ({}): {} pairs in {:.1f} s{}", selection->method,
+               selection->num_pairs, selection->seconds,
+               selection->num_verified_candidates > 0
+                   ? fmt::format(", {} retrieved pairs verified", selection->num_verified_candidates)
+                   : "");
+  WritePairsFile(pair_file, pairs,
+                 fmt::format("pairs of {} images matched by this run: NAME_A NAME_B per line",
+                             names.size()));
+  const json stored = {{"method", selection->method},
+                       {"seconds", selection->seconds},
+                       {"verified_pairs", selection->num_verified_candidates}};
+  WriteFileAtomically(selection_file, stored.dump(2) + "\n");
+  return pairs;
+}
+
 json RunMatchingStage(const ReconstructOptions& options, const PipelineConfig& config,
                       const std::vector<std::string>& names, const MatchStore& store,
                       const Stage& stage) {
@@ -297,13 +339,7 @@ json RunMatchingStage(const ReconstructOptions& options, const PipelineConfig& c
   // folder directly; DONE marks that every pair was attempted.
   CreateDirectories(stage.dir());
   PairSelectionSummary selection;
-  const std::vector<ImagePair> pairs =
-      SelectPairs(options.image_dir, names, config.matching, &selection);
-  spdlog::info("pair selection ({}): {} pairs in {:.1f} s{}", selection.method, selection.num_pairs,
-               selection.seconds,
-               selection.num_verified_candidates > 0
-                   ? fmt::format(", {} retrieved pairs verified", selection.num_verified_candidates)
-                   : "");
+  const std::vector<ImagePair> pairs = SelectOrReusePairs(options, config, names, stage, &selection);
   const MatchSummary s = MatchImages(options.image_dir, names, pairs, config.matching, store);
   json info = clock.Finish({{"pairs", s.num_pairs},
                             {"pair_selection", selection.method},
@@ -824,6 +860,12 @@ class ReconstructRun {
                  options.image_dir.string());
     }
     PrepareOutput();
+    forecast_ = RunForecast(StageNames());
+    RunWork& work = forecast_.work();
+    work.images = listing_.images.size();
+    work.threads = ResolveThreadCount(config_.matching.num_threads);
+    work.splatting_iterations = config_.gaussians.num_iterations;
+    work.max_mapping_matches = config_.initial_sfm.mapping.max_total_matches;
   }
 
   const PipelineConfig& config() const { return config_; }
@@ -844,6 +886,7 @@ class ReconstructRun {
     RunOrReuse(store_.Get(kMatchesStage), [&](const Stage& stage) {
       return RunMatchingStage(options_, config_, names, store_.Matches(), stage);
     });
+    ForecastAfter(kMatchesStage);
   }
 
   void BuildInitialModel() {
@@ -854,6 +897,7 @@ class ReconstructRun {
     model_ = store_.ReadModel(kInitialStage);
     errors_.push_back(StageError(kInitialStage));
     histograms_[kInitialStage] = HistogramJson(model_.TrackLengthHistogram());
+    ForecastAfter(kInitialStage);
   }
 
   void ExtendTracks() {
@@ -868,6 +912,7 @@ class ReconstructRun {
       error["observations_added"] = stats.at("observations_added");
     }
     errors_.push_back(std::move(error));
+    ForecastAfter(kExtendedStage);
   }
 
   void RefineTracks(int iteration) {
@@ -884,6 +929,7 @@ class ReconstructRun {
       if (stats.contains(key)) error[key] = stats.at(key);
     }
     errors_.push_back(std::move(error));
+    ForecastAfter(name);
   }
 
   // The final products, each replaced atomically.
@@ -941,12 +987,18 @@ class ReconstructRun {
     }
   }
 
-  // --stop-after names a stage this run has (before anything is written).
-  void CheckStopAfter() const {
-    if (options_.stop_after.empty()) return;
+  // The stages of this run, in order.
+  std::vector<std::string> StageNames() const {
     std::vector<std::string> names = {kMatchesStage, kInitialStage};
     if (!config_.skip_extension) names.push_back(kExtendedStage);
     for (int i = 0; i < config_.refinement.num_iterations; ++i) names.push_back(RefinedStage(i));
+    return names;
+  }
+
+  // --stop-after names a stage this run has (before anything is written).
+  void CheckStopAfter() const {
+    if (options_.stop_after.empty()) return;
+    const std::vector<std::string> names = StageNames();
     if (std::find(names.begin(), names.end(), options_.stop_after) == names.end()) {
       ThrowError("--stop-after '{}': not a stage of this run ({})", options_.stop_after,
                  fmt::join(names, ", "));
@@ -980,6 +1032,29 @@ class ReconstructRun {
     info["name"] = stage.name();
     info["resumed"] = resumed;
     stages_.push_back(std::move(info));
+  }
+
+  // After a stage: what the run now knows of its work, and the log line with
+  // the time the remaining stages are expected to take.
+  void ForecastAfter(const std::string& stage) {
+    const json& info = stages_.back();
+    RunWork& work = forecast_.work();
+    const json stats = info.value("stats", json::object());
+    if (stage == kMatchesStage) {
+      work.pairs = stats.value("pairs", size_t{0});
+      work.matches = stats.value("matches", size_t{0});
+    } else {
+      work.points = model_.Points3D().size();
+      if (stage != kInitialStage || config_.skip_extension) {
+        work.refinement_observations = model_.NumObservations();
+      }
+    }
+    const bool resumed = info.value("resumed", false);
+    forecast_.Finished(stage, info.value("wall_seconds", 0.0), resumed);
+    const std::string left = forecast_.Describe();
+    if (left.empty() || resumed) return;
+    spdlog::info("run: {} finished, {} since start; {}", stage,
+                 ProgressBar::FormatDuration(SecondsSince(start_)), left);
   }
 
   // COLMAP's text format splits images.txt at blanks, so a model with an
@@ -1061,6 +1136,7 @@ class ReconstructRun {
   std::unique_ptr<RunLog> run_log_;
   StageStore store_{fs::path()};
   Reconstruction model_;
+  RunForecast forecast_{{}};
   json stages_ = json::array();
   json errors_ = json::array();
   json histograms_ = json::object();

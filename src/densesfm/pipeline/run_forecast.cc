@@ -1,0 +1,119 @@
+#include "densesfm/pipeline/run_forecast.h"
+
+#include <algorithm>
+#include <utility>
+
+#include <fmt/format.h>
+
+#include "densesfm/util/progress.h"
+
+namespace densesfm {
+namespace {
+
+// Rates on 2 cores, from the default runs of the shared scenes and the dino
+// hemisphere subsets (docs/BENCHMARKS.md, "Scale").
+constexpr double kSecondsPerPair = 0.5;                 // EpiPM at <= 840 px.
+constexpr double kSecondsPerMatch = 1.5e-4;             // Tracks, triangulation, BA.
+constexpr double kSecondsPerMappedMatch = 1.5e-4;       // COLMAP's mapper (one thread).
+constexpr double kSecondsPerGaussianIteration = 3.6e-7; // Splatting training.
+constexpr double kGaussiansPerPoint = 1.25;             // SfM points plus trained ones.
+constexpr double kVisibilitySecondsPerImage = 0.3;
+constexpr double kSecondsPerObservation = 1.8e-5;       // Refinement iteration with BA.
+// Before the model exists: points per match of the initial triangulation,
+// and the mean track length extension reaches (capped by the views).
+constexpr double kPointsPerMatch = 0.6;
+constexpr double kExtendedTrackLengthPerImage = 0.7;
+constexpr double kMaxExtendedTrackLength = 20.0;
+constexpr double kMatchesPerPair = 3000.0;
+
+// Stages that use every core scale with the thread count; COLMAP's mapper
+// runs on one.
+double CoreScale(const RunWork& work) { return 2.0 / std::max(1, work.threads); }
+
+double ExpectedMatches(const RunWork& work) {
+  return work.matches > 0 ? static_cast<double>(work.matches)
+                          : kMatchesPerPair * static_cast<double>(work.pairs);
+}
+
+double ExpectedPoints(const RunWork& work) {
+  return work.points > 0 ? static_cast<double>(work.points)
+                         : kPointsPerMatch * ExpectedMatches(work);
+}
+
+// Observations a refinement stage starts from: the model's, once it exists,
+// else the expected extended track length times the points.
+double ExpectedRefinementObservations(const RunWork& work) {
+  if (work.refinement_observations > 0) return static_cast<double>(work.refinement_observations);
+  const double length = std::min(kMaxExtendedTrackLength,
+                                 kExtendedTrackLengthPerImage * static_cast<double>(work.images));
+  return std::max(2.0, length) * ExpectedPoints(work);
+}
+
+}  // namespace
+
+RunForecast::RunForecast(std::vector<std::string> stages) : stages_(std::move(stages)) {}
+
+double RunForecast::StageSeconds(const std::string& stage, const RunWork& work) {
+  if (stage == "matches") return kSecondsPerPair * static_cast<double>(work.pairs) * CoreScale(work);
+  if (stage == "initial") {
+    const double matches = ExpectedMatches(work);
+    const double mapped = work.max_mapping_matches > 0
+                              ? std::min(matches, static_cast<double>(work.max_mapping_matches))
+                              : matches;
+    return kSecondsPerMatch * matches * CoreScale(work) + kSecondsPerMappedMatch * mapped;
+  }
+  if (stage == "extended") {
+    const double gaussians = kGaussiansPerPoint * ExpectedPoints(work);
+    return (kSecondsPerGaussianIteration * work.splatting_iterations * gaussians +
+            kVisibilitySecondsPerImage * static_cast<double>(work.images)) *
+           CoreScale(work);
+  }
+  if (stage.rfind("refined-", 0) == 0) {
+    return kSecondsPerObservation * ExpectedRefinementObservations(work) * CoreScale(work);
+  }
+  return 0.0;
+}
+
+void RunForecast::Finished(const std::string& stage, double seconds, bool resumed) {
+  if (resumed) {
+    finished_[stage] = 0.0;
+    return;
+  }
+  forecast_at_end_[stage] = StageSeconds(stage, work_);
+  finished_[stage] = seconds;
+}
+
+double RunForecast::Calibration() const {
+  double taken = 0.0, forecast = 0.0;
+  for (const auto& [stage, expected] : forecast_at_end_) {
+    taken += finished_.at(stage);
+    forecast += expected;
+  }
+  if (forecast <= 0.0 || taken <= 0.0) return 1.0;
+  return std::clamp(taken / forecast, 0.25, 4.0);
+}
+
+std::vector<StageForecast> RunForecast::Remaining() const {
+  const double calibration = Calibration();
+  std::vector<StageForecast> remaining;
+  for (const std::string& stage : stages_) {
+    if (finished_.count(stage)) continue;
+    remaining.push_back({stage, calibration * StageSeconds(stage, work_)});
+  }
+  return remaining;
+}
+
+std::string RunForecast::Describe() const {
+  const std::vector<StageForecast> remaining = Remaining();
+  if (remaining.empty()) return "";
+  double total = 0.0;
+  std::vector<std::string> parts;
+  for (const StageForecast& f : remaining) {
+    total += f.seconds;
+    parts.push_back(fmt::format("{} {}", f.stage, ProgressBar::FormatDuration(f.seconds)));
+  }
+  return fmt::format("about {} left ({})", ProgressBar::FormatDuration(total),
+                     fmt::join(parts, ", "));
+}
+
+}  // namespace densesfm
