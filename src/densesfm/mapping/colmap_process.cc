@@ -7,7 +7,8 @@
 #include <regex>
 
 #include <fcntl.h>
-#include <spawn.h>
+#include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -70,19 +71,28 @@ std::vector<char*> CStrings(const std::vector<std::string>& strings) {
   return pointers;
 }
 
-// Spawns argv with stdout and stderr on `fd` and stdin on /dev/null.
+// Spawns argv with stdout and stderr on `fd` and stdin on /dev/null. The
+// child is killed when this process dies (PR_SET_PDEATHSIG), so a run killed
+// mid-stage leaves no COLMAP writing into the work folder that a resumed run
+// starts again.
 pid_t Spawn(const std::vector<std::string>& argv, int fd, const std::vector<std::string>& env) {
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_adddup2(&actions, fd, STDOUT_FILENO);
-  posix_spawn_file_actions_adddup2(&actions, fd, STDERR_FILENO);
-  posix_spawn_file_actions_addopen(&actions, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
+  std::filesystem::path program = argv[0];
+  if (argv[0].find('/') == std::string::npos) program = FindOnPath(argv[0]);
+  if (program.empty()) return -1;
   std::vector<char*> args = CStrings(argv);
   std::vector<char*> envp = CStrings(env);
-  pid_t pid = 0;
-  const int rc = ::posix_spawnp(&pid, args[0], &actions, nullptr, args.data(), envp.data());
-  posix_spawn_file_actions_destroy(&actions);
-  return rc == 0 ? pid : -1;
+  const pid_t parent = ::getpid();
+  const pid_t pid = ::fork();
+  if (pid != 0) return pid;
+  // The child: only async-signal-safe calls until exec.
+  if (::prctl(PR_SET_PDEATHSIG, SIGKILL) != 0 || ::getppid() != parent) ::_exit(127);
+  const int null_fd = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
+  if (null_fd < 0 || ::dup2(null_fd, STDIN_FILENO) < 0 || ::dup2(fd, STDOUT_FILENO) < 0 ||
+      ::dup2(fd, STDERR_FILENO) < 0) {
+    ::_exit(127);
+  }
+  ::execve(program.c_str(), args.data(), envp.data());
+  ::_exit(127);
 }
 
 int WaitForExit(pid_t pid) {

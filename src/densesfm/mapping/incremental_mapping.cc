@@ -124,15 +124,24 @@ QuantizedMatches QuantizeForMapping(const IncrementalMappingOptions& options,
   std::map<image_t, double> scales;
   for (const MappingImage& image : images) scales[image.image_id] = image.matching_scale;
   QuantizedMatches quantized = QuantizeMatches(pairs, scales, options.quantization_radius);
-  size_t cap = options.max_matches_per_pair;
-  const size_t total_cap = PerPairCapForTotal(quantized, options.max_total_matches);
-  if (total_cap > 0 && (cap == 0 || total_cap < cap)) cap = total_cap;
-  if (cap > 0) {
+  const auto count = [&] {
     size_t total = 0;
     for (const auto& matches : quantized.matches) total += matches.size();
-    const size_t removed = CapMatchesPerPair(pairs, cap, &quantized);
+    return total;
+  };
+  if (options.max_matches_per_pair > 0) {
+    const size_t total = count();
+    const size_t removed = CapMatchesPerPair(pairs, options.max_matches_per_pair, &quantized);
     spdlog::info("mapping: {} of {} quantized matches given to COLMAP (at most ~{} per pair)",
-                 total - removed, total, cap);
+                 total - removed, total, options.max_matches_per_pair);
+  }
+  const size_t total = count();
+  if (const size_t removed = KeepMultiViewMatches(pairs, options.max_total_matches, &quantized);
+      removed > 0) {
+    spdlog::info(
+        "mapping: {} of {} quantized matches given to COLMAP, those of the longest tracks "
+        "(mapping.max_total_matches)",
+        total - removed, total);
   }
   return quantized;
 }

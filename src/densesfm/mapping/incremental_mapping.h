@@ -27,9 +27,9 @@ struct IncrementalMappingOptions {
   // keypoint subsets (see CapMatchesPerPair); 0: no cap. COLMAP only gives the coarse
   // poses: the raw matches are triangulated and adjusted afterwards.
   size_t max_matches_per_pair = 0;
-  // Cap on all quantized matches given to COLMAP: above it, every pair keeps
-  // at most the same number (the largest that fits), so the mapper's time is
-  // bounded on hundreds of images while small scenes, far below it, are
+  // Cap on all quantized matches given to COLMAP (KeepMultiViewMatches: the
+  // matches of the longest tracks are kept), so the mapper's time stays
+  // bounded on hundreds of images; the shared scenes hold far fewer and are
   // mapped from all their matches. 0: no cap.
   size_t max_total_matches = 2000000;
   // COLMAP mapper thresholds (px); quantization adds up to r*s/sqrt(2) of error.

@@ -40,9 +40,14 @@ QuantizedMatches QuantizeMatches(const std::vector<ImagePairCoordinateMatches>& 
 size_t CapMatchesPerPair(const std::vector<ImagePairCoordinateMatches>& pairs, size_t max_per_pair,
                          QuantizedMatches* quantized);
 
-// The per-pair cap that leaves at most max_total matches over all pairs when
-// every pair keeps min(its matches, cap): the largest such cap, or 0 (no cap)
-// when the pairs hold no more than max_total or max_total is 0.
-size_t PerPairCapForTotal(const QuantizedMatches& quantized, size_t max_total);
+// Leaves at most about max_total matches when there are more, keeping the
+// ones of multi-view tracks: a match scores the smaller number of pairs its
+// two keypoints are matched in, the highest-scoring matches are kept whole,
+// and of the next score those whose keypoints both pass a fixed draw (as in
+// CapMatchesPerPair), as many as fit. A thinning that drew keypoints at
+// random would keep a track of n views only with the draw's n-th power, and
+// COLMAP registers images through those tracks. Returns the matches removed.
+size_t KeepMultiViewMatches(const std::vector<ImagePairCoordinateMatches>& pairs,
+                            size_t max_total, QuantizedMatches* quantized);
 
 }  // namespace densesfm

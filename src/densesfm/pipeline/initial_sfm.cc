@@ -325,8 +325,12 @@ void TriangulateRawMatches(const InitialSfmOptions& options, const fs::path& ima
   InitialSfmSummary& summary = result->summary;
   TrackBuilderOptions track_options;
   track_options.min_track_length = std::max(2, options.triangulation.min_track_length);
-  const TrackBuilderResult tracks = BuildTracksFromCoordinates(track_options, pairs);
+  TrackBuilderResult tracks = BuildTracksFromCoordinates(track_options, pairs);
   summary.num_tracks = tracks.tracks.size();
+  if (const size_t removed = KeepLongestTracks(options.max_points, &tracks.tracks); removed > 0) {
+    spdlog::info("initial SfM: the {} longest of {} tracks triangulated (initial_sfm.max_points)",
+                 tracks.tracks.size(), summary.num_tracks);
+  }
   summary.timings.tracks_seconds = clock->Lap();
 
   summary.triangulation = TriangulateTracks(options.triangulation, tracks.tracks, &result->model);

@@ -34,6 +34,12 @@ struct InitialSfmOptions {
   // Longest side of the matching resolution the matches were computed at
   // (`densesfm match --max-image-size`); sets the quantization step r * s.
   int matching_max_image_size = 840;
+  // Tracks of the raw matches triangulated at most, the longest first
+  // (KeepLongestTracks). Points grow with the images times the matched pixels
+  // of each, and every later stage with the points; on hundreds of images the
+  // budget bounds them, while the shared scenes (at most 0.5 M tracks) keep
+  // all. 0: no limit.
+  size_t max_points = 2000000;
   // BA + filter rounds (stopping early when a filter removes nothing): a round
   // after the filter re-fits the poses without the observations it removed, as
   // COLMAP's mapper alternates BA and filtering (docs/BENCHMARKS.md,

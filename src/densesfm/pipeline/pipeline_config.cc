@@ -163,6 +163,7 @@ void Visit(V& v, InitialSfmOptions& o) {
   v.Nested("mapping", o.mapping);
   v.Nested("triangulation", o.triangulation);
   v.Nested("ba", o.ba);
+  v("max_points", o.max_points);
   v("ba_rounds", o.ba_rounds);
   v("fix_intrinsics", o.fix_intrinsics);
   v("refine_intrinsics_known", o.refine_intrinsics_known);
@@ -223,6 +224,7 @@ template <typename V>
 void Visit(V& v, TrackExtensionOptions& o) {
   v.Nested("visibility", o.visibility);
   v("max_sampson_error_px", o.max_sampson_error_px);
+  v("max_track_length", o.max_track_length);
 }
 
 template <typename V>

@@ -321,4 +321,37 @@ TrackBuilderResult BuildTracksFromCoordinates(
   return result;
 }
 
+size_t KeepLongestTracks(size_t max_tracks, std::vector<Track>* tracks) {
+  if (max_tracks == 0 || tracks->size() <= max_tracks) return 0;
+  const auto draw = [](const Track& track) {
+    const TrackObservation& first = track.front();
+    uint64_t h = (static_cast<uint64_t>(first.image_id) << 32) ^ first.keypoint_idx;
+    h ^= h >> 33;
+    h *= 0xff51afd7ed558ccdull;
+    h ^= h >> 33;
+    h *= 0xc4ceb9fe1a85ec53ull;
+    return h ^ (h >> 33);
+  };
+  std::vector<std::pair<uint64_t, uint32_t>> order;  // (rank key, track index)
+  order.reserve(tracks->size());
+  for (size_t t = 0; t < tracks->size(); ++t) {
+    const Track& track = (*tracks)[t];
+    // Longer first: the length in the top bits, inverted; the draw below.
+    const uint64_t length = std::min<uint64_t>(track.size(), 0xffff);
+    const uint64_t spread = track.empty() ? 0 : draw(track) >> 16;
+    order.emplace_back(((0xffff - length) << 48) | spread, static_cast<uint32_t>(t));
+  }
+  std::nth_element(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(max_tracks),
+                   order.end());
+  std::vector<char> keep(tracks->size(), 0);
+  for (size_t k = 0; k < max_tracks; ++k) keep[order[k].second] = 1;
+  size_t kept = 0;
+  for (size_t t = 0; t < tracks->size(); ++t) {
+    if (keep[t]) (*tracks)[kept++] = std::move((*tracks)[t]);
+  }
+  const size_t removed = tracks->size() - kept;
+  tracks->resize(kept);
+  return removed;
+}
+
 }  // namespace densesfm

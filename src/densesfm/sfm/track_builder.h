@@ -65,4 +65,10 @@ TrackBuilderResult BuildTracks(const TrackBuilderOptions& options, const Keypoin
 TrackBuilderResult BuildTracksFromCoordinates(const TrackBuilderOptions& options,
                                               const std::vector<ImagePairCoordinateMatches>& pairs);
 
+// Keeps at most max_tracks tracks, the longest first; among tracks of one
+// length a fixed hash of each track's first observation decides, so the kept
+// ones spread evenly over the images. The kept tracks stay in their order.
+// Returns how many were removed (0 when max_tracks is 0 or not exceeded).
+size_t KeepLongestTracks(size_t max_tracks, std::vector<Track>* tracks);
+
 }  // namespace densesfm

@@ -1,7 +1,10 @@
 #include "densesfm/splatting/track_extension.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
+#include <vector>
 
 #include <Eigen/Geometry>
 
@@ -13,7 +16,40 @@ namespace densesfm {
 void TrackExtensionOptions::Check() const {
   visibility.Check();
   DENSESFM_CHECK_OPTION("track extension", max_sampson_error_px > 0);
+  DENSESFM_CHECK_OPTION("track extension", max_track_length == 0 || max_track_length >= 2);
 }
+
+namespace {
+
+// The registered images, each next one the farthest from the camera centres
+// of those before it (the first: the lowest id).
+std::vector<image_t> FarthestCameraOrder(const Reconstruction& rec) {
+  std::vector<image_t> ids;
+  std::vector<Eigen::Vector3d> centres;
+  for (const auto& [id, image] : rec.Images()) {
+    ids.push_back(id);
+    centres.push_back(image.ProjectionCenter());
+  }
+  std::vector<double> distance(ids.size(), std::numeric_limits<double>::infinity());
+  std::vector<char> taken(ids.size(), 0);
+  std::vector<image_t> order;
+  size_t next = 0;
+  for (size_t k = 0; k < ids.size(); ++k) {
+    taken[next] = 1;
+    order.push_back(ids[next]);
+    size_t farthest = 0;
+    double best = -1.0;
+    for (size_t i = 0; i < ids.size(); ++i) {
+      if (taken[i]) continue;
+      distance[i] = std::min(distance[i], (centres[i] - centres[next]).squaredNorm());
+      if (distance[i] > best) best = distance[i], farthest = i;
+    }
+    next = farthest;
+  }
+  return order;
+}
+
+}  // namespace
 
 TrackExtensionReport ExtendTracks(const Gaussians& gaussians, const SfmGaussianInfo& info,
                                   const TrackExtensionOptions& options,
@@ -40,6 +76,10 @@ TrackExtensionReport ExtendTracks(const Gaussians& gaussians, const SfmGaussianI
   size_t num_views = 0;
   std::vector<image_t> image_ids;
   for (const auto& [id, image] : rec.Images()) image_ids.push_back(id);
+  const std::vector<image_t> ascending_ids = image_ids;
+  const size_t max_length = static_cast<size_t>(options.max_track_length);
+  if (max_length > 0 && image_ids.size() > max_length) image_ids = FarthestCameraOrder(rec);
+  if (visibility_out != nullptr) visibility_out->resize(image_ids.size());
   for (const image_t image_id : image_ids) {
     Image& image = rec.GetImage(image_id);
     const Camera& camera = rec.CameraOf(image);
@@ -55,7 +95,7 @@ TrackExtensionReport ExtendTracks(const Gaussians& gaussians, const SfmGaussianI
       Point3D& point = rec.GetPoint3D(point_id);
       bool in_track = false;
       for (const TrackElement& el : point.track) in_track = in_track || el.image_id == image_id;
-      if (in_track) continue;
+      if (in_track || (max_length > 0 && point.track.size() >= max_length)) continue;
       ++report.visible_candidates;
       Eigen::Vector2d xy;
       if (!camera.ProjectPoint(image.cam_from_world * point.xyz, &xy) || xy.x() < 0 || xy.y() < 0 ||
@@ -86,7 +126,10 @@ TrackExtensionReport ExtendTracks(const Gaussians& gaussians, const SfmGaussianI
       ++report.observations_added;
       extended[g] = 1;
     }
-    if (visibility_out != nullptr) visibility_out->push_back(vis);
+    if (visibility_out != nullptr) {
+      const auto position = std::lower_bound(ascending_ids.begin(), ascending_ids.end(), image_id);
+      (*visibility_out)[static_cast<size_t>(position - ascending_ids.begin())] = vis;
+    }
   }
   for (char e : extended) report.tracks_extended += e ? 1 : 0;
   report.mean_track_length_after = rec.MeanTrackLength();

@@ -18,6 +18,13 @@ namespace densesfm {
 struct TrackExtensionOptions {
   VisibilityOptions visibility;
   double max_sampson_error_px = 4.0;  // Against each original observation.
+  // Longest track extension makes (original observations included). Views
+  // are visited in farthest-camera order when there are more images than
+  // this, so a capped track keeps views from all around its point. Refinement
+  // and bundle adjustment grow with the observations, and on hundreds of
+  // images a visible point would otherwise gain a hundred; the shared scenes
+  // have at most 31 views and are not capped. 0: no limit.
+  int max_track_length = 40;
   void Check() const;
 };
 

@@ -13,6 +13,7 @@
 #include "densesfm/splatting/trainer.h"
 #include "densesfm/synth/synthetic_scene.h"
 #include "densesfm/testing/testing.h"
+#include "densesfm/util/error.h"
 
 namespace densesfm {
 namespace {
@@ -285,6 +286,31 @@ TEST(TrackExtension, AddsTrulyVisibleObservations) {
       EXPECT_LT(t.model.ReprojectionError(point, el), 1e-6);
     }
   }
+}
+
+TEST(TrackExtension, CappedTracksTakeViewsFromAllAround) {
+  TestScene t = MakeScene(800);
+  GaussianTrainer trainer(t.model, t.images, ShortTraining(20));
+  trainer.Train();
+  Reconstruction uncapped = t.model;
+  TrackExtensionOptions eo;
+  const TrackExtensionReport full =
+      ExtendTracks(trainer.gaussians(), trainer.sfm_info(), eo, &uncapped);
+  eo.max_track_length = 3;
+  std::vector<std::vector<float>> vis, full_vis;
+  Reconstruction reference = t.model;
+  ExtendTracks(trainer.gaussians(), trainer.sfm_info(), TrackExtensionOptions(), &reference,
+               &full_vis);
+  const TrackExtensionReport capped =
+      ExtendTracks(trainer.gaussians(), trainer.sfm_info(), eo, &t.model, &vis);
+  EXPECT_GT(capped.observations_added, 0u);
+  EXPECT_LT(capped.observations_added, full.observations_added);
+  for (const auto& [id, point] : t.model.Points3D()) EXPECT_LE(point.track.size(), 3u);
+  EXPECT_NO_THROW(t.model.Validate("capped"));
+  // The visibility still comes in ascending image order.
+  EXPECT_EQ(vis, full_vis);
+  eo.max_track_length = 1;
+  EXPECT_THROW(eo.Check(), Error);
 }
 
 TEST(TrackExtension, EarlyExitDoesNotChangeTheDecision) {
