@@ -347,7 +347,9 @@ size_t KeepLongestTracks(size_t max_tracks, std::vector<Track>* tracks) {
   for (size_t k = 0; k < max_tracks; ++k) keep[order[k].second] = 1;
   size_t kept = 0;
   for (size_t t = 0; t < tracks->size(); ++t) {
-    if (keep[t]) (*tracks)[kept++] = std::move((*tracks)[t]);
+    if (!keep[t]) continue;
+    if (kept != t) (*tracks)[kept] = std::move((*tracks)[t]);  // Never a self-move.
+    ++kept;
   }
   const size_t removed = tracks->size() - kept;
   tracks->resize(kept);

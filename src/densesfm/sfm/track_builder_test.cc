@@ -138,5 +138,40 @@ TEST(TrackBuilder, BadInputThrows) {
   EXPECT_THROW(options.Check(), Error);
 }
 
+TEST(TrackBuilder, KeepsTheLongestTracksInTheirOrder) {
+  std::vector<Track> tracks;
+  for (point2D_t k = 0; k < 100; ++k) {
+    Track track;
+    const int length = k % 10 == 0 ? 4 : 2;  // Every tenth track is long.
+    for (int i = 1; i <= length; ++i) {
+      TrackObservation observation;
+      observation.image_id = static_cast<image_t>(i);
+      observation.keypoint_idx = k;
+      track.push_back(observation);
+    }
+    tracks.push_back(track);
+  }
+  std::vector<Track> all = tracks;
+  EXPECT_EQ(KeepLongestTracks(0, &all), 0u);
+  EXPECT_EQ(KeepLongestTracks(100, &all), 0u);
+  EXPECT_EQ(all.size(), 100u);
+  std::vector<Track> kept = tracks;
+  EXPECT_EQ(KeepLongestTracks(30, &kept), 70u);
+  ASSERT_EQ(kept.size(), 30u);
+  size_t long_tracks = 0;
+  for (size_t t = 0; t < kept.size(); ++t) {
+    long_tracks += kept[t].size() == 4;
+    if (t > 0) {
+      EXPECT_LT(kept[t - 1][0].keypoint_idx, kept[t][0].keypoint_idx);  // Order kept.
+    }
+  }
+  EXPECT_EQ(long_tracks, 10u);
+  // The short ones kept are spread over the keypoints, not the first 20.
+  EXPECT_GT(kept.back()[0].keypoint_idx, 50u);
+  std::vector<Track> again = tracks;
+  KeepLongestTracks(30, &again);
+  for (size_t t = 0; t < kept.size(); ++t) EXPECT_EQ(Elements(kept[t]), Elements(again[t]));
+}
+
 }  // namespace
 }  // namespace densesfm
