@@ -117,6 +117,12 @@ struct MappingRun {
                                   : Arg(ResolveThreadCount(options.num_threads));
 };
 
+size_t NumMatches(const QuantizedMatches& quantized) {
+  size_t total = 0;
+  for (const auto& matches : quantized.matches) total += matches.size();
+  return total;
+}
+
 // The matches quantized to shared keypoints (and capped per pair if asked).
 QuantizedMatches QuantizeForMapping(const IncrementalMappingOptions& options,
                                     const std::vector<MappingImage>& images,
@@ -124,27 +130,50 @@ QuantizedMatches QuantizeForMapping(const IncrementalMappingOptions& options,
   std::map<image_t, double> scales;
   for (const MappingImage& image : images) scales[image.image_id] = image.matching_scale;
   QuantizedMatches quantized = QuantizeMatches(pairs, scales, options.quantization_radius);
-  const auto count = [&] {
-    size_t total = 0;
-    for (const auto& matches : quantized.matches) total += matches.size();
-    return total;
-  };
   if (options.max_matches_per_pair > 0) {
-    const size_t total = count();
+    const size_t total = NumMatches(quantized);
     const size_t removed = CapMatchesPerPair(pairs, options.max_matches_per_pair, &quantized);
     spdlog::info("mapping: {} of {} quantized matches given to COLMAP (at most ~{} per pair)",
                  total - removed, total, options.max_matches_per_pair);
   }
-  const size_t total = count();
-  if (const size_t removed = KeepMultiViewMatches(pairs, options.max_total_matches, &quantized);
-      removed > 0) {
-    spdlog::info(
-        "mapping: {} of {} quantized matches given to COLMAP, those of the longest tracks "
-        "(mapping.max_total_matches)",
-        total - removed, total);
-  }
   return quantized;
 }
+
+constexpr double kMaxBudgetRadiusFactor = 4.0;
+
+}  // namespace
+
+QuantizedMatches QuantizeForColmap(const std::vector<MappingImage>& images,
+                                   const std::vector<ImagePairCoordinateMatches>& pairs,
+                                   IncrementalMappingOptions* options) {
+  QuantizedMatches quantized = QuantizeForMapping(*options, images, pairs);
+  const size_t budget = options->max_total_matches;
+  if (budget == 0 || NumMatches(quantized) <= budget || options->quantization_radius <= 0) {
+    return quantized;
+  }
+  const size_t all = NumMatches(quantized);
+  const double radius = options->quantization_radius;
+  double factor = 1.0;
+  while (NumMatches(quantized) > budget && factor < kMaxBudgetRadiusFactor) {
+    factor *= 2.0;
+    IncrementalMappingOptions coarser = *options;
+    coarser.quantization_radius = radius * factor;
+    quantized = QuantizeForMapping(coarser, images, pairs);
+  }
+  options->quantization_radius = radius * factor;
+  options->verification_max_error *= factor;
+  options->init_max_error *= factor;
+  options->filter_max_reproj_error *= factor;
+  // PnP's threshold: at least the quantization cell.
+  options->abs_pose_max_error = std::max(options->abs_pose_max_error, radius * factor);
+  spdlog::info(
+      "mapping: {} quantized matches at radius {:g} exceed mapping.max_total_matches ({}); "
+      "{} at radius {:g}, COLMAP thresholds {:g}x",
+      all, radius, budget, NumMatches(quantized), radius * factor, factor);
+  return quantized;
+}
+
+namespace {
 
 // Cameras, images, keypoints and matches (verified ones too, unless COLMAP
 // verifies them); returns the number of keypoints written.
@@ -354,7 +383,9 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
                                                const std::filesystem::path& image_dir,
                                                const std::filesystem::path& work_dir) {
   options.Check();
-  const MappingRun run(options, work_dir);
+  IncrementalMappingOptions scaled = options;
+  const QuantizedMatches quantized = QuantizeForColmap(images, pairs, &scaled);
+  const MappingRun run(scaled, work_dir);
   CreateDirectories(work_dir);
   std::filesystem::remove(run.database_path);
   std::filesystem::remove_all(run.sparse_dir);
@@ -362,7 +393,6 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
 
   std::map<image_t, const MappingImage*> by_id;
   for (const MappingImage& image : images) by_id[image.image_id] = &image;
-  const QuantizedMatches quantized = QuantizeForMapping(options, images, pairs);
   IncrementalMappingResult result;
   result.num_keypoints = WriteDatabase(run, cameras, prior_focal_length, images, pairs, quantized);
   if (options.colmap_verification) VerifyPairsWithColmap(run, by_id, pairs, quantized);

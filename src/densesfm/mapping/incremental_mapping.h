@@ -27,11 +27,14 @@ struct IncrementalMappingOptions {
   // keypoint subsets (see CapMatchesPerPair); 0: no cap. COLMAP only gives the coarse
   // poses: the raw matches are triangulated and adjusted afterwards.
   size_t max_matches_per_pair = 0;
-  // Cap on all quantized matches given to COLMAP (KeepMultiViewMatches: the
-  // matches of the longest tracks are kept), so the mapper's time stays
-  // bounded on hundreds of images; the shared scenes hold far fewer and are
-  // mapped from all their matches. 0: no cap.
-  size_t max_total_matches = 2000000;
+  // Cap on all quantized matches given to COLMAP: above it the quantization
+  // radius doubles (up to 4x, with COLMAP's error thresholds) until they fit,
+  // which merges the matches of one surface point in many pairs into longer
+  // tracks instead of thinning them. The mapper's time grows with the
+  // matches. Off by default: on the 363-view dino hemisphere the mapper
+  // initialises no model from the coarser matches either (docs/BENCHMARKS.md,
+  // "Scale"). 0: no cap.
+  size_t max_total_matches = 0;
   // COLMAP mapper thresholds (px); quantization adds up to r*s/sqrt(2) of error.
   double init_max_error = 4.0;
   double abs_pose_max_error = 12.0;
@@ -90,6 +93,14 @@ struct IncrementalMappingResult {
 // has its distortion parameters zeroed.
 std::vector<Camera> CamerasForFixedIntrinsicsRetry(const std::vector<Camera>& cameras,
                                                    const Reconstruction& model);
+
+// The quantized matches given to COLMAP, with max_matches_per_pair and
+// max_total_matches applied: above the budget the quantization radius
+// doubles, up to 4x, until they fit, and `options` gets the radius and the
+// COLMAP error thresholds scaled with it (PnP's at least the cell size).
+QuantizedMatches QuantizeForColmap(const std::vector<MappingImage>& images,
+                                   const std::vector<ImagePairCoordinateMatches>& pairs,
+                                   IncrementalMappingOptions* options);
 
 // cameras: one entry per camera_id used by images; prior_focal_length tells
 // COLMAP to trust the given focal lengths. Work files and COLMAP's log go to

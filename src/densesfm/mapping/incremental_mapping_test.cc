@@ -186,6 +186,48 @@ TEST(IncrementalMapping, RejectsGlobalBundleAdjustmentSettingsColmapCannotUse) {
   EXPECT_THROW(options.Check(), Error);
 }
 
+TEST(IncrementalMapping, MatchBudgetCoarsensTheQuantization) {
+  // Three images, each pair matched at the same 2,000 random surface points
+  // (sub-pixel positions), so coarser cells merge matches.
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(0.0, 600.0);
+  std::vector<Eigen::Vector2d> points(2000);
+  for (auto& p : points) p = Eigen::Vector2d(u(rng), u(rng) * 0.75);
+  std::vector<MappingImage> images;
+  for (image_t id = 1; id <= 3; ++id) images.push_back({id, "view" + std::to_string(id), 1, 1.0});
+  std::vector<ImagePairCoordinateMatches> pairs;
+  for (const auto& [a, b] : {std::pair<image_t, image_t>{1, 2}, {1, 3}, {2, 3}}) {
+    ImagePairCoordinateMatches pair{a, b, {}};
+    for (const auto& p : points) pair.matches.push_back({p, p + Eigen::Vector2d(3.3 * b, 1.7)});
+    pairs.push_back(pair);
+  }
+  const auto total = [](const QuantizedMatches& q) {
+    size_t n = 0;
+    for (const auto& matches : q.matches) n += matches.size();
+    return n;
+  };
+  IncrementalMappingOptions unlimited;
+  const size_t at_radius_4 = total(QuantizeForColmap(images, pairs, &unlimited));
+  EXPECT_EQ(unlimited.quantization_radius, 4.0);
+  EXPECT_EQ(unlimited.init_max_error, IncrementalMappingOptions().init_max_error);
+
+  IncrementalMappingOptions budget;
+  budget.max_total_matches = at_radius_4 - 1;
+  const size_t coarser = total(QuantizeForColmap(images, pairs, &budget));
+  EXPECT_EQ(budget.quantization_radius, 8.0);
+  EXPECT_LE(coarser, at_radius_4 - 1);
+  EXPECT_EQ(budget.init_max_error, 2.0 * IncrementalMappingOptions().init_max_error);
+  EXPECT_EQ(budget.verification_max_error,
+            2.0 * IncrementalMappingOptions().verification_max_error);
+  EXPECT_EQ(budget.abs_pose_max_error, IncrementalMappingOptions().abs_pose_max_error);
+
+  IncrementalMappingOptions tiny;  // Out of reach: the radius stops at 4x.
+  tiny.max_total_matches = 1;
+  QuantizeForColmap(images, pairs, &tiny);
+  EXPECT_EQ(tiny.quantization_radius, 16.0);
+  EXPECT_EQ(tiny.abs_pose_max_error, 16.0);
+}
+
 TEST(ColmapProcess, ReportsVersion) {
   if (!testing::HaveColmap()) GTEST_SKIP() << "colmap not found on PATH";
   EXPECT_EQ(FindColmap().version.substr(0, 3), "3.8");

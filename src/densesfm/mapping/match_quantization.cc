@@ -2,8 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <functional>
-#include <map>
 #include <unordered_map>
 
 #include "densesfm/util/error.h"
@@ -95,62 +93,6 @@ size_t CapMatchesPerPair(const std::vector<ImagePairCoordinateMatches>& pairs, s
     const size_t before = matches.size();
     std::erase_if(matches, [&](const std::pair<uint32_t, uint32_t>& m) {
       return KeypointDraw(pairs[p].image_id1, m.first) >= threshold ||
-             KeypointDraw(pairs[p].image_id2, m.second) >= threshold;
-    });
-    removed += before - matches.size();
-  }
-  return removed;
-}
-
-size_t KeepMultiViewMatches(const std::vector<ImagePairCoordinateMatches>& pairs,
-                            size_t max_total, QuantizedMatches* quantized) {
-  if (quantized == nullptr || pairs.size() != quantized->matches.size()) {
-    ThrowError("match budget: {} pairs for {} match lists", pairs.size(),
-               quantized == nullptr ? 0 : quantized->matches.size());
-  }
-  size_t total = 0;
-  for (const auto& matches : quantized->matches) total += matches.size();
-  if (max_total == 0 || total <= max_total) return 0;
-  // How many pairs each keypoint is matched in.
-  std::map<image_t, std::vector<uint32_t>> degree;
-  for (const auto& [image_id, keypoints] : quantized->keypoints) {
-    degree[image_id].assign(keypoints.size(), 0);
-  }
-  for (size_t p = 0; p < pairs.size(); ++p) {
-    std::vector<uint32_t>& d1 = degree[pairs[p].image_id1];
-    std::vector<uint32_t>& d2 = degree[pairs[p].image_id2];
-    for (const auto& [a, b] : quantized->matches[p]) ++d1.at(a), ++d2.at(b);
-  }
-  const auto score = [&](size_t p, const std::pair<uint32_t, uint32_t>& m) {
-    return std::min(degree[pairs[p].image_id1][m.first], degree[pairs[p].image_id2][m.second]);
-  };
-  std::map<uint32_t, size_t, std::greater<>> count_at;  // Score -> matches, highest first.
-  for (size_t p = 0; p < pairs.size(); ++p) {
-    for (const auto& m : quantized->matches[p]) ++count_at[score(p, m)];
-  }
-  // All matches scoring at least `level`, and a consistent-keypoint share
-  // (both draws below `threshold`) of those scoring one less.
-  uint32_t level = count_at.begin()->first + 1;
-  size_t kept = 0;
-  for (const auto& [s, count] : count_at) {
-    if (kept + count > max_total) break;
-    kept += count;
-    level = s;
-  }
-  const uint32_t partial_level = level - 1;
-  const auto partial = count_at.find(partial_level);
-  const double threshold =
-      partial == count_at.end()
-          ? 0.0
-          : std::sqrt(static_cast<double>(max_total - kept) / static_cast<double>(partial->second));
-  size_t removed = 0;
-  for (size_t p = 0; p < pairs.size(); ++p) {
-    auto& matches = quantized->matches[p];
-    const size_t before = matches.size();
-    std::erase_if(matches, [&](const std::pair<uint32_t, uint32_t>& m) {
-      const uint32_t s = score(p, m);
-      if (s >= level) return false;
-      return s < partial_level || KeypointDraw(pairs[p].image_id1, m.first) >= threshold ||
              KeypointDraw(pairs[p].image_id2, m.second) >= threshold;
     });
     removed += before - matches.size();

@@ -40,14 +40,4 @@ QuantizedMatches QuantizeMatches(const std::vector<ImagePairCoordinateMatches>& 
 size_t CapMatchesPerPair(const std::vector<ImagePairCoordinateMatches>& pairs, size_t max_per_pair,
                          QuantizedMatches* quantized);
 
-// Leaves at most about max_total matches when there are more, keeping the
-// ones of multi-view tracks: a match scores the smaller number of pairs its
-// two keypoints are matched in, the highest-scoring matches are kept whole,
-// and of the next score those whose keypoints both pass a fixed draw (as in
-// CapMatchesPerPair), as many as fit. A thinning that drew keypoints at
-// random would keep a track of n views only with the draw's n-th power, and
-// COLMAP registers images through those tracks. Returns the matches removed.
-size_t KeepMultiViewMatches(const std::vector<ImagePairCoordinateMatches>& pairs,
-                            size_t max_total, QuantizedMatches* quantized);
-
 }  // namespace densesfm

@@ -91,51 +91,5 @@ TEST(MatchQuantization, CapUsesConsistentKeypointSubsetsAndKeepsSmallPairs) {
   EXPECT_THROW(CapMatchesPerPair(pairs, 500, &again), Error);
 }
 
-TEST(MatchQuantization, BudgetKeepsTheMatchesOfMultiViewTracks) {
-  // Keypoints 0-4 of images 1, 2, 3 form three-view tracks (each matched in
-  // two pairs); keypoints 5-9 of images 1 and 2 are matched in (1, 2) only.
-  QuantizedMatches q;
-  for (image_t id = 1; id <= 3; ++id) q.keypoints[id].assign(10, Eigen::Vector2f::Zero());
-  std::vector<ImagePairCoordinateMatches> pairs(3);
-  pairs[0].image_id1 = 1, pairs[0].image_id2 = 2;
-  pairs[1].image_id1 = 2, pairs[1].image_id2 = 3;
-  pairs[2].image_id1 = 1, pairs[2].image_id2 = 3;
-  q.matches.resize(3);
-  for (uint32_t k = 0; k < 5; ++k) {
-    for (auto& matches : q.matches) matches.emplace_back(k, k);
-  }
-  for (uint32_t k = 5; k < 10; ++k) q.matches[0].emplace_back(k, k);
-  const auto total = [](const QuantizedMatches& x) {
-    size_t n = 0;
-    for (const auto& matches : x.matches) n += matches.size();
-    return n;
-  };
-  QuantizedMatches unchanged = q;
-  EXPECT_EQ(KeepMultiViewMatches(pairs, 0, &unchanged), 0u);
-  EXPECT_EQ(KeepMultiViewMatches(pairs, 20, &unchanged), 0u);
-  EXPECT_EQ(unchanged.matches, q.matches);
-
-  QuantizedMatches tracks_only = q;
-  EXPECT_EQ(KeepMultiViewMatches(pairs, 15, &tracks_only), 5u);
-  for (const auto& matches : tracks_only.matches) {
-    ASSERT_EQ(matches.size(), 5u);
-    for (const auto& [a, b] : matches) EXPECT_LT(a, 5u);
-  }
-  // Room for two more: some two-view matches join, never more than fit.
-  QuantizedMatches some_more = q;
-  KeepMultiViewMatches(pairs, 17, &some_more);
-  EXPECT_GE(total(some_more), 15u);
-  EXPECT_LE(total(some_more), 20u);
-  // Less than the tracks: a consistent share of them, no two-view match.
-  QuantizedMatches fewer = q;
-  KeepMultiViewMatches(pairs, 10, &fewer);
-  EXPECT_LT(total(fewer), 15u);
-  for (const auto& matches : fewer.matches) {
-    for (const auto& [a, b] : matches) EXPECT_LT(a, 5u);
-  }
-  pairs.pop_back();
-  EXPECT_THROW(KeepMultiViewMatches(pairs, 10, &fewer), Error);
-}
-
 }  // namespace
 }  // namespace densesfm
