@@ -13,8 +13,8 @@ namespace {
 // Rates on 2 cores, from the default runs of the shared scenes and the dino
 // hemisphere subsets (docs/BENCHMARKS.md, "Scale").
 constexpr double kSecondsPerPair = 0.5;                 // EpiPM at <= 840 px.
-constexpr double kSecondsPerMatch = 1.5e-4;             // Tracks, triangulation, BA.
-constexpr double kSecondsPerMappedMatch = 1.5e-4;       // COLMAP's mapper (one thread).
+constexpr double kSecondsPerMatch = 1.75e-4;            // Tracks, triangulation, BA.
+constexpr double kSecondsPerMappedMatch = 1.75e-4;      // COLMAP's mapper (one thread).
 constexpr double kSecondsPerGaussianIteration = 3.6e-7; // Splatting training.
 constexpr double kGaussiansPerPoint = 1.25;             // SfM points plus trained ones.
 constexpr double kVisibilitySecondsPerImage = 0.3;
@@ -83,10 +83,16 @@ void RunForecast::Finished(const std::string& stage, double seconds, bool resume
   finished_[stage] = seconds;
 }
 
-double RunForecast::Calibration() const {
+// Stages of one kind do the same work at the same rates: refined-2 is
+// scaled by how refined-1 compared with its forecast. Different kinds are
+// not, since their forecasts err for different reasons (most matching pairs
+// of a texture-poor set fail in a second, and say nothing of the mapper).
+double RunForecast::Calibration(const std::string& stage) const {
+  const auto kind = [](const std::string& name) { return name.substr(0, name.find('-')); };
   double taken = 0.0, forecast = 0.0;
-  for (const auto& [stage, expected] : forecast_at_end_) {
-    taken += finished_.at(stage);
+  for (const auto& [finished, expected] : forecast_at_end_) {
+    if (kind(finished) != kind(stage)) continue;
+    taken += finished_.at(finished);
     forecast += expected;
   }
   if (forecast <= 0.0 || taken <= 0.0) return 1.0;
@@ -94,11 +100,10 @@ double RunForecast::Calibration() const {
 }
 
 std::vector<StageForecast> RunForecast::Remaining() const {
-  const double calibration = Calibration();
   std::vector<StageForecast> remaining;
   for (const std::string& stage : stages_) {
     if (finished_.count(stage)) continue;
-    remaining.push_back({stage, calibration * StageSeconds(stage, work_)});
+    remaining.push_back({stage, Calibration(stage) * StageSeconds(stage, work_)});
   }
   return remaining;
 }

@@ -2,9 +2,8 @@
 // A forecast of the time a reconstruct run still needs, for the log of long
 // runs: each stage's expected wall time from the work known so far (pairs,
 // matches, points, observations) and per-unit rates measured on the shared
-// scenes (docs/BENCHMARKS.md, "Scale"). Once stages have finished, the
-// remaining forecast is scaled by how long they took against their own
-// forecast, so a slower machine or a harder scene corrects it as the run goes.
+// scenes (docs/BENCHMARKS.md, "Scale"). A later refinement iteration is
+// scaled by how long the first took against its forecast.
 
 #include <cstddef>
 #include <map>
@@ -52,7 +51,7 @@ class RunForecast {
   static double StageSeconds(const std::string& stage, const RunWork& work);
 
  private:
-  double Calibration() const;
+  double Calibration(const std::string& stage) const;
 
   std::vector<std::string> stages_;
   RunWork work_;

@@ -32,26 +32,34 @@ TEST(RunForecast, GrowsWithTheWorkAndShrinksWithThreads) {
             RunForecast::StageSeconds("initial", no_budget));
 }
 
-TEST(RunForecast, FinishedStagesCalibrateTheRest) {
+TEST(RunForecast, AFinishedRefinementCalibratesTheNext) {
   RunForecast forecast(kStages);
   forecast.work().images = 20;
   forecast.work().pairs = 190;
   EXPECT_EQ(forecast.Remaining().size(), 5u);
-  const double expected = RunForecast::StageSeconds("matches", forecast.work());
   const double initial_before = forecast.Remaining()[1].seconds;
-  // Matching took twice its forecast: the rest is expected to as well.
-  forecast.Finished("matches", 2.0 * expected, /*resumed=*/false);
-  const std::vector<StageForecast> remaining = forecast.Remaining();
+  // Matching took twice its forecast: other kinds of stage keep theirs.
+  forecast.Finished("matches", 2.0 * RunForecast::StageSeconds("matches", forecast.work()), false);
+  std::vector<StageForecast> remaining = forecast.Remaining();
   ASSERT_EQ(remaining.size(), 4u);
   EXPECT_EQ(remaining[0].stage, "initial");
-  EXPECT_NEAR(remaining[0].seconds, 2.0 * initial_before, 1e-9 * initial_before);
+  EXPECT_NEAR(remaining[0].seconds, initial_before, 1e-9 * initial_before);
   EXPECT_NE(forecast.Describe().find("left (initial "), std::string::npos) << forecast.Describe();
+  forecast.Finished("initial", 1.0, false);
+  forecast.Finished("extended", 1.0, false);
+  forecast.work().refinement_observations = 1'000'000;
+  const double refine = RunForecast::StageSeconds("refined-1", forecast.work());
+  // The first refinement took three times its forecast: so will the second.
+  forecast.Finished("refined-1", 3.0 * refine, false);
+  remaining = forecast.Remaining();
+  ASSERT_EQ(remaining.size(), 1u);
+  EXPECT_NEAR(remaining[0].seconds, 3.0 * refine, 1e-9 * refine);
   // A stage reused from an earlier run is done but calibrates nothing.
   RunForecast resumed(kStages);
   resumed.work() = forecast.work();
-  resumed.Finished("matches", 1000.0, /*resumed=*/true);
-  EXPECT_NEAR(resumed.Remaining()[0].seconds, initial_before, 1e-9 * initial_before);
-  for (const std::string& stage : kStages) forecast.Finished(stage, 1.0, false);
+  resumed.Finished("refined-1", 1000.0, /*resumed=*/true);
+  EXPECT_NEAR(resumed.Remaining().back().seconds, refine, 1e-9 * refine);
+  forecast.Finished("refined-2", 1.0, false);
   EXPECT_TRUE(forecast.Remaining().empty());
   EXPECT_EQ(forecast.Describe(), "");
 }
