@@ -103,6 +103,12 @@ def series(runs):
     return out
 
 
+def ticks(log_lo, log_hi):
+    """1, 2, 5 times the powers of ten between 10^log_lo and 10^log_hi."""
+    return [m * 10 ** e for e in range(math.floor(log_lo), math.ceil(log_hi) + 1)
+            for m in (1, 2, 5) if log_lo <= math.log10(m * 10 ** e) <= log_hi]
+
+
 def svg(data, fits, path):
     w, h, left, right, top, bottom = 720, 480, 70, 170, 20, 50
     xs = [x for pts in data.values() for x, _ in pts]
@@ -118,20 +124,14 @@ def svg(data, fits, path):
              f'<rect width="{w}" height="{h}" fill="white"/>',
              f'<rect x="{left}" y="{top}" width="{w - left - right}" height="{h - top - bottom}" '
              'fill="none" stroke="#444"/>']
-    for e in range(math.floor(x0), math.ceil(x1) + 1):
-        for m in (1, 2, 5):
-            v = m * 10 ** e
-            if x0 <= math.log10(v) <= x1:
-                parts.append(f'<line x1="{px(v):.1f}" y1="{h - bottom}" x2="{px(v):.1f}" '
-                             f'y2="{h - bottom + 5}" stroke="#444"/><text x="{px(v):.1f}" '
-                             f'y="{h - bottom + 18}" text-anchor="middle">{v:g}</text>')
-    for e in range(math.floor(y0), math.ceil(y1) + 1):
-        for m in (1, 2, 5):
-            v = m * 10 ** e
-            if y0 <= math.log10(v) <= y1:
-                parts.append(f'<line x1="{left - 5}" y1="{py(v):.1f}" x2="{left}" y2="{py(v):.1f}" '
-                             f'stroke="#444"/><text x="{left - 8}" y="{py(v) + 4:.1f}" '
-                             f'text-anchor="end">{v:g}</text>')
+    for v in ticks(x0, x1):
+        parts.append(f'<line x1="{px(v):.1f}" y1="{h - bottom}" x2="{px(v):.1f}" '
+                     f'y2="{h - bottom + 5}" stroke="#444"/><text x="{px(v):.1f}" '
+                     f'y="{h - bottom + 18}" text-anchor="middle">{v:g}</text>')
+    for v in ticks(y0, y1):
+        parts.append(f'<line x1="{left - 5}" y1="{py(v):.1f}" x2="{left}" y2="{py(v):.1f}" '
+                     f'stroke="#444"/><text x="{left - 8}" y="{py(v) + 4:.1f}" '
+                     f'text-anchor="end">{v:g}</text>')
     parts.append(f'<text x="{(left + w - right) / 2}" y="{h - 12}" text-anchor="middle">'
                  'matched pairs</text>')
     parts.append(f'<text x="16" y="{(top + h - bottom) / 2}" text-anchor="middle" '

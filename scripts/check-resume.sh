@@ -17,13 +17,15 @@ kills="${4:-3}"
 mkdir -p "$out"
 out="$(realpath "$out")"
 RANDOM="${RANDOM_SEED:-$$}"
+# exec: a run started in the background is the densesfm process itself, so
+# the kill reaches it.
 # shellcheck disable=SC2086  # RECONSTRUCT_ARGS is a word list on purpose.
-run() { "$prog" --log-level warn reconstruct --images "$images" --output "$1" --threads 1 \
+run() { exec "$prog" --log-level warn reconstruct --images "$images" --output "$1" --threads 1 \
   ${RECONSTRUCT_ARGS:-} "${@:2}"; }
 
 rm -rf "$out/whole" "$out/killed"
 start=$(date +%s)
-run "$out/whole" >"$out/whole.log" 2>&1
+(run "$out/whole") >"$out/whole.log" 2>&1
 seconds=$(( $(date +%s) - start ))
 echo "uninterrupted: ${seconds} s"
 
@@ -34,14 +36,17 @@ elapsed=0 flag=()
 for moment in "${moments[@]}"; do
   wait_for=$(( moment - elapsed ))
   [ "$wait_for" -gt 0 ] || wait_for=1
-  run "$out/killed" "${flag[@]}" >>"$out/killed.log" 2>&1 &
+  (run "$out/killed" "${flag[@]}") >>"$out/killed.log" 2>&1 &
   pid=$!
   sleep "$wait_for"
   if kill -0 "$pid" 2>/dev/null; then
     kill -9 "$pid"
     wait "$pid" 2>/dev/null || true
-    stage="$(ls -d "$out/killed/stages/"*.work 2>/dev/null | xargs -r -n1 basename | tr '\n' ' ')"
-    echo "killed at ${moment} s (working on: ${stage:-matches})"
+    stage=""
+    for work in "$out/killed/stages/"*.work "$out/killed/stages/"*.tmp; do
+      if [ -e "$work" ]; then stage="$stage $(basename "${work%.*}")"; fi
+    done
+    echo "killed at ${moment} s (working on:${stage:- matches})"
   else
     wait "$pid"
     echo "finished before the kill at ${moment} s"
@@ -49,7 +54,7 @@ for moment in "${moments[@]}"; do
   elapsed=$moment
   flag=(--resume)
 done
-run "$out/killed" "${flag[@]}" >>"$out/killed.log" 2>&1
+(run "$out/killed" "${flag[@]}") >>"$out/killed.log" 2>&1
 different=()
 for f in sparse/cameras.bin sparse/images.bin sparse/points3D.bin points.ply; do
   cmp -s "$out/whole/$f" "$out/killed/$f" || different+=("$f")
