@@ -46,7 +46,7 @@ for moment in "${moments[@]}"; do
     for work in "$out/killed/stages/"*.work "$out/killed/stages/"*.tmp; do
       if [ -e "$work" ]; then stage="$stage $(basename "${work%.*}")"; fi
     done
-    echo "killed at ${moment} s (working on:${stage:- matches})"
+    echo "killed at ${moment} s (working on:${stage:- matches, or between stages})"
   else
     wait "$pid"
     echo "finished before the kill at ${moment} s"
