@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <unordered_map>
+#include <unordered_set>
 
 #include "densesfm/util/error.h"
 
@@ -31,6 +32,35 @@ Eigen::Vector2f Snap(const Eigen::Vector2d& xy, double step) {
                          static_cast<float>(std::round(xy.y() / step) * step));
 }
 
+// Sorted quantized matches (with repeats) -> one partner per keypoint on each
+// side. Two keypoints can share a cell in one image and not in the other, so a
+// cell can collect several partners in the same image; COLMAP keeps only one
+// per image, whichever it reads first. Here the cell pair most raw matches
+// vote for wins (ties: lower indices), greedily by vote.
+void KeepOneToOne(std::vector<std::pair<uint32_t, uint32_t>>* matches) {
+  struct Vote {
+    uint32_t count, keypoint1, keypoint2;
+  };
+  std::vector<Vote> votes;
+  for (size_t i = 0; i < matches->size();) {
+    size_t j = i;
+    while (j < matches->size() && (*matches)[j] == (*matches)[i]) ++j;
+    votes.push_back({static_cast<uint32_t>(j - i), (*matches)[i].first, (*matches)[i].second});
+    i = j;
+  }
+  std::stable_sort(votes.begin(), votes.end(),
+                   [](const Vote& a, const Vote& b) { return a.count > b.count; });
+  std::unordered_set<uint32_t> taken1, taken2;
+  matches->clear();
+  for (const Vote& vote : votes) {
+    if (taken1.contains(vote.keypoint1) || taken2.contains(vote.keypoint2)) continue;
+    taken1.insert(vote.keypoint1);
+    taken2.insert(vote.keypoint2);
+    matches->emplace_back(vote.keypoint1, vote.keypoint2);
+  }
+  std::sort(matches->begin(), matches->end());
+}
+
 }  // namespace
 
 QuantizedMatches QuantizeMatches(const std::vector<ImagePairCoordinateMatches>& pairs,
@@ -53,7 +83,7 @@ QuantizedMatches QuantizeMatches(const std::vector<ImagePairCoordinateMatches>& 
       out.emplace_back(index1.Insert(Snap(m.xy1, step1)), index2.Insert(Snap(m.xy2, step2)));
     }
     std::sort(out.begin(), out.end());
-    out.erase(std::unique(out.begin(), out.end()), out.end());
+    KeepOneToOne(&out);
   }
   for (auto& [id, index] : indices) result.keypoints[id] = std::move(index.keypoints);
   return result;

@@ -18,7 +18,9 @@ namespace densesfm {
 
 struct QuantizedMatches {
   std::map<image_t, std::vector<Eigen::Vector2f>> keypoints;  // Per image, COLMAP pixels.
-  // Per input pair (same order), unique (keypoint in image 1, keypoint in image 2).
+  // Per input pair (same order), sorted (keypoint in image 1, keypoint in image
+  // 2), one to one: each keypoint has at most one partner in the other image,
+  // the one most of its raw matches agree on.
   std::vector<std::vector<std::pair<uint32_t, uint32_t>>> matches;
 };
 

@@ -38,12 +38,34 @@ TEST(MatchQuantization, DuplicateMatchesCollapse) {
 }
 
 TEST(MatchQuantization, RadiusZeroOnlyDeduplicatesPixels) {
-  ImagePairCoordinateMatches ab{1, 2, {{{10.2, 10.3}, {5.5, 6.5}}, {{10.7, 10.9}, {7.5, 6.5}}}};
+  ImagePairCoordinateMatches ab{1, 2, {{{10.2, 10.3}, {5.5, 6.5}}, {{20.7, 10.9}, {7.5, 6.5}}}};
+  ab.matches.push_back({{10.7, 10.9}, {30.0, 6.5}});
   const QuantizedMatches q = QuantizeMatches({ab}, {}, 0.0);
-  ASSERT_EQ(q.keypoints.at(1).size(), 1u);  // Same integer pixel (10, 10).
+  ASSERT_EQ(q.keypoints.at(1).size(), 2u);  // (10.2, 10.3) and (10.7, 10.9) share pixel (10, 10).
   EXPECT_FLOAT_EQ(q.keypoints.at(1)[0].x(), 10.2f);
-  EXPECT_EQ(q.keypoints.at(2).size(), 2u);
-  EXPECT_EQ(q.matches[0].size(), 2u);
+  EXPECT_EQ(q.keypoints.at(2).size(), 3u);
+  // Pixel (10, 10) has two partners with one vote each; the lower index stays.
+  EXPECT_EQ(q.matches[0], (std::vector<std::pair<uint32_t, uint32_t>>{{0, 0}, {1, 1}}));
+}
+
+TEST(MatchQuantization, EachKeypointKeepsThePartnerMostMatchesVoteFor) {
+  // Image 1's cell (8, 8) collects three raw matches into cell (40, 40) of
+  // image 2 and one into cell (44, 40); image 2's cell (40, 40) also gets one
+  // vote from cell (20, 8), which its stronger partner outvotes.
+  ImagePairCoordinateMatches ab{1, 2, {}};
+  for (int i = 0; i < 3; ++i) ab.matches.push_back({{8.0 + 0.3 * i, 8.0}, {40.0, 40.0 + 0.3 * i}});
+  ab.matches.push_back({{8.5, 8.5}, {44.0, 40.0}});
+  ab.matches.push_back({{20.0, 8.0}, {40.5, 40.5}});
+  ab.matches.push_back({{20.0, 8.0}, {60.0, 40.0}});
+  const QuantizedMatches q = QuantizeMatches({ab}, {}, 4.0);
+  const auto& k1 = q.keypoints.at(1);
+  const auto& k2 = q.keypoints.at(2);
+  std::set<std::pair<std::pair<float, float>, std::pair<float, float>>> kept;
+  for (const auto& [a, b] : q.matches[0]) {
+    kept.insert({{k1[a].x(), k1[a].y()}, {k2[b].x(), k2[b].y()}});
+  }
+  const decltype(kept) expected = {{{8.0f, 8.0f}, {40.0f, 40.0f}}, {{20.0f, 8.0f}, {60.0f, 40.0f}}};
+  EXPECT_EQ(kept, expected);
 }
 
 TEST(MatchQuantization, CapUsesConsistentKeypointSubsetsAndKeepsSmallPairs) {
