@@ -4,12 +4,16 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <unordered_map>
 #include <vector>
 
 #include <Eigen/Geometry>
+#include <fmt/format.h>
 
+#include "densesfm/splatting/raster_kernels.h"
 #include "densesfm/splatting/rasterizer.h"
 #include "densesfm/util/error.h"
+#include "densesfm/util/progress.h"
 
 namespace densesfm {
 
@@ -51,6 +55,56 @@ std::vector<image_t> FarthestCameraOrder(const Reconstruction& rec) {
 
 }  // namespace
 
+namespace {
+
+enum class Verdict { kSkip, kOutsideImage, kInconsistent, kAdd };
+
+struct Candidate {
+  Verdict verdict = Verdict::kSkip;
+  Eigen::Vector2d xy = Eigen::Vector2d::Zero();
+};
+
+// Whether a point the Gaussians show as visible in `image` gains that view:
+// skipped when the view is in its track or the track is full, refused when it
+// projects outside the image or fails the epipolar check against any of its
+// original observations (Eq. 4).
+// `fundamental` maps each image to F from it to `image` (undistorted pixels).
+Candidate CheckCandidate(const Reconstruction& rec, const Point3D& point,
+                         const std::vector<TrackElement>& original, const Image& image,
+                         const Camera& camera,
+                         const std::unordered_map<image_t, Eigen::Matrix3d>& fundamental,
+                         const TrackExtensionOptions& options) {
+  Candidate candidate;
+  const size_t max_length = static_cast<size_t>(options.max_track_length);
+  for (const TrackElement& el : point.track) {
+    if (el.image_id == image.image_id) return candidate;
+  }
+  if (max_length > 0 && point.track.size() >= max_length) return candidate;
+  Eigen::Vector2d& xy = candidate.xy;
+  if (!camera.ProjectPoint(image.cam_from_world * point.xyz, &xy) || xy.x() < 0 || xy.y() < 0 ||
+      xy.x() >= static_cast<double>(camera.width) || xy.y() >= static_cast<double>(camera.height)) {
+    candidate.verdict = Verdict::kOutsideImage;
+    return candidate;
+  }
+  const Eigen::Vector3d x2 = camera.CalibrationMatrix() * camera.CamFromImg(xy).homogeneous();
+  for (const TrackElement& el : original) {
+    const Image& other = rec.GetImage(el.image_id);
+    const Camera& other_camera = rec.CameraOf(other);
+    const Eigen::Vector3d x1 =
+        other_camera.CalibrationMatrix() *
+        other_camera.CamFromImg(other.points2D[el.point2D_idx].xy).homogeneous();
+    const double d = SampsonDistance(fundamental.at(el.image_id), x1, x2);
+    if (d > options.max_sampson_error_px) {
+      candidate.verdict = Verdict::kInconsistent;
+      return candidate;
+    }
+  }
+  candidate.verdict = Verdict::kAdd;
+  return candidate;
+}
+
+}  // namespace
+
 TrackExtensionReport ExtendTracks(const Gaussians& gaussians, const SfmGaussianInfo& info,
                                   const TrackExtensionOptions& options,
                                   Reconstruction* reconstruction,
@@ -80,6 +134,7 @@ TrackExtensionReport ExtendTracks(const Gaussians& gaussians, const SfmGaussianI
   const size_t max_length = static_cast<size_t>(options.max_track_length);
   if (max_length > 0 && image_ids.size() > max_length) image_ids = FarthestCameraOrder(rec);
   if (visibility_out != nullptr) visibility_out->resize(image_ids.size());
+  ProgressBar progress("track extension", image_ids.size());
   for (const image_t image_id : image_ids) {
     Image& image = rec.GetImage(image_id);
     const Camera& camera = rec.CameraOf(image);
@@ -89,43 +144,42 @@ TrackExtensionReport ExtendTracks(const Gaussians& gaussians, const SfmGaussianI
     visibility_ms +=
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     ++num_views;
+    // Each Gaussian is one point, so its decision in this view reads only
+    // its own track: decide in parallel, then add in Gaussian order, which
+    // gives the same model with any thread count.
+    std::unordered_map<image_t, Eigen::Matrix3d> fundamental;
+    for (const auto& [other_id, other] : rec.Images()) {
+      fundamental.emplace(other_id, FundamentalMatrix(rec.CameraOf(other), other, camera, image));
+    }
+    std::vector<Candidate> candidates(vis.size());
+#pragma omp parallel for schedule(dynamic, 4096) if (raster_internal::WorthParallel(vis.size()))
     for (size_t g = 0; g < vis.size(); ++g) {
       if (!(vis[g] > options.visibility.threshold)) continue;
-      const point3D_t point_id = info.point_ids[g];
-      Point3D& point = rec.GetPoint3D(point_id);
-      bool in_track = false;
-      for (const TrackElement& el : point.track) in_track = in_track || el.image_id == image_id;
-      if (in_track || (max_length > 0 && point.track.size() >= max_length)) continue;
+      candidates[g] = CheckCandidate(rec, rec.GetPoint3D(info.point_ids[g]), original[g], image,
+                                     camera, fundamental, options);
+    }
+    for (size_t g = 0; g < candidates.size(); ++g) {
+      const Candidate& candidate = candidates[g];
+      if (candidate.verdict == Verdict::kSkip) continue;
       ++report.visible_candidates;
-      Eigen::Vector2d xy;
-      if (!camera.ProjectPoint(image.cam_from_world * point.xyz, &xy) || xy.x() < 0 || xy.y() < 0 ||
-          xy.x() >= static_cast<double>(camera.width) ||
-          xy.y() >= static_cast<double>(camera.height)) {
+      if (candidate.verdict == Verdict::kOutsideImage) {
         ++report.rejected_projection;
         continue;
       }
-      bool consistent = true;
-      for (const TrackElement& el : original[g]) {
-        const Image& other = rec.GetImage(el.image_id);
-        const double d = SampsonDistancePx(rec.CameraOf(other), other,
-                                           other.points2D[el.point2D_idx].xy, camera, image, xy);
-        if (d > options.max_sampson_error_px) {
-          consistent = false;
-          break;
-        }
-      }
-      if (!consistent) {
+      if (candidate.verdict == Verdict::kInconsistent) {
         ++report.rejected_geometry;
         continue;
       }
       Point2D p2;
-      p2.xy = xy;
+      p2.xy = candidate.xy;
       image.points2D.push_back(p2);
-      rec.AddObservation(point_id,
+      rec.AddObservation(info.point_ids[g],
                          TrackElement{image_id, static_cast<point2D_t>(image.points2D.size() - 1)});
       ++report.observations_added;
       extended[g] = 1;
     }
+    progress.Tick();
+    progress.SetStatus(fmt::format("{} observations added", report.observations_added));
     if (visibility_out != nullptr) {
       const auto position = std::lower_bound(ascending_ids.begin(), ascending_ids.end(), image_id);
       (*visibility_out)[static_cast<size_t>(position - ascending_ids.begin())] = vis;

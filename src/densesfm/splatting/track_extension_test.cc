@@ -331,6 +331,37 @@ TEST(TrackExtension, EarlyExitDoesNotChangeTheDecision) {
   EXPECT_GT(visible, a.size() * a[0].size() / 4);
 }
 
+TEST(TrackExtension, SameModelWithOneOrTwoThreads) {
+  const TestScene t = MakeScene(800);
+  GaussianTrainer trainer(t.model, t.images, ShortTraining(20));
+  trainer.Train();
+  const int saved = omp_get_max_threads();
+  const size_t saved_work = raster_internal::MinParallelWork();
+  raster_internal::MinParallelWork() = 1;  // The candidate checks really run in parallel.
+  std::vector<Reconstruction> models;
+  std::vector<size_t> added;
+  for (int threads : {1, 2}) {
+    omp_set_num_threads(threads);
+    Reconstruction model = t.model;
+    added.push_back(
+        ExtendTracks(trainer.gaussians(), trainer.sfm_info(), TrackExtensionOptions(), &model)
+            .observations_added);
+    models.push_back(std::move(model));
+  }
+  omp_set_num_threads(saved);
+  raster_internal::MinParallelWork() = saved_work;
+  ASSERT_GT(added[0], 0u);
+  EXPECT_EQ(added[0], added[1]);
+  for (const auto& [id, image] : models[0].Images()) {
+    const Image& other = models[1].GetImage(id);
+    ASSERT_EQ(image.points2D.size(), other.points2D.size()) << "image " << id;
+    for (size_t k = 0; k < image.points2D.size(); ++k) {
+      EXPECT_EQ(image.points2D[k].xy, other.points2D[k].xy);
+      EXPECT_EQ(image.points2D[k].point3D_id, other.points2D[k].point3D_id);
+    }
+  }
+}
+
 TEST(GaussianTrainer, SameSeedSameResultWithOneOrTwoThreads) {
   const TestScene t = MakeScene(400);
   GaussianTrainerOptions o = ShortTraining(10);
