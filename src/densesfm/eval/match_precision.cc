@@ -6,11 +6,6 @@
 namespace densesfm {
 namespace {
 
-// Undistorted homogeneous pixels of an image position.
-Eigen::Vector3d Undistorted(const Camera& camera, const Eigen::Vector2d& xy) {
-  return camera.CalibrationMatrix() * camera.CamFromImg(xy).homogeneous();
-}
-
 double ViewAngleDeg(const Image& a, const Image& b) {
   const Eigen::Vector3d za = a.cam_from_world.rotation.inverse() * Eigen::Vector3d::UnitZ();
   const Eigen::Vector3d zb = b.cam_from_world.rotation.inverse() * Eigen::Vector3d::UnitZ();
@@ -51,8 +46,8 @@ MatchPrecisionSummary EvaluateMatchPrecision(const Reconstruction& gt,
     std::vector<double> distances;
     distances.reserve(pair.matches.size());
     for (const PointMatch& m : pair.matches) {
-      const double d = SampsonDistance(F, Undistorted(camera_a, Eigen::Vector2d(m.xa, m.ya)),
-                                       Undistorted(camera_b, Eigen::Vector2d(m.xb, m.yb)));
+      const double d = SampsonDistance(F, UndistortedPixel(camera_a, Eigen::Vector2d(m.xa, m.ya)),
+                                       UndistortedPixel(camera_b, Eigen::Vector2d(m.xb, m.yb)));
       distances.push_back(d);
       result.num_correct += d <= max_sampson_px ? 1 : 0;
     }

@@ -283,12 +283,14 @@ double SampsonDistance(const Eigen::Matrix3d& F, const Eigen::Vector3d& x1,
   return std::abs(x2.dot(Fx1)) / std::sqrt(den);
 }
 
+Eigen::Vector3d UndistortedPixel(const Camera& camera, const Eigen::Vector2d& xy) {
+  return camera.CalibrationMatrix() * camera.CamFromImg(xy).homogeneous();
+}
+
 double SampsonDistancePx(const Camera& camera1, const Image& image1, const Eigen::Vector2d& xy1,
                          const Camera& camera2, const Image& image2, const Eigen::Vector2d& xy2) {
-  // Undistorted pixels: K * normalised coordinates, so F is exact for any model.
-  const Eigen::Vector3d x1 = camera1.CalibrationMatrix() * camera1.CamFromImg(xy1).homogeneous();
-  const Eigen::Vector3d x2 = camera2.CalibrationMatrix() * camera2.CamFromImg(xy2).homogeneous();
-  return SampsonDistance(FundamentalMatrix(camera1, image1, camera2, image2), x1, x2);
+  return SampsonDistance(FundamentalMatrix(camera1, image1, camera2, image2),
+                         UndistortedPixel(camera1, xy1), UndistortedPixel(camera2, xy2));
 }
 
 }  // namespace densesfm

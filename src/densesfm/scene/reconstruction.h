@@ -91,6 +91,10 @@ point3D_t AddPointFrom(const Reconstruction& source, const Point3D& point,
 Eigen::Matrix3d FundamentalMatrix(const Camera& camera1, const Image& image1, const Camera& camera2,
                                   const Image& image2);
 
+// Homogeneous undistorted pixel of image position xy: K * normalised
+// coordinates, the space in which FundamentalMatrix is exact for any model.
+Eigen::Vector3d UndistortedPixel(const Camera& camera, const Eigen::Vector2d& xy);
+
 // Sampson distance (pixels) of the match x1 <-> x2 (homogeneous undistorted
 // pixels) from x2^T F x1 = 0; 0 where F constrains nothing (pure rotation).
 double SampsonDistance(const Eigen::Matrix3d& F, const Eigen::Vector3d& x1,

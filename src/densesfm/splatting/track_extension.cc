@@ -53,10 +53,6 @@ std::vector<image_t> FarthestCameraOrder(const Reconstruction& rec) {
   return order;
 }
 
-}  // namespace
-
-namespace {
-
 enum class Verdict { kSkip, kOutsideImage, kInconsistent, kAdd };
 
 struct Candidate {
@@ -86,13 +82,10 @@ Candidate CheckCandidate(const Reconstruction& rec, const Point3D& point,
     candidate.verdict = Verdict::kOutsideImage;
     return candidate;
   }
-  const Eigen::Vector3d x2 = camera.CalibrationMatrix() * camera.CamFromImg(xy).homogeneous();
+  const Eigen::Vector3d x2 = UndistortedPixel(camera, xy);
   for (const TrackElement& el : original) {
     const Image& other = rec.GetImage(el.image_id);
-    const Camera& other_camera = rec.CameraOf(other);
-    const Eigen::Vector3d x1 =
-        other_camera.CalibrationMatrix() *
-        other_camera.CamFromImg(other.points2D[el.point2D_idx].xy).homogeneous();
+    const Eigen::Vector3d x1 = UndistortedPixel(rec.CameraOf(other), other.points2D[el.point2D_idx].xy);
     const double d = SampsonDistance(fundamental.at(el.image_id), x1, x2);
     if (d > options.max_sampson_error_px) {
       candidate.verdict = Verdict::kInconsistent;
