@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Peak memory of `densesfm reconstruct` on a large image set built from a
 # shared scene (bench/make_large_scene.cc: COUNT images of about MEGAPIXELS,
-# repetitions are centre crops); the target is <= 4 GB for 50 images at 1 MP. Prints the per-stage peak RSS from summary.json, the
-# process peak from /usr/bin/time, and registered images / points.
+# repetitions are centre crops). Prints the per-stage peak RSS from
+# summary.json, the process peak from /usr/bin/time, and registered images / points.
 #
 #   bench/memory.sh BUILD_DIR SCENE_IMAGES OUT [COUNT] [MEGAPIXELS] [CONFIG] [EXTRA_ARGS...]
 #
-# CONFIG defaults to bench/memory_config.json (2,000 Gaussian-splatting
-# iterations, 8 partners per image instead of 20 to bound the matching time).
+# CONFIG defaults to bench/memory_config.json (default options but 8 partners
+# per image instead of 20, to bound the matching time).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 build="$(realpath "$1")"

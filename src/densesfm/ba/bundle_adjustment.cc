@@ -186,6 +186,7 @@ void BundleAdjustmentOptions::Check() const {
   DENSESFM_CHECK_OPTION("bundle adjustment", dense_schur_max_threads >= 0);
   DENSESFM_CHECK_OPTION("bundle adjustment", std::isfinite(filter_max_reproj_error));
   DENSESFM_CHECK_OPTION("bundle adjustment", min_track_length >= 1);
+  DENSESFM_CHECK_OPTION("bundle adjustment", max_split_cost_increase >= 0.0);
 }
 
 bool BundleAdjustmentOptions::AdjustsCameras() const {
@@ -211,8 +212,9 @@ std::string BundleAdjustmentSummary::Report() const {
       num_point_problems == 0
           ? std::string()
           : fmt::format(", split: cameras with {} points, then {} points-only problems "
-                        "({:.3f} s)",
-                        num_joint_points, num_point_problems, points_only_seconds),
+                        "({:.3f} s){}",
+                        num_joint_points, num_point_problems, points_only_seconds,
+                        split_undone ? ", undone: the cost rose" : ""),
       filter.num_observations_removed, filter.num_points_removed, termination);
 }
 
@@ -683,6 +685,67 @@ void SolvePointsIndependently(const BundleAdjustmentOptions& options,
   summary->points_only_seconds += seconds;
 }
 
+// Cameras, poses and points of a model, to undo a split solve.
+class ParameterSnapshot {
+ public:
+  ParameterSnapshot(const Reconstruction& rec, const std::vector<point3D_t>& point_ids) {
+    for (const auto& [camera_id, camera] : rec.Cameras())
+      cameras_.emplace_back(camera_id, camera.params);
+    for (const auto& [image_id, image] : rec.Images())
+      poses_.emplace_back(image_id, image.cam_from_world);
+    points_.reserve(point_ids.size());
+    for (const point3D_t point_id : point_ids) {
+      points_.emplace_back(point_id, rec.GetPoint3D(point_id).xyz);
+    }
+  }
+
+  void Restore(Reconstruction* rec) const {
+    for (const auto& [camera_id, params] : cameras_) rec->GetCamera(camera_id).params = params;
+    for (const auto& [image_id, pose] : poses_) rec->GetImage(image_id).cam_from_world = pose;
+    for (const auto& [point_id, xyz] : points_) rec->GetPoint3D(point_id).xyz = xyz;
+  }
+
+ private:
+  std::vector<std::pair<camera_t, std::vector<double>>> cameras_;
+  std::vector<std::pair<image_t, Rigid3d>> poses_;
+  std::vector<std::pair<point3D_t, Eigen::Vector3d>> points_;
+};
+
+// Cameras adjusted jointly with an evenly spread subset of the points, then
+// the remaining points solved one by one against them; undone when the total
+// cost rises (BundleAdjustmentOptions::max_split_cost_increase).
+std::set<image_t> SolveSplitProblem(const BundleAdjustmentOptions& options,
+                                    const std::vector<point3D_t>& point_ids,
+                                    size_t num_observations, Reconstruction* rec,
+                                    BundleAdjustmentSummary* summary) {
+  const size_t stride =
+      (num_observations + options.max_problem_observations - 1) / options.max_problem_observations;
+  std::vector<point3D_t> joint, rest;
+  for (size_t k = 0; k < point_ids.size(); ++k) {
+    (k % stride == 0 ? joint : rest).push_back(point_ids[k]);
+  }
+  const ParameterSnapshot before(*rec, point_ids);
+  const double rest_initial_cost = EvaluateCost(options, rest, *rec);
+  std::set<image_t> images = SolveProblem(options, joint, rec, summary);
+  summary->num_joint_points = joint.size();
+  summary->initial_cost += rest_initial_cost;
+  const double initial_cost = summary->initial_cost;
+  if (options.refine_points) {
+    SolvePointsIndependently(options, rest, rec, &images, summary);
+  } else {
+    summary->final_cost += EvaluateCost(options, rest, *rec);
+  }
+  // The points-only problems start after the joint one moved the cameras;
+  // the cost the adjustment started from was taken before.
+  summary->initial_cost = initial_cost;
+  if (summary->final_cost > initial_cost * (1.0 + options.max_split_cost_increase)) {
+    before.Restore(rec);
+    summary->split_undone = true;
+    summary->converged = false;
+  }
+  return images;
+}
+
 }  // namespace
 
 BundleAdjustmentSummary RunBundleAdjustment(const BundleAdjustmentOptions& options,
@@ -707,32 +770,18 @@ BundleAdjustmentSummary RunBundleAdjustment(const BundleAdjustmentOptions& optio
   } else {
     // Too large for one problem (Ceres needs about 1 KB per observation).
     // With the cameras fixed, points are independent, so solving them one by
-    // one is exact. Otherwise the cameras are adjusted jointly with an evenly
-    // spread subset of the points, and the remaining points are then solved
-    // one by one against the adjusted cameras.
+    // one is exact; otherwise the cameras are adjusted with a subset of them.
     std::sort(point_ids.begin(), point_ids.end());  // A split independent of hashing.
-    std::vector<point3D_t> rest;
     if (options.AdjustsCameras()) {
-      const size_t stride = (num_observations + budget - 1) / budget;
-      std::vector<point3D_t> joint;
-      for (size_t k = 0; k < point_ids.size(); ++k) {
-        (k % stride == 0 ? joint : rest).push_back(point_ids[k]);
-      }
-      const double rest_initial_cost = EvaluateCost(options, rest, *rec);
-      images = SolveProblem(options, joint, rec, &summary);
-      summary.num_joint_points = joint.size();
-      summary.initial_cost += rest_initial_cost;
+      images = SolveSplitProblem(options, point_ids, num_observations, rec, &summary);
     } else {
-      rest = point_ids;
       summary.converged = true;
+      summary.linear_solver = "DENSE_QR per point";
+      summary.termination = "CONVERGENCE: points only";
+      if (options.refine_points) {
+        SolvePointsIndependently(options, point_ids, rec, &images, &summary);
+      }
     }
-    if (summary.linear_solver.empty()) summary.linear_solver = "DENSE_QR per point";
-    if (summary.termination.empty()) summary.termination = "CONVERGENCE: points only";
-    const double initial_cost = summary.initial_cost;
-    if (options.refine_points) SolvePointsIndependently(options, rest, rec, &images, &summary);
-    // The points-only problems start after the joint one moved the cameras;
-    // the cost the adjustment started from was taken before.
-    if (options.AdjustsCameras()) summary.initial_cost = initial_cost;
     summary.num_points = point_ids.size();
   }
   summary.num_images = images.size();

@@ -61,6 +61,13 @@ struct BundleAdjustmentOptions {
   // against those cameras. 0: one problem whatever its size. 2.5 M keeps
   // every shared scene in one problem (fountain-P11 after extension: 2.05 M).
   size_t max_problem_observations = 2500000;
+  // A split solve moves the cameras for a subset of the points only, and the
+  // other points may then fit them worse than before. When its total robust
+  // cost ends more than this fraction above the cost it started from, the
+  // cameras, poses and points are put back as they were. 1 % lies above the
+  // rise a sound split shows and far below a diverging one's
+  // (docs/BENCHMARKS.md, "Scale").
+  double max_split_cost_increase = 0.01;
 
   bool print_progress = false;  // Ceres per-iteration log to stdout.
 
@@ -104,6 +111,9 @@ struct BundleAdjustmentSummary {
   size_t num_joint_points = 0;
   int num_point_problems = 0;
   double points_only_seconds = 0.0;  // Part of solve_seconds.
+  // The split solve raised the cost beyond max_split_cost_increase and was
+  // undone: the model is as it was before, final_cost is the cost it rose to.
+  bool split_undone = false;
   FilterSummary filter;
 
   std::string Report() const;  // One line for the log.

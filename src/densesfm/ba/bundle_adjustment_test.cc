@@ -1,5 +1,6 @@
 #include "densesfm/ba/bundle_adjustment.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <random>
@@ -372,6 +373,62 @@ TEST(BundleAdjustment, SplitProblemAdjustsCamerasOnASubsetAndSolvesEveryPoint) {
   EXPECT_LT(errors.max_centre, 1e-7);
   EXPECT_LT(errors.max_point, 1e-7);
   EXPECT_NO_THROW(rec.Validate("split ba result"));
+}
+
+// A split solve whose cameras fit the subset but not the other points raises
+// the total cost; it is undone, and the model is exactly the one it started
+// from. Here the subset's observations in one image are shifted by 15 px, so
+// the joint problem moves that camera and every other point then fits it worse.
+TEST(BundleAdjustment, SplitSolveThatRaisesTheCostIsUndone) {
+  RingSceneOptions scene;
+  scene.num_points = 1200;
+  Reconstruction start = MakeRingScene(scene);
+  BundleAdjustmentOptions options = TestOptions();
+  options.refine_focal_length = false;
+  options.refine_extra_params = false;
+  options.filter_max_reproj_error = 0.0;
+  options.max_problem_observations = start.NumObservations() / 4;
+  const size_t stride = (start.NumObservations() + options.max_problem_observations - 1) /
+                        options.max_problem_observations;
+  std::vector<point3D_t> point_ids;
+  for (const auto& [point_id, point] : start.Points3D()) point_ids.push_back(point_id);
+  std::sort(point_ids.begin(), point_ids.end());
+  const image_t shifted_image = 1;
+  for (size_t k = 0; k < point_ids.size(); k += stride) {
+    for (const TrackElement& el : start.GetPoint3D(point_ids[k]).track) {
+      if (el.image_id == shifted_image) {
+        start.GetImage(el.image_id).points2D[el.point2D_idx].xy.x() += 15.0;
+      }
+    }
+  }
+
+  Reconstruction undone = start;
+  const BundleAdjustmentSummary summary = RunBundleAdjustment(options, &undone);
+  SCOPED_TRACE(summary.Report());
+  EXPECT_TRUE(summary.split_undone);
+  EXPECT_FALSE(summary.converged);
+  EXPECT_GT(summary.final_cost, 1.01 * summary.initial_cost);
+  EXPECT_NE(summary.Report().find("undone: the cost rose"), std::string::npos);
+  for (const auto& [image_id, image] : undone.Images()) {
+    const Rigid3d& before = start.GetImage(image_id).cam_from_world;
+    EXPECT_EQ(image.cam_from_world.rotation.coeffs(), before.rotation.coeffs()) << image_id;
+    EXPECT_EQ(image.cam_from_world.translation, before.translation) << image_id;
+  }
+  for (const auto& [point_id, point] : undone.Points3D()) {
+    EXPECT_EQ(point.xyz, start.GetPoint3D(point_id).xyz) << point_id;
+  }
+  EXPECT_EQ(summary.final_mean_reproj_error, summary.initial_mean_reproj_error);
+
+  // Allowed to rise, the split result is kept and the camera has moved.
+  options.max_split_cost_increase = 1e9;
+  Reconstruction kept = start;
+  const BundleAdjustmentSummary kept_summary = RunBundleAdjustment(options, &kept);
+  EXPECT_FALSE(kept_summary.split_undone);
+  EXPECT_GT(kept_summary.final_cost, 1.01 * kept_summary.initial_cost);
+  EXPECT_GT(kept.GetImage(shifted_image)
+                .cam_from_world.rotation.angularDistance(
+                    start.GetImage(shifted_image).cam_from_world.rotation),
+            1e-3);
 }
 
 // Points-only problems are solved one point at a time, so the thread count

@@ -92,6 +92,7 @@ void Visit(V& v, BundleAdjustmentOptions& o) {
   v("filter_max_reproj_error", o.filter_max_reproj_error);
   v("min_track_length", o.min_track_length);
   v("max_problem_observations", o.max_problem_observations);
+  v("max_split_cost_increase", o.max_split_cost_increase);
   v("dense_schur_max_threads", o.dense_schur_max_threads);
   v("print_progress", o.print_progress);
 }

@@ -81,10 +81,11 @@ void WriteExifRotatedJpeg(const cv::Mat& image, const fs::path& path) {
   WriteFileAtomically(path, std::string(jpeg.begin(), jpeg.end()));
 }
 
-// Known poses on a tiny synthetic scene: every stage runs, poses stay exact,
-// extension lengthens tracks, and a resumed run reproduces the same bytes.
-TEST(Reconstruct, KnownPosesEndToEndAndResume) {
-  const fs::path dir = testing::MakeScratchDir();
+// A tiny synthetic scene with known poses and awkward but valid input: an
+// EXIF-rotated JPEG, a non-ASCII name, and files that must be skipped with a
+// warning (not an image, corrupt, duplicate). Returns the known poses, whose
+// image names follow the renamed files.
+Reconstruction WriteAwkwardKnownPoseScene(const fs::path& dir) {
   SyntheticSceneOptions so;
   so.num_images = 5;
   so.orbit_arc_degrees = 40;
@@ -93,8 +94,6 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
   so.seed = 3;
   const SyntheticScene scene = GenerateSyntheticScene(so);
   scene.Write(dir / "scene");
-  // Awkward but valid input: an EXIF-rotated JPEG, a non-ASCII name, and
-  // files that must be skipped with a warning (not an image, corrupt, duplicate).
   const fs::path images = dir / "scene" / "images";
   Reconstruction known = ReadColmapModel(dir / "scene" / "sparse");
   for (const auto& [id, image] : known.Images()) {
@@ -109,28 +108,18 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
     }
   }
   WriteColmapModel(known, dir / "scene" / "known", ModelFormat::kText);
-  ASSERT_EQ(cv::imread((images / "view_001.jpg").string()).cols, so.width);
+  EXPECT_EQ(cv::imread((images / "view_001.jpg").string()).cols, so.width);
   // Sorted after the original, so the original is kept.
   fs::copy_file(images / "view_000.png", images / "view_000_copy.png");
   WriteFileAtomically(images / "notes.txt", "not an image");
   WriteFileAtomically(images / "broken.png", "\x89PNG garbage");
+  return known;
+}
 
-  ReconstructOptions options;
-  options.image_dir = dir / "scene" / "images";
-  options.output_dir = dir / "out";
-  options.known_poses = dir / "scene" / "known";
-  options.version = "test";
-  PipelineConfig& c = options.config;
-  c.num_threads = 2;
-  c.seed = 5;
-  c.gaussians.num_iterations = 40;
-  c.gaussians.densify_from = 20;
-  c.gaussians.densify_interval = 20;
-  c.gaussians.densify_until = 40;
-  c.gaussians.position_lr_max_steps = 40;
-  const ReconstructResult result = RunReconstruct(options);
-
-  const fs::path out = options.output_dir;
+// Every output is in place, no temporary folder is left, and the poses are
+// exactly the known ones.
+void ExpectOutputsWithKnownPoses(const fs::path& out, const Reconstruction& known,
+                                 const Reconstruction& model) {
   for (const char* f :
        {"sparse/points3D.bin", "sparse-txt/points3D.txt", "points.ply", "gaussians.ply",
         "summary.json", "logs/reconstruct.log", "report.html", "stages/refined-2/DONE"}) {
@@ -140,18 +129,21 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
     EXPECT_EQ(entry.path().string().find(".tmp"), std::string::npos) << entry.path();
     EXPECT_EQ(entry.path().string().find(".work"), std::string::npos) << entry.path();
   }
-  const Reconstruction model = ReadColmapModel(out / "sparse");
   ASSERT_EQ(model.Images().size(), 5u);
   for (const auto& [id, image] : model.Images()) {
     const Image& gt = *known.FindImageWithName(image.name);
     EXPECT_LT((image.cam_from_world.rotation.coeffs() - gt.cam_from_world.rotation.coeffs()).norm(),
               1e-12);
     EXPECT_LT((image.cam_from_world.translation - gt.cam_from_world.translation).norm(), 1e-12);
+    EXPECT_GT(image.NumPoints3D(), 100u) << image.name;
   }
   EXPECT_GT(model.Points3D().size(), 500u);
   EXPECT_LT(model.ComputeMeanReprojectionError(), 1.0);
+}
 
-  const nlohmann::json& s = result.summary;
+// summary.json: each stage's name, time and memory, what extension added, and
+// the errors by stage (refinement judged on the observations it kept).
+void ExpectStageSummary(const nlohmann::json& s, const Reconstruction& model) {
   ASSERT_EQ(s.at("stages").size(), 5u);
   const char* names[] = {"matches", "initial", "extended", "refined-1", "refined-2"};
   for (size_t i = 0; i < 5; ++i) {
@@ -167,8 +159,6 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
   EXPECT_GT(ext["observations_added"].get<size_t>(), 0u);
   EXPECT_GT(ext["mean_track_length_after"].get<double>(),
             ext["mean_track_length_before"].get<double>());
-  // Errors by stage: what each stage added, and refinement judged on the
-  // observations it kept (the report plots these).
   const nlohmann::json& errors = s["reprojection_error"];
   ASSERT_EQ(errors.size(), 4u);
   EXPECT_EQ(errors[1]["stage"], "extended");
@@ -187,26 +177,26 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
   EXPECT_EQ(s["options"]["gaussians"]["num_iterations"], 40);
   EXPECT_EQ(s["input"]["images"], 5);
   EXPECT_EQ(s["input"]["warnings"].size(), 3u);
-  for (const auto& [id, image] : model.Images()) EXPECT_GT(image.NumPoints3D(), 100u) << image.name;
+}
 
-  // Resume after everything finished: nothing is recomputed.
+// A finished run resumes without recomputing, a lost last stage is recomputed
+// bit for bit, and resuming with other options or a changed photo is refused.
+void ExpectResumeRules(ReconstructOptions options) {
+  const fs::path out = options.output_dir;
   const std::string bytes = ReadFileToString(out / "sparse" / "points3D.bin");
   options.resume = true;
   const ReconstructResult again = RunReconstruct(options);
   for (const auto& stage : again.summary["stages"]) EXPECT_TRUE(stage["resumed"].get<bool>());
   EXPECT_EQ(ReadFileToString(out / "sparse" / "points3D.bin"), bytes);
-  // A lost last stage is recomputed from the stored previous one, bit for bit.
   fs::remove_all(out / "stages" / "refined-2");
   const ReconstructResult redo = RunReconstruct(options);
   EXPECT_FALSE(redo.summary["stages"][4]["resumed"].get<bool>());
   EXPECT_EQ(ReadFileToString(out / "sparse" / "points3D.bin"), bytes);
-  // Resuming with other options is refused.
   options.config.gaussians.num_iterations = 41;
   std::string message = ErrorOf([&] { RunReconstruct(options); });
   EXPECT_TRUE(Contains(message, "cannot resume: option 'gaussians.num_iterations' differs"))
       << message;
   options.config.gaussians.num_iterations = 40;
-  // So is resuming after a photo was replaced under the same name.
   const fs::path photo = options.image_dir / "view_003.png";
   cv::Mat pixels = cv::imread(photo.string());
   pixels.at<cv::Vec3b>(0, 0)[0] ^= 1;
@@ -214,6 +204,31 @@ TEST(Reconstruct, KnownPosesEndToEndAndResume) {
   message = ErrorOf([&] { RunReconstruct(options); });
   EXPECT_TRUE(Contains(message, "cannot resume: image 'view_003.png' changed since that run"))
       << message;
+}
+
+// Known poses on a tiny synthetic scene: every stage runs, poses stay exact,
+// extension lengthens tracks, and a resumed run reproduces the same bytes.
+TEST(Reconstruct, KnownPosesEndToEndAndResume) {
+  const fs::path dir = testing::MakeScratchDir();
+  const Reconstruction known = WriteAwkwardKnownPoseScene(dir);
+  ReconstructOptions options;
+  options.image_dir = dir / "scene" / "images";
+  options.output_dir = dir / "out";
+  options.known_poses = dir / "scene" / "known";
+  options.version = "test";
+  PipelineConfig& c = options.config;
+  c.num_threads = 2;
+  c.seed = 5;
+  c.gaussians.num_iterations = 40;
+  c.gaussians.densify_from = 20;
+  c.gaussians.densify_interval = 20;
+  c.gaussians.densify_until = 40;
+  c.gaussians.position_lr_max_steps = 40;
+  const ReconstructResult result = RunReconstruct(options);
+  const Reconstruction model = ReadColmapModel(options.output_dir / "sparse");
+  ExpectOutputsWithKnownPoses(options.output_dir, known, model);
+  ExpectStageSummary(result.summary, model);
+  ExpectResumeRules(options);
 }
 
 }  // namespace

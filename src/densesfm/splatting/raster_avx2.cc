@@ -154,20 +154,39 @@ void ForwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
   }
 }
 
-void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
-                      uint32_t first_trainable, const TileRect& tile, const float* final_T,
-                      const int32_t* last, const float* g_C, const float* bg, float* entry_grads) {
+namespace {
+
+// Per-pixel state of the backward walk: the transmittance, restored from the
+// final one splat by splat; the colour accumulated behind the current splat
+// (S); the background's share of the gradient; the deepest splat any pixel
+// composited.
+struct BackwardTileState {
   alignas(32) float T_cur[kTilePixels];
   alignas(32) float S[3][kTilePixels];
   alignas(32) float bg_term[kTilePixels];
   int max_last = 0;
-  for (int p = 0; p < kTilePixels; ++p) {
-    T_cur[p] = final_T[p];
-    S[0][p] = S[1][p] = S[2][p] = 0.0f;
-    bg_term[p] = final_T[p] *
-                 (bg[0] * g_C[p] + bg[1] * g_C[kTilePixels + p] + bg[2] * g_C[2 * kTilePixels + p]);
-    max_last = std::max(max_last, last[p]);
+
+  BackwardTileState(const float* final_T, const int32_t* last, const float* g_C, const float* bg) {
+    for (int p = 0; p < kTilePixels; ++p) {
+      T_cur[p] = final_T[p];
+      S[0][p] = S[1][p] = S[2][p] = 0.0f;
+      bg_term[p] = final_T[p] * (bg[0] * g_C[p] + bg[1] * g_C[kTilePixels + p] +
+                                 bg[2] * g_C[2 * kTilePixels + p]);
+      max_last = std::max(max_last, last[p]);
+    }
   }
+};
+
+}  // namespace
+
+void BackwardTileAvx2(const Splat<float>* splats, const uint32_t* ids, int count,
+                      uint32_t first_trainable, const TileRect& tile, const float* final_T,
+                      const int32_t* last, const float* g_C, const float* bg, float* entry_grads) {
+  BackwardTileState state(final_T, last, g_C, bg);
+  float* T_cur = state.T_cur;
+  float(*S)[kTilePixels] = state.S;
+  const float* bg_term = state.bg_term;
+  const int max_last = state.max_last;
   std::fill(entry_grads + static_cast<size_t>(max_last) * kSplatGradSize,
             entry_grads + static_cast<size_t>(count) * kSplatGradSize, 0.0f);
   const __m256 lane = _mm256_setr_ps(0.5f, 1.5f, 2.5f, 3.5f, 4.5f, 5.5f, 6.5f, 7.5f);
