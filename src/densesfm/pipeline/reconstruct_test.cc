@@ -108,7 +108,6 @@ Reconstruction WriteAwkwardKnownPoseScene(const fs::path& dir) {
     }
   }
   WriteColmapModel(known, dir / "scene" / "known", ModelFormat::kText);
-  EXPECT_EQ(cv::imread((images / "view_001.jpg").string()).cols, so.width);
   // Sorted after the original, so the original is kept.
   fs::copy_file(images / "view_000.png", images / "view_000_copy.png");
   WriteFileAtomically(images / "notes.txt", "not an image");
@@ -211,6 +210,9 @@ void ExpectResumeRules(ReconstructOptions options) {
 TEST(Reconstruct, KnownPosesEndToEndAndResume) {
   const fs::path dir = testing::MakeScratchDir();
   const Reconstruction known = WriteAwkwardKnownPoseScene(dir);
+  // The EXIF-rotated JPEG reads back upright.
+  ASSERT_EQ(static_cast<uint64_t>(cv::imread((dir / "scene/images/view_001.jpg").string()).cols),
+            known.Cameras().begin()->second.width);
   ReconstructOptions options;
   options.image_dir = dir / "scene" / "images";
   options.output_dir = dir / "out";

@@ -85,7 +85,8 @@ Candidate CheckCandidate(const Reconstruction& rec, const Point3D& point,
   const Eigen::Vector3d x2 = UndistortedPixel(camera, xy);
   for (const TrackElement& el : original) {
     const Image& other = rec.GetImage(el.image_id);
-    const Eigen::Vector3d x1 = UndistortedPixel(rec.CameraOf(other), other.points2D[el.point2D_idx].xy);
+    const Eigen::Vector3d x1 =
+        UndistortedPixel(rec.CameraOf(other), other.points2D[el.point2D_idx].xy);
     const double d = SampsonDistance(fundamental.at(el.image_id), x1, x2);
     if (d > options.max_sampson_error_px) {
       candidate.verdict = Verdict::kInconsistent;
