@@ -242,6 +242,13 @@ void RegisterRefineCommand(CLI::App& app) {
                   "Ray refinement: keypoints are the refined point's projections (else each "
                   "view's own 2-D measurement around it)")
       ->capture_default_str();
+  cmd->add_option("--ray-measure-keypoints", o.ray.measure_keypoints,
+                  "Ray refinement without projection: measure each view's keypoint around the "
+                  "refined point's projection (else keep it where it is)")
+      ->capture_default_str();
+  cmd->add_option("--ray-measure-step", o.ray.measure_step_px,
+                  "Ray refinement: grid step of each view's 2-D measurement (px)")
+      ->capture_default_str();
   cmd->add_option("--ray-delete-flat", o.ray.delete_flat,
                   "Ray refinement: delete tracks whose reference patch is flat")
       ->capture_default_str();

@@ -3,8 +3,10 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <unordered_map>
 #include <vector>
 
@@ -223,6 +225,31 @@ class RayTrackRefiner {
     }
   }
 
+  // The patch pixels' positions in the query at depth d: the centre pixel's
+  // projection and the local affine map of the patch from its neighbours'
+  // projections (central differences). The plane-induced warp is a
+  // homography, affine to second order across a 7 px patch, so five
+  // projections stand in for one per pixel. False when the patch is not in
+  // front of the query's camera.
+  bool ProjectPatch(const Query& query, double d, std::vector<Eigen::Vector2d>* xy) const {
+    const int r = options_.patch_radius;
+    const size_t width = static_cast<size_t>(2 * r + 1);
+    const std::array<size_t, 5> samples = {centre_index_, centre_index_ - 1, centre_index_ + 1,
+                                           centre_index_ - width, centre_index_ + width};
+    std::array<Eigen::Vector2d, 5> image;
+    for (size_t i = 0; i < samples.size(); ++i) {
+      const Eigen::Vector3d cam = query.centre + d * query.dirs[samples[i]];
+      if (!(cam.z() > 0.0) || !query.camera->ProjectPoint(cam, &image[i])) return false;
+    }
+    const Eigen::Vector2d along_x = 0.5 * (image[2] - image[1]);
+    const Eigen::Vector2d along_y = 0.5 * (image[4] - image[3]);
+    xy->clear();
+    for (const Eigen::Vector2d& offset : offsets_) {
+      xy->push_back(image[0] + offset.x() * along_x + offset.y() * along_y);
+    }
+    return true;
+  }
+
   // Mean ZNCC over the queries at depth d; per-query values in *zncc.
   double Score(double d, std::vector<double>* zncc) {
     double sum = 0.0;
@@ -230,18 +257,9 @@ class RayTrackRefiner {
     if (zncc != nullptr) zncc->assign(queries_.size(), -1.0);
     for (size_t q = 0; q < queries_.size(); ++q) {
       const Query& query = queries_[q];
+      if (!ProjectPatch(query, d, &projected_)) continue;
       warped_.clear();
-      bool visible = true;
-      for (const Eigen::Vector3d& dir : query.dirs) {
-        const Eigen::Vector3d cam = query.centre + d * dir;
-        Eigen::Vector2d xy;
-        if (!(cam.z() > 0.0) || !query.camera->ProjectPoint(cam, &xy)) {
-          visible = false;
-          break;
-        }
-        warped_.push_back(query.image->Sample(xy));
-      }
-      if (!visible) continue;
+      for (const Eigen::Vector2d& xy : projected_) warped_.push_back(query.image->Sample(xy));
       const double std = Normalize(&warped_);
       double value = 0.0;
       if (std > 1e-6) {
@@ -386,42 +404,65 @@ class RayTrackRefiner {
   // refined point's projection, that correlates best (grid, then a parabola
   // per axis). Zero when the patch leaves the view.
   Eigen::Vector2d MeasureShift(const Query& query) {
-    projected_.clear();
-    for (const Eigen::Vector3d& dir : query.dirs) {
-      Eigen::Vector2d xy;
-      if (!query.camera->ProjectPoint(query.centre + depth_ * dir, &xy))
-        return Eigen::Vector2d::Zero();
-      projected_.push_back(xy);
+    if (!ProjectPatch(query, depth_, &projected_)) {
+      projected_.clear();
+      return Eigen::Vector2d::Zero();
     }
     const double step = options_.measure_step_px;
     const int half = static_cast<int>(std::round(options_.measure_range_px / step));
-    Eigen::Vector2d best = Eigen::Vector2d::Zero();
-    double best_value = -2.0;
-    for (int iy = -half; iy <= half; ++iy) {
-      for (int ix = -half; ix <= half; ++ix) {
-        const Eigen::Vector2d shift(ix * step, iy * step);
-        const double value = ShiftedZncc(query, shift);
-        if (value > best_value) {
-          best_value = value;
-          best = shift;
+    const int size = 2 * half + 1;
+    grid_.assign(static_cast<size_t>(size * size), std::numeric_limits<double>::quiet_NaN());
+    auto value_at = [&](int ix, int iy) {
+      const Eigen::Vector2d shift(ix * step, iy * step);
+      if (std::abs(ix) > half || std::abs(iy) > half) return ShiftedZncc(query, shift);
+      double& value = grid_[static_cast<size_t>((iy + half) * size + ix + half)];
+      if (std::isnan(value)) value = ShiftedZncc(query, shift);
+      return value;
+    };
+    // Climb the grid from the projection to the nearest peak within range:
+    // each move goes to the best of the 3 x 3 neighbours, so the values rise.
+    int bx = 0, by = 0;
+    double best_value = value_at(0, 0);
+    for (bool moved = true; moved;) {
+      moved = false;
+      const int cx = bx, cy = by;
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int x = cx + dx, y = cy + dy;
+          if ((dx == 0 && dy == 0) || std::abs(x) > half || std::abs(y) > half) continue;
+          const double value = value_at(x, y);
+          if (value > best_value) {
+            best_value = value;
+            bx = x;
+            by = y;
+            moved = true;
+          }
         }
       }
     }
     // Parabola fits per axis at the grid step, then at half and a quarter
     // of it around the previous estimate: the grid step alone leaves a bias
     // toward the grid that bundle adjustment would take for evidence.
-    Eigen::Vector2d refined = best;
-    double centre = best_value;
-    double h = step;
-    for (int round = 0; round < 3; ++round, h *= 0.5) {
-      if (round > 0) centre = ShiftedZncc(query, refined);
+    Eigen::Vector2d refined =
+        ParabolaShift(value_at(bx - 1, by), value_at(bx + 1, by), value_at(bx, by - 1),
+                      value_at(bx, by + 1), best_value, step) +
+        Eigen::Vector2d(bx * step, by * step);
+    double h = 0.5 * step;
+    for (int round = 1; round < 3; ++round, h *= 0.5) {
       const Eigen::Vector2d dx(h, 0.0), dy(0.0, h);
-      refined += Eigen::Vector2d(h * ParabolaPeak(ShiftedZncc(query, refined - dx), centre,
-                                                  ShiftedZncc(query, refined + dx)),
-                                 h * ParabolaPeak(ShiftedZncc(query, refined - dy), centre,
-                                                  ShiftedZncc(query, refined + dy)));
+      refined += ParabolaShift(ShiftedZncc(query, refined - dx), ShiftedZncc(query, refined + dx),
+                               ShiftedZncc(query, refined - dy), ShiftedZncc(query, refined + dy),
+                               ShiftedZncc(query, refined), h);
     }
     return refined;
+  }
+
+  // The peak of parabolas through the values h either side of the centre,
+  // per axis.
+  static Eigen::Vector2d ParabolaShift(double left, double right, double below, double above,
+                                       double centre, double h) {
+    return Eigen::Vector2d(h * ParabolaPeak(left, centre, right),
+                           h * ParabolaPeak(below, centre, above));
   }
 
   // Subtracts the mean and divides by the norm / sqrt(n); returns the
@@ -460,7 +501,7 @@ class RayTrackRefiner {
   std::vector<float> patch_, warped_;
   std::vector<Eigen::Vector3d> ref_dirs_;
   std::vector<Query> queries_;
-  std::vector<double> scores_, view_zncc_;
+  std::vector<double> scores_, view_zncc_, grid_;
   std::vector<size_t> idx_;
   std::vector<double> d2_;
 };
