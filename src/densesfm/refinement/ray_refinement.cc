@@ -419,24 +419,15 @@ class RayTrackRefiner {
       if (std::isnan(value)) value = ShiftedZncc(query, shift);
       return value;
     };
-    // Climb the grid from the projection to the nearest peak within range:
-    // each move goes to the best of the 3 x 3 neighbours, so the values rise.
     int bx = 0, by = 0;
     double best_value = value_at(0, 0);
-    for (bool moved = true; moved;) {
-      moved = false;
-      const int cx = bx, cy = by;
-      for (int dy = -1; dy <= 1; ++dy) {
-        for (int dx = -1; dx <= 1; ++dx) {
-          const int x = cx + dx, y = cy + dy;
-          if ((dx == 0 && dy == 0) || std::abs(x) > half || std::abs(y) > half) continue;
-          const double value = value_at(x, y);
-          if (value > best_value) {
-            best_value = value;
-            bx = x;
-            by = y;
-            moved = true;
-          }
+    for (int y = -half; y <= half; ++y) {
+      for (int x = -half; x <= half; ++x) {
+        const double value = value_at(x, y);
+        if (value > best_value) {
+          best_value = value;
+          bx = x;
+          by = y;
         }
       }
     }

@@ -62,7 +62,7 @@ struct RayRefinementOptions {
   // correlates better by at least this much at the new position (0: always).
   double min_measure_gain = 0.0;
   double measure_range_px = 1.0;
-  double measure_step_px = 0.25;
+  double measure_step_px = 0.5;  // Grid step, then parabola fits at 1, 1/2, 1/4 of it.
   // Keypoints that keep their position instead of being measured.
   FixedKeypoints fixed_keypoints_below;
   // Images are read downscaled to this longest side (0: full size).
