@@ -571,7 +571,8 @@ const std::map<std::string, std::string>& PipelinePresets() {
                                   "sh_degree_interval": 500, "densify_from": 1500,
                                   "densify_until": 5000, "densify_interval": 500,
                                   "proximity_until": 5000, "opacity_reset_start": 2001},
-                    "refinement": {"refine_tracks": true, "ray_refinement": false}})"},
+                    "refinement": {"refine_tracks": true, "ray_refinement": false,
+                                   "bundle_adjustment": {"loss_scale": 1.0}}})"},
   };
   return presets;
 }

@@ -56,6 +56,7 @@ TEST(PipelineConfig, PaperPresetSetsThePapersScheduleAndRefiner) {
   EXPECT_EQ(config.gaussians.opacity_reset_start, 2001);
   EXPECT_TRUE(config.refinement.refine_tracks);
   EXPECT_FALSE(config.refinement.ray_refinement);
+  EXPECT_EQ(config.refinement.bundle_adjustment.loss_scale, 1.0);
   EXPECT_EQ(config.matching.max_image_size, PipelineConfig{}.matching.max_image_size);
   EXPECT_NO_THROW(config.Check());
   const std::vector<std::string> names = PipelinePresetNames();
