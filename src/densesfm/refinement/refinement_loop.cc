@@ -33,7 +33,7 @@ double TrackCost(const Reconstruction& reconstruction, const Point3D& point) {
 BundleAdjustmentOptions IterativeRefinementOptions::DefaultBundleAdjustment() {
   BundleAdjustmentOptions options;
   // Cauchy at 0.5 px: the re-measured keypoints that stray from the others
-  // weigh less than at 1 px (docs/BENCHMARKS.md, "Refinement").
+  // weigh less than at 1 px (docs/BENCHMARKS.md, "Whole pipeline").
   options.loss = BundleAdjustmentOptions::Loss::kCauchy;
   options.loss_scale = 0.5;
   // After extension the model has 5-10x the initial observations. Adjusting
