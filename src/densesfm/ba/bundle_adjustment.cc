@@ -501,7 +501,7 @@ class BundleProblem {
       return;
     }
     ++num_variable_cameras_;
-    if (options_.refine_focal_length && focal.size() == 2 &&
+    if (options_.refine_focal_length && !options_.refine_aspect_ratio && focal.size() == 2 &&
         camera->params[static_cast<size_t>(focal[0])] > 0.0) {
       problem_->SetManifold(camera->params.data(),
                             new CoupledFocalManifold(size, focal[0], focal[1], constant));

@@ -19,8 +19,12 @@ struct BundleAdjustmentOptions {
   Loss loss = Loss::kTrivial;
   double loss_scale = 1.0;  // Pixels: residual norm where the robust loss bends.
 
-  // Models with separate fx and fy have them scaled together (fy / fx fixed).
+  // Models with separate fx and fy have them scaled together (fy / fx fixed)
+  // unless refine_aspect_ratio is set.
   bool refine_focal_length = true;
+  // With refine_focal_length, fx and fy of models that have both are refined
+  // independently.
+  bool refine_aspect_ratio = false;
   bool refine_principal_point = false;
   // With refine_principal_point: a Gaussian prior of this standard deviation
   // (pixels) toward the image centre, one residual per camera (0: none). Dense

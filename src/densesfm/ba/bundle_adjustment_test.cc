@@ -237,6 +237,24 @@ TEST(BundleAdjustment, SeparateFocalLengthsAreScaledTogether) {
   EXPECT_NEAR(rec.GetCamera(1).params[2], 400.0, 1e-4);
 }
 
+TEST(BundleAdjustment, AspectRatioIsRecoveredWhenRefined) {
+  RingSceneOptions scene;
+  scene.focal_y = 606.0;
+  const Reconstruction gt = MakeRingScene(scene);
+  Reconstruction rec = gt;
+  Perturb(&rec, 0.01, 0.02, 0.02, 31);
+  rec.GetCamera(1).params[0] = 590.0;  // Square pixels to start with.
+  rec.GetCamera(1).params[1] = 590.0;
+  BundleAdjustmentOptions options = TestOptions();
+  options.refine_aspect_ratio = true;
+  const BundleAdjustmentSummary summary = RunBundleAdjustment(options, &rec);
+  SCOPED_TRACE(summary.Report());
+  EXPECT_TRUE(summary.converged);
+  EXPECT_LT(summary.final_mean_reproj_error, 1e-6);
+  EXPECT_NEAR(rec.GetCamera(1).params[0], 600.0, 1e-5);
+  EXPECT_NEAR(rec.GetCamera(1).params[1], 606.0, 1e-5);
+}
+
 // The dense-track case: observations that determine an off-centre principal
 // point recover it through the weak prior toward the centre; a strong prior
 // (the narrow-field case, where data does not determine it) holds it there.

@@ -197,6 +197,8 @@ void RegisterRefineCommand(CLI::App& app) {
   CLI::Option* principal_point =
       cmd->add_flag("--refine-principal-point", o.bundle_adjustment.refine_principal_point,
                     "Also refine the principal point in bundle adjustment");
+  cmd->add_flag("--refine-aspect-ratio", o.bundle_adjustment.refine_aspect_ratio,
+                "Refine fx and fy independently in bundle adjustment (cameras that have both)");
   cmd->add_option("--principal-point-prior", o.bundle_adjustment.principal_point_prior_px,
                   "Std. dev. (px) of the principal point's prior toward the image centre")
       ->capture_default_str();
