@@ -80,6 +80,7 @@ void Visit(V& v, BundleAdjustmentOptions& o) {
   v.Enum("loss", o.loss, kLossNames);
   v("loss_scale", o.loss_scale);
   v("refine_focal_length", o.refine_focal_length);
+  v("refine_aspect_ratio", o.refine_aspect_ratio);
   v("refine_principal_point", o.refine_principal_point);
   v("principal_point_prior_px", o.principal_point_prior_px);
   v("refine_extra_params", o.refine_extra_params);
@@ -289,6 +290,7 @@ void Visit(V& v, RayRefinementOptions& o) {
   v("project_keypoints", o.project_keypoints);
   v("measure_keypoints", o.measure_keypoints);
   v("min_measure_gain", o.min_measure_gain);
+  v("min_measure_move_px", o.min_measure_move_px);
   v("measure_range_px", o.measure_range_px);
   v("measure_step_px", o.measure_step_px);
   v("max_image_size", o.max_image_size);

@@ -376,6 +376,7 @@ class RayTrackRefiner {
                  !IsFixedKeypoint(options_.fixed_keypoints_below, point.track[k])) {
         const Eigen::Vector2d shift = MeasureShift(queries_[q]);
         if (KeepsKeypoint(queries_[q], shift, result->new_xy[k] - xy)) continue;
+        if ((xy + shift - result->new_xy[k]).norm() < options_.min_measure_move_px) continue;
         result->new_xy[k] = xy + shift;
       }
     }
@@ -516,6 +517,7 @@ void RayRefinementOptions::Check() const {
   DENSESFM_CHECK_OPTION("ray refinement", max_image_size >= 0);
   DENSESFM_CHECK_OPTION("ray refinement", measure_step_px > 0.0 && measure_range_px >= 0.0);
   DENSESFM_CHECK_OPTION("ray refinement", min_measure_gain >= 0.0);
+  DENSESFM_CHECK_OPTION("ray refinement", min_measure_move_px >= 0.0);
 }
 
 std::string RayRefinementStats::Report() const {

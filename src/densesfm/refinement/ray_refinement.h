@@ -61,6 +61,9 @@ struct RayRefinementOptions {
   // A measured keypoint replaces the old one only when the warped patch
   // correlates better by at least this much at the new position (0: always).
   double min_measure_gain = 0.0;
+  // A measured keypoint closer than this (original pixels) to the old one
+  // leaves the old one in place (0: always replaced).
+  double min_measure_move_px = 0.0;
   double measure_range_px = 1.0;
   double measure_step_px = 0.5;  // Grid step, then parabola fits at 1, 1/2, 1/4 of it.
   // Keypoints that keep their position instead of being measured.

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <string_view>
 
 #include "densesfm/refinement/refinement_test_util.h"
 #include "densesfm/synth/synthetic_scene.h"
@@ -67,8 +68,9 @@ TEST(RayRefinement, FindsTheSurfaceAlongTheReferenceRay) {
   }
 }
 
-// Without measurement (or with a gain no correlation can reach) the
-// refinement moves the points and leaves every keypoint where it was.
+// Without measurement (or with a gain no correlation can reach, or a dead
+// zone wider than the measured range) the refinement moves the points and
+// leaves every keypoint where it was.
 TEST(RayRefinement, KeypointsCanStayWhereTheyWere) {
   RayFixture f;
   Reconstruction model = MakeGtTracks(f.scene, 400, 3, 6, 13);
@@ -87,10 +89,12 @@ TEST(RayRefinement, KeypointsCanStayWhereTheyWere) {
   Reconstruction measured = model;
   RefineTracksAlongRays(options, f.loader, &measured);
   EXPECT_GT(keypoints_moved(measured), 100u);
-  for (const bool by_gain : {false, true}) {
+  for (const std::string_view rule : {"no measurement", "gain", "dead zone"}) {
     RayRefinementOptions kept = options;
-    if (by_gain) {
+    if (rule == "gain") {
       kept.min_measure_gain = 2.5;  // ZNCC differences are at most 2.
+    } else if (rule == "dead zone") {
+      kept.min_measure_move_px = 100.0;
     } else {
       kept.measure_keypoints = false;
     }
@@ -98,7 +102,7 @@ TEST(RayRefinement, KeypointsCanStayWhereTheyWere) {
     const RayRefinementStats stats = RefineTracksAlongRays(kept, f.loader, &refined);
     EXPECT_GT(stats.num_refined, stats.num_tracks * 8 / 10);
     EXPECT_EQ(stats.num_observations_moved, 0u);
-    EXPECT_EQ(keypoints_moved(refined), 0u) << (by_gain ? "gain" : "no measurement");
+    EXPECT_EQ(keypoints_moved(refined), 0u) << rule;
   }
 }
 
