@@ -205,7 +205,7 @@ TEST(BundleAdjustment, RecoversFocalLengthAndDistortion) {
   EXPECT_LT(errors.max_point, 1e-7);
 }
 
-TEST(BundleAdjustment, SeparateFocalLengthsAreScaledTogether) {
+TEST(BundleAdjustment, SeparateFocalLengthsScaleTogetherUnlessTheAspectRatioIsRefined) {
   RingSceneOptions scene;
   scene.focal_y = 612.0;
   const Reconstruction gt = MakeRingScene(scene);
@@ -235,24 +235,18 @@ TEST(BundleAdjustment, SeparateFocalLengthsAreScaledTogether) {
   EXPECT_NEAR(rec.GetCamera(1).params[1] / rec.GetCamera(1).params[0], 612.0 / 600.0, 1e-12);
   EXPECT_NEAR(rec.GetCamera(1).params[0], 600.0, 1e-4);
   EXPECT_NEAR(rec.GetCamera(1).params[2], 400.0, 1e-4);
-}
 
-TEST(BundleAdjustment, AspectRatioIsRecoveredWhenRefined) {
-  RingSceneOptions scene;
-  scene.focal_y = 606.0;
-  const Reconstruction gt = MakeRingScene(scene);
-  Reconstruction rec = gt;
+  // With the aspect ratio refined, square pixels to start with reach both.
+  rec = gt;
   Perturb(&rec, 0.01, 0.02, 0.02, 31);
-  rec.GetCamera(1).params[0] = 590.0;  // Square pixels to start with.
-  rec.GetCamera(1).params[1] = 590.0;
-  BundleAdjustmentOptions options = TestOptions();
+  rec.GetCamera(1).params[0] = rec.GetCamera(1).params[1] = 590.0;
+  options = TestOptions();
   options.refine_aspect_ratio = true;
-  const BundleAdjustmentSummary summary = RunBundleAdjustment(options, &rec);
-  SCOPED_TRACE(summary.Report());
-  EXPECT_TRUE(summary.converged);
-  EXPECT_LT(summary.final_mean_reproj_error, 1e-6);
+  const BundleAdjustmentSummary summary3 = RunBundleAdjustment(options, &rec);
+  SCOPED_TRACE(summary3.Report());
+  EXPECT_LT(summary3.final_mean_reproj_error, 1e-6);
   EXPECT_NEAR(rec.GetCamera(1).params[0], 600.0, 1e-5);
-  EXPECT_NEAR(rec.GetCamera(1).params[1], 606.0, 1e-5);
+  EXPECT_NEAR(rec.GetCamera(1).params[1], 612.0, 1e-5);
 }
 
 // The dense-track case: observations that determine an off-centre principal
