@@ -32,10 +32,10 @@ double TrackCost(const Reconstruction& reconstruction, const Point3D& point) {
 
 BundleAdjustmentOptions IterativeRefinementOptions::DefaultBundleAdjustment() {
   BundleAdjustmentOptions options;
-  // Cauchy at 0.25 px: the re-measured keypoints that stray from the others
-  // weigh less than at 0.5 or 1 px (docs/BENCHMARKS.md, "Whole pipeline").
+  // Cauchy at 0.125 px: the re-measured keypoints that stray from the
+  // others weigh less than at 0.25-1 px (docs/BENCHMARKS.md, "Whole pipeline").
   options.loss = BundleAdjustmentOptions::Loss::kCauchy;
-  options.loss_scale = 0.25;
+  options.loss_scale = 0.125;
   // After extension the model has 5-10x the initial observations. Adjusting
   // the cameras with every k-th point (about 0.2 M observations) and solving
   // the other points against them makes the refinement BAs several times
