@@ -376,17 +376,18 @@ class RayTrackRefiner {
                  !IsFixedKeypoint(options_.fixed_keypoints_below, point.track[k])) {
         const Eigen::Vector2d shift = MeasureShift(queries_[q]);
         if (KeepsKeypoint(queries_[q], shift, result->new_xy[k] - xy)) continue;
-        if ((xy + shift - result->new_xy[k]).norm() < options_.min_measure_move_px) continue;
         result->new_xy[k] = xy + shift;
       }
     }
   }
 
-  // Whether the keypoint at `kept` (from the projection) stays: the warped
-  // patch correlates there within min_measure_gain of the measured shift.
-  // Call after MeasureShift, whose projection of the patch it reuses.
+  // Whether the keypoint at `kept` (from the projection) stays: the measured
+  // shift lies within min_measure_move_px of it, or the warped patch
+  // correlates there within min_measure_gain of the measured shift. Call
+  // after MeasureShift, whose projection of the patch it reuses.
   bool KeepsKeypoint(const Query& query, const Eigen::Vector2d& measured,
                      const Eigen::Vector2d& kept) {
+    if ((measured - kept).norm() < options_.min_measure_move_px) return true;
     if (!(options_.min_measure_gain > 0.0) || projected_.size() != patch_.size()) return false;
     return ShiftedZncc(query, measured) - ShiftedZncc(query, kept) < options_.min_measure_gain;
   }
