@@ -58,12 +58,17 @@ void ScorePair(const std::vector<Reconstruction>& models, const std::string& nam
                double ratio, double max_px, Scores* scores) {
   const auto matches = MatchSiftFeatures(a.sift, b.sift, ratio);
   scores->total += matches.size();
+  std::vector<const Image*> images_a, images_b;
+  for (const Reconstruction& model : models) {
+    images_a.push_back(model.FindImageWithName(name_a));
+    images_b.push_back(model.FindImageWithName(name_b));
+  }
   std::vector<double> d(models.size());
   for (const auto& [i, j] : matches) {
     bool inlier = true;
     for (size_t m = 0; m < models.size(); ++m) {
-      const Image& ia = *models[m].FindImageWithName(name_a);
-      const Image& ib = *models[m].FindImageWithName(name_b);
+      const Image& ia = *images_a[m];
+      const Image& ib = *images_b[m];
       d[m] = SampsonDistancePx(models[m].CameraOf(ia), ia, a.xy[i], models[m].CameraOf(ib), ib,
                                b.xy[j]);
       inlier &= std::isfinite(d[m]) && d[m] <= max_px;
