@@ -96,6 +96,7 @@ void IncrementalMappingOptions::Check() const {
   DENSESFM_CHECK_OPTION("mapping", min_model_size >= 2);
   DENSESFM_CHECK_OPTION("mapping", ba_global_ratio >= 1.0);
   DENSESFM_CHECK_OPTION("mapping", ba_global_max_refinements >= 1);
+  DENSESFM_CHECK_OPTION("mapping", ba_function_tolerance >= 0.0);
   DENSESFM_CHECK_OPTION("mapping", num_threads == -1 || num_threads > 0);
   DENSESFM_CHECK_OPTION("mapping", colmap_num_threads >= 0);
 }
@@ -265,6 +266,10 @@ void RunMapper(const MappingRun& run, const std::filesystem::path& image_dir,
              Arg(options.ba_global_ratio),
              "--Mapper.ba_global_max_refinements",
              Arg(options.ba_global_max_refinements),
+             "--Mapper.ba_local_function_tolerance",
+             Arg(options.ba_function_tolerance),
+             "--Mapper.ba_global_function_tolerance",
+             Arg(options.ba_function_tolerance),
              "--Mapper.ba_refine_focal_length",
              refine,
              "--Mapper.ba_refine_principal_point",

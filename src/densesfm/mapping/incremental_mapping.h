@@ -48,6 +48,10 @@ struct IncrementalMappingOptions {
   // (docs/BENCHMARKS.md, "What did not help").
   double ba_global_ratio = 1.1;
   int ba_global_max_refinements = 5;
+  // Relative cost change at which the mapper's local and global bundle
+  // adjustments stop (Ceres' function tolerance). 0 is COLMAP's default:
+  // they run to their iteration limits (25 local, 50 global).
+  double ba_function_tolerance = 0.0;
   bool refine_intrinsics = true;  // False keeps user-given intrinsics fixed.
   // When the mapper refined intrinsics and images outside its largest model
   // have verified pairs (with it or among themselves), map again with the

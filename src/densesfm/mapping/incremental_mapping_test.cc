@@ -127,6 +127,9 @@ TEST(IncrementalMapping, SameMatchesGiveTheSameModel) {
   const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
   EXPECT_NE(text.find("--Mapper.num_threads 1 "), std::string::npos);
   EXPECT_NE(text.find("--SiftMatching.num_threads 1 "), std::string::npos);
+  // COLMAP's own stopping rule for its bundle adjustments unless one is set.
+  EXPECT_NE(text.find("--Mapper.ba_local_function_tolerance 0 "), std::string::npos);
+  EXPECT_NE(text.find("--Mapper.ba_global_function_tolerance 0 "), std::string::npos);
 }
 
 TEST(IncrementalMapping, RetryIntrinsicsTakeTheFirstModelsFocalLengthWithoutDistortion) {
@@ -176,13 +179,16 @@ TEST(IncrementalMapping, FailsClearlyWhenNothingMatches) {
   }
 }
 
-TEST(IncrementalMapping, RejectsGlobalBundleAdjustmentSettingsColmapCannotUse) {
+TEST(IncrementalMapping, RejectsBundleAdjustmentSettingsColmapCannotUse) {
   IncrementalMappingOptions options;
   EXPECT_NO_THROW(options.Check());
   options.ba_global_ratio = 0.9;  // Would ask for a global BA after every image and more.
   EXPECT_THROW(options.Check(), Error);
   options = {};
   options.ba_global_max_refinements = 0;
+  EXPECT_THROW(options.Check(), Error);
+  options = {};
+  options.ba_function_tolerance = -1e-6;
   EXPECT_THROW(options.Check(), Error);
 }
 

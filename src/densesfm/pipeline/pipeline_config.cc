@@ -123,6 +123,7 @@ void Visit(V& v, IncrementalMappingOptions& o) {
   v("min_model_size", o.min_model_size);
   v("ba_global_ratio", o.ba_global_ratio);
   v("ba_global_max_refinements", o.ba_global_max_refinements);
+  v("ba_function_tolerance", o.ba_function_tolerance);
   v("refine_intrinsics", o.refine_intrinsics);
   v("retry_with_fixed_intrinsics", o.retry_with_fixed_intrinsics);
   v("colmap_num_threads", o.colmap_num_threads);
@@ -291,6 +292,7 @@ void Visit(V& v, RayRefinementOptions& o) {
   v("measure_keypoints", o.measure_keypoints);
   v("min_measure_gain", o.min_measure_gain);
   v("min_measure_move_px", o.min_measure_move_px);
+  v("measure_blend", o.measure_blend);
   v("measure_range_px", o.measure_range_px);
   v("measure_step_px", o.measure_step_px);
   v("max_image_size", o.max_image_size);

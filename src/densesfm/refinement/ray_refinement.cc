@@ -376,7 +376,10 @@ class RayTrackRefiner {
                  !IsFixedKeypoint(options_.fixed_keypoints_below, point.track[k])) {
         const Eigen::Vector2d shift = MeasureShift(queries_[q]);
         if (KeepsKeypoint(queries_[q], shift, result->new_xy[k] - xy)) continue;
-        result->new_xy[k] = xy + shift;
+        const Eigen::Vector2d measured = xy + shift;
+        result->new_xy[k] = options_.measure_blend == 1.0
+                                ? measured
+                                : result->new_xy[k] + options_.measure_blend * (measured - result->new_xy[k]);
       }
     }
   }
@@ -519,6 +522,7 @@ void RayRefinementOptions::Check() const {
   DENSESFM_CHECK_OPTION("ray refinement", measure_step_px > 0.0 && measure_range_px >= 0.0);
   DENSESFM_CHECK_OPTION("ray refinement", min_measure_gain >= 0.0);
   DENSESFM_CHECK_OPTION("ray refinement", min_measure_move_px >= 0.0);
+  DENSESFM_CHECK_OPTION("ray refinement", measure_blend >= 0.0 && measure_blend <= 1.0);
 }
 
 std::string RayRefinementStats::Report() const {

@@ -64,6 +64,9 @@ struct RayRefinementOptions {
   // A measured keypoint closer than this (original pixels) to the old one
   // leaves the old one in place (0: always replaced).
   double min_measure_move_px = 0.0;
+  // Share of the move from the old keypoint to the measured one that is
+  // applied (1: the measured keypoint replaces the old one).
+  double measure_blend = 1.0;
   double measure_range_px = 1.0;
   double measure_step_px = 0.5;  // Grid step, then parabola fits at 1, 1/2, 1/4 of it.
   // Keypoints that keep their position instead of being measured.

@@ -89,12 +89,14 @@ TEST(RayRefinement, KeypointsCanStayWhereTheyWere) {
   Reconstruction measured = model;
   RefineTracksAlongRays(options, f.loader, &measured);
   EXPECT_GT(keypoints_moved(measured), 100u);
-  for (const std::string_view rule : {"no measurement", "gain", "dead zone"}) {
+  for (const std::string_view rule : {"no measurement", "gain", "dead zone", "no blend"}) {
     RayRefinementOptions kept = options;
     if (rule == "gain") {
       kept.min_measure_gain = 2.5;  // ZNCC differences are at most 2.
     } else if (rule == "dead zone") {
       kept.min_measure_move_px = 100.0;
+    } else if (rule == "no blend") {
+      kept.measure_blend = 0.0;
     } else {
       kept.measure_keypoints = false;
     }
@@ -103,6 +105,18 @@ TEST(RayRefinement, KeypointsCanStayWhereTheyWere) {
     EXPECT_GT(stats.num_refined, stats.num_tracks * 8 / 10);
     EXPECT_EQ(stats.num_observations_moved, 0u);
     EXPECT_EQ(keypoints_moved(refined), 0u) << rule;
+  }
+  // A blend of one half moves each keypoint halfway to its measured position.
+  RayRefinementOptions half = options;
+  half.measure_blend = 0.5;
+  Reconstruction halfway = model;
+  RefineTracksAlongRays(half, f.loader, &halfway);
+  for (const auto& [id, image] : halfway.Images()) {
+    for (size_t k = 0; k < image.points2D.size(); ++k) {
+      const Eigen::Vector2d& before = model.GetImage(id).points2D[k].xy;
+      const Eigen::Vector2d& full = measured.GetImage(id).points2D[k].xy;
+      EXPECT_LT((image.points2D[k].xy - 0.5 * (before + full)).norm(), 1e-9);
+    }
   }
 }
 
