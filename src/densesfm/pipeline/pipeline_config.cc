@@ -562,7 +562,7 @@ namespace {
 const std::map<std::string, std::string>& PipelinePresets() {
   static const std::map<std::string, std::string> presets = {
       // Half the Gaussian-splatting schedule and one refinement iteration
-      // (docs/BENCHMARKS.md, "Presets"): 8-17 % less wall time for up to 5
+      // (docs/BENCHMARKS.md, "Presets"): 3-28 % less wall time for up to 8
       // AUC@1 on the weakly textured scenes.
       {"fast", R"({"gaussians": {"num_iterations": 100, "position_lr_max_steps": 100,
                                  "sh_degree_interval": 25, "densify_from": 25,
