@@ -376,10 +376,12 @@ class RayTrackRefiner {
                  !IsFixedKeypoint(options_.fixed_keypoints_below, point.track[k])) {
         const Eigen::Vector2d shift = MeasureShift(queries_[q]);
         if (KeepsKeypoint(queries_[q], shift, result->new_xy[k] - xy)) continue;
+        // A whole move assigns the measurement itself, bit for bit.
         const Eigen::Vector2d measured = xy + shift;
-        result->new_xy[k] = options_.measure_blend == 1.0
-                                ? measured
-                                : result->new_xy[k] + options_.measure_blend * (measured - result->new_xy[k]);
+        Eigen::Vector2d& keypoint = result->new_xy[k];
+        keypoint = options_.measure_blend == 1.0
+                       ? measured
+                       : Eigen::Vector2d(keypoint + options_.measure_blend * (measured - keypoint));
       }
     }
   }

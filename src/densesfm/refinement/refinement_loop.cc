@@ -37,8 +37,8 @@ BundleAdjustmentOptions IterativeRefinementOptions::DefaultBundleAdjustment() {
   options.loss = BundleAdjustmentOptions::Loss::kCauchy;
   options.loss_scale = 0.125;
   // At this scale the cost falls slowly for many iterations; stopping at a
-  // relative change of 3e-6 instead of 1e-6 saves a quarter to a third of the
-  // refinement's time at the same AUC (docs/BENCHMARKS.md, "Whole pipeline").
+  // relative change of 3e-6 instead of 1e-6 saves 6-30 % of the refinement's
+  // time at the same AUC (docs/BENCHMARKS.md, "Whole pipeline").
   options.function_tolerance = 3e-6;
   // After extension the model has 5-10x the initial observations. Adjusting
   // the cameras with every k-th point (about 0.2 M observations) and solving
