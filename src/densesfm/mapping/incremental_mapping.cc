@@ -4,6 +4,7 @@
 #include <fstream>
 #include <map>
 #include <set>
+#include <vector>
 
 #include <spdlog/spdlog.h>
 
@@ -140,37 +141,37 @@ QuantizedMatches QuantizeForMapping(const IncrementalMappingOptions& options,
   return quantized;
 }
 
-constexpr double kMaxBudgetRadiusFactor = 4.0;
+// The largest per-pair cap c with the sum over pairs of min(matches, c)
+// within the budget (at least 1).
+size_t PerPairCapForBudget(const QuantizedMatches& quantized, size_t budget) {
+  std::vector<size_t> counts;
+  counts.reserve(quantized.matches.size());
+  for (const auto& matches : quantized.matches) counts.push_back(matches.size());
+  std::sort(counts.begin(), counts.end());
+  size_t used = 0;
+  for (size_t i = 0; i < counts.size(); ++i) {
+    const size_t cap = (budget - used) / (counts.size() - i);
+    if (counts[i] > cap) return std::max<size_t>(cap, 1);
+    used += counts[i];
+  }
+  return counts.empty() ? 1 : std::max<size_t>(counts.back(), 1);
+}
 
 }  // namespace
 
 QuantizedMatches QuantizeForColmap(const std::vector<MappingImage>& images,
                                    const std::vector<ImagePairCoordinateMatches>& pairs,
-                                   IncrementalMappingOptions* options) {
-  QuantizedMatches quantized = QuantizeForMapping(*options, images, pairs);
-  const size_t budget = options->max_total_matches;
-  if (budget == 0 || NumMatches(quantized) <= budget || options->quantization_radius <= 0) {
-    return quantized;
-  }
+                                   const IncrementalMappingOptions& options) {
+  QuantizedMatches quantized = QuantizeForMapping(options, images, pairs);
+  const size_t budget = options.max_total_matches;
   const size_t all = NumMatches(quantized);
-  const double radius = options->quantization_radius;
-  double factor = 1.0;
-  while (NumMatches(quantized) > budget && factor < kMaxBudgetRadiusFactor) {
-    factor *= 2.0;
-    IncrementalMappingOptions coarser = *options;
-    coarser.quantization_radius = radius * factor;
-    quantized = QuantizeForMapping(coarser, images, pairs);
-  }
-  options->quantization_radius = radius * factor;
-  options->verification_max_error *= factor;
-  options->init_max_error *= factor;
-  options->filter_max_reproj_error *= factor;
-  // PnP's threshold: at least the quantization cell.
-  options->abs_pose_max_error = std::max(options->abs_pose_max_error, radius * factor);
+  if (budget == 0 || all <= budget) return quantized;
+  const size_t cap = PerPairCapForBudget(quantized, budget);
+  CapMatchesPerPair(pairs, cap, &quantized);
   spdlog::info(
-      "mapping: {} quantized matches at radius {:g} exceed mapping.max_total_matches ({}); "
-      "{} at radius {:g}, COLMAP thresholds {:g}x",
-      all, radius, budget, NumMatches(quantized), radius * factor, factor);
+      "mapping: {} quantized matches exceed mapping.max_total_matches ({}); {} given to COLMAP "
+      "(at most ~{} per pair)",
+      all, budget, NumMatches(quantized), cap);
   return quantized;
 }
 
@@ -388,9 +389,8 @@ IncrementalMappingResult RunIncrementalMapping(const IncrementalMappingOptions& 
                                                const std::filesystem::path& image_dir,
                                                const std::filesystem::path& work_dir) {
   options.Check();
-  IncrementalMappingOptions scaled = options;
-  const QuantizedMatches quantized = QuantizeForColmap(images, pairs, &scaled);
-  const MappingRun run(scaled, work_dir);
+  const QuantizedMatches quantized = QuantizeForColmap(images, pairs, options);
+  const MappingRun run(options, work_dir);
   CreateDirectories(work_dir);
   std::filesystem::remove(run.database_path);
   std::filesystem::remove_all(run.sparse_dir);

@@ -27,14 +27,15 @@ struct IncrementalMappingOptions {
   // keypoint subsets (see CapMatchesPerPair); 0: no cap. COLMAP only gives the coarse
   // poses: the raw matches are triangulated and adjusted afterwards.
   size_t max_matches_per_pair = 0;
-  // Cap on all quantized matches given to COLMAP: above it the quantization
-  // radius doubles (up to 4x, with COLMAP's error thresholds) until they fit,
-  // which merges the matches of one surface point in many pairs into longer
-  // tracks instead of thinning them. The mapper's time grows with the
-  // matches. Off by default: on the 363-view dino hemisphere the mapper
-  // initialises no model from the coarser matches either (docs/BENCHMARKS.md,
-  // "Scale"). 0: no cap.
-  size_t max_total_matches = 0;
+  // Cap on all quantized matches given to COLMAP: above it every pair keeps
+  // at most the same number (the largest that fits), by the consistent
+  // keypoint subsets of max_matches_per_pair. The mapper's time grows with
+  // the matches and with the points of its global bundle adjustments; on the
+  // 100-view dino subset, of 3.4 M quantized matches, 0.96 M map in 10
+  // minutes and 0.29 M in 3.3, at about the same initial AUC
+  // (docs/BENCHMARKS.md, "Scale").
+  // Scenes of a few dozen views stay below the cap. 0: no cap.
+  size_t max_total_matches = 1000000;
   // COLMAP mapper thresholds (px); quantization adds up to r*s/sqrt(2) of error.
   double init_max_error = 4.0;
   double abs_pose_max_error = 12.0;
@@ -99,12 +100,10 @@ std::vector<Camera> CamerasForFixedIntrinsicsRetry(const std::vector<Camera>& ca
                                                    const Reconstruction& model);
 
 // The quantized matches given to COLMAP, with max_matches_per_pair and
-// max_total_matches applied: above the budget the quantization radius
-// doubles, up to 4x, until they fit, and `options` gets the radius and the
-// COLMAP error thresholds scaled with it (PnP's at least the cell size).
+// max_total_matches applied.
 QuantizedMatches QuantizeForColmap(const std::vector<MappingImage>& images,
                                    const std::vector<ImagePairCoordinateMatches>& pairs,
-                                   IncrementalMappingOptions* options);
+                                   const IncrementalMappingOptions& options);
 
 // cameras: one entry per camera_id used by images; prior_focal_length tells
 // COLMAP to trust the given focal lengths. Work files and COLMAP's log go to

@@ -192,9 +192,9 @@ TEST(IncrementalMapping, RejectsBundleAdjustmentSettingsColmapCannotUse) {
   EXPECT_THROW(options.Check(), Error);
 }
 
-TEST(IncrementalMapping, MatchBudgetCoarsensTheQuantization) {
-  // Three images, each pair matched at the same 2,000 random surface points
-  // (sub-pixel positions), so coarser cells merge matches.
+TEST(IncrementalMapping, MatchBudgetThinsTheLargerPairsToOneCap) {
+  // Three images at 2,000 random surface points (sub-pixel positions); the
+  // pair (1, 3) sees only 200 of them.
   std::mt19937 rng(3);
   std::uniform_real_distribution<double> u(0.0, 600.0);
   std::vector<Eigen::Vector2d> points(2000);
@@ -204,34 +204,35 @@ TEST(IncrementalMapping, MatchBudgetCoarsensTheQuantization) {
   std::vector<ImagePairCoordinateMatches> pairs;
   for (const auto& [a, b] : {std::pair<image_t, image_t>{1, 2}, {1, 3}, {2, 3}}) {
     ImagePairCoordinateMatches pair{a, b, {}};
-    for (const auto& p : points) pair.matches.push_back({p, p + Eigen::Vector2d(3.3 * b, 1.7)});
+    const size_t count = b - a == 2 ? 200 : points.size();
+    for (size_t i = 0; i < count; ++i) {
+      pair.matches.push_back({points[i], points[i] + Eigen::Vector2d(3.3 * b, 1.7)});
+    }
     pairs.push_back(pair);
   }
-  const auto total = [](const QuantizedMatches& q) {
-    size_t n = 0;
-    for (const auto& matches : q.matches) n += matches.size();
-    return n;
-  };
-  IncrementalMappingOptions unlimited;
-  const size_t at_radius_4 = total(QuantizeForColmap(images, pairs, &unlimited));
-  EXPECT_EQ(unlimited.quantization_radius, 4.0);
-  EXPECT_EQ(unlimited.init_max_error, IncrementalMappingOptions().init_max_error);
+  const IncrementalMappingOptions unlimited;
+  const QuantizedMatches all = QuantizeForColmap(images, pairs, unlimited);
+  ASSERT_GT(all.matches[0].size(), 1500u);
+  ASSERT_GT(all.matches[2].size(), 1500u);
 
+  // The small pair fits; the two large ones share the rest: 500 each.
   IncrementalMappingOptions budget;
-  budget.max_total_matches = at_radius_4 - 1;
-  const size_t coarser = total(QuantizeForColmap(images, pairs, &budget));
-  EXPECT_EQ(budget.quantization_radius, 8.0);
-  EXPECT_LE(coarser, at_radius_4 - 1);
-  EXPECT_EQ(budget.init_max_error, 2.0 * IncrementalMappingOptions().init_max_error);
-  EXPECT_EQ(budget.verification_max_error,
-            2.0 * IncrementalMappingOptions().verification_max_error);
-  EXPECT_EQ(budget.abs_pose_max_error, IncrementalMappingOptions().abs_pose_max_error);
+  budget.max_total_matches = all.matches[1].size() + 1000;
+  const QuantizedMatches capped = QuantizeForColmap(images, pairs, budget);
+  EXPECT_EQ(capped.matches[1], all.matches[1]);
+  EXPECT_EQ(capped.keypoints, all.keypoints);  // Same radius: same keypoints.
+  for (const size_t p : {0u, 2u}) {
+    EXPECT_GT(capped.matches[p].size(), 400u) << p;
+    EXPECT_LT(capped.matches[p].size(), 600u) << p;
+    for (const auto& match : capped.matches[p]) {
+      EXPECT_TRUE(std::ranges::find(all.matches[p], match) != all.matches[p].end());
+    }
+  }
 
-  IncrementalMappingOptions tiny;  // Out of reach: the radius stops at 4x.
+  IncrementalMappingOptions tiny;  // Far below the pair count: about one match per pair.
   tiny.max_total_matches = 1;
-  QuantizeForColmap(images, pairs, &tiny);
-  EXPECT_EQ(tiny.quantization_radius, 16.0);
-  EXPECT_EQ(tiny.abs_pose_max_error, 16.0);
+  const QuantizedMatches few = QuantizeForColmap(images, pairs, tiny);
+  for (const auto& matches : few.matches) EXPECT_LT(matches.size(), 20u);
 }
 
 TEST(ColmapProcess, ReportsVersion) {
