@@ -866,6 +866,7 @@ class ReconstructRun {
     work.threads = ResolveThreadCount(config_.matching.num_threads);
     work.splatting_iterations = config_.gaussians.num_iterations;
     work.max_mapping_matches = config_.initial_sfm.mapping.max_total_matches;
+    work.max_points = config_.initial_sfm.max_points;
   }
 
   const PipelineConfig& config() const { return config_; }

@@ -1,6 +1,7 @@
 #include "densesfm/pipeline/run_forecast.h"
 
 #include <algorithm>
+#include <cmath>
 #include <utility>
 
 #include <fmt/format.h>
@@ -12,13 +13,17 @@ namespace {
 
 // Rates on 2 cores, from the default runs of the shared scenes and the dino
 // hemisphere subsets (docs/BENCHMARKS.md, "Scale").
-constexpr double kSecondsPerPair = 0.5;                 // EpiPM at <= 840 px.
-constexpr double kSecondsPerMatch = 1.75e-4;            // Tracks, triangulation, BA.
-constexpr double kSecondsPerMappedMatch = 1.75e-4;      // COLMAP's mapper (one thread).
-constexpr double kSecondsPerGaussianIteration = 3.6e-7; // Splatting training.
-constexpr double kGaussiansPerPoint = 1.25;             // SfM points plus trained ones.
-constexpr double kVisibilitySecondsPerImage = 0.3;
-constexpr double kSecondsPerObservation = 1.8e-5;       // Refinement iteration with BA.
+constexpr double kSecondsPerPair = 0.5;                  // EpiPM at <= 840 px.
+constexpr double kSecondsPerMatch = 2e-6;                // Raw-match tracks.
+constexpr double kSecondsPerTriangulatedPoint = 7e-5;    // Triangulation and BA rounds.
+constexpr double kSecondsPerMappedMatch = 3.8e-4;        // COLMAP (one thread), <= 20 images.
+constexpr double kMapperImageExponent = 0.35;            // Its rate grows with the images.
+constexpr double kQuantizedPerMatch = 0.6;               // One-to-one quantized matches.
+constexpr double kSecondsPerGaussianIteration = 3.6e-7;  // Splatting training.
+constexpr double kGaussiansPerPoint = 1.25;              // SfM points plus trained ones.
+constexpr double kVisibilitySecondsPerImage = 0.2;
+constexpr double kVisibilitySecondsPerImagePoint = 1.4e-6;  // Rendering and new observations.
+constexpr double kSecondsPerObservation = 1.8e-5;  // Refinement iteration with BA.
 // Before the model exists: points per match of the initial triangulation,
 // and the mean track length extension reaches (capped by the views).
 constexpr double kPointsPerMatch = 0.6;
@@ -36,8 +41,20 @@ double ExpectedMatches(const RunWork& work) {
 }
 
 double ExpectedPoints(const RunWork& work) {
-  return work.points > 0 ? static_cast<double>(work.points)
-                         : kPointsPerMatch * ExpectedMatches(work);
+  if (work.points > 0) return static_cast<double>(work.points);
+  const double points = kPointsPerMatch * ExpectedMatches(work);
+  return work.max_points > 0 ? std::min(points, static_cast<double>(work.max_points)) : points;
+}
+
+// COLMAP's mapper: its global bundle adjustments grow with the model, so the
+// time per match grows with the images.
+double MapperSeconds(const RunWork& work) {
+  double mapped = kQuantizedPerMatch * ExpectedMatches(work);
+  if (work.max_mapping_matches > 0) {
+    mapped = std::min(mapped, static_cast<double>(work.max_mapping_matches));
+  }
+  const double images = std::max(1.0, static_cast<double>(work.images) / 20.0);
+  return kSecondsPerMappedMatch * std::pow(images, kMapperImageExponent) * mapped;
 }
 
 // Observations a refinement stage starts from: the model's, once it exists,
@@ -56,16 +73,15 @@ RunForecast::RunForecast(std::vector<std::string> stages) : stages_(std::move(st
 double RunForecast::StageSeconds(const std::string& stage, const RunWork& work) {
   if (stage == "matches") return kSecondsPerPair * static_cast<double>(work.pairs) * CoreScale(work);
   if (stage == "initial") {
-    const double matches = ExpectedMatches(work);
-    const double mapped = work.max_mapping_matches > 0
-                              ? std::min(matches, static_cast<double>(work.max_mapping_matches))
-                              : matches;
-    return kSecondsPerMatch * matches * CoreScale(work) + kSecondsPerMappedMatch * mapped;
+    const double triangulation = kSecondsPerMatch * ExpectedMatches(work) +
+                                 kSecondsPerTriangulatedPoint * ExpectedPoints(work);
+    return triangulation * CoreScale(work) + MapperSeconds(work);
   }
   if (stage == "extended") {
-    const double gaussians = kGaussiansPerPoint * ExpectedPoints(work);
-    return (kSecondsPerGaussianIteration * work.splatting_iterations * gaussians +
-            kVisibilitySecondsPerImage * static_cast<double>(work.images)) *
+    const double points = ExpectedPoints(work);
+    const double per_image = kVisibilitySecondsPerImage + kVisibilitySecondsPerImagePoint * points;
+    return (kSecondsPerGaussianIteration * work.splatting_iterations * kGaussiansPerPoint * points +
+            per_image * static_cast<double>(work.images)) *
            CoreScale(work);
   }
   if (stage.rfind("refined-", 0) == 0) {

@@ -24,6 +24,7 @@ struct RunWork {
   int threads = 2;
   int splatting_iterations = 200;
   size_t max_mapping_matches = 0;  // The mapper's match budget (0: none).
+  size_t max_points = 0;           // The initial SfM's triangulated tracks (0: no cap).
 };
 
 struct StageForecast {

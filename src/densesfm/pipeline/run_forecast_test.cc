@@ -30,6 +30,18 @@ TEST(RunForecast, GrowsWithTheWorkAndShrinksWithThreads) {
   budget.max_mapping_matches = 1'000'000;
   EXPECT_LT(RunForecast::StageSeconds("initial", budget),
             RunForecast::StageSeconds("initial", no_budget));
+  // So does the cap on triangulated points, for every later stage too.
+  RunWork capped = no_budget;
+  capped.max_points = 1'000'000;
+  for (const char* stage : {"initial", "extended", "refined-1"}) {
+    EXPECT_LT(RunForecast::StageSeconds(stage, capped), RunForecast::StageSeconds(stage, no_budget))
+        << stage;
+  }
+  // The mapper's time per match grows with the images.
+  RunWork more_images = budget;
+  more_images.images = 200;
+  EXPECT_GT(RunForecast::StageSeconds("initial", more_images),
+            RunForecast::StageSeconds("initial", budget));
 }
 
 TEST(RunForecast, AFinishedRefinementCalibratesTheNext) {
