@@ -17,7 +17,7 @@ constexpr double kSecondsPerPair = 0.5;                  // EpiPM at <= 840 px.
 constexpr double kSecondsPerMatch = 2e-6;                // Raw-match tracks.
 constexpr double kSecondsPerTriangulatedPoint = 7e-5;    // Triangulation and BA rounds.
 constexpr double kSecondsPerMappedMatch = 3.8e-4;        // COLMAP (one thread), <= 20 images.
-constexpr double kMapperImageExponent = 0.35;            // Its rate grows with the images.
+constexpr double kMapperImageExponent = 0.4;             // Its rate grows with the images.
 constexpr double kQuantizedPerMatch = 0.6;               // One-to-one quantized matches.
 constexpr double kSecondsPerGaussianIteration = 3.6e-7;  // Splatting training.
 constexpr double kGaussiansPerPoint = 1.25;              // SfM points plus trained ones.
