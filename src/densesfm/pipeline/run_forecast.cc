@@ -23,7 +23,7 @@ constexpr double kSecondsPerGaussianIteration = 3.6e-7;  // Splatting training.
 constexpr double kGaussiansPerPoint = 1.25;              // SfM points plus trained ones.
 constexpr double kVisibilitySecondsPerImage = 0.2;
 constexpr double kVisibilitySecondsPerImagePoint = 1.4e-6;  // Rendering and new observations.
-constexpr double kSecondsPerObservation = 1.8e-5;  // Refinement iteration with BA.
+constexpr double kSecondsPerObservation = 1.8e-5;        // Refinement iteration with BA.
 // Before the model exists: points per match of the initial triangulation,
 // and the mean track length extension reaches (capped by the views).
 constexpr double kPointsPerMatch = 0.6;
