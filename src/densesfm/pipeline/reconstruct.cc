@@ -1,6 +1,9 @@
 #include "densesfm/pipeline/reconstruct.h"
 
 #include <sys/resource.h>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 
 #include <algorithm>
 #include <chrono>
@@ -157,10 +160,19 @@ class StageStore {
   fs::path match_store_;
 };
 
+void ReleaseFreeMemory() {
+#ifdef __GLIBC__
+  // The heap keeps what earlier stages freed; returning it lets the next
+  // stage's peak show what that stage uses.
+  malloc_trim(0);
+#endif
+}
+
 // Times a stage and records its peak memory.
 class StageClock {
  public:
   StageClock() : start_(std::chrono::steady_clock::now()), cpu_start_(CpuSeconds()) {
+    ReleaseFreeMemory();
     ResetPeakRss();
   }
   json Finish(json stats) const {
